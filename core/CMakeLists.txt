@@ -1,0 +1,17 @@
+# libgpmap_core: GP maths (and, later, the mapping engine). No gRPC inside.
+add_library(gpmap_core
+  src/quadrature.cc
+  src/length_scale.cc
+  src/kernel_stationary.cc
+  src/kernel_dot_product.cc
+  src/kernel_composite.cc
+  src/observation.cc
+  src/observation_covariance.cc
+  src/mean_function.cc
+  src/gaussian_process.cc
+)
+add_library(gpmap::core ALIAS gpmap_core)
+target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(gpmap_core
+  PUBLIC Eigen3::Eigen absl::status absl::statusor
+  PRIVATE TBB::tbb NLopt::nlopt)

@@ -1,0 +1,83 @@
+// ObservationCovariance: covariances between point and segment observations under a kernel.
+//
+//   point-point     k(a, b)
+//   point-segment   mean over the segment of k(a, s(t))              (eq 2.64, divided by length)
+//   segment-segment mean over both segments of k(s1(u), s2(v))       (eq 2.63, divided by lengths)
+//
+// Integrals use Clenshaw-Curtis quadrature (eqs 3.1-3.6) whose order follows
+// length / length scale (fig 3.2): order = ceil(nodes_per_length_scale * length / ell), clamped to
+// [min_order, max_order]. Each integral over a segment is split at the point of the segment
+// nearest the other argument, where the kernel's kink (Matern) or peak sits, so the rule sees a
+// smooth integrand on each piece. A sum kernel is handled term by term (each term gets the order
+// its own length scale asks for). For squared-exponential terms (any LengthScale) the
+// point-segment mean has a closed form in erf and the segment-segment mean is a 1D quadrature
+// of that closed form (semi-analytic); values use these closed forms when
+// use_closed_forms is set, gradients always use quadrature of the kernel gradient.
+//
+// The object borrows the kernel: the kernel must outlive it and must not change while it is used.
+// All methods are const and thread-safe; matrix assembly runs in parallel with TBB.
+#ifndef GPMAP_OBSERVATION_COVARIANCE_H_
+#define GPMAP_OBSERVATION_COVARIANCE_H_
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "gpmap/kernel.h"
+#include "gpmap/observation.h"
+
+namespace gpmap {
+
+struct QuadratureOptions {
+  // Quadrature nodes per kernel length scale along a segment.
+  double nodes_per_length_scale = 6.0;
+  int min_order = 4;
+  int max_order = 256;
+  // Closed forms for squared-exponential terms.
+  bool use_closed_forms = true;
+};
+
+class ObservationCovariance {
+ public:
+  explicit ObservationCovariance(const Kernel& kernel, QuadratureOptions options = {});
+
+  const Kernel& kernel() const { return kernel_; }
+  const QuadratureOptions& options() const { return options_; }
+
+  // Covariance between observation i of `a` and observation j of `b`.
+  double Evaluate(const Observations& a, int i, const Observations& b, int j) const;
+  // Gradient of that covariance with respect to the kernel's parameters (num_parameters values).
+  void EvaluateGradient(const Observations& a, int i, const Observations& b, int j,
+                        double* gradient) const;
+
+  // K(a, a), exactly symmetric.
+  Eigen::MatrixXd Matrix(const Observations& a) const;
+  // K(a, b): a.size() x b.size().
+  Eigen::MatrixXd Cross(const Observations& a, const Observations& b) const;
+  // Writes K(a, b) into `out` (resized as needed) without a temporary; row block of `a`
+  // [a_begin, a_end) against all of b.
+  void CrossInto(const Observations& a, int a_begin, int a_end, const Observations& b,
+                 Eigen::Ref<Eigen::MatrixXd> out) const;
+  // dK(a, a)/dtheta_p for every kernel parameter p.
+  std::vector<Eigen::MatrixXd> MatrixGradients(const Observations& a) const;
+  // The prior variances k(o_i, o_i).
+  Eigen::VectorXd PriorVariances(const Observations& a) const;
+
+ private:
+  struct Term {
+    const Kernel* kernel;
+    int parameter_offset;
+    bool closed_form;  // squared exponential
+  };
+  double EvaluateTerm(const Term& term, const Observations& a, int i, const Observations& b,
+                      int j) const;
+  int OrderFor(double length, double characteristic_length) const;
+
+  const Kernel& kernel_;
+  QuadratureOptions options_;
+  std::vector<Term> terms_;
+};
+
+}  // namespace gpmap
+
+#endif  // GPMAP_OBSERVATION_COVARIANCE_H_

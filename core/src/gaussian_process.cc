@@ -1,0 +1,314 @@
+#include "gpmap/gaussian_process.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <numbers>
+
+#include <Eigen/Cholesky>
+#include <tbb/combinable.h>
+#include <tbb/parallel_for.h>
+
+namespace gpmap {
+namespace {
+
+// Cholesky of `matrix` with escalating diagonal jitter. On success writes the lower factor.
+bool FactorWithJitter(const Eigen::MatrixXd& matrix, double base_jitter, int max_attempts,
+                      Eigen::MatrixXd* lower, FactorizationReport* report) {
+  Eigen::MatrixXd work = matrix;
+  double jitter = 0.0;
+  for (int attempt = 1; attempt <= max_attempts + 1; ++attempt) {
+    if (attempt > 1) {
+      const double next = base_jitter * std::pow(10.0, attempt - 2);
+      work.diagonal().array() += next - jitter;
+      jitter = next;
+    }
+    Eigen::LLT<Eigen::MatrixXd> llt(work);
+    if (llt.info() == Eigen::Success && llt.matrixLLT().diagonal().allFinite() &&
+        (llt.matrixLLT().diagonal().array() > 0).all()) {
+      *lower = llt.matrixL();
+      report->attempts = attempt;
+      report->jitter = jitter;
+      report->jittered_observations = jitter > 0 ? static_cast<int>(matrix.rows()) : 0;
+      return true;
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+absl::Status GaussianProcessOptions::Validate() const {
+  if (!(noise_variance >= 0.0) || !std::isfinite(noise_variance)) {
+    return absl::InvalidArgumentError("noise_variance must be finite and >= 0");
+  }
+  if (!(initial_relative_jitter > 0.0)) {
+    return absl::InvalidArgumentError("initial_relative_jitter must be > 0");
+  }
+  if (max_jitter_attempts < 0) return absl::InvalidArgumentError("max_jitter_attempts must be >= 0");
+  if (prediction_block_size < 1) {
+    return absl::InvalidArgumentError("prediction_block_size must be >= 1");
+  }
+  return absl::OkStatus();
+}
+
+GaussianProcess::GaussianProcess(std::unique_ptr<Kernel> kernel, GaussianProcessOptions options,
+                                 std::unique_ptr<MeanFunction> mean)
+    : kernel_(std::move(kernel)),
+      options_(options),
+      mean_(mean ? std::move(mean) : std::make_unique<ConstantMean>(0.0)),
+      covariance_(*kernel_, options_.quadrature),
+      observations_(kernel_->dimension()) {
+  assert(options_.Validate().ok());
+}
+
+GaussianProcess::GaussianProcess(const GaussianProcess& other)
+    : kernel_(other.kernel_->Clone()),
+      options_(other.options_),
+      mean_(other.mean_->Clone()),
+      covariance_(*kernel_, options_.quadrature),
+      observations_(other.observations_),
+      factor_storage_(other.factor_storage_),
+      z_(other.z_),
+      noise_(other.noise_),
+      report_(other.report_) {}
+
+GaussianProcess& GaussianProcess::operator=(const GaussianProcess& other) {
+  if (this == &other) return *this;
+  this->~GaussianProcess();
+  new (this) GaussianProcess(other);
+  return *this;
+}
+
+double GaussianProcess::NoiseOf(const Observations& observations, int i) const {
+  const double own = observations.noise_variance(i);
+  return own >= 0.0 ? own : options_.noise_variance;
+}
+
+void GaussianProcess::ReserveFactor(int n, int current) {
+  if (factor_storage_.rows() >= n) return;
+  const int capacity = std::max<int>(n, static_cast<int>(factor_storage_.rows() * 3 / 2) + 16);
+  Eigen::MatrixXd grown = Eigen::MatrixXd::Zero(capacity, capacity);
+  grown.topLeftCorner(current, current) = factor_storage_.topLeftCorner(current, current);
+  factor_storage_.swap(grown);
+}
+
+Eigen::Ref<const Eigen::MatrixXd> GaussianProcess::factor() const {
+  return factor_storage_.topLeftCorner(size(), size());
+}
+
+absl::Status GaussianProcess::Fit(const Observations& observations) {
+  if (observations.dimension() != kernel_->dimension()) {
+    return absl::InvalidArgumentError("observation dimension does not match the kernel");
+  }
+  const int n = observations.size();
+  Eigen::MatrixXd k = covariance_.Matrix(observations);
+  Eigen::VectorXd noise(n);
+  for (int i = 0; i < n; ++i) noise[i] = NoiseOf(observations, i);
+  const double base = options_.initial_relative_jitter *
+                      std::max(n > 0 ? k.diagonal().mean() : 1.0, 1e-300);
+  k.diagonal() += noise;
+  Eigen::MatrixXd lower;
+  FactorizationReport report;
+  if (n > 0 && !FactorWithJitter(k, base, options_.max_jitter_attempts, &lower, &report)) {
+    return absl::FailedPreconditionError(
+        "covariance matrix is not positive definite even with the largest jitter; "
+        "check for duplicate observations with zero noise or invalid hyperparameters");
+  }
+  observations_ = observations;
+  factor_storage_ = Eigen::MatrixXd::Zero(0, 0);
+  ReserveFactor(n, 0);
+  if (n > 0) factor_storage_.topLeftCorner(n, n) = lower;
+  noise_ = noise.array() + report.jitter;
+  const Eigen::VectorXd residual = observations.Targets() - mean_->EvaluateAll(observations);
+  z_ = n > 0 ? Eigen::VectorXd(lower.triangularView<Eigen::Lower>().solve(residual))
+             : Eigen::VectorXd();
+  report_ = report;
+  return absl::OkStatus();
+}
+
+absl::Status GaussianProcess::Append(const Observations& added) {
+  if (added.dimension() != kernel_->dimension()) {
+    return absl::InvalidArgumentError("observation dimension does not match the kernel");
+  }
+  if (added.empty()) return absl::OkStatus();
+  if (size() == 0) return Fit(added);
+  const int n = size();
+  const int k = added.size();
+  const auto l11 = factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>();
+  // Eq 4.8: S12 = L11^-1 K12.
+  Eigen::MatrixXd s12 = covariance_.Cross(observations_, added);
+  l11.solveInPlace(s12);
+  // Eq 4.9: L22 = chol(K22 - S12^T S12).
+  Eigen::MatrixXd k22 = covariance_.Matrix(added);
+  const double base = options_.initial_relative_jitter * std::max(k22.diagonal().mean(), 1e-300);
+  Eigen::VectorXd noise(k);
+  for (int i = 0; i < k; ++i) noise[i] = NoiseOf(added, i);
+  k22.diagonal() += noise;
+  k22.selfadjointView<Eigen::Lower>().rankUpdate(s12.transpose(), -1.0);
+  k22.triangularView<Eigen::StrictlyUpper>() = k22.transpose();
+  Eigen::MatrixXd l22;
+  FactorizationReport report;
+  if (!FactorWithJitter(k22, base, options_.max_jitter_attempts, &l22, &report)) {
+    return absl::FailedPreconditionError(
+        "appended observations make the covariance matrix singular even with the largest "
+        "jitter (duplicate noise-free observations?)");
+  }
+  ReserveFactor(n + k, n);
+  factor_storage_.block(n, 0, k, n) = s12.transpose();
+  factor_storage_.block(n, n, k, k) = l22;
+  factor_storage_.block(0, n, n, k).setZero();
+  // z for the new block: L22^-1 (y2 - m2 - S12^T z1).
+  Eigen::VectorXd residual = added.Targets() - mean_->EvaluateAll(added);
+  residual.noalias() -= s12.transpose() * z_;
+  l22.triangularView<Eigen::Lower>().solveInPlace(residual);
+  Eigen::VectorXd z(n + k);
+  z << z_, residual;
+  z_.swap(z);
+  Eigen::VectorXd all_noise(n + k);
+  all_noise << noise_, (noise.array() + report.jitter).matrix();
+  noise_.swap(all_noise);
+  observations_.Append(added);
+  report_ = report;
+  return absl::OkStatus();
+}
+
+void GaussianProcess::RemoveLast(int count) {
+  assert(count >= 0 && count <= size());
+  const int keep = size() - count;
+  observations_.RemoveLast(count);
+  z_.conservativeResize(keep);
+  noise_.conservativeResize(keep);
+  // The factor's leading block is the factor of the leading observations: nothing to redo.
+  factor_storage_.block(keep, 0, count, keep + count).setZero();
+}
+
+absl::Status GaussianProcess::Refactor() {
+  Observations copy = observations_;
+  return Fit(copy);
+}
+
+Eigen::VectorXd GaussianProcess::GetHyperparameters() const {
+  Eigen::VectorXd theta(num_hyperparameters());
+  theta.head(kernel_->num_parameters()) = kernel_->GetParameters();
+  theta[kernel_->num_parameters()] = std::log(options_.noise_variance);
+  return theta;
+}
+
+absl::Status GaussianProcess::SetHyperparameters(const Eigen::VectorXd& theta) {
+  if (theta.size() != num_hyperparameters()) {
+    return absl::InvalidArgumentError("wrong number of hyperparameters");
+  }
+  if (!theta.allFinite()) return absl::InvalidArgumentError("hyperparameters must be finite");
+  const Eigen::VectorXd previous = GetHyperparameters();
+  kernel_->SetParameters(theta.head(kernel_->num_parameters()));
+  options_.noise_variance = std::exp(theta[kernel_->num_parameters()]);
+  absl::Status status = Refactor();
+  if (!status.ok()) {
+    kernel_->SetParameters(previous.head(kernel_->num_parameters()));
+    options_.noise_variance = std::exp(previous[kernel_->num_parameters()]);
+    Refactor().IgnoreError();
+  }
+  return status;
+}
+
+Prediction GaussianProcess::Predict(const Observations& queries, bool full_covariance) const {
+  assert(queries.dimension() == kernel_->dimension());
+  const int m = queries.size();
+  const int n = size();
+  Prediction prediction;
+  prediction.mean = mean_->EvaluateAll(queries);
+  prediction.variance = covariance_.PriorVariances(queries);
+  if (full_covariance) prediction.covariance = covariance_.Matrix(queries);
+  if (n == 0 || m == 0) return prediction;
+  const auto lower = factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>();
+  if (full_covariance) {
+    Eigen::MatrixXd v = covariance_.Cross(observations_, queries);
+    lower.solveInPlace(v);
+    prediction.mean.noalias() += v.transpose() * z_;
+    prediction.covariance.noalias() -= v.transpose() * v;
+    prediction.variance = prediction.covariance.diagonal().cwiseMax(0.0);
+    return prediction;
+  }
+  const int block = options_.prediction_block_size;
+  const int blocks = (m + block - 1) / block;
+  tbb::parallel_for(0, blocks, [&](int b) {
+    const int begin = b * block;
+    const int count = std::min(block, m - begin);
+    std::vector<int> indices(count);
+    for (int i = 0; i < count; ++i) indices[i] = begin + i;
+    const Observations chunk = queries.Subset(indices);
+    Eigen::MatrixXd v = covariance_.Cross(observations_, chunk);
+    lower.solveInPlace(v);  // BLAS-3 triangular solve with `count` right-hand sides
+    prediction.mean.segment(begin, count).noalias() += v.transpose() * z_;
+    prediction.variance.segment(begin, count) -= v.colwise().squaredNorm().transpose();
+  });
+  // Rounding can leave tiny negative variances where the data pin the function down.
+  prediction.variance = prediction.variance.cwiseMax(0.0);
+  return prediction;
+}
+
+double GaussianProcess::LogMarginalLikelihood() const {
+  const int n = size();
+  if (n == 0) return 0.0;
+  const double log_det_half = factor().diagonal().array().log().sum();
+  return -0.5 * z_.squaredNorm() - log_det_half - 0.5 * n * std::log(2.0 * std::numbers::pi);
+}
+
+Eigen::VectorXd GaussianProcess::Alpha() const {
+  const int n = size();
+  if (n == 0) return {};
+  return factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>().transpose().solve(z_);
+}
+
+Eigen::MatrixXd GaussianProcess::Inverse() const {
+  const int n = size();
+  Eigen::MatrixXd inverse = Eigen::MatrixXd::Identity(n, n);
+  if (n == 0) return inverse;
+  factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>().solveInPlace(inverse);
+  return inverse.transpose() * inverse;  // L^-T L^-1
+}
+
+std::vector<Eigen::MatrixXd> GaussianProcess::CovarianceGradients() const {
+  std::vector<Eigen::MatrixXd> gradients = covariance_.MatrixGradients(observations_);
+  const int n = size();
+  Eigen::MatrixXd noise = Eigen::MatrixXd::Zero(n, n);
+  for (int i = 0; i < n; ++i) {
+    if (observations_.noise_variance(i) < 0.0) noise(i, i) = options_.noise_variance;
+  }
+  gradients.push_back(std::move(noise));
+  return gradients;
+}
+
+double GaussianProcess::LogMarginalLikelihood(Eigen::VectorXd* gradient) const {
+  const double value = LogMarginalLikelihood();
+  if (gradient == nullptr) return value;
+  const int n = size();
+  const int p = kernel_->num_parameters();
+  gradient->setZero(p + 1);
+  if (n == 0) return value;
+  // d log p / d theta = 1/2 tr((alpha alpha^T - K^-1) dK/dtheta), accumulated pair by pair so
+  // that no n x n gradient matrix is stored.
+  const Eigen::VectorXd alpha = Alpha();
+  Eigen::MatrixXd w = Inverse();
+  w = alpha * alpha.transpose() - w;
+  tbb::combinable<Eigen::VectorXd> partial([p] { return Eigen::VectorXd::Zero(p).eval(); });
+  tbb::parallel_for(0, n, [&](int i) {
+    Eigen::VectorXd& sum = partial.local();
+    double g[128];
+    for (int j = i; j < n; ++j) {
+      covariance_.EvaluateGradient(observations_, i, observations_, j, g);
+      const double weight = (i == j ? 0.5 : 1.0) * w(i, j);
+      for (int q = 0; q < p; ++q) sum[q] += weight * g[q];
+    }
+  });
+  partial.combine_each([&](const Eigen::VectorXd& sum) { gradient->head(p) += sum; });
+  double noise_term = 0.0;
+  for (int i = 0; i < n; ++i) {
+    if (observations_.noise_variance(i) < 0.0) noise_term += w(i, i);
+  }
+  (*gradient)[p] = 0.5 * options_.noise_variance * noise_term;
+  return value;
+}
+
+}  // namespace gpmap

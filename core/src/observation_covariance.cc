@@ -1,0 +1,329 @@
+#include "gpmap/observation_covariance.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <numbers>
+
+#include <tbb/blocked_range2d.h>
+#include <tbb/parallel_for.h>
+
+#include "gpmap/quadrature.h"
+
+namespace gpmap {
+namespace {
+
+constexpr int kMaxDimension = Observations::kMaxDimension;
+constexpr double kDegenerateLength = 1e-12;
+
+double Dot(const double* a, const double* b, int d) {
+  double sum = 0.0;
+  for (int k = 0; k < d; ++k) sum += a[k] * b[k];
+  return sum;
+}
+
+// Parameter of the point of segment [s, e] nearest to p, in [0, 1].
+double NearestParameter(const double* p, const double* s, const double* e, int d) {
+  double v[kMaxDimension], w[kMaxDimension];
+  for (int k = 0; k < d; ++k) {
+    v[k] = e[k] - s[k];
+    w[k] = p[k] - s[k];
+  }
+  const double vv = Dot(v, v, d);
+  if (vv <= 0.0) return 0.0;
+  return std::clamp(Dot(w, v, d) / vv, 0.0, 1.0);
+}
+
+// Parameter on segment 1 of the closest pair of points between segments [s1,e1] and [s2,e2].
+double ClosestParameterOnFirst(const double* s1, const double* e1, const double* s2,
+                               const double* e2, int d) {
+  double u[kMaxDimension], v[kMaxDimension], w[kMaxDimension];
+  for (int k = 0; k < d; ++k) {
+    u[k] = e1[k] - s1[k];
+    v[k] = e2[k] - s2[k];
+    w[k] = s1[k] - s2[k];
+  }
+  const double a = Dot(u, u, d), b = Dot(u, v, d), c = Dot(v, v, d);
+  const double dd = Dot(u, w, d), e = Dot(v, w, d);
+  const double denominator = a * c - b * b;
+  double t = 0.0;
+  if (denominator > 1e-14 * a * c) t = std::clamp((b * e - c * dd) / denominator, 0.0, 1.0);
+  // Given t, the best parameter on segment 2, then refine t against that point.
+  double p[kMaxDimension];
+  for (int k = 0; k < d; ++k) p[k] = s1[k] + t * u[k];
+  const double t2 = NearestParameter(p, s2, e2, d);
+  double q[kMaxDimension];
+  for (int k = 0; k < d; ++k) q[k] = s2[k] + t2 * v[k];
+  return NearestParameter(q, s1, e1, d);
+}
+
+// Calls visit(x, weight) for the nodes of a rule for the mean over segment [s, e], split at
+// parameter `split`. `order_for(length)` gives the order of a piece.
+template <class OrderFor, class Visit>
+void ForSegmentNodes(const double* s, const double* e, int d, double split, OrderFor&& order_for,
+                     Visit&& visit) {
+  double v[kMaxDimension];
+  for (int k = 0; k < d; ++k) v[k] = e[k] - s[k];
+  const double length = std::sqrt(Dot(v, v, d));
+  const double bounds[3] = {0.0, split, 1.0};
+  double x[kMaxDimension];
+  for (int piece = 0; piece < 2; ++piece) {
+    const double t0 = bounds[piece], t1 = bounds[piece + 1];
+    const double fraction = t1 - t0;
+    if (fraction <= 1e-12) continue;
+    const ClenshawCurtisRule& rule = ClenshawCurtisRule::Get(order_for(fraction * length));
+    const auto& nodes = rule.unit_nodes();
+    const auto& weights = rule.unit_weights();
+    for (size_t n = 0; n < nodes.size(); ++n) {
+      const double t = t0 + fraction * nodes[n];
+      for (int k = 0; k < d; ++k) x[k] = s[k] + t * v[k];
+      visit(static_cast<const double*>(x), fraction * weights[n]);
+    }
+  }
+}
+
+bool IsDegenerate(const Observations& o, int i) {
+  return !o.is_segment(i) || o.Length(i) <= kDegenerateLength;
+}
+
+// For two segments, whether observation j of b should be the outer integral: the longer
+// segment is outer, ties broken by coordinates. This makes Evaluate(a,i,b,j) == Evaluate(b,j,a,i)
+// exactly, so assembled matrices are symmetric whichever way they are built.
+bool SecondIsOuter(const Observations& a, int i, const Observations& b, int j) {
+  const double la = a.Length(i), lb = b.Length(j);
+  if (la != lb) return lb > la;
+  const int d = a.dimension();
+  for (int k = 0; k < d; ++k) {
+    if (a.start(i)[k] != b.start(j)[k]) return b.start(j)[k] < a.start(i)[k];
+    if (a.end(i)[k] != b.end(j)[k]) return b.end(j)[k] < a.end(i)[k];
+  }
+  return false;
+}
+
+// Calls visit(x, y, weight) over a quadrature rule for the mean of f(x, y) with x on observation
+// i of a and y on observation j of b.
+template <class OrderFor, class Visit>
+void ForPairNodes(const Observations& a, int i, const Observations& b, int j,
+                  OrderFor&& order_for, Visit&& visit) {
+  const int d = a.dimension();
+  const bool point_a = IsDegenerate(a, i);
+  const bool point_b = IsDegenerate(b, j);
+  if (point_a && point_b) {
+    visit(a.start(i), b.start(j), 1.0);
+    return;
+  }
+  if (point_a) {
+    const double* p = a.start(i);
+    ForSegmentNodes(b.start(j), b.end(j), d, NearestParameter(p, b.start(j), b.end(j), d),
+                    order_for, [&](const double* y, double w) { visit(p, y, w); });
+    return;
+  }
+  if (point_b) {
+    const double* p = b.start(j);
+    ForSegmentNodes(a.start(i), a.end(i), d, NearestParameter(p, a.start(i), a.end(i), d),
+                    order_for, [&](const double* x, double w) { visit(x, p, w); });
+    return;
+  }
+  const bool swap = SecondIsOuter(a, i, b, j);
+  const double* s1 = swap ? b.start(j) : a.start(i);
+  const double* e1 = swap ? b.end(j) : a.end(i);
+  const double* s2 = swap ? a.start(i) : b.start(j);
+  const double* e2 = swap ? a.end(i) : b.end(j);
+  const double split = ClosestParameterOnFirst(s1, e1, s2, e2, d);
+  ForSegmentNodes(s1, e1, d, split, order_for, [&](const double* x, double wx) {
+    ForSegmentNodes(s2, e2, d, NearestParameter(x, s2, e2, d), order_for,
+                    [&](const double* y, double wy) {
+                      if (swap) {
+                        visit(y, x, wx * wy);
+                      } else {
+                        visit(x, y, wx * wy);
+                      }
+                    });
+  });
+}
+
+// erf(x2) - erf(x1) for x1 <= x2 without cancellation in the tails.
+double ErfDifference(double x1, double x2) {
+  if (x1 > 0.0) return std::erfc(x1) - std::erfc(x2);
+  if (x2 < 0.0) return std::erfc(-x2) - std::erfc(-x1);
+  return std::erf(x2) - std::erf(x1);
+}
+
+// Mean over segment [s, e] of exp(-|T(p - x)|^2 / 2) (unit-variance SE in whitened space).
+double SquaredExponentialPointSegment(const LengthScale& scale, const double* p, const double* s,
+                                      const double* e) {
+  const int d = scale.dimension();
+  double w[kMaxDimension], v[kMaxDimension], tw[kMaxDimension], tv[kMaxDimension];
+  for (int k = 0; k < d; ++k) {
+    w[k] = p[k] - s[k];
+    v[k] = e[k] - s[k];
+  }
+  scale.Transform(w, tw);
+  scale.Transform(v, tv);
+  const double length = std::sqrt(Dot(tv, tv, d));
+  const double ww = Dot(tw, tw, d);
+  if (length <= kDegenerateLength) return std::exp(-0.5 * ww);
+  const double along = Dot(tw, tv, d) / length;
+  const double h2 = std::max(ww - along * along, 0.0);
+  constexpr double kInverseSqrt2 = 0.70710678118654752;
+  const double integral = std::sqrt(std::numbers::pi / 2.0) *
+                          ErfDifference(-along * kInverseSqrt2, (length - along) * kInverseSqrt2);
+  return std::exp(-0.5 * h2) * integral / length;
+}
+
+}  // namespace
+
+ObservationCovariance::ObservationCovariance(const Kernel& kernel, QuadratureOptions options)
+    : kernel_(kernel), options_(options) {
+  // Flatten nested sums into terms.
+  struct Pending {
+    const Kernel* kernel;
+    int offset;
+  };
+  std::vector<Pending> stack = {{&kernel, 0}};
+  while (!stack.empty()) {
+    Pending pending = stack.back();
+    stack.pop_back();
+    const auto* composite = dynamic_cast<const CompositeKernel*>(pending.kernel);
+    if (composite && composite->operation() == CompositeKernel::Operation::kSum) {
+      for (int t = composite->num_terms() - 1; t >= 0; --t) {
+        stack.push_back({&composite->term(t), pending.offset + composite->parameter_offset(t)});
+      }
+      continue;
+    }
+    const auto* stationary = dynamic_cast<const StationaryKernel*>(pending.kernel);
+    const bool closed = options_.use_closed_forms && stationary &&
+                        stationary->profile() == StationaryKernel::Profile::kSquaredExponential;
+    terms_.push_back({pending.kernel, pending.offset, closed});
+  }
+}
+
+int ObservationCovariance::OrderFor(double length, double characteristic_length) const {
+  if (!std::isfinite(characteristic_length)) {
+    // Polynomial kernels of low degree: a fixed moderate order integrates them exactly.
+    return std::max(options_.min_order, 8);
+  }
+  const double order = std::ceil(options_.nodes_per_length_scale * length / characteristic_length);
+  return static_cast<int>(std::clamp(order, static_cast<double>(options_.min_order),
+                                     static_cast<double>(options_.max_order)));
+}
+
+double ObservationCovariance::EvaluateTerm(const Term& term, const Observations& a, int i,
+                                           const Observations& b, int j) const {
+  const double ell = term.kernel->CharacteristicLength();
+  auto order_for = [&](double length) { return OrderFor(length, ell); };
+  if (term.closed_form) {
+    const auto& se = static_cast<const StationaryKernel&>(*term.kernel);
+    const bool point_a = IsDegenerate(a, i);
+    const bool point_b = IsDegenerate(b, j);
+    if (point_a && point_b) return se.Evaluate(a.start(i), b.start(j));
+    if (point_a || point_b) {
+      const Observations& point_set = point_a ? a : b;
+      const Observations& segment_set = point_a ? b : a;
+      const int p = point_a ? i : j;
+      const int s = point_a ? j : i;
+      return se.sf2() * SquaredExponentialPointSegment(se.length_scale(), point_set.start(p),
+                                                       segment_set.start(s), segment_set.end(s));
+    }
+    // Semi-analytic: quadrature along segment a of the closed form against segment b.
+    const int d = a.dimension();
+    const bool swap = SecondIsOuter(a, i, b, j);
+    const double* s1 = swap ? b.start(j) : a.start(i);
+    const double* e1 = swap ? b.end(j) : a.end(i);
+    const double* s2 = swap ? a.start(i) : b.start(j);
+    const double* e2 = swap ? a.end(i) : b.end(j);
+    const double split = ClosestParameterOnFirst(s1, e1, s2, e2, d);
+    double sum = 0.0;
+    ForSegmentNodes(s1, e1, d, split, order_for, [&](const double* x, double w) {
+      sum += w * SquaredExponentialPointSegment(se.length_scale(), x, s2, e2);
+    });
+    return se.sf2() * sum;
+  }
+  double sum = 0.0;
+  ForPairNodes(a, i, b, j, order_for,
+               [&](const double* x, const double* y, double w) { sum += w * term.kernel->Evaluate(x, y); });
+  return sum;
+}
+
+double ObservationCovariance::Evaluate(const Observations& a, int i, const Observations& b,
+                                       int j) const {
+  assert(a.dimension() == kernel_.dimension() && b.dimension() == kernel_.dimension());
+  double sum = 0.0;
+  for (const Term& term : terms_) sum += EvaluateTerm(term, a, i, b, j);
+  return sum;
+}
+
+void ObservationCovariance::EvaluateGradient(const Observations& a, int i, const Observations& b,
+                                             int j, double* gradient) const {
+  const int total = kernel_.num_parameters();
+  std::fill(gradient, gradient + total, 0.0);
+  double scratch[128];
+  assert(total <= 128);
+  for (const Term& term : terms_) {
+    const int count = term.kernel->num_parameters();
+    double* out = gradient + term.parameter_offset;
+    const double ell = term.kernel->CharacteristicLength();
+    ForPairNodes(a, i, b, j, [&](double length) { return OrderFor(length, ell); },
+                 [&](const double* x, const double* y, double w) {
+                   term.kernel->EvaluateWithGradient(x, y, scratch);
+                   for (int p = 0; p < count; ++p) out[p] += w * scratch[p];
+                 });
+  }
+}
+
+Eigen::MatrixXd ObservationCovariance::Matrix(const Observations& a) const {
+  const int n = a.size();
+  Eigen::MatrixXd k(n, n);
+  tbb::parallel_for(0, n, [&](int i) {
+    for (int j = i; j < n; ++j) k(i, j) = Evaluate(a, i, a, j);
+  });
+  k.triangularView<Eigen::StrictlyLower>() = k.transpose();
+  return k;
+}
+
+Eigen::MatrixXd ObservationCovariance::Cross(const Observations& a, const Observations& b) const {
+  Eigen::MatrixXd k(a.size(), b.size());
+  CrossInto(a, 0, a.size(), b, k);
+  return k;
+}
+
+void ObservationCovariance::CrossInto(const Observations& a, int a_begin, int a_end,
+                                      const Observations& b,
+                                      Eigen::Ref<Eigen::MatrixXd> out) const {
+  assert(out.rows() == a_end - a_begin && out.cols() == b.size());
+  // Parallel over both axes so that one new observation against many old ones (active
+  // sampling) and many queries against a model both spread over the cores.
+  tbb::parallel_for(tbb::blocked_range2d<int>(a_begin, a_end, 0, b.size()),
+                    [&](const tbb::blocked_range2d<int>& range) {
+                      for (int j = range.cols().begin(); j < range.cols().end(); ++j) {
+                        for (int i = range.rows().begin(); i < range.rows().end(); ++i) {
+                          out(i - a_begin, j) = Evaluate(a, i, b, j);
+                        }
+                      }
+                    });
+}
+
+std::vector<Eigen::MatrixXd> ObservationCovariance::MatrixGradients(const Observations& a) const {
+  const int n = a.size();
+  const int p = kernel_.num_parameters();
+  std::vector<Eigen::MatrixXd> gradients(p, Eigen::MatrixXd(n, n));
+  tbb::parallel_for(0, n, [&](int i) {
+    double g[128];
+    for (int j = i; j < n; ++j) {
+      EvaluateGradient(a, i, a, j, g);
+      for (int q = 0; q < p; ++q) {
+        gradients[q](i, j) = g[q];
+        gradients[q](j, i) = g[q];
+      }
+    }
+  });
+  return gradients;
+}
+
+Eigen::VectorXd ObservationCovariance::PriorVariances(const Observations& a) const {
+  Eigen::VectorXd variances(a.size());
+  for (int i = 0; i < a.size(); ++i) variances[i] = Evaluate(a, i, a, i);
+  return variances;
+}
+
+}  // namespace gpmap
