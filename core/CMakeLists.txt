@@ -9,6 +9,13 @@ add_library(gpmap_core
   src/observation_covariance.cc
   src/mean_function.cc
   src/gaussian_process.cc
+  src/normal.cc
+  src/probabilistic_least_squares.cc
+  src/laplace_classifier.cc
+  src/optimizer.cc
+  src/learning.cc
+  src/active_sampling.cc
+  src/committee.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
