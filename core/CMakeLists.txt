@@ -16,6 +16,8 @@ add_library(gpmap_core
   src/learning.cc
   src/active_sampling.cc
   src/committee.cc
+  src/kernel_spec.cc
+  src/observation_csv.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -1,0 +1,3 @@
+# Command-line tools over libgpmap_core.
+add_executable(gpmap-gp gpmap_gp.cc)
+target_link_libraries(gpmap-gp PRIVATE gpmap::core CLI11::CLI11)

@@ -23,6 +23,14 @@ double LeaveOneOutObjective::Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd*
   return -value;
 }
 
+double GaussianLeaveOneOutObjective::Evaluate(const Eigen::VectorXd& x,
+                                              Eigen::VectorXd* gradient) {
+  if (!gp_->SetHyperparameters(x).ok()) return std::numeric_limits<double>::quiet_NaN();
+  const double value = GaussianLeaveOneOutLogProbability(*gp_, gradient);
+  if (gradient) *gradient = -*gradient;
+  return -value;
+}
+
 OptimizerSummary LearnByMarginalLikelihood(GaussianProcess* gp, const OptimizerOptions& options) {
   MarginalLikelihoodObjective objective(gp);
   return Minimize(objective, gp->GetHyperparameters(), options);

@@ -2,10 +2,61 @@
 
 #include <cassert>
 #include <cmath>
+#include <numbers>
 
 #include "gpmap/normal.h"
 
 namespace gpmap {
+namespace {
+
+// Given dL/dmu_i and dL/ds2_i for the LOO means and variances of eq 2.40, the gradient of L
+// with respect to the GP's hyperparameters through eq 2.41 (O(n^3) per hyperparameter).
+Eigen::VectorXd ChainThroughLeaveOneOut(const GaussianProcess& gp, const Eigen::MatrixXd& inverse,
+                                        const Eigen::VectorXd& alpha, const Eigen::VectorXd& dl_dmu,
+                                        const Eigen::VectorXd& dl_ds2) {
+  const int n = gp.size();
+  const Eigen::VectorXd diagonal = inverse.diagonal();
+  const std::vector<Eigen::MatrixXd> dk = gp.CovarianceGradients();
+  const int p = static_cast<int>(dk.size());
+  Eigen::VectorXd gradient(p);
+  for (int j = 0; j < p; ++j) {
+    // Z_j = K^-1 dK_j (eq 2.41).
+    const Eigen::MatrixXd z = inverse * dk[j];
+    const Eigen::VectorXd z_alpha = z * alpha;
+    double sum = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const double zk_ii = z.row(i).dot(inverse.col(i));  // [Z_j K^-1]_ii
+      const double d2 = diagonal[i] * diagonal[i];
+      const double dmu = z_alpha[i] / diagonal[i] - alpha[i] * zk_ii / d2;
+      const double ds2 = zk_ii / d2;
+      sum += dl_dmu[i] * dmu + dl_ds2[i] * ds2;
+    }
+    gradient[j] = sum;
+  }
+  return gradient;
+}
+
+}  // namespace
+
+double GaussianLeaveOneOutLogProbability(const GaussianProcess& gp, Eigen::VectorXd* gradient) {
+  const int n = gp.size();
+  const Eigen::MatrixXd inverse = gp.Inverse();
+  const Eigen::VectorXd alpha = gp.Alpha();
+  const Eigen::VectorXd diagonal = inverse.diagonal();
+  const Eigen::VectorXd y = gp.observations().Targets();
+  double value = 0.0;
+  Eigen::VectorXd dl_dmu(n), dl_ds2(n);
+  for (int i = 0; i < n; ++i) {
+    const double s2 = 1.0 / diagonal[i];
+    const double residual = alpha[i] / diagonal[i];  // y_i - mu_i
+    value += -0.5 * std::log(s2) - residual * residual / (2.0 * s2) -
+             0.5 * std::log(2.0 * std::numbers::pi);
+    dl_dmu[i] = residual / s2;
+    dl_ds2[i] = -0.5 / s2 + residual * residual / (2.0 * s2 * s2);
+  }
+  if (gradient) *gradient = ChainThroughLeaveOneOut(gp, inverse, alpha, dl_dmu, dl_ds2);
+  return value;
+}
 
 double ProbitProbability(double mean, double variance, const ProbitCalibration& calibration) {
   const double a = calibration.alpha;
@@ -70,23 +121,15 @@ double LeaveOneOutLogProbability(const GaussianProcess& gp, const ProbitCalibrat
     (*gradient) << dalpha, dbeta;
     return value;
   }
-  const std::vector<Eigen::MatrixXd> dk = gp.CovarianceGradients();
-  const int p = static_cast<int>(dk.size());
-  gradient->resize(p + 2);
-  for (int j = 0; j < p; ++j) {
-    // Z_j = K^-1 dK_j (eq 2.41).
-    const Eigen::MatrixXd z = inverse * dk[j];
-    const Eigen::VectorXd z_alpha = z * alpha;
-    double sum = 0.0;
-    for (int i = 0; i < n; ++i) {
-      const double zk_ii = z.row(i).dot(inverse.col(i));  // [Z_j K^-1]_ii
-      const double d2 = diagonal[i] * diagonal[i];
-      const double dmu = z_alpha[i] / diagonal[i] - alpha[i] * zk_ii / d2;
-      const double ds2 = zk_ii / d2;
-      sum += ratio[i] * (dr_dmu[i] * dmu + dr_ds2[i] * ds2);
-    }
-    (*gradient)[j] = sum;
+  Eigen::VectorXd dl_dmu(n), dl_ds2(n);
+  for (int i = 0; i < n; ++i) {
+    dl_dmu[i] = ratio[i] * dr_dmu[i];
+    dl_ds2[i] = ratio[i] * dr_ds2[i];
   }
+  const Eigen::VectorXd chained = ChainThroughLeaveOneOut(gp, inverse, alpha, dl_dmu, dl_ds2);
+  const int p = static_cast<int>(chained.size());
+  gradient->resize(p + 2);
+  gradient->head(p) = chained;
   (*gradient)[p] = dalpha;
   (*gradient)[p + 1] = dbeta;
   return value;

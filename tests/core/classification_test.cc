@@ -1,6 +1,7 @@
 // Classification: PLSC's closed-form LOO against brute-force refits and finite differences;
 // Laplace's mode; and the thesis's three-Gaussian comparison (section 5.1.1).
 #include <cmath>
+#include <numbers>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -73,6 +74,42 @@ TEST(ProbabilisticLeastSquaresTest, LeaveOneOutGradientMatchesFiniteDifferences)
       EXPECT_NEAR(gradient[q], numeric, 1e-5 * (1 + std::abs(numeric)))
           << "parameter " << q << (probit_only ? " (probit only)" : "");
     }
+  }
+}
+
+TEST(ProbabilisticLeastSquaresTest, GaussianLeaveOneOutMatchesRefitsAndFiniteDifferences) {
+  const Observations data = LabelledPoints(20, 9);
+  GaussianProcessOptions options;
+  options.noise_variance = 0.25;
+  GaussianProcess gp(MakeMatern5(2, 1.2, 0.9), options);
+  ASSERT_TRUE(gp.Fit(data).ok());
+  // Brute force: sum of log N(y_i; mu_-i, var_-i + noise) over refits without i.
+  double brute = 0.0;
+  for (int i = 0; i < data.size(); ++i) {
+    std::vector<int> rest;
+    for (int j = 0; j < data.size(); ++j) {
+      if (j != i) rest.push_back(j);
+    }
+    GaussianProcess without(MakeMatern5(2, 1.2, 0.9), options);
+    ASSERT_TRUE(without.Fit(data.Subset(rest)).ok());
+    const Prediction p = without.Predict(data.Subset({i}));
+    const double s2 = p.variance[0] + 0.25;
+    brute += -0.5 * std::log(2 * std::numbers::pi * s2) -
+             std::pow(data.target(i) - p.mean[0], 2) / (2 * s2);
+  }
+  EXPECT_NEAR(GaussianLeaveOneOutLogProbability(gp, nullptr), brute, 1e-9);
+  GaussianLeaveOneOutObjective objective(&gp);
+  const Eigen::VectorXd x = gp.GetHyperparameters();
+  Eigen::VectorXd gradient;
+  objective.Evaluate(x, &gradient);
+  for (int q = 0; q < x.size(); ++q) {
+    const double h = 1e-5;
+    Eigen::VectorXd plus = x, minus = x;
+    plus[q] += h;
+    minus[q] -= h;
+    const double numeric =
+        (objective.Evaluate(plus, nullptr) - objective.Evaluate(minus, nullptr)) / (2 * h);
+    EXPECT_NEAR(gradient[q], numeric, 1e-5 * (1 + std::abs(numeric))) << q;
   }
 }
 

@@ -39,6 +39,18 @@ class LeaveOneOutObjective : public Objective {
   bool probit_only_;
 };
 
+// cost = -sum_i log p(y_i | X, y_-i) with Gaussian predictive densities (eq 2.38), for
+// regression; x = GP hyperparameters.
+class GaussianLeaveOneOutObjective : public Objective {
+ public:
+  explicit GaussianLeaveOneOutObjective(GaussianProcess* gp) : gp_(gp) {}
+  int dimension() const override { return gp_->num_hyperparameters(); }
+  double Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd* gradient) override;
+
+ private:
+  GaussianProcess* gp_;
+};
+
 // Maximises the marginal likelihood from the GP's current hyperparameters.
 OptimizerSummary LearnByMarginalLikelihood(GaussianProcess* gp, const OptimizerOptions& options);
 

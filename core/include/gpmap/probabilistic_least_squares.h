@@ -33,6 +33,10 @@ Eigen::VectorXd ProbitProbability(const Prediction& prediction,
 double LeaveOneOutLogProbability(const GaussianProcess& gp, const ProbitCalibration& calibration,
                                  Eigen::VectorXd* gradient, bool probit_only = false);
 
+// The Gaussian LOO log predictive probability of a regression GP, sum_i of eq 2.38, and (if
+// `gradient` is not null) its gradient with respect to gp.GetHyperparameters().
+double GaussianLeaveOneOutLogProbability(const GaussianProcess& gp, Eigen::VectorXd* gradient);
+
 // The leave-one-out means and variances of eq 2.40.
 void LeaveOneOutPredictions(const GaussianProcess& gp, Eigen::VectorXd* mean,
                             Eigen::VectorXd* variance);

@@ -1,0 +1,180 @@
+// gpmap-gp end to end: runs the real binary on CSV files and compares its output with the
+// library's own results; checks exit codes and messages for bad input.
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "gpmap/gaussian_process.h"
+#include "gpmap/kernel_spec.h"
+#include "gpmap/observation_csv.h"
+#include "gpmap/probabilistic_least_squares.h"
+
+namespace gpmap {
+namespace {
+
+struct Result {
+  int exit_code;
+  std::string output;  // stdout and stderr
+};
+
+Result RunTool(const std::string& arguments) {
+  const std::string command = std::string(GPMAP_GP_BINARY) + " " + arguments + " 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  std::string output;
+  char buffer[4096];
+  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) output.append(buffer, n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+}
+
+class GpmapGpTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    directory_ = std::filesystem::temp_directory_path() /
+                 ("gpmap_gp_test_" + std::to_string(::getpid()) + "_" +
+                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::create_directories(directory_);
+    std::mt19937 random(3);
+    std::uniform_real_distribution<double> coordinate(-3, 3);
+    std::ofstream train(Path("train.csv")), labels(Path("labels.csv")), test(Path("test.csv"));
+    train << "# a comment line\n";
+    for (int i = 0; i < 30; ++i) {
+      const double x = coordinate(random), y = coordinate(random);
+      train << "point," << x << "," << y << "," << std::sin(x) * std::cos(y) << "\n";
+      labels << "point," << x << "," << y << "," << (x * x + y * y < 4 ? 1 : -1) << "\n";
+    }
+    train << "segment,-1,-1,1,1,0.2\n\n";
+    labels << "segment,-3,0,-2.5,0,-1\n";
+    for (int i = 0; i < 12; ++i) test << "point," << coordinate(random) << "," << coordinate(random) << "\n";
+    test << "segment,0,0,1,0\n";
+  }
+  void TearDown() override { std::filesystem::remove_all(directory_); }
+  std::string Path(const std::string& name) const { return (directory_ / name).string(); }
+  std::vector<std::vector<double>> ReadRows(const std::string& name) const {
+    std::ifstream in(Path(name));
+    std::vector<std::vector<double>> rows;
+    std::string line;
+    while (std::getline(in, line)) {
+      std::vector<double> row;
+      std::stringstream fields(line);
+      std::string field;
+      while (std::getline(fields, field, ',')) row.push_back(std::stod(field));
+      rows.push_back(row);
+    }
+    return rows;
+  }
+  std::filesystem::path directory_;
+};
+
+TEST_F(GpmapGpTest, RegressMatchesTheLibrary) {
+  const std::string kernel = "matern3(ell=1.2,sf2=0.8)+se(ell=[0.5,2],sf2=0.1)";
+  const Result result = RunTool("regress --kernel '" + kernel + "' --noise 0.02 --train " +
+                            Path("train.csv") + " --test " + Path("test.csv") + " --out " + Path("out.csv"));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  auto train = ReadObservationsCsvFile(Path("train.csv"), true);
+  auto test = ReadObservationsCsvFile(Path("test.csv"), false, 2);
+  ASSERT_TRUE(train.ok() && test.ok());
+  GaussianProcessOptions options;
+  options.noise_variance = 0.02;
+  GaussianProcess gp(*ParseKernelSpec(kernel, 2), options);
+  ASSERT_TRUE(gp.Fit(*train).ok());
+  const Prediction expected = gp.Predict(*test);
+  const auto rows = ReadRows("out.csv");
+  ASSERT_EQ(static_cast<int>(rows.size()), test->size());
+  for (int i = 0; i < test->size(); ++i) {
+    ASSERT_EQ(rows[i].size(), 2u);
+    EXPECT_NEAR(rows[i][0], expected.mean[i], 1e-9);
+    EXPECT_NEAR(rows[i][1], expected.variance[i], 1e-9);
+  }
+  // One JSON line with the log marginal likelihood.
+  std::ostringstream lml;
+  lml.precision(12);
+  lml << "\"log_marginal_likelihood\":" << gp.LogMarginalLikelihood();
+  EXPECT_NE(result.output.find(lml.str()), std::string::npos) << result.output;
+  EXPECT_EQ(result.output.front(), '{');
+}
+
+TEST_F(GpmapGpTest, OptimizingRaisesTheMarginalLikelihood) {
+  const std::string common = "--kernel 'se(ell=3,sf2=0.1)' --noise 0.5 --train " + Path("train.csv") +
+                             " --test " + Path("test.csv") + " --out " + Path("out.csv");
+  const Result fixed = RunTool("regress " + common);
+  const Result learned = RunTool("regress " + common + " --optimize lml --optimizer sa --max-evaluations 400");
+  ASSERT_EQ(fixed.exit_code, 0) << fixed.output;
+  ASSERT_EQ(learned.exit_code, 0) << learned.output;
+  auto lml = [](const std::string& json) {
+    const size_t at = json.find("\"log_marginal_likelihood\":");
+    return std::stod(json.substr(at + 26));
+  };
+  EXPECT_GT(lml(learned.output), lml(fixed.output) + 1.0);
+  EXPECT_NE(learned.output.find("\"optimizer\":{\"algorithm\":\"sa\""), std::string::npos);
+}
+
+TEST_F(GpmapGpTest, ClassifyWritesProbitProbabilities) {
+  const Result result = RunTool("classify --kernel 'matern3(ell=1)' --noise 0.2 --alpha 3 --beta 0.5 --train " +
+                            Path("labels.csv") + " --test " + Path("test.csv") + " --out " + Path("p.csv"));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  auto train = ReadObservationsCsvFile(Path("labels.csv"), true);
+  auto test = ReadObservationsCsvFile(Path("test.csv"), false, 2);
+  GaussianProcessOptions options;
+  options.noise_variance = 0.2;
+  GaussianProcess gp(MakeMatern3(2, 1.0, 1.0), options);
+  ASSERT_TRUE(gp.Fit(*train).ok());
+  const Eigen::VectorXd p = ProbitProbability(gp.Predict(*test), {3.0, 0.5});
+  const auto rows = ReadRows("p.csv");
+  ASSERT_EQ(static_cast<int>(rows.size()), test->size());
+  for (int i = 0; i < test->size(); ++i) {
+    ASSERT_EQ(rows[i].size(), 3u);
+    EXPECT_NEAR(rows[i][2], p[i], 1e-9);
+  }
+  const Result laplace = RunTool("classify --method laplace --likelihood logistic --kernel 'se(ell=1,sf2=4)' --train " +
+                             Path("labels.csv") + " --test " + Path("test.csv") + " --out " + Path("l.csv"));
+  ASSERT_EQ(laplace.exit_code, 0) << laplace.output;
+  for (const auto& row : ReadRows("l.csv")) {
+    EXPECT_GE(row[2], 0.0);
+    EXPECT_LE(row[2], 1.0);
+  }
+}
+
+TEST_F(GpmapGpTest, BadInputGetsAClearMessageAndExitCodeTwo) {
+  {
+    std::ofstream bad(Path("bad.csv"));
+    bad << "point,1,2,0.5\npoint,1,x,0.5\n";
+  }
+  Result result = RunTool("regress --train " + Path("bad.csv") + " --test " + Path("test.csv") + " --out " + Path("o.csv"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("bad.csv:2:"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("'x'"), std::string::npos) << result.output;
+
+  result = RunTool("regress --kernel 'matern4(ell=1)' --train " + Path("train.csv") + " --test " +
+               Path("test.csv") + " --out " + Path("o.csv"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("unknown kernel 'matern4'"), std::string::npos) << result.output;
+
+  result = RunTool("classify --train " + Path("train.csv") + " --test " + Path("test.csv") + " --out " + Path("o.csv"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("-1 or +1"), std::string::npos) << result.output;
+
+  result = RunTool("regress --train " + Path("missing.csv") + " --test " + Path("test.csv") + " --out " + Path("o.csv"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("cannot open"), std::string::npos) << result.output;
+
+  result = RunTool("regress --train " + Path("train.csv"));
+  EXPECT_EQ(result.exit_code, 2);
+  result = RunTool("regress --optimizer newton --optimize lml --train " + Path("train.csv") + " --test " +
+               Path("test.csv") + " --out " + Path("o.csv"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("unknown optimizer"), std::string::npos);
+  EXPECT_EQ(RunTool("--help").exit_code, 0);
+}
+
+}  // namespace
+}  // namespace gpmap
