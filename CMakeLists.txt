@@ -15,6 +15,7 @@ option(GPMAP_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GPMAP_BUILD_BENCHMARKS "Build the Google Benchmark programs in tests/bench" ON)
 option(GPMAP_ASSERTIONS "Keep assert()/eigen_assert checks in optimised builds" ON)
 option(GPMAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(GPMAP_NATIVE "Optimise for this machine's CPU (-march=native); turn off for portable binaries" ON)
 
 # Release with assertions: the test build keeps every check (DESIGN.md: programmer errors are
 # checks). Benchmarks quoted in tests/bench/README.md are measured with -DGPMAP_ASSERTIONS=OFF.
@@ -27,6 +28,10 @@ endif()
 if(GPMAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(GPMAP_NATIVE)
+  add_compile_options(-march=native)
 endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
@@ -48,4 +53,9 @@ if(GPMAP_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+
+if(GPMAP_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(tests/bench)
 endif()

@@ -12,27 +12,33 @@
 namespace gpmap {
 namespace {
 
-// Cholesky of `matrix` with escalating diagonal jitter. On success writes the lower factor.
-bool FactorWithJitter(const Eigen::MatrixXd& matrix, double base_jitter, int max_attempts,
-                      Eigen::MatrixXd* lower, FactorizationReport* report) {
-  Eigen::MatrixXd work = matrix;
+// Cholesky factorisation of the symmetric matrix in `matrix` (lower triangle read), in place,
+// with escalating diagonal jitter. Eigen's in-place LLT overwrites only the lower triangle, so
+// a failed attempt is undone from the untouched upper triangle. On success the strict upper
+// triangle is zeroed and `matrix` holds L.
+bool FactorInPlace(Eigen::MatrixXd& matrix, double base_jitter, int max_attempts,
+                   FactorizationReport* report) {
+  const Eigen::VectorXd diagonal = matrix.diagonal();
   double jitter = 0.0;
   for (int attempt = 1; attempt <= max_attempts + 1; ++attempt) {
     if (attempt > 1) {
-      const double next = base_jitter * std::pow(10.0, attempt - 2);
-      work.diagonal().array() += next - jitter;
-      jitter = next;
+      jitter = base_jitter * std::pow(10.0, attempt - 2);
+      matrix.triangularView<Eigen::StrictlyLower>() = matrix.transpose();
+      matrix.diagonal() = diagonal.array() + jitter;
     }
-    Eigen::LLT<Eigen::MatrixXd> llt(work);
-    if (llt.info() == Eigen::Success && llt.matrixLLT().diagonal().allFinite() &&
-        (llt.matrixLLT().diagonal().array() > 0).all()) {
-      *lower = llt.matrixL();
+    Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(matrix);
+    if (llt.info() == Eigen::Success && matrix.diagonal().allFinite() &&
+        (matrix.diagonal().array() > 0).all()) {
+      matrix.triangularView<Eigen::StrictlyUpper>().setZero();
       report->attempts = attempt;
       report->jitter = jitter;
       report->jittered_observations = jitter > 0 ? static_cast<int>(matrix.rows()) : 0;
       return true;
     }
   }
+  // Leave the input as it was.
+  matrix.triangularView<Eigen::StrictlyLower>() = matrix.transpose();
+  matrix.diagonal() = diagonal;
   return false;
 }
 
@@ -88,10 +94,14 @@ double GaussianProcess::NoiseOf(const Observations& observations, int i) const {
 void GaussianProcess::ReserveFactor(int n, int current) {
   if (factor_storage_.rows() >= n) return;
   const int capacity = std::max<int>(n, static_cast<int>(factor_storage_.rows() * 3 / 2) + 16);
-  Eigen::MatrixXd grown = Eigen::MatrixXd::Zero(capacity, capacity);
+  // Uninitialised on purpose: only the leading size() x size() block is ever read, and every
+  // write path fills it completely (zeroing a large buffer costs more than the append itself).
+  Eigen::MatrixXd grown(capacity, capacity);
   grown.topLeftCorner(current, current) = factor_storage_.topLeftCorner(current, current);
   factor_storage_.swap(grown);
 }
+
+void GaussianProcess::Reserve(int capacity) { ReserveFactor(capacity, size()); }
 
 Eigen::Ref<const Eigen::MatrixXd> GaussianProcess::factor() const {
   return factor_storage_.topLeftCorner(size(), size());
@@ -108,20 +118,17 @@ absl::Status GaussianProcess::Fit(const Observations& observations) {
   const double base = options_.initial_relative_jitter *
                       std::max(n > 0 ? k.diagonal().mean() : 1.0, 1e-300);
   k.diagonal() += noise;
-  Eigen::MatrixXd lower;
   FactorizationReport report;
-  if (n > 0 && !FactorWithJitter(k, base, options_.max_jitter_attempts, &lower, &report)) {
+  if (n > 0 && !FactorInPlace(k, base, options_.max_jitter_attempts, &report)) {
     return absl::FailedPreconditionError(
         "covariance matrix is not positive definite even with the largest jitter; "
         "check for duplicate observations with zero noise or invalid hyperparameters");
   }
   observations_ = observations;
-  factor_storage_ = Eigen::MatrixXd::Zero(0, 0);
-  ReserveFactor(n, 0);
-  if (n > 0) factor_storage_.topLeftCorner(n, n) = lower;
+  factor_storage_.swap(k);  // k now holds L; its capacity is exactly n
   noise_ = noise.array() + report.jitter;
   const Eigen::VectorXd residual = observations.Targets() - mean_->EvaluateAll(observations);
-  z_ = n > 0 ? Eigen::VectorXd(lower.triangularView<Eigen::Lower>().solve(residual))
+  z_ = n > 0 ? Eigen::VectorXd(factor_storage_.triangularView<Eigen::Lower>().solve(residual))
              : Eigen::VectorXd();
   report_ = report;
   return absl::OkStatus();
@@ -147,21 +154,20 @@ absl::Status GaussianProcess::Append(const Observations& added) {
   k22.diagonal() += noise;
   k22.selfadjointView<Eigen::Lower>().rankUpdate(s12.transpose(), -1.0);
   k22.triangularView<Eigen::StrictlyUpper>() = k22.transpose();
-  Eigen::MatrixXd l22;
   FactorizationReport report;
-  if (!FactorWithJitter(k22, base, options_.max_jitter_attempts, &l22, &report)) {
+  if (!FactorInPlace(k22, base, options_.max_jitter_attempts, &report)) {
     return absl::FailedPreconditionError(
         "appended observations make the covariance matrix singular even with the largest "
         "jitter (duplicate noise-free observations?)");
   }
   ReserveFactor(n + k, n);
   factor_storage_.block(n, 0, k, n) = s12.transpose();
-  factor_storage_.block(n, n, k, k) = l22;
+  factor_storage_.block(n, n, k, k) = k22;
   factor_storage_.block(0, n, n, k).setZero();
   // z for the new block: L22^-1 (y2 - m2 - S12^T z1).
   Eigen::VectorXd residual = added.Targets() - mean_->EvaluateAll(added);
   residual.noalias() -= s12.transpose() * z_;
-  l22.triangularView<Eigen::Lower>().solveInPlace(residual);
+  k22.triangularView<Eigen::Lower>().solveInPlace(residual);
   Eigen::VectorXd z(n + k);
   z << z_, residual;
   z_.swap(z);

@@ -1,6 +1,7 @@
 // Sums and products of kernels.
 #include <algorithm>
 #include <cassert>
+#include <cmath>
 #include <limits>
 
 #include "gpmap/kernel.h"
@@ -80,10 +81,33 @@ double CompositeKernel::EvaluateWithGradient(const double* a, const double* b,
   return value;
 }
 
+void CompositeKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                               const Eigen::Ref<const Eigen::MatrixXd>& b,
+                               Eigen::Ref<Eigen::MatrixXd> out) const {
+  if (operation_ == Operation::kProduct) {
+    Kernel::AddBlock(a, b, out);
+    return;
+  }
+  for (const auto& term : terms_) term->AddBlock(a, b, out);
+}
+
 double CompositeKernel::CharacteristicLength() const {
   double shortest = std::numeric_limits<double>::infinity();
   for (const auto& term : terms_) shortest = std::min(shortest, term->CharacteristicLength());
   return shortest;
+}
+
+double CompositeKernel::NegligibleDistance() const {
+  // A product is negligible where one factor is, provided every factor is bounded by its value
+  // at zero distance, which holds for the decaying (stationary) kernels: all must be finite.
+  double largest = 0.0;
+  double smallest = std::numeric_limits<double>::infinity();
+  for (const auto& term : terms_) {
+    largest = std::max(largest, term->NegligibleDistance());
+    smallest = std::min(smallest, term->NegligibleDistance());
+  }
+  if (operation_ == Operation::kSum) return largest;
+  return std::isfinite(largest) ? smallest : std::numeric_limits<double>::infinity();
 }
 
 std::unique_ptr<Kernel> CompositeKernel::Clone() const {

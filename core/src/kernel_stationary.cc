@@ -1,6 +1,7 @@
 // Stationary kernels: Matern 1/3/5, squared exponential, rational quadratic, sparse.
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <sstream>
 
@@ -147,6 +148,92 @@ double StationaryKernel::EvaluateWithGradient(const double* a, const double* b,
     gradient[m + 1] = k * alpha_ * (-std::log1p(z) + z / (1.0 + z));
   }
   return k;
+}
+
+void Kernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                      const Eigen::Ref<const Eigen::MatrixXd>& b,
+                      Eigen::Ref<Eigen::MatrixXd> out) const {
+  for (Eigen::Index j = 0; j < b.cols(); ++j) {
+    for (Eigen::Index i = 0; i < a.cols(); ++i) out(i, j) += Evaluate(a.col(i).data(), b.col(j).data());
+  }
+}
+
+void StationaryKernel::AddProfile(const Eigen::ArrayXXd& r2, Eigen::Ref<Eigen::MatrixXd> out) const {
+  switch (profile_) {
+    case Profile::kMatern1:
+      out.array() += sf2_ * (-r2.sqrt()).exp();
+      return;
+    case Profile::kMatern3: {
+      const Eigen::ArrayXXd s = (3.0 * r2).sqrt();
+      out.array() += sf2_ * (1.0 + s) * (-s).exp();
+      return;
+    }
+    case Profile::kMatern5: {
+      const Eigen::ArrayXXd s = (5.0 * r2).sqrt();
+      out.array() += sf2_ * (1.0 + s + (5.0 / 3.0) * r2) * (-s).exp();
+      return;
+    }
+    case Profile::kSquaredExponential:
+      out.array() += sf2_ * (-0.5 * r2).exp();
+      return;
+    case Profile::kRationalQuadratic:
+      out.array() += sf2_ * (1.0 + r2 / (2.0 * alpha_)).pow(-alpha_);
+      return;
+    case Profile::kSparse: {
+      const Eigen::ArrayXXd r = r2.min(1.0).sqrt();
+      const Eigen::ArrayXXd angle = kTwoPi * r;
+      out.array() += sf2_ * ((2.0 + angle.cos()) / 3.0 * (1.0 - r) + angle.sin() / kTwoPi);
+      return;
+    }
+  }
+}
+
+void StationaryKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                Eigen::Ref<Eigen::MatrixXd> out) const {
+  const int d = dimension();
+  // Whitened coordinates u = L^T x, so that r^2 = |u_a - u_b|^2; differences are formed
+  // directly (not by expanding the square) so r^2 is exact to rounding and exactly 0 on the
+  // diagonal.
+  Eigen::MatrixXd ua(d, a.cols()), ub(d, b.cols());
+  for (Eigen::Index i = 0; i < a.cols(); ++i) length_scale_.Transform(a.col(i).data(), ua.col(i).data());
+  for (Eigen::Index j = 0; j < b.cols(); ++j) length_scale_.Transform(b.col(j).data(), ub.col(j).data());
+  Eigen::ArrayXXd r2 = Eigen::ArrayXXd::Zero(a.cols(), b.cols());
+  for (int k = 0; k < d; ++k) {
+    const Eigen::ArrayXd column = ua.row(k).transpose().array();
+    for (Eigen::Index j = 0; j < b.cols(); ++j) r2.col(j) += (column - ub(k, j)).square();
+  }
+  AddProfile(r2, out);
+}
+
+double Kernel::NegligibleDistance() const { return std::numeric_limits<double>::infinity(); }
+
+double StationaryKernel::NegligibleDistance() const {
+  // Scaled distance r at which g(r^2) < 1e-17 (g is decreasing for all profiles but the rational
+  // quadratic's heavy tail, handled in closed form).
+  double r = 0.0;
+  switch (profile_) {
+    case Profile::kMatern1:
+      r = 39.2;  // exp(-r)
+      break;
+    case Profile::kMatern3:
+      r = 25.3;  // (1 + sqrt3 r) exp(-sqrt3 r)
+      break;
+    case Profile::kMatern5:
+      r = 20.6;  // (1 + sqrt5 r + 5 r^2 / 3) exp(-sqrt5 r)
+      break;
+    case Profile::kSquaredExponential:
+      r = 8.87;  // exp(-r^2 / 2)
+      break;
+    case Profile::kRationalQuadratic:
+      // (1 + r^2 / (2 alpha))^-alpha < 1e-17  <=>  r^2 > 2 alpha (1e17^(1/alpha) - 1).
+      r = std::sqrt(2.0 * alpha_ * std::expm1(17.0 * std::log(10.0) / alpha_));
+      break;
+    case Profile::kSparse:
+      r = 1.0;  // exactly zero beyond
+      break;
+  }
+  return r * length_scale_.LongestLength();
 }
 
 std::unique_ptr<Kernel> StationaryKernel::Clone() const {

@@ -248,12 +248,14 @@ std::string LengthScale::Describe() const {
 
 void LengthScale::UpdateDerived() {
   if (kind_ == Kind::kIsotropic) {
-    shortest_length_ = ell_[0];
+    shortest_length_ = longest_length_ = ell_[0];
   } else if (kind_ == Kind::kArd) {
     shortest_length_ = ell_.minCoeff();
+    longest_length_ = ell_.maxCoeff();
   } else {
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> solver(Matrix(), Eigen::EigenvaluesOnly);
     shortest_length_ = 1.0 / std::sqrt(solver.eigenvalues().maxCoeff());
+    longest_length_ = 1.0 / std::sqrt(std::max(solver.eigenvalues().minCoeff(), 1e-300));
   }
 }
 

@@ -57,6 +57,48 @@ double ClosestParameterOnFirst(const double* s1, const double* e1, const double*
   return NearestParameter(q, s1, e1, d);
 }
 
+double SquaredDistance(const double* a, const double* b, int d) {
+  double sum = 0.0;
+  for (int k = 0; k < d; ++k) sum += (a[k] - b[k]) * (a[k] - b[k]);
+  return sum;
+}
+
+double PointSegmentDistance(const double* p, const double* s, const double* e, int d) {
+  const double t = NearestParameter(p, s, e, d);
+  double x[kMaxDimension];
+  for (int k = 0; k < d; ++k) x[k] = s[k] + t * (e[k] - s[k]);
+  return std::sqrt(SquaredDistance(p, x, d));
+}
+
+// Exact minimum distance between segments [s1, e1] and [s2, e2] (either may be degenerate).
+double SegmentSegmentDistance(const double* s1, const double* e1, const double* s2,
+                              const double* e2, int d) {
+  double u[kMaxDimension], v[kMaxDimension], w[kMaxDimension];
+  for (int k = 0; k < d; ++k) {
+    u[k] = e1[k] - s1[k];
+    v[k] = e2[k] - s2[k];
+    w[k] = s1[k] - s2[k];
+  }
+  const double a = Dot(u, u, d), b = Dot(u, v, d), c = Dot(v, v, d);
+  const double dd = Dot(u, w, d), e = Dot(v, w, d);
+  const double denominator = a * c - b * b;
+  if (denominator > 1e-14 * a * c && a > 0 && c > 0) {
+    const double s = (b * e - c * dd) / denominator;
+    const double t = (a * e - b * dd) / denominator;
+    if (s >= 0 && s <= 1 && t >= 0 && t <= 1) {
+      double x[kMaxDimension], y[kMaxDimension];
+      for (int k = 0; k < d; ++k) {
+        x[k] = s1[k] + s * u[k];
+        y[k] = s2[k] + t * v[k];
+      }
+      return std::sqrt(SquaredDistance(x, y, d));
+    }
+  }
+  // Otherwise the minimum is attained at an endpoint of one of the segments.
+  return std::min(std::min(PointSegmentDistance(s1, s2, e2, d), PointSegmentDistance(e1, s2, e2, d)),
+                  std::min(PointSegmentDistance(s2, s1, e1, d), PointSegmentDistance(e2, s1, e1, d)));
+}
+
 // Calls visit(x, weight) for the nodes of a rule for the mean over segment [s, e], split at
 // parameter `split`. `order_for(length)` gives the order of a piece.
 template <class OrderFor, class Visit>
@@ -98,6 +140,14 @@ bool SecondIsOuter(const Observations& a, int i, const Observations& b, int j) {
     if (a.end(i)[k] != b.end(j)[k]) return b.end(j)[k] < a.end(i)[k];
   }
   return false;
+}
+
+double ObservationDistance(const Observations& a, int i, const Observations& b, int j) {
+  const int d = a.dimension();
+  if (IsDegenerate(a, i) && IsDegenerate(b, j)) return std::sqrt(SquaredDistance(a.start(i), b.start(j), d));
+  if (IsDegenerate(a, i)) return PointSegmentDistance(a.start(i), b.start(j), b.end(j), d);
+  if (IsDegenerate(b, j)) return PointSegmentDistance(b.start(j), a.start(i), a.end(i), d);
+  return SegmentSegmentDistance(a.start(i), a.end(i), b.start(j), b.end(j), d);
 }
 
 // Calls visit(x, y, weight) over a quadrature rule for the mean of f(x, y) with x on observation
@@ -212,6 +262,10 @@ double ObservationCovariance::EvaluateTerm(const Term& term, const Observations&
                                            const Observations& b, int j) const {
   const double ell = term.kernel->CharacteristicLength();
   auto order_for = [&](double length) { return OrderFor(length, ell); };
+  if ((a.is_segment(i) || b.is_segment(j)) &&
+      ObservationDistance(a, i, b, j) > term.kernel->NegligibleDistance()) {
+    return 0.0;
+  }
   if (term.closed_form) {
     const auto& se = static_cast<const StationaryKernel&>(*term.kernel);
     const bool point_a = IsDegenerate(a, i);
@@ -232,9 +286,10 @@ double ObservationCovariance::EvaluateTerm(const Term& term, const Observations&
     const double* e1 = swap ? b.end(j) : a.end(i);
     const double* s2 = swap ? a.start(i) : b.start(j);
     const double* e2 = swap ? a.end(i) : b.end(j);
-    const double split = ClosestParameterOnFirst(s1, e1, s2, e2, d);
+    // The outer integrand is analytic (the inner closed form smooths the kink away), so one
+    // piece without a split suffices.
     double sum = 0.0;
-    ForSegmentNodes(s1, e1, d, split, order_for, [&](const double* x, double w) {
+    ForSegmentNodes(s1, e1, d, 0.0, order_for, [&](const double* x, double w) {
       sum += w * SquaredExponentialPointSegment(se.length_scale(), x, s2, e2);
     });
     return se.sf2() * sum;
@@ -263,6 +318,10 @@ void ObservationCovariance::EvaluateGradient(const Observations& a, int i, const
     const int count = term.kernel->num_parameters();
     double* out = gradient + term.parameter_offset;
     const double ell = term.kernel->CharacteristicLength();
+    if ((a.is_segment(i) || b.is_segment(j)) &&
+        ObservationDistance(a, i, b, j) > term.kernel->NegligibleDistance()) {
+      continue;  // the gradient is as negligible as the value
+    }
     ForPairNodes(a, i, b, j, [&](double length) { return OrderFor(length, ell); },
                  [&](const double* x, const double* y, double w) {
                    term.kernel->EvaluateWithGradient(x, y, scratch);
@@ -271,13 +330,67 @@ void ObservationCovariance::EvaluateGradient(const Observations& a, int i, const
   }
 }
 
+namespace {
+
+// Indices of the point observations (degenerate segments count as points) in [begin, end).
+std::vector<int> PointIndices(const Observations& o, int begin, int end) {
+  std::vector<int> points;
+  for (int i = begin; i < end; ++i) {
+    if (IsDegenerate(o, i)) points.push_back(i);
+  }
+  return points;
+}
+
+Eigen::MatrixXd Coordinates(const Observations& o, const std::vector<int>& indices) {
+  Eigen::MatrixXd coordinates(o.dimension(), indices.size());
+  for (size_t c = 0; c < indices.size(); ++c) {
+    for (int k = 0; k < o.dimension(); ++k) coordinates(k, c) = o.start(indices[c])[k];
+  }
+  return coordinates;
+}
+
+constexpr int kBlockColumns = 128;
+
+}  // namespace
+
+void ObservationCovariance::PointBlockInto(const Observations& a, const std::vector<int>& rows,
+                                           int row_offset, const Observations& b,
+                                           const std::vector<int>& columns,
+                                           Eigen::Ref<Eigen::MatrixXd> out) const {
+  if (rows.empty() || columns.empty()) return;
+  const Eigen::MatrixXd xa = Coordinates(a, rows);
+  const Eigen::MatrixXd xb = Coordinates(b, columns);
+  const int chunks = (static_cast<int>(columns.size()) + kBlockColumns - 1) / kBlockColumns;
+  tbb::parallel_for(0, chunks, [&](int chunk) {
+    const int begin = chunk * kBlockColumns;
+    const int count = std::min<int>(kBlockColumns, static_cast<int>(columns.size()) - begin);
+    Eigen::MatrixXd block = Eigen::MatrixXd::Zero(rows.size(), count);
+    kernel_.AddBlock(xa, xb.middleCols(begin, count), block);
+    for (int c = 0; c < count; ++c) {
+      const int j = columns[begin + c];
+      for (size_t r = 0; r < rows.size(); ++r) out(rows[r] - row_offset, j) = block(r, c);
+    }
+  });
+}
+
 Eigen::MatrixXd ObservationCovariance::Matrix(const Observations& a) const {
   const int n = a.size();
   Eigen::MatrixXd k(n, n);
-  tbb::parallel_for(0, n, [&](int i) {
-    for (int j = i; j < n; ++j) k(i, j) = Evaluate(a, i, a, j);
+  // Point-point entries: vectorised blocks, then mirrored so that the matrix is exactly
+  // symmetric (SIMD and scalar tails of exp() may differ in the last bit).
+  const std::vector<int> points = PointIndices(a, 0, n);
+  PointBlockInto(a, points, 0, a, points, k);
+  tbb::parallel_for(0, static_cast<int>(points.size()), [&](int r) {
+    for (size_t c = r + 1; c < points.size(); ++c) k(points[c], points[r]) = k(points[r], points[c]);
   });
-  k.triangularView<Eigen::StrictlyLower>() = k.transpose();
+  // Everything that involves a segment: pair by pair.
+  tbb::parallel_for(0, n, [&](int i) {
+    const bool point_i = IsDegenerate(a, i);
+    for (int j = i; j < n; ++j) {
+      if (point_i && IsDegenerate(a, j)) continue;
+      k(i, j) = k(j, i) = Evaluate(a, i, a, j);
+    }
+  });
   return k;
 }
 
@@ -291,12 +404,21 @@ void ObservationCovariance::CrossInto(const Observations& a, int a_begin, int a_
                                       const Observations& b,
                                       Eigen::Ref<Eigen::MatrixXd> out) const {
   assert(out.rows() == a_end - a_begin && out.cols() == b.size());
-  // Parallel over both axes so that one new observation against many old ones (active
-  // sampling) and many queries against a model both spread over the cores.
+  const std::vector<int> a_points = PointIndices(a, a_begin, a_end);
+  const std::vector<int> b_points = PointIndices(b, 0, b.size());
+  PointBlockInto(a, a_points, a_begin, b, b_points, out);
+  if (static_cast<int>(a_points.size()) == a_end - a_begin &&
+      static_cast<int>(b_points.size()) == b.size()) {
+    return;
+  }
+  // Pairs with a segment, parallel over both axes so that one new observation against many old
+  // ones (active sampling) and many queries against a model both spread over the cores.
   tbb::parallel_for(tbb::blocked_range2d<int>(a_begin, a_end, 0, b.size()),
                     [&](const tbb::blocked_range2d<int>& range) {
                       for (int j = range.cols().begin(); j < range.cols().end(); ++j) {
+                        const bool point_j = IsDegenerate(b, j);
                         for (int i = range.rows().begin(); i < range.rows().end(); ++i) {
+                          if (point_j && IsDegenerate(a, i)) continue;
                           out(i - a_begin, j) = Evaluate(a, i, b, j);
                         }
                       }

@@ -164,7 +164,15 @@ TEST(ObservationCovarianceTest, SegmentMatrixIsSymmetricPositiveDefinite) {
   }
   const Eigen::MatrixXd k = covariance.Matrix(observations);
   EXPECT_EQ((k - k.transpose()).cwiseAbs().maxCoeff(), 0.0);
-  EXPECT_EQ((covariance.Cross(observations, observations) - k).cwiseAbs().maxCoeff(), 0.0);
+  // Cross() agrees (point blocks are vectorised: equal to the last bit or so), and the
+  // covariance of two segments is exactly symmetric in its arguments.
+  EXPECT_LT((covariance.Cross(observations, observations) - k).cwiseAbs().maxCoeff(), 1e-14);
+  for (int i = 1; i < observations.size(); i += 2) {
+    for (int j = 1; j < observations.size(); j += 2) {
+      EXPECT_EQ(covariance.Evaluate(observations, i, observations, j),
+                covariance.Evaluate(observations, j, observations, i));
+    }
+  }
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> solver(k);
   EXPECT_GT(solver.eigenvalues().minCoeff(), -1e-8);
 }

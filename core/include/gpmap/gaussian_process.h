@@ -71,6 +71,9 @@ class GaussianProcess {
   // Drops the newest `count` observations; the factor shrinks with them (O(1) on the factor,
   // O(n) for z). This is how active sampling rejects a measurement it just added.
   void RemoveLast(int count = 1);
+  // Makes room for `capacity` observations so that appends up to it never reallocate the
+  // factor (which otherwise grows by half its size when full). Costs capacity^2 doubles.
+  void Reserve(int capacity);
   // Refactorises the current observations, e.g. after new hyperparameters.
   absl::Status Refactor();
 

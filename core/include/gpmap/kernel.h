@@ -41,9 +41,21 @@ class Kernel {
   virtual double EvaluateWithGradient(const double* a, const double* b,
                                       double* gradient) const = 0;
 
+  // Adds k(a_i, b_j) to out(i, j) for points stored as the columns of `a` and `b`
+  // (dimension() rows each). The default loops over Evaluate(); stationary kernels and sums
+  // override it with vectorised array code. Thread-safe; `out` must not be shared.
+  virtual void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                        const Eigen::Ref<const Eigen::MatrixXd>& b,
+                        Eigen::Ref<Eigen::MatrixXd> out) const;
+
   // The length over which the kernel varies (its shortest length scale), used to choose
   // quadrature orders for line observations. Infinity for kernels without one.
   virtual double CharacteristicLength() const = 0;
+
+  // A Euclidean distance beyond which |k(a, b)| < 1e-17 k(a, a), i.e. below the rounding of the
+  // prior variance; covariances of observations farther apart than this are exactly 0 in
+  // assembled matrices. Infinity for kernels that do not decay.
+  virtual double NegligibleDistance() const;
 
   virtual std::unique_ptr<Kernel> Clone() const = 0;
   // A kernel expression that ParseKernelSpec() reads back, e.g. "matern3(ell=1.15,sf2=2.31)".
@@ -75,6 +87,8 @@ class StationaryKernel : public Kernel {
 
   // g(r^2) and dg/d(r^2).
   double EvaluateProfile(double r2, double* derivative) const;
+  // out += sf2 * g(r2), elementwise.
+  void AddProfile(const Eigen::ArrayXXd& r2, Eigen::Ref<Eigen::MatrixXd> out) const;
 
   int num_parameters() const override;
   Eigen::VectorXd GetParameters() const override;
@@ -82,7 +96,10 @@ class StationaryKernel : public Kernel {
   std::vector<std::string> ParameterNames() const override;
   double Evaluate(const double* a, const double* b) const override;
   double EvaluateWithGradient(const double* a, const double* b, double* gradient) const override;
+  void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a, const Eigen::Ref<const Eigen::MatrixXd>& b,
+                Eigen::Ref<Eigen::MatrixXd> out) const override;
   double CharacteristicLength() const override { return length_scale_.ShortestLength(); }
+  double NegligibleDistance() const override;
   std::unique_ptr<Kernel> Clone() const override;
   std::string Describe() const override;
 
@@ -146,7 +163,12 @@ class CompositeKernel : public Kernel {
   std::vector<std::string> ParameterNames() const override;
   double Evaluate(const double* a, const double* b) const override;
   double EvaluateWithGradient(const double* a, const double* b, double* gradient) const override;
+  // Sums add their terms' blocks; products use the default loop.
+  void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a, const Eigen::Ref<const Eigen::MatrixXd>& b,
+                Eigen::Ref<Eigen::MatrixXd> out) const override;
   double CharacteristicLength() const override;
+  // Sums: the largest of the terms'; products of decaying terms: the smallest.
+  double NegligibleDistance() const override;
   std::unique_ptr<Kernel> Clone() const override;
   std::string Describe() const override;
 

@@ -46,6 +46,8 @@ class LengthScale {
   void BilinearGradient(const double* a, const double* b, double* gradient) const;
   // The shortest length over which the metric distance grows by one: 1 / sqrt(lambda_max(M)).
   double ShortestLength() const { return shortest_length_; }
+  // The longest such length, 1 / sqrt(lambda_min(M)): r >= |a - b| / LongestLength().
+  double LongestLength() const { return longest_length_; }
   // The M matrix, for tests and for closed forms.
   Eigen::MatrixXd Matrix() const;
   // Human-readable value, e.g. "ell=0.5" or "ell=[0.5,2]".
@@ -61,6 +63,7 @@ class LengthScale {
   Eigen::VectorXd ell_;
   Eigen::MatrixXd factor_;  // Full: L (lower triangular).
   double shortest_length_ = 1.0;
+  double longest_length_ = 1.0;
 };
 
 }  // namespace gpmap

@@ -13,6 +13,8 @@
 // point-segment mean has a closed form in erf and the segment-segment mean is a 1D quadrature
 // of that closed form (semi-analytic); values use these closed forms when
 // use_closed_forms is set, gradients always use quadrature of the kernel gradient.
+// Point-point entries of assembled matrices are computed in vectorised blocks
+// (Kernel::AddBlock); pairs whose distance exceeds the kernel's NegligibleDistance() are 0.
 //
 // The object borrows the kernel: the kernel must outlive it and must not change while it is used.
 // All methods are const and thread-safe; matrix assembly runs in parallel with TBB.
@@ -72,6 +74,11 @@ class ObservationCovariance {
   double EvaluateTerm(const Term& term, const Observations& a, int i, const Observations& b,
                       int j) const;
   int OrderFor(double length, double characteristic_length) const;
+  // out(rows[r] - row_offset, columns[c]) = k(point rows[r] of a, point columns[c] of b), by
+  // vectorised kernel blocks (Kernel::AddBlock).
+  void PointBlockInto(const Observations& a, const std::vector<int>& rows, int row_offset,
+                      const Observations& b, const std::vector<int>& columns,
+                      Eigen::Ref<Eigen::MatrixXd> out) const;
 
   const Kernel& kernel_;
   QuadratureOptions options_;

@@ -1,0 +1,179 @@
+// Benchmarks of the GP core: covariance assembly for points and segments, incremental Cholesky
+// against refactorising, batch prediction, and one log marginal likelihood with its gradient.
+#include <cmath>
+#include <random>
+
+#include <Eigen/Cholesky>
+#include <benchmark/benchmark.h>
+
+#include "gpmap/gaussian_process.h"
+#include "gpmap/observation_covariance.h"
+
+namespace gpmap {
+namespace {
+
+// A robot-like scene: points scattered in a 30 x 30 m area.
+Observations RandomPoints(int n, int seed) {
+  std::mt19937 random(seed);
+  std::uniform_real_distribution<double> coordinate(0, 30);
+  Observations points(2);
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d p(coordinate(random), coordinate(random));
+    points.AddPoint(p, std::sin(p[0]) * std::cos(p[1]));
+  }
+  return points;
+}
+
+// Segments of 1-8 m (free-space beams) starting in the same area.
+Observations RandomSegments(int n, int seed) {
+  std::mt19937 random(seed);
+  std::uniform_real_distribution<double> coordinate(0, 30);
+  std::uniform_real_distribution<double> length(1, 8);
+  std::uniform_real_distribution<double> angle(0, 2 * M_PI);
+  Observations segments(2);
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d s(coordinate(random), coordinate(random));
+    const double l = length(random), a = angle(random);
+    segments.AddSegment(s, s + l * Eigen::Vector2d(std::cos(a), std::sin(a)), -1.0);
+  }
+  return segments;
+}
+
+void BM_AssemblePoints(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const Observations points = RandomPoints(n, 1);
+  auto kernel = MakeThesisMappingKernel(2);
+  ObservationCovariance covariance(*kernel);
+  for (auto _ : state) benchmark::DoNotOptimize(covariance.Matrix(points));
+  state.counters["entries/s"] = benchmark::Counter(0.5 * n * (n + 1), benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_AssemblePoints)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+void BM_AssemblePointSegment(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const Observations points = RandomPoints(n, 2);
+  const Observations segments = RandomSegments(n, 3);
+  auto kernel = MakeMatern3(2, 1.0, 1.0);
+  ObservationCovariance covariance(*kernel);
+  for (auto _ : state) benchmark::DoNotOptimize(covariance.Cross(points, segments));
+  state.counters["entries/s"] = benchmark::Counter(1.0 * n * n, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_AssemblePointSegment)->Arg(500)->Arg(2000)->Unit(benchmark::kMillisecond);
+
+// Line-line at ell = 1: the SE closed form (semi-analytic) and Matern 3 quadrature.
+void BM_AssembleSegmentSegment(benchmark::State& state, bool squared_exponential) {
+  const int n = static_cast<int>(state.range(0));
+  const Observations segments = RandomSegments(n, 4);
+  auto kernel = squared_exponential ? MakeSquaredExponential(2, 1.0, 1.0) : MakeMatern3(2, 1.0, 1.0);
+  ObservationCovariance covariance(*kernel);
+  for (auto _ : state) benchmark::DoNotOptimize(covariance.Matrix(segments));
+  state.counters["entries/s"] = benchmark::Counter(0.5 * n * (n + 1), benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, se_closed_form, true)
+    ->Arg(500)->Arg(2000)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, matern3_quadrature, false)
+    ->Arg(500)->Arg(2000)->Unit(benchmark::kMillisecond);
+
+// Appending 100 observations to a model of n, against refactorising all n + 100 from scratch.
+void BM_CholeskyAppend100(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const Observations base = RandomPoints(n, 5);
+  const Observations added = RandomPoints(100, 6);
+  GaussianProcess gp(MakeThesisMappingKernel(2));
+  if (!gp.Fit(base).ok()) state.SkipWithError("fit failed");
+  // Room for the appended block, as a streaming user has after the factor's first growth; the
+  // growth itself (an O(n^2) copy every time the size grows by half) is amortised over appends.
+  gp.Reserve(n + 100);
+  for (auto _ : state) {
+    state.PauseTiming();
+    GaussianProcess copy = gp;
+    state.ResumeTiming();
+    if (!copy.Append(added).ok()) state.SkipWithError("append failed");
+    benchmark::DoNotOptimize(copy.factor().data());
+  }
+}
+BENCHMARK(BM_CholeskyAppend100)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+void BM_RefactorAll(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  Observations all = RandomPoints(n, 5);
+  all.Append(RandomPoints(100, 6));
+  GaussianProcess gp(MakeThesisMappingKernel(2));
+  for (auto _ : state) {
+    if (!gp.Fit(all).ok()) state.SkipWithError("fit failed");
+    benchmark::DoNotOptimize(gp.factor().data());
+  }
+}
+BENCHMARK(BM_RefactorAll)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+// The linear algebra alone: Cholesky of an (n + 100)^2 matrix against the append's
+// triangular solve, rank-100 update and 100^2 Cholesky.
+void BM_FactorOnly(benchmark::State& state, bool append) {
+  const int n = static_cast<int>(state.range(0));
+  Observations all = RandomPoints(n + 100, 7);
+  auto kernel = MakeThesisMappingKernel(2);
+  ObservationCovariance covariance(*kernel);
+  Eigen::MatrixXd k = covariance.Matrix(all);
+  k.diagonal().array() += 0.01;
+  const Eigen::MatrixXd l11 = k.topLeftCorner(n, n).llt().matrixL();
+  for (auto _ : state) {
+    if (append) {
+      Eigen::MatrixXd s12 = k.topRightCorner(n, 100);
+      l11.triangularView<Eigen::Lower>().solveInPlace(s12);
+      Eigen::MatrixXd schur = k.bottomRightCorner(100, 100);
+      schur.noalias() -= s12.transpose() * s12;
+      Eigen::LLT<Eigen::MatrixXd> llt(schur);
+      benchmark::DoNotOptimize(llt.matrixLLT().data());
+    } else {
+      Eigen::LLT<Eigen::MatrixXd> llt(k);
+      benchmark::DoNotOptimize(llt.matrixLLT().data());
+    }
+  }
+}
+BENCHMARK_CAPTURE(BM_FactorOnly, append_100, true)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_FactorOnly, full_refactor, false)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+// Mean and variance at 10,000 query points; the triangular solve is n^2 m flops.
+void BM_PredictBatch10000(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const int m = 10000;
+  GaussianProcess gp(MakeThesisMappingKernel(2));
+  if (!gp.Fit(RandomPoints(n, 8)).ok()) state.SkipWithError("fit failed");
+  const Observations queries = RandomPoints(m, 9);
+  for (auto _ : state) benchmark::DoNotOptimize(gp.Predict(queries).variance.data());
+  state.counters["points/s"] = benchmark::Counter(m, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["trsm_flops/s"] = benchmark::Counter(1.0 * n * n * m, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_PredictBatch10000)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+// The triangular solve of the prediction alone, to separate BLAS-3 speed from kernel cost.
+void BM_TriangularSolve(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const int m = 10000;
+  Eigen::MatrixXd a = Eigen::MatrixXd::Random(n, n);
+  Eigen::MatrixXd spd = a * a.transpose();
+  spd.diagonal().array() += n;
+  const Eigen::MatrixXd l = spd.llt().matrixL();
+  const Eigen::MatrixXd rhs = Eigen::MatrixXd::Random(n, m);
+  for (auto _ : state) {
+    Eigen::MatrixXd v = rhs;
+    l.triangularView<Eigen::Lower>().solveInPlace(v);
+    benchmark::DoNotOptimize(v.data());
+  }
+  state.counters["flops/s"] = benchmark::Counter(1.0 * n * n * m, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_TriangularSolve)->Arg(2000)->Unit(benchmark::kMillisecond);
+
+void BM_LogMarginalLikelihoodAndGradient(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  GaussianProcess gp(MakeThesisMappingKernel(2));
+  if (!gp.Fit(RandomPoints(n, 10)).ok()) state.SkipWithError("fit failed");
+  Eigen::VectorXd gradient;
+  for (auto _ : state) benchmark::DoNotOptimize(gp.LogMarginalLikelihood(&gradient));
+}
+BENCHMARK(BM_LogMarginalLikelihoodAndGradient)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace gpmap
+
+BENCHMARK_MAIN();
