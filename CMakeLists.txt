@@ -45,6 +45,7 @@ find_package(TBB REQUIRED)
 find_package(NLopt CONFIG REQUIRED)
 find_package(absl CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
+find_package(PNG REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(tools)

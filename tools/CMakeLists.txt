@@ -1,3 +1,6 @@
 # Command-line tools over libgpmap_core.
 add_executable(gpmap-gp gpmap_gp.cc)
 target_link_libraries(gpmap-gp PRIVATE gpmap::core CLI11::CLI11)
+
+add_executable(gpmap-demo gpmap_demo.cc)
+target_link_libraries(gpmap-demo PRIVATE gpmap::core CLI11::CLI11)

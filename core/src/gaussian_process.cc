@@ -8,6 +8,7 @@
 #include <Eigen/Cholesky>
 #include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 namespace gpmap {
 namespace {
@@ -40,6 +41,27 @@ bool FactorInPlace(Eigen::MatrixXd& matrix, double base_jitter, int max_attempts
   matrix.triangularView<Eigen::StrictlyLower>() = matrix.transpose();
   matrix.diagonal() = diagonal;
   return false;
+}
+
+// B <- L^-1 B for lower-triangular L, the right-hand sides split into column blocks solved in
+// parallel (Eigen's triangular solve is single-threaded).
+template <class Lower>
+void ParallelLowerSolveInPlace(const Lower& lower, Eigen::MatrixXd& b) {
+  // One block per worker: the solve streams L from memory once per block, so more blocks than
+  // cores only add memory traffic. Blocks narrower than 16 columns lose BLAS-3 efficiency.
+  const int workers = std::max(1, tbb::this_task_arena::max_concurrency());
+  const int kColumns = std::max<int>(16, static_cast<int>((b.cols() + workers - 1) / workers));
+  const int blocks = static_cast<int>((b.cols() + kColumns - 1) / kColumns);
+  if (blocks <= 1) {
+    lower.solveInPlace(b);
+    return;
+  }
+  tbb::parallel_for(0, blocks, [&](int block) {
+    const int begin = block * kColumns;
+    const int count = std::min<int>(kColumns, static_cast<int>(b.cols()) - begin);
+    auto columns = b.middleCols(begin, count);
+    lower.solveInPlace(columns);
+  });
 }
 
 }  // namespace
@@ -145,7 +167,7 @@ absl::Status GaussianProcess::Append(const Observations& added) {
   const auto l11 = factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>();
   // Eq 4.8: S12 = L11^-1 K12.
   Eigen::MatrixXd s12 = covariance_.Cross(observations_, added);
-  l11.solveInPlace(s12);
+  ParallelLowerSolveInPlace(l11, s12);
   // Eq 4.9: L22 = chol(K22 - S12^T S12).
   Eigen::MatrixXd k22 = covariance_.Matrix(added);
   const double base = options_.initial_relative_jitter * std::max(k22.diagonal().mean(), 1e-300);

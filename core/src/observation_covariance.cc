@@ -350,6 +350,7 @@ Eigen::MatrixXd Coordinates(const Observations& o, const std::vector<int>& indic
 }
 
 constexpr int kBlockColumns = 128;
+constexpr int kBlockRows = 512;
 
 }  // namespace
 
@@ -360,17 +361,21 @@ void ObservationCovariance::PointBlockInto(const Observations& a, const std::vec
   if (rows.empty() || columns.empty()) return;
   const Eigen::MatrixXd xa = Coordinates(a, rows);
   const Eigen::MatrixXd xb = Coordinates(b, columns);
-  const int chunks = (static_cast<int>(columns.size()) + kBlockColumns - 1) / kBlockColumns;
-  tbb::parallel_for(0, chunks, [&](int chunk) {
-    const int begin = chunk * kBlockColumns;
-    const int count = std::min<int>(kBlockColumns, static_cast<int>(columns.size()) - begin);
-    Eigen::MatrixXd block = Eigen::MatrixXd::Zero(rows.size(), count);
-    kernel_.AddBlock(xa, xb.middleCols(begin, count), block);
-    for (int c = 0; c < count; ++c) {
-      const int j = columns[begin + c];
-      for (size_t r = 0; r < rows.size(); ++r) out(rows[r] - row_offset, j) = block(r, c);
-    }
-  });
+  const int row_count = static_cast<int>(rows.size());
+  const int column_count = static_cast<int>(columns.size());
+  // Tiles of kBlockRows x kBlockColumns, in parallel.
+  tbb::parallel_for(
+      tbb::blocked_range2d<int>(0, row_count, kBlockRows, 0, column_count, kBlockColumns),
+      [&](const tbb::blocked_range2d<int>& range) {
+        const int r0 = range.rows().begin(), nr = range.rows().size();
+        const int c0 = range.cols().begin(), nc = range.cols().size();
+        Eigen::MatrixXd block = Eigen::MatrixXd::Zero(nr, nc);
+        kernel_.AddBlock(xa.middleCols(r0, nr), xb.middleCols(c0, nc), block);
+        for (int c = 0; c < nc; ++c) {
+          const int j = columns[c0 + c];
+          for (int r = 0; r < nr; ++r) out(rows[r0 + r] - row_offset, j) = block(r, c);
+        }
+      });
 }
 
 Eigen::MatrixXd ObservationCovariance::Matrix(const Observations& a) const {

@@ -74,16 +74,18 @@ BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, se_closed_form, true)
 BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, matern3_quadrature, false)
     ->Arg(500)->Arg(2000)->Unit(benchmark::kMillisecond);
 
-// Appending 100 observations to a model of n, against refactorising all n + 100 from scratch.
+// Appending k (default 100) observations to a model of n, against refactorising all n + 100 from
+// scratch.
 void BM_CholeskyAppend100(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
+  const int k = state.range(1) > 0 ? static_cast<int>(state.range(1)) : 100;
   const Observations base = RandomPoints(n, 5);
-  const Observations added = RandomPoints(100, 6);
+  const Observations added = RandomPoints(k, 6);
   GaussianProcess gp(MakeThesisMappingKernel(2));
   if (!gp.Fit(base).ok()) state.SkipWithError("fit failed");
   // Room for the appended block, as a streaming user has after the factor's first growth; the
   // growth itself (an O(n^2) copy every time the size grows by half) is amortised over appends.
-  gp.Reserve(n + 100);
+  gp.Reserve(n + k);
   for (auto _ : state) {
     state.PauseTiming();
     GaussianProcess copy = gp;
@@ -92,7 +94,9 @@ void BM_CholeskyAppend100(benchmark::State& state) {
     benchmark::DoNotOptimize(copy.factor().data());
   }
 }
-BENCHMARK(BM_CholeskyAppend100)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_CholeskyAppend100)
+    ->Args({500, 100})->Args({2000, 100})->Args({5000, 100})->Args({2000, 1})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_RefactorAll(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
@@ -105,6 +109,39 @@ void BM_RefactorAll(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_RefactorAll)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+// The same with mapping-like data: half free-space segments (1-8 m), half hit points.
+Observations Mixed(int n, int seed) {
+  Observations mixed = RandomPoints(n / 2, seed);
+  mixed.Append(RandomSegments(n - n / 2, seed + 1));
+  return mixed;
+}
+
+void BM_CholeskyAppend100Mixed(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  GaussianProcess gp(MakeThesisMappingKernel(2));
+  if (!gp.Fit(Mixed(n, 11)).ok()) state.SkipWithError("fit failed");
+  gp.Reserve(n + 100);
+  const Observations added = Mixed(100, 13);
+  for (auto _ : state) {
+    state.PauseTiming();
+    GaussianProcess copy = gp;
+    state.ResumeTiming();
+    if (!copy.Append(added).ok()) state.SkipWithError("append failed");
+  }
+}
+BENCHMARK(BM_CholeskyAppend100Mixed)->Arg(2000)->Unit(benchmark::kMillisecond);
+
+void BM_RefactorAllMixed(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  Observations all = Mixed(n, 11);
+  all.Append(Mixed(100, 13));
+  GaussianProcess gp(MakeThesisMappingKernel(2));
+  for (auto _ : state) {
+    if (!gp.Fit(all).ok()) state.SkipWithError("fit failed");
+  }
+}
+BENCHMARK(BM_RefactorAllMixed)->Arg(2000)->Unit(benchmark::kMillisecond);
 
 // The linear algebra alone: Cholesky of an (n + 100)^2 matrix against the append's
 // triangular solve, rank-100 update and 100^2 Cholesky.
