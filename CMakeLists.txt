@@ -35,6 +35,12 @@ if(GPMAP_NATIVE)
 endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# GCC 12 reports false "(maybe) uninitialized" warnings inside its own AVX-512 intrinsics when
+# Eigen inlines them (GCC bug 105593) and false -Wrestrict ones in std::string (bug 105329);
+# they drown real warnings, so they are off for GCC.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_compile_options(-Wno-maybe-uninitialized -Wno-uninitialized -Wno-restrict)
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)

@@ -103,8 +103,15 @@ GaussianProcess::GaussianProcess(const GaussianProcess& other)
 
 GaussianProcess& GaussianProcess::operator=(const GaussianProcess& other) {
   if (this == &other) return *this;
-  this->~GaussianProcess();
-  new (this) GaussianProcess(other);
+  kernel_ = other.kernel_->Clone();
+  options_ = other.options_;
+  mean_ = other.mean_->Clone();
+  covariance_ = ObservationCovariance(*kernel_, options_.quadrature);  // borrows the new kernel
+  observations_ = other.observations_;
+  factor_storage_ = other.factor_storage_;
+  z_ = other.z_;
+  noise_ = other.noise_;
+  report_ = other.report_;
   return *this;
 }
 

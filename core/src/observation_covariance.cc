@@ -224,7 +224,7 @@ double SquaredExponentialPointSegment(const LengthScale& scale, const double* p,
 }  // namespace
 
 ObservationCovariance::ObservationCovariance(const Kernel& kernel, QuadratureOptions options)
-    : kernel_(kernel), options_(options) {
+    : kernel_(&kernel), options_(options) {
   // Flatten nested sums into terms.
   struct Pending {
     const Kernel* kernel;
@@ -302,7 +302,7 @@ double ObservationCovariance::EvaluateTerm(const Term& term, const Observations&
 
 double ObservationCovariance::Evaluate(const Observations& a, int i, const Observations& b,
                                        int j) const {
-  assert(a.dimension() == kernel_.dimension() && b.dimension() == kernel_.dimension());
+  assert(a.dimension() == kernel_->dimension() && b.dimension() == kernel_->dimension());
   double sum = 0.0;
   for (const Term& term : terms_) sum += EvaluateTerm(term, a, i, b, j);
   return sum;
@@ -310,7 +310,7 @@ double ObservationCovariance::Evaluate(const Observations& a, int i, const Obser
 
 void ObservationCovariance::EvaluateGradient(const Observations& a, int i, const Observations& b,
                                              int j, double* gradient) const {
-  const int total = kernel_.num_parameters();
+  const int total = kernel_->num_parameters();
   std::fill(gradient, gradient + total, 0.0);
   double scratch[128];
   assert(total <= 128);
@@ -370,7 +370,7 @@ void ObservationCovariance::PointBlockInto(const Observations& a, const std::vec
         const int r0 = range.rows().begin(), nr = range.rows().size();
         const int c0 = range.cols().begin(), nc = range.cols().size();
         Eigen::MatrixXd block = Eigen::MatrixXd::Zero(nr, nc);
-        kernel_.AddBlock(xa.middleCols(r0, nr), xb.middleCols(c0, nc), block);
+        kernel_->AddBlock(xa.middleCols(r0, nr), xb.middleCols(c0, nc), block);
         for (int c = 0; c < nc; ++c) {
           const int j = columns[c0 + c];
           for (int r = 0; r < nr; ++r) out(rows[r0 + r] - row_offset, j) = block(r, c);
@@ -432,7 +432,7 @@ void ObservationCovariance::CrossInto(const Observations& a, int a_begin, int a_
 
 std::vector<Eigen::MatrixXd> ObservationCovariance::MatrixGradients(const Observations& a) const {
   const int n = a.size();
-  const int p = kernel_.num_parameters();
+  const int p = kernel_->num_parameters();
   std::vector<Eigen::MatrixXd> gradients(p, Eigen::MatrixXd(n, n));
   tbb::parallel_for(0, n, [&](int i) {
     double g[128];

@@ -15,6 +15,7 @@ namespace {
 constexpr double kFailureCost = 1e30;
 
 struct Counted {
+  explicit Counted(Objective* o) : objective(o) {}
   Objective* objective;
   int evaluations = 0;
   double best_cost = std::numeric_limits<double>::infinity();
@@ -266,7 +267,7 @@ OptimizerSummary SimulatedAnnealing(Objective& objective, const Eigen::VectorXd&
     summary.termination = std::string(status.message());
     return summary;
   }
-  Counted counted{&objective};
+  Counted counted(&objective);
   summary = Anneal(counted, start, options, options.max_evaluations - 1);
   summary.evaluations = counted.evaluations;
   FillBounds(options, &summary);
@@ -286,7 +287,7 @@ OptimizerSummary Minimize(Objective& objective, const Eigen::VectorXd& start,
     summary.termination = "start point has the wrong dimension";
     return summary;
   }
-  Counted counted{&objective};
+  Counted counted(&objective);
   Eigen::VectorXd x = Clamp(start, options);
   std::string termination;
   if (options.algorithm == OptimizerAlgorithm::kSimulatedAnnealing) {

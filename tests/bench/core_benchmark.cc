@@ -58,7 +58,7 @@ void BM_AssemblePointSegment(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(covariance.Cross(points, segments));
   state.counters["entries/s"] = benchmark::Counter(1.0 * n * n, benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_AssemblePointSegment)->Arg(500)->Arg(2000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_AssemblePointSegment)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 
 // Line-line at ell = 1: the SE closed form (semi-analytic) and Matern 3 quadrature.
 void BM_AssembleSegmentSegment(benchmark::State& state, bool squared_exponential) {
@@ -70,9 +70,9 @@ void BM_AssembleSegmentSegment(benchmark::State& state, bool squared_exponential
   state.counters["entries/s"] = benchmark::Counter(0.5 * n * (n + 1), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, se_closed_form, true)
-    ->Arg(500)->Arg(2000)->Unit(benchmark::kMillisecond);
+    ->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, matern3_quadrature, false)
-    ->Arg(500)->Arg(2000)->Unit(benchmark::kMillisecond);
+    ->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 
 // Appending k (default 100) observations to a model of n, against refactorising all n + 100 from
 // scratch.

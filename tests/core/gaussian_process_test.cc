@@ -81,6 +81,27 @@ TEST(GaussianProcessTest, IncrementalAppendEqualsDenseSolve) {
   EXPECT_LT((full.covariance.diagonal() - prediction.variance).cwiseAbs().maxCoeff(), 1e-10);
 }
 
+TEST(GaussianProcessTest, CopiesAreIndependentAndMovesKeepTheModel) {
+  const Observations train = RandomObservations(20, 12, true);
+  const Observations test = RandomObservations(5, 13, false);
+  GaussianProcess original(MakeMatern3(2, 1.0, 1.0));
+  ASSERT_TRUE(original.Fit(train).ok());
+  const Prediction expected = original.Predict(test);
+  GaussianProcess copy = original;
+  GaussianProcess assigned(MakeSquaredExponential(2, 3.0, 1.0));
+  assigned = original;
+  Eigen::VectorXd theta = copy.GetHyperparameters();
+  theta[1] += 0.5;
+  ASSERT_TRUE(copy.SetHyperparameters(theta).ok());
+  EXPECT_LT((original.Predict(test).mean - expected.mean).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_LT((assigned.Predict(test).mean - expected.mean).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_GT((copy.Predict(test).mean - expected.mean).cwiseAbs().maxCoeff(), 1e-6);
+  GaussianProcess moved = std::move(assigned);
+  EXPECT_LT((moved.Predict(test).mean - expected.mean).cwiseAbs().maxCoeff(), 1e-15);
+  ASSERT_TRUE(moved.Append(RandomObservations(3, 14, true)).ok());
+  EXPECT_EQ(moved.size(), 23);
+}
+
 TEST(GaussianProcessTest, RemoveLastRestoresThePreviousModel) {
   const Observations train = RandomObservations(30, 3, true);
   GaussianProcess gp(MakeMatern3(2, 1.0, 1.0));

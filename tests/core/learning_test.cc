@@ -104,6 +104,25 @@ TEST(OptimizerTest, LocalAndGlobalMethodsFindTheMinimumOfRosenbrock) {
   }
 }
 
+TEST(OptimizerTest, RestartsFindTheDeeperOfTwoWells) {
+  // f = (x^2 - 1)^2 + 0.3 x: the deeper well is near x = -1.04, a shallower one near 0.96.
+  FunctionObjective wells(1, [](const Eigen::VectorXd& x, Eigen::VectorXd* g) {
+    const double v = x[0];
+    if (g) *g = Eigen::VectorXd::Constant(1, 4 * v * (v * v - 1) + 0.3);
+    return (v * v - 1) * (v * v - 1) + 0.3 * v;
+  });
+  OptimizerOptions options;
+  options.lower_bounds = Eigen::VectorXd::Constant(1, -2.0);
+  options.upper_bounds = Eigen::VectorXd::Constant(1, 2.0);
+  const OptimizerSummary single = Minimize(wells, Eigen::VectorXd::Constant(1, 1.1), options);
+  EXPECT_GT(single.x[0], 0.5) << single.ToString();  // stuck in the shallow well
+  options.restarts = 6;
+  const OptimizerSummary restarted = Minimize(wells, Eigen::VectorXd::Constant(1, 1.1), options);
+  EXPECT_NEAR(restarted.x[0], -1.0363, 1e-3) << restarted.ToString();
+  EXPECT_LT(restarted.final_cost, single.final_cost - 0.5);
+  EXPECT_NE(restarted.termination.find("best of 7 runs"), std::string::npos);
+}
+
 TEST(OptimizerTest, ReportsParametersPinnedAtTheirBounds) {
   FunctionObjective bowl(2, [](const Eigen::VectorXd& x, Eigen::VectorXd* g) {
     if (g) *g = 2 * (x - Eigen::Vector2d(5, 0));

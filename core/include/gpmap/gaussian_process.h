@@ -61,8 +61,11 @@ class GaussianProcess {
  public:
   GaussianProcess(std::unique_ptr<Kernel> kernel, GaussianProcessOptions options = {},
                   std::unique_ptr<MeanFunction> mean = nullptr);
+  // Copies are deep (the kernel is cloned); moves keep the kernel object.
   GaussianProcess(const GaussianProcess& other);
   GaussianProcess& operator=(const GaussianProcess& other);
+  GaussianProcess(GaussianProcess&&) = default;
+  GaussianProcess& operator=(GaussianProcess&&) = default;
 
   // Replaces all observations and factorises from scratch (O(n^3)).
   absl::Status Fit(const Observations& observations);

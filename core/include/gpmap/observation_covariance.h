@@ -16,7 +16,8 @@
 // Point-point entries of assembled matrices are computed in vectorised blocks
 // (Kernel::AddBlock); pairs whose distance exceeds the kernel's NegligibleDistance() are 0.
 //
-// The object borrows the kernel: the kernel must outlive it and must not change while it is used.
+// The object borrows the kernel: the kernel must outlive it and must not change while it is used
+// (its parameters may change between calls). Copyable; a copy borrows the same kernel.
 // All methods are const and thread-safe; matrix assembly runs in parallel with TBB.
 #ifndef GPMAP_OBSERVATION_COVARIANCE_H_
 #define GPMAP_OBSERVATION_COVARIANCE_H_
@@ -43,7 +44,7 @@ class ObservationCovariance {
  public:
   explicit ObservationCovariance(const Kernel& kernel, QuadratureOptions options = {});
 
-  const Kernel& kernel() const { return kernel_; }
+  const Kernel& kernel() const { return *kernel_; }
   const QuadratureOptions& options() const { return options_; }
 
   // Covariance between observation i of `a` and observation j of `b`.
@@ -80,7 +81,7 @@ class ObservationCovariance {
                       const Observations& b, const std::vector<int>& columns,
                       Eigen::Ref<Eigen::MatrixXd> out) const;
 
-  const Kernel& kernel_;
+  const Kernel* kernel_;  // not owned
   QuadratureOptions options_;
   std::vector<Term> terms_;
 };
