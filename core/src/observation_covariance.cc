@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include <tbb/blocked_range2d.h>
@@ -34,29 +35,6 @@ double NearestParameter(const double* p, const double* s, const double* e, int d
   return std::clamp(Dot(w, v, d) / vv, 0.0, 1.0);
 }
 
-// Parameter on segment 1 of the closest pair of points between segments [s1,e1] and [s2,e2].
-double ClosestParameterOnFirst(const double* s1, const double* e1, const double* s2,
-                               const double* e2, int d) {
-  double u[kMaxDimension], v[kMaxDimension], w[kMaxDimension];
-  for (int k = 0; k < d; ++k) {
-    u[k] = e1[k] - s1[k];
-    v[k] = e2[k] - s2[k];
-    w[k] = s1[k] - s2[k];
-  }
-  const double a = Dot(u, u, d), b = Dot(u, v, d), c = Dot(v, v, d);
-  const double dd = Dot(u, w, d), e = Dot(v, w, d);
-  const double denominator = a * c - b * b;
-  double t = 0.0;
-  if (denominator > 1e-14 * a * c) t = std::clamp((b * e - c * dd) / denominator, 0.0, 1.0);
-  // Given t, the best parameter on segment 2, then refine t against that point.
-  double p[kMaxDimension];
-  for (int k = 0; k < d; ++k) p[k] = s1[k] + t * u[k];
-  const double t2 = NearestParameter(p, s2, e2, d);
-  double q[kMaxDimension];
-  for (int k = 0; k < d; ++k) q[k] = s2[k] + t2 * v[k];
-  return NearestParameter(q, s1, e1, d);
-}
-
 double SquaredDistance(const double* a, const double* b, int d) {
   double sum = 0.0;
   for (int k = 0; k < d; ++k) sum += (a[k] - b[k]) * (a[k] - b[k]);
@@ -70,33 +48,46 @@ double PointSegmentDistance(const double* p, const double* s, const double* e, i
   return std::sqrt(SquaredDistance(p, x, d));
 }
 
-// Exact minimum distance between segments [s1, e1] and [s2, e2] (either may be degenerate).
-double SegmentSegmentDistance(const double* s1, const double* e1, const double* s2,
-                              const double* e2, int d) {
+// The closest pair of points between segments [s1, e1] and [s2, e2], as parameters on each and
+// their distance. Exact: the interior solution when it lies inside both segments, otherwise
+// the best of the four endpoint-to-segment candidates.
+struct ClosestPair {
+  double t1, t2, distance;
+};
+
+ClosestPair Closest(const double* s1, const double* e1, const double* s2, const double* e2, int d) {
   double u[kMaxDimension], v[kMaxDimension], w[kMaxDimension];
   for (int k = 0; k < d; ++k) {
     u[k] = e1[k] - s1[k];
     v[k] = e2[k] - s2[k];
     w[k] = s1[k] - s2[k];
   }
+  auto distance = [&](double t1, double t2) {
+    double sum = 0.0;
+    for (int k = 0; k < d; ++k) {
+      const double difference = w[k] + t1 * u[k] - t2 * v[k];
+      sum += difference * difference;
+    }
+    return std::sqrt(sum);
+  };
   const double a = Dot(u, u, d), b = Dot(u, v, d), c = Dot(v, v, d);
   const double dd = Dot(u, w, d), e = Dot(v, w, d);
   const double denominator = a * c - b * b;
   if (denominator > 1e-14 * a * c && a > 0 && c > 0) {
-    const double s = (b * e - c * dd) / denominator;
-    const double t = (a * e - b * dd) / denominator;
-    if (s >= 0 && s <= 1 && t >= 0 && t <= 1) {
-      double x[kMaxDimension], y[kMaxDimension];
-      for (int k = 0; k < d; ++k) {
-        x[k] = s1[k] + s * u[k];
-        y[k] = s2[k] + t * v[k];
-      }
-      return std::sqrt(SquaredDistance(x, y, d));
-    }
+    const double t1 = (b * e - c * dd) / denominator;
+    const double t2 = (a * e - b * dd) / denominator;
+    if (t1 >= 0 && t1 <= 1 && t2 >= 0 && t2 <= 1) return {t1, t2, distance(t1, t2)};
   }
-  // Otherwise the minimum is attained at an endpoint of one of the segments.
-  return std::min(std::min(PointSegmentDistance(s1, s2, e2, d), PointSegmentDistance(e1, s2, e2, d)),
-                  std::min(PointSegmentDistance(s2, s1, e1, d), PointSegmentDistance(e2, s1, e1, d)));
+  ClosestPair best{0.0, 0.0, std::numeric_limits<double>::infinity()};
+  auto consider = [&](double t1, double t2) {
+    const double candidate = distance(t1, t2);
+    if (candidate < best.distance) best = {t1, t2, candidate};
+  };
+  consider(0.0, NearestParameter(s1, s2, e2, d));
+  consider(1.0, NearestParameter(e1, s2, e2, d));
+  consider(NearestParameter(s2, s1, e1, d), 0.0);
+  consider(NearestParameter(e2, s1, e1, d), 1.0);
+  return best;
 }
 
 // Calls visit(x, weight) for the nodes of a rule for the mean over segment [s, e], split at
@@ -147,7 +138,7 @@ double ObservationDistance(const Observations& a, int i, const Observations& b, 
   if (IsDegenerate(a, i) && IsDegenerate(b, j)) return std::sqrt(SquaredDistance(a.start(i), b.start(j), d));
   if (IsDegenerate(a, i)) return PointSegmentDistance(a.start(i), b.start(j), b.end(j), d);
   if (IsDegenerate(b, j)) return PointSegmentDistance(b.start(j), a.start(i), a.end(i), d);
-  return SegmentSegmentDistance(a.start(i), a.end(i), b.start(j), b.end(j), d);
+  return Closest(a.start(i), a.end(i), b.start(j), b.end(j), d).distance;
 }
 
 // Calls visit(x, y, weight) over a quadrature rule for the mean of f(x, y) with x on observation
@@ -179,7 +170,7 @@ void ForPairNodes(const Observations& a, int i, const Observations& b, int j,
   const double* e1 = swap ? b.end(j) : a.end(i);
   const double* s2 = swap ? a.start(i) : b.start(j);
   const double* e2 = swap ? a.end(i) : b.end(j);
-  const double split = ClosestParameterOnFirst(s1, e1, s2, e2, d);
+  const double split = Closest(s1, e1, s2, e2, d).t1;
   ForSegmentNodes(s1, e1, d, split, order_for, [&](const double* x, double wx) {
     ForSegmentNodes(s2, e2, d, NearestParameter(x, s2, e2, d), order_for,
                     [&](const double* y, double wy) {

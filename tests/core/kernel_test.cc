@@ -173,6 +173,32 @@ TEST(KernelTest, SparseKernelIsExactlyZeroBeyondItsLengthScale) {
   EXPECT_LT(kernel->Evaluate(a.data(), near.data()), 1e-6);
 }
 
+TEST(KernelTest, NegligibleDistanceIsWhereTheKernelFallsBelowRounding) {
+  const Profile profiles[] = {Profile::kMatern1, Profile::kMatern3, Profile::kMatern5,
+                              Profile::kSquaredExponential, Profile::kRationalQuadratic,
+                              Profile::kSparse};
+  for (Profile profile : profiles) {
+    // ARD: the cutoff must respect the longest length scale.
+    StationaryKernel kernel(profile, 2.5, LengthScale::Ard(Eigen::Vector2d(0.4, 1.3)), 3.0);
+    const double distance = kernel.NegligibleDistance();
+    ASSERT_TRUE(std::isfinite(distance));
+    const Eigen::Vector2d a(0.0, 0.0), along_long(0.0, distance), along_short(distance, 0.0);
+    EXPECT_LE(kernel.Evaluate(a.data(), along_long.data()), 1e-17 * 2.5) << kernel.Describe();
+    EXPECT_LE(kernel.Evaluate(a.data(), along_short.data()), 1e-17 * 2.5) << kernel.Describe();
+    // Not wildly conservative: at a third of it the kernel is still above rounding.
+    const Eigen::Vector2d third(0.0, distance / 3);
+    if (profile != Profile::kSparse) {
+      EXPECT_GT(kernel.Evaluate(a.data(), third.data()), 1e-17 * 2.5) << kernel.Describe();
+    }
+  }
+  EXPECT_FALSE(std::isfinite(MakeSum(MakeMatern3(2, 1, 1),
+                                     std::make_unique<DotProductKernel>(
+                                         Form::kLinear, 1.0, LengthScale::Isotropic(2, 1.0)))
+                                 ->NegligibleDistance()));
+  EXPECT_NEAR(MakeProduct(MakeMatern3(2, 1, 1), MakeSquaredExponential(2, 1, 1))->NegligibleDistance(),
+              MakeSquaredExponential(2, 1, 1)->NegligibleDistance(), 1e-12);
+}
+
 TEST(KernelTest, DotProductKernelsMatchTheirDefinitions) {
   const Eigen::Vector2d a(0.3, -1.2), b(1.1, 0.4);
   const Eigen::Vector2d ell(0.7, 2.0);

@@ -201,6 +201,26 @@ TEST(ObservationCovarianceTest, GradientsMatchFiniteDifferences) {
   }
 }
 
+TEST(ObservationCovarianceTest, PairsBeyondTheNegligibleDistanceAreExactlyZero) {
+  auto kernel = MakeSquaredExponential(2, 0.5, 1.0);
+  ObservationCovariance covariance(*kernel);
+  const double cutoff = kernel->NegligibleDistance();
+  Observations o(2);
+  o.AddSegment(Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(3.0, 0.0), -1.0);
+  // Parallel segment just beyond the cutoff, and one crossing far along: distances measured
+  // between the closest points, not the endpoints.
+  o.AddSegment(Eigen::Vector2d(-5.0, cutoff * 1.01), Eigen::Vector2d(8.0, cutoff * 1.01), -1.0);
+  o.AddSegment(Eigen::Vector2d(1.5, 20.0), Eigen::Vector2d(1.5, cutoff * 0.99), -1.0);
+  o.AddPoint(Eigen::Vector2d(1.0, cutoff * 1.01), 1.0);
+  EXPECT_EQ(covariance.Evaluate(o, 0, o, 1), 0.0);
+  EXPECT_EQ(covariance.Evaluate(o, 0, o, 3), 0.0);
+  EXPECT_GT(covariance.Evaluate(o, 0, o, 2), 0.0);  // its end is inside the cutoff
+  std::vector<double> gradient(kernel->num_parameters(), 1.0);
+  covariance.EvaluateGradient(o, 0, o, 1, gradient.data());
+  EXPECT_EQ(gradient[0], 0.0);
+  EXPECT_EQ(gradient[1], 0.0);
+}
+
 TEST(ObservationCovarianceTest, QuadratureOrderFollowsLengthOverLengthScale) {
   // With fewer nodes per length scale the error grows; with the default it is small even for a
   // segment 40 length scales long.
