@@ -19,9 +19,12 @@ add_library(gpmap_core
   src/kernel_spec.cc
   src/observation_csv.cc
   src/image.cc
+  src/laser_scan.cc
+  src/carmen_log.cc
+  src/sensor_model.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(gpmap_core
   PUBLIC Eigen3::Eigen absl::status absl::statusor
-  PRIVATE TBB::tbb NLopt::nlopt PNG::PNG)
+  PRIVATE TBB::tbb NLopt::nlopt PNG::PNG ZLIB::ZLIB)

@@ -22,3 +22,7 @@ add_dependencies(gpmap_gp_test gpmap-gp)
 gpmap_test(gpmap_demo_test tools/gpmap_demo_test.cc)
 target_compile_definitions(gpmap_demo_test PRIVATE GPMAP_DEMO_BINARY="$<TARGET_FILE:gpmap-demo>")
 add_dependencies(gpmap_demo_test gpmap-demo)
+gpmap_test(carmen_log_test core/carmen_log_test.cc)
+# The shared datasets sit beside the repository (../shared/data); the test skips without them.
+target_compile_definitions(carmen_log_test PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+gpmap_test(sensor_model_test core/sensor_model_test.cc)
