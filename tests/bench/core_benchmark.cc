@@ -87,11 +87,10 @@ void BM_CholeskyAppend100(benchmark::State& state) {
   // growth itself (an O(n^2) copy every time the size grows by half) is amortised over appends.
   gp.Reserve(n + k);
   for (auto _ : state) {
-    state.PauseTiming();
-    GaussianProcess copy = gp;
-    state.ResumeTiming();
-    if (!copy.Append(added).ok()) state.SkipWithError("append failed");
-    benchmark::DoNotOptimize(copy.factor().data());
+    if (!gp.Append(added).ok()) state.SkipWithError("append failed");
+    benchmark::DoNotOptimize(gp.factor().data());
+    // Back to n observations (O(k n) for zeroing the dropped rows; timed, so conservative).
+    gp.RemoveLast(k);
   }
 }
 BENCHMARK(BM_CholeskyAppend100)
@@ -124,10 +123,8 @@ void BM_CholeskyAppend100Mixed(benchmark::State& state) {
   gp.Reserve(n + 100);
   const Observations added = Mixed(100, 13);
   for (auto _ : state) {
-    state.PauseTiming();
-    GaussianProcess copy = gp;
-    state.ResumeTiming();
-    if (!copy.Append(added).ok()) state.SkipWithError("append failed");
+    if (!gp.Append(added).ok()) state.SkipWithError("append failed");
+    gp.RemoveLast(100);
   }
 }
 BENCHMARK(BM_CholeskyAppend100Mixed)->Arg(2000)->Unit(benchmark::kMillisecond);
