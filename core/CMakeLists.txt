@@ -1,7 +1,6 @@
 # libgpmap_core: GP maths (and, later, the mapping engine). No gRPC inside.
 add_library(gpmap_core
   src/quadrature.cc
-  src/huge_pages.cc
   src/length_scale.cc
   src/kernel_stationary.cc
   src/kernel_dot_product.cc

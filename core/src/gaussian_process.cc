@@ -10,8 +10,6 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
-#include "huge_pages.h"
-
 namespace gpmap {
 namespace {
 
@@ -127,7 +125,7 @@ void GaussianProcess::ReserveFactor(int n, int current) {
   const int capacity = std::max<int>(n, static_cast<int>(factor_storage_.rows() * 3 / 2) + 16);
   // Uninitialised on purpose: only the leading size() x size() block is ever read, and every
   // write path fills it completely (zeroing a large buffer costs more than the append itself).
-  Eigen::MatrixXd grown = internal::UninitialisedMatrix(capacity, capacity);
+  Eigen::MatrixXd grown(capacity, capacity);
   grown.topLeftCorner(current, current) = factor_storage_.topLeftCorner(current, current);
   factor_storage_.swap(grown);
 }
@@ -300,13 +298,10 @@ Eigen::VectorXd GaussianProcess::Alpha() const {
 
 Eigen::MatrixXd GaussianProcess::Inverse() const {
   const int n = size();
-  if (n == 0) return Eigen::MatrixXd(0, 0);
-  Eigen::MatrixXd inverse = internal::UninitialisedMatrix(n, n);
-  inverse.setIdentity();
+  Eigen::MatrixXd inverse = Eigen::MatrixXd::Identity(n, n);
+  if (n == 0) return inverse;
   factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>().solveInPlace(inverse);
-  Eigen::MatrixXd result = internal::UninitialisedMatrix(n, n);
-  result.noalias() = inverse.transpose() * inverse;  // L^-T L^-1
-  return result;
+  return inverse.transpose() * inverse;  // L^-T L^-1
 }
 
 std::vector<Eigen::MatrixXd> GaussianProcess::CovarianceGradients() const {

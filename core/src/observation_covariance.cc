@@ -10,7 +10,6 @@
 #include <tbb/parallel_for.h>
 
 #include "gpmap/quadrature.h"
-#include "huge_pages.h"
 
 namespace gpmap {
 namespace {
@@ -372,7 +371,7 @@ void ObservationCovariance::PointBlockInto(const Observations& a, const std::vec
 
 Eigen::MatrixXd ObservationCovariance::Matrix(const Observations& a) const {
   const int n = a.size();
-  Eigen::MatrixXd k = internal::UninitialisedMatrix(n, n);
+  Eigen::MatrixXd k(n, n);
   // Point-point entries: vectorised blocks, then mirrored so that the matrix is exactly
   // symmetric (SIMD and scalar tails of exp() may differ in the last bit).
   const std::vector<int> points = PointIndices(a, 0, n);
@@ -392,7 +391,7 @@ Eigen::MatrixXd ObservationCovariance::Matrix(const Observations& a) const {
 }
 
 Eigen::MatrixXd ObservationCovariance::Cross(const Observations& a, const Observations& b) const {
-  Eigen::MatrixXd k = internal::UninitialisedMatrix(a.size(), b.size());
+  Eigen::MatrixXd k(a.size(), b.size());
   CrossInto(a, 0, a.size(), b, k);
   return k;
 }
