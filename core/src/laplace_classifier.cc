@@ -83,10 +83,10 @@ absl::Status LaplaceClassifier::Fit(const Observations& observations) {
     return sum;
   };
   double psi = objective(a, f);
-  Eigen::VectorXd gradient(n), w(n), sqrt_w(n);
-  Eigen::MatrixXd factor;
-  int iteration = 0;
-  for (; iteration < options_.max_iterations; ++iteration) {
+  Eigen::VectorXd gradient(n), sqrt_w(n), w(n);
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  // At f: the likelihood's gradient, W = -Hessian, and the factor of B = I + W^1/2 K W^1/2.
+  auto linearise = [&]() {
     for (int i = 0; i < n; ++i) {
       const Derivatives d = LikelihoodDerivatives(options_.likelihood, y[i], f[i]);
       gradient[i] = d.first;
@@ -95,8 +95,12 @@ absl::Status LaplaceClassifier::Fit(const Observations& observations) {
     sqrt_w = w.cwiseMax(0.0).cwiseSqrt();
     Eigen::MatrixXd b = sqrt_w.asDiagonal() * k * sqrt_w.asDiagonal();
     b.diagonal().array() += 1.0;
-    Eigen::LLT<Eigen::MatrixXd> llt(b);
-    if (llt.info() != Eigen::Success) return absl::FailedPreconditionError("B is not positive definite");
+    llt.compute(b);
+    return llt.info() == Eigen::Success;
+  };
+  int iteration = 0;
+  for (; iteration < options_.max_iterations; ++iteration) {
+    if (!linearise()) return absl::FailedPreconditionError("B is not positive definite");
     const Eigen::VectorXd rhs = w.cwiseProduct(f) + gradient;
     Eigen::VectorXd t = sqrt_w.cwiseProduct(k * rhs);
     t = llt.matrixL().solve(t);
@@ -114,25 +118,15 @@ absl::Status LaplaceClassifier::Fit(const Observations& observations) {
     a = a_new;
     f = f_new;
     psi = psi_new;
-    factor = llt.matrixL();
     if (!f.allFinite()) return absl::FailedPreconditionError("Newton iteration diverged");
     if (std::abs(improvement) < options_.tolerance) {
       ++iteration;
       break;
     }
   }
-  // Final W, gradient and factor at the mode.
-  for (int i = 0; i < n; ++i) {
-    const Derivatives d = LikelihoodDerivatives(options_.likelihood, y[i], f[i]);
-    gradient[i] = d.first;
-    w[i] = -d.second;
-  }
-  sqrt_w = w.cwiseMax(0.0).cwiseSqrt();
-  Eigen::MatrixXd b = sqrt_w.asDiagonal() * k * sqrt_w.asDiagonal();
-  b.diagonal().array() += 1.0;
-  Eigen::LLT<Eigen::MatrixXd> llt(b);
-  if (llt.info() != Eigen::Success) return absl::FailedPreconditionError("B is not positive definite");
-  factor = llt.matrixL();
+  // Gradient, W and factor at the mode.
+  if (!linearise()) return absl::FailedPreconditionError("B is not positive definite");
+  const Eigen::MatrixXd factor = llt.matrixL();
   observations_ = observations;
   mode_ = f;
   likelihood_gradient_ = gradient;

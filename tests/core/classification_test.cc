@@ -25,6 +25,18 @@ Observations LabelledPoints(int n, int seed) {
   return observations;
 }
 
+// The prediction at observation i of a GP refitted on all the others (the brute-force LOO).
+Prediction RefitWithout(const Observations& data, int i, std::unique_ptr<Kernel> kernel,
+                        const GaussianProcessOptions& options, double mean) {
+  std::vector<int> rest;
+  for (int j = 0; j < data.size(); ++j) {
+    if (j != i) rest.push_back(j);
+  }
+  GaussianProcess without(std::move(kernel), options, std::make_unique<ConstantMean>(mean));
+  EXPECT_TRUE(without.Fit(data.Subset(rest)).ok());
+  return without.Predict(data.Subset({i}));
+}
+
 TEST(ProbabilisticLeastSquaresTest, ClosedFormLeaveOneOutEqualsRefitting) {
   const Observations data = LabelledPoints(25, 1);
   GaussianProcessOptions options;
@@ -34,13 +46,7 @@ TEST(ProbabilisticLeastSquaresTest, ClosedFormLeaveOneOutEqualsRefitting) {
   Eigen::VectorXd mean, variance;
   LeaveOneOutPredictions(gp, &mean, &variance);
   for (int i = 0; i < data.size(); ++i) {
-    std::vector<int> rest;
-    for (int j = 0; j < data.size(); ++j) {
-      if (j != i) rest.push_back(j);
-    }
-    GaussianProcess without(MakeMatern3(2, 1.0, 1.0), options, std::make_unique<ConstantMean>(-0.2));
-    ASSERT_TRUE(without.Fit(data.Subset(rest)).ok());
-    const Prediction p = without.Predict(data.Subset({i}));
+    const Prediction p = RefitWithout(data, i, MakeMatern3(2, 1.0, 1.0), options, -0.2);
     EXPECT_NEAR(mean[i], p.mean[0], 1e-9);
     // Eq 2.40's variance is the predictive variance of y_i, i.e. latent plus noise.
     EXPECT_NEAR(variance[i], p.variance[0] + 0.2, 1e-9);
@@ -86,13 +92,7 @@ TEST(ProbabilisticLeastSquaresTest, GaussianLeaveOneOutMatchesRefitsAndFiniteDif
   // Brute force: sum of log N(y_i; mu_-i, var_-i + noise) over refits without i.
   double brute = 0.0;
   for (int i = 0; i < data.size(); ++i) {
-    std::vector<int> rest;
-    for (int j = 0; j < data.size(); ++j) {
-      if (j != i) rest.push_back(j);
-    }
-    GaussianProcess without(MakeMatern5(2, 1.2, 0.9), options);
-    ASSERT_TRUE(without.Fit(data.Subset(rest)).ok());
-    const Prediction p = without.Predict(data.Subset({i}));
+    const Prediction p = RefitWithout(data, i, MakeMatern5(2, 1.2, 0.9), options, 0.0);
     const double s2 = p.variance[0] + 0.25;
     brute += -0.5 * std::log(2 * std::numbers::pi * s2) -
              std::pow(data.target(i) - p.mean[0], 2) / (2 * s2);
