@@ -19,6 +19,7 @@ add_library(gpmap_core
   src/kernel_spec.cc
   src/observation_csv.cc
   src/image.cc
+  src/map_server_format.cc
   src/laser_scan.cc
   src/carmen_log.cc
   src/sensor_model.cc

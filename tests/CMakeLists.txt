@@ -26,3 +26,4 @@ gpmap_test(carmen_log_test core/carmen_log_test.cc)
 # The shared datasets sit beside the repository (../shared/data); the test skips without them.
 target_compile_definitions(carmen_log_test PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 gpmap_test(sensor_model_test core/sensor_model_test.cc)
+gpmap_test(map_server_format_test core/map_server_format_test.cc)
