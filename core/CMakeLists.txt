@@ -23,6 +23,7 @@ add_library(gpmap_core
   src/laser_scan.cc
   src/carmen_log.cc
   src/sensor_model.cc
+  src/simulator.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

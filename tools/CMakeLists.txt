@@ -4,3 +4,6 @@ target_link_libraries(gpmap-gp PRIVATE gpmap::core CLI11::CLI11)
 
 add_executable(gpmap-demo gpmap_demo.cc)
 target_link_libraries(gpmap-demo PRIVATE gpmap::core CLI11::CLI11)
+
+add_executable(gpmap-sim gpmap_sim.cc)
+target_link_libraries(gpmap-sim PRIVATE gpmap::core CLI11::CLI11)

@@ -12,10 +12,6 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
-#include <limits>
-#include <numbers>
-#include <optional>
-#include <random>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -25,77 +21,8 @@
 #include "gpmap/image.h"
 #include "gpmap/learning.h"
 #include "gpmap/probabilistic_least_squares.h"
-
-namespace {
-
-struct Wall {
-  Eigen::Vector2d a, b;
-};
-struct Disc {
-  Eigen::Vector2d centre;
-  double radius;
-};
-
-struct World {
-  std::vector<Wall> walls;
-  std::vector<Disc> discs;
-
-  void AddBox(double x0, double y0, double x1, double y1) {
-    walls.push_back({{x0, y0}, {x1, y0}});
-    walls.push_back({{x1, y0}, {x1, y1}});
-    walls.push_back({{x1, y1}, {x0, y1}});
-    walls.push_back({{x0, y1}, {x0, y0}});
-  }
-
-  // Distance along the ray from `origin` in `direction` (unit) to the first surface.
-  double Cast(const Eigen::Vector2d& origin, const Eigen::Vector2d& direction) const {
-    double best = std::numeric_limits<double>::infinity();
-    for (const Wall& wall : walls) {
-      const Eigen::Vector2d e = wall.b - wall.a;
-      const double denominator = direction.x() * e.y() - direction.y() * e.x();
-      if (std::abs(denominator) < 1e-12) continue;
-      const Eigen::Vector2d w = wall.a - origin;
-      const double t = (w.x() * e.y() - w.y() * e.x()) / denominator;
-      const double s = (w.x() * direction.y() - w.y() * direction.x()) / denominator;
-      if (t > 1e-9 && s >= 0 && s <= 1) best = std::min(best, t);
-    }
-    for (const Disc& disc : discs) {
-      const Eigen::Vector2d w = origin - disc.centre;
-      const double b = w.dot(direction);
-      const double c = w.squaredNorm() - disc.radius * disc.radius;
-      const double discriminant = b * b - c;
-      if (discriminant < 0) continue;
-      const double t = -b - std::sqrt(discriminant);
-      if (t > 1e-9) best = std::min(best, t);
-    }
-    return best;
-  }
-
-  bool Occupied(const Eigen::Vector2d& p, double thickness) const {
-    for (const Wall& wall : walls) {
-      const Eigen::Vector2d e = wall.b - wall.a;
-      const double t = std::clamp((p - wall.a).dot(e) / e.squaredNorm(), 0.0, 1.0);
-      if ((wall.a + t * e - p).norm() <= thickness) return true;
-    }
-    for (const Disc& disc : discs) {
-      if (std::abs((p - disc.centre).norm() - disc.radius) <= thickness) return true;
-    }
-    return false;
-  }
-};
-
-World MakeRoom() {
-  World world;
-  world.AddBox(0, 0, 10, 10);
-  world.AddBox(6.0, 2.0, 7.5, 3.2);
-  world.AddBox(6.0, 5.5, 7.5, 6.7);
-  world.AddBox(2.0, 7.0, 3.5, 8.0);
-  world.discs.push_back({{3.0, 3.0}, 0.6});
-  world.discs.push_back({{8.4, 4.3}, 0.35});
-  return world;
-}
-
-}  // namespace
+#include "gpmap/sensor_model.h"
+#include "gpmap/simulator.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"gpmap-demo: the thesis's simulated mapping experiment, written as PNG pictures"};
@@ -110,29 +37,22 @@ int main(int argc, char** argv) {
   app.add_option("--grid", grid, "query grid cells per side")->capture_default_str()->check(CLI::Range(2, 4000));
   CLI11_PARSE(app, argc, argv);
 
-  const World world = MakeRoom();
-  std::mt19937 random(7);
-  std::normal_distribution<double> range_noise(0.0, 0.01);
-  const double max_range = 8.0;
+  const gpmap::SimulatedWorld world = gpmap::SimulatedWorld::ThesisRoom();
+  gpmap::SimulatedLaser laser;
+  laser.beams = beams;
+  const std::vector<gpmap::LaserScan> scans =
+      gpmap::SimulateScans(world, gpmap::ThesisTrajectory(poses), laser, 7);
+  // Every beam: free space to 0.1 m short of the return (-1), the return itself (+1); beams
+  // without a return give free space up to the laser's range.
+  gpmap::SensorModel sensor({.usable_range = laser.range_max});
   gpmap::Observations measurements(2);
-  // The path: a loop through the free part of the room.
-  for (int k = 0; k < poses; ++k) {
-    const double s = 2.0 * std::numbers::pi * k / poses;
-    const Eigen::Vector2d position(5.0 - 3.2 * std::cos(s), 5.0 + 2.9 * std::sin(s) * std::cos(0.5 * s));
-    const double heading = std::atan2(2.9 * (std::cos(s) * std::cos(0.5 * s) - 0.5 * std::sin(s) * std::sin(0.5 * s)),
-                                      3.2 * std::sin(s));
-    for (int b = 0; b < beams; ++b) {
-      const double angle = heading - std::numbers::pi / 2 + std::numbers::pi * b / (beams - 1);
-      const Eigen::Vector2d direction(std::cos(angle), std::sin(angle));
-      const double hit = world.Cast(position, direction);
-      if (hit <= max_range) {
-        const double range = hit + range_noise(random);
-        measurements.AddSegment(position, position + (range - 0.1) * direction, -1.0);
-        measurements.AddPoint(Eigen::Vector2d(position + range * direction), 1.0);
-      } else {
-        measurements.AddSegment(position, position + max_range * direction, -1.0);
-      }
+  for (const gpmap::LaserScan& scan : scans) {
+    const auto converted = sensor.Convert(scan);
+    if (!converted.ok()) {
+      std::cerr << "gpmap-demo: " << converted.status() << "\n";
+      return 1;
     }
+    measurements.Append(converted->observations);
   }
 
   const auto start = std::chrono::steady_clock::now();
@@ -168,7 +88,7 @@ int main(int argc, char** argv) {
       const bool classified = p[i] >= 0.9 || p[i] <= 0.1;
       if (classified) {
         ++confident;
-        const bool truth = world.Occupied(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell), 0.75 * cell + 0.1);
+        const bool truth = world.IsOccupied(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell), 0.75 * cell + 0.1);
         correct += (p[i] >= 0.9) == truth ? 1 : 0;
       }
     }

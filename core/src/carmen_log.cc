@@ -2,6 +2,7 @@
 
 #include <zlib.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <numbers>
@@ -69,6 +70,7 @@ absl::Status ParseCarmenLine(const std::string& line, const CarmenReadOptions& o
   *is_scan = false;
   if (!tokens.Next(&kind) || kind.front() == '#') return absl::OkStatus();
   constexpr double kDegree = std::numbers::pi / 180.0;
+  double max_range = options.no_return_range;
   if (kind == "FLASER") {
     if (absl::Status status = ReadRanges(tokens, scan); !status.ok()) return status;
     const int n = static_cast<int>(scan->ranges.size());
@@ -83,12 +85,13 @@ absl::Status ParseCarmenLine(const std::string& line, const CarmenReadOptions& o
     }
     if (absl::Status status = tokens.Number(&scan->timestamp, "the timestamp"); !status.ok()) return status;
   } else if (kind == "ROBOTLASER1") {
-    double type, fov, resolution, max_range, accuracy, remission_mode;
+    double type, fov, resolution, accuracy, remission_mode;
     if (absl::Status status = tokens.Number(&type, "the laser type"); !status.ok()) return status;
     if (absl::Status status = tokens.Number(&scan->angle_min, "start_angle"); !status.ok()) return status;
     if (absl::Status status = tokens.Number(&fov, "field_of_view"); !status.ok()) return status;
     if (absl::Status status = tokens.Number(&resolution, "angular_resolution"); !status.ok()) return status;
     if (absl::Status status = tokens.Number(&max_range, "maximum_range"); !status.ok()) return status;
+    if (!(max_range > 0)) return absl::InvalidArgumentError("maximum_range must be positive");
     if (absl::Status status = tokens.Number(&accuracy, "accuracy"); !status.ok()) return status;
     if (absl::Status status = tokens.Number(&remission_mode, "remission_mode"); !status.ok()) return status;
     scan->angle_increment = resolution;
@@ -110,7 +113,7 @@ absl::Status ParseCarmenLine(const std::string& line, const CarmenReadOptions& o
     return absl::OkStatus();
   }
   scan->range_min = options.range_min;
-  scan->range_max = options.no_return_range;
+  scan->range_max = std::min(max_range, options.no_return_range);
   if (absl::Status status = scan->Validate(); !status.ok()) return status;
   *is_scan = true;
   return absl::OkStatus();

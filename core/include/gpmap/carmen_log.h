@@ -8,8 +8,9 @@
 //     tv rv forward_safety side_safety turn_axis  timestamp host logger_timestamp
 //
 // The pose taken is the (corrected) laser pose. Other records (ODOM, NEFF, PARAM, ...) and
-// comment lines starting with '#' are ignored. Readings at or above `no_return_range` mean "no
-// return"; range_max of the scans is set to it. Errors: kNotFound for a missing file,
+// comment lines starting with '#' are ignored. Readings at or above `no_return_range` (or a
+// ROBOTLASER1 record's own maximum_range, if smaller) mean "no return": it becomes the scan's
+// range_max. Errors: kNotFound for a missing file,
 // kInvalidArgument "FILE:LINE: what" for a malformed record. Stateless; thread-safe.
 #ifndef GPMAP_CARMEN_LOG_H_
 #define GPMAP_CARMEN_LOG_H_
