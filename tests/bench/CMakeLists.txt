@@ -1,4 +1,26 @@
-# Google Benchmark programs. Numbers in README.md beside this file are measured with
+# Google Benchmark programs and the comparison against peers. Numbers in README.md beside this
+# file are measured with
 #   cmake -S . -B build-bench -DGPMAP_ASSERTIONS=OFF && cmake --build build-bench -j2
 add_executable(core_benchmark core_benchmark.cc)
 target_link_libraries(core_benchmark PRIVATE gpmap::core benchmark::benchmark TBB::tbb)
+
+# The held-out-beam protocol (DESIGN.md section 5), shared by the comparison programs and tested
+# in tests/bench/evaluation_test.cc.
+add_library(gpmap_evaluation evaluation.cc)
+target_include_directories(gpmap_evaluation PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(gpmap_evaluation PUBLIC gpmap::core)
+
+find_package(octomap CONFIG QUIET)
+if(octomap_FOUND)
+  add_executable(compare_octomap compare_octomap.cc)
+  target_include_directories(compare_octomap PRIVATE ${OCTOMAP_INCLUDE_DIRS})
+  target_link_libraries(compare_octomap PRIVATE gpmap_evaluation CLI11::CLI11 ${OCTOMAP_LIBRARIES})
+else()
+  message(STATUS "liboctomap-dev not found: compare_octomap is not built")
+endif()
+
+if(GPMAP_BUILD_TESTS)
+  add_executable(evaluation_test evaluation_test.cc)
+  target_link_libraries(evaluation_test PRIVATE gpmap_evaluation GTest::gtest_main)
+  gtest_discover_tests(evaluation_test DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
+endif()
