@@ -1,13 +1,14 @@
 // gpmap-demo: the thesis's simulated experiment (section 5.3.1, figs 5.5-5.9) in one command.
 //
-// A 10 x 10 m room with boxes and discs; a robot takes 50 scans of 6 beams along a path. Each
-// beam becomes a free-space segment (label -1, the mean of the latent function along it) and,
-// where it hits, an occupied point (label +1): 600 measurements at most. They are added with
+// The simulator's 10 x 10 m room with boxes and discs; a robot takes 50 scans of 6 beams along a
+// loop. The sensor model turns each beam into a free-space segment (label -1, the mean of the
+// latent function along it) and, where it hits, an occupied point (label +1): 600 measurements
+// at most. They are added with
 // active sampling (threshold 2), alpha and beta are fitted by LOO-CV, and the map is queried on
 // a 200 x 200 grid. Writes the classified map (occupied red, free blue, unknown green) and the
 // variance map as PNG files and prints a JSON summary, including accuracy against the truth.
 //
-// This is the library's demo until the daemon and the simulator (gpmap-sim) exist.
+// This is the project's main job until the daemon exists.
 #include <chrono>
 #include <cmath>
 #include <filesystem>
