@@ -7,6 +7,7 @@ add_library(gpmap_core
   src/kernel_composite.cc
   src/observation.cc
   src/observation_covariance.cc
+  src/profile_integral_table.cc
   src/mean_function.cc
   src/gaussian_process.cc
   src/normal.cc

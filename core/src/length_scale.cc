@@ -1,5 +1,6 @@
 #include "gpmap/length_scale.h"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <sstream>
@@ -111,6 +112,31 @@ void LengthScale::Transform(const double* d, double* u) const {
         u[j] = sum;
       }
       return;
+  }
+}
+
+void LengthScale::TransformJacobian(const double* d, double* jacobian) const {
+  const int m = num_parameters();
+  std::fill(jacobian, jacobian + m * dimension_, 0.0);
+  switch (kind_) {
+    case Kind::kIsotropic:
+      for (int k = 0; k < dimension_; ++k) jacobian[k] = -d[k] / ell_[0];
+      return;
+    case Kind::kArd:
+      for (int k = 0; k < dimension_; ++k) jacobian[k * dimension_ + k] = -d[k] / ell_[k];
+      return;
+    case Kind::kFull: {
+      // u_j = sum_{i >= j} L_ij d_i: parameter (i, j) moves u_j only, by d_i (times L_ii on the
+      // log-parameterised diagonal).
+      int p = 0;
+      for (int i = 0; i < dimension_; ++i) {
+        for (int j = 0; j <= i; ++j) {
+          jacobian[p * dimension_ + j] = (i == j) ? d[i] * factor_(i, i) : d[i];
+          ++p;
+        }
+      }
+      return;
+    }
   }
 }
 

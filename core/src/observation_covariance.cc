@@ -5,11 +5,13 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <vector>
 
 #include <tbb/blocked_range2d.h>
 #include <tbb/parallel_for.h>
 
 #include "gpmap/quadrature.h"
+#include "profile_integral_table.h"
 
 namespace gpmap {
 namespace {
@@ -212,6 +214,110 @@ double SquaredExponentialPointSegment(const LengthScale& scale, const double* p,
   return std::exp(-0.5 * h2) * integral / length;
 }
 
+// Mean over segment [s, e] of g(|T(p - x)|) for a tabulated profile g, `length` = |T(e - s)|.
+// If `gradient` is not null it receives the derivatives with respect to the LengthScale's
+// parameters, taken from the same interpolant (so they are the exact derivatives of the value).
+double TabulatedPointSegment(const LengthScale& scale, const internal::ProfileIntegralTable& table,
+                             const double* p, const double* s, const double* e, double length,
+                             double* gradient) {
+  const int d = scale.dimension();
+  double w[kMaxDimension], v[kMaxDimension], tw[kMaxDimension], tv[kMaxDimension];
+  for (int k = 0; k < d; ++k) {
+    w[k] = p[k] - s[k];
+    v[k] = e[k] - s[k];
+  }
+  scale.Transform(w, tw);
+  scale.Transform(v, tv);
+  const double along = Dot(tw, tv, d) / length;
+  const double h = std::sqrt(std::max(Dot(tw, tw, d) - along * along, 0.0));
+  if (gradient == nullptr) {
+    return (table.Integral(h, length - along) - table.Integral(h, -along)) / length;
+  }
+  double g1_h, g1_u, g2_h, g2_u;
+  const double g1 = table.Integral(h, length - along, &g1_h, &g1_u);
+  const double g2 = table.Integral(h, -along, &g2_h, &g2_u);
+  const double mean = (g1 - g2) / length;
+  const int m = scale.num_parameters();
+  std::vector<double> jw(static_cast<size_t>(m) * d), jv(static_cast<size_t>(m) * d);
+  scale.TransformJacobian(w, jw.data());
+  scale.TransformJacobian(v, jv.data());
+  for (int q = 0; q < m; ++q) {
+    const double* dw = &jw[static_cast<size_t>(q) * d];
+    const double* dv = &jv[static_cast<size_t>(q) * d];
+    const double d_length = Dot(tv, dv, d) / length;
+    const double d_along = (Dot(dw, tv, d) + Dot(tw, dv, d)) / length - along * d_length / length;
+    // G is even in h, so its h-derivative vanishes at h = 0 whatever dh is.
+    const double d_h = h > 1e-12 ? (Dot(tw, dw, d) - along * d_along) / h : 0.0;
+    const double d_g1 = g1_h * d_h + g1_u * (d_length - d_along);
+    const double d_g2 = g2_h * d_h - g2_u * d_along;
+    gradient[q] = (d_g1 - d_g2) / length - mean * d_length / length;
+  }
+  return mean;
+}
+
+// Length of segment i of o in whitened coordinates.
+double WhitenedLength(const LengthScale& scale, const Observations& o, int i) {
+  const int d = o.dimension();
+  double v[kMaxDimension], tv[kMaxDimension];
+  for (int k = 0; k < d; ++k) v[k] = o.end(i)[k] - o.start(i)[k];
+  scale.Transform(v, tv);
+  return std::sqrt(Dot(tv, tv, d));
+}
+
+// Below this whitened length a tabulated mean (a difference of table values divided by the
+// length) loses accuracy; such segments use quadrature.
+constexpr double kShortestTabulatedSegment = 0.5;
+
+// Covariance (and, if `gradient` is not null, its gradient with respect to the kernel's
+// parameters [log sf2, length scale...]) of a pair involving a segment under a Matern 3/5 term,
+// from the profile's integral table. Returns false when the pair is not for the table (two
+// points, or a segment shorter than kShortestTabulatedSegment): the caller uses quadrature.
+template <class OrderFor>
+bool TabulatedTerm(const StationaryKernel& kernel, const Observations& a, int i,
+                   const Observations& b, int j, OrderFor&& order_for, double* value,
+                   double* gradient) {
+  const bool point_a = IsDegenerate(a, i);
+  const bool point_b = IsDegenerate(b, j);
+  if (point_a && point_b) return false;
+  const LengthScale& scale = kernel.length_scale();
+  const auto& table = internal::ProfileIntegralTable::Get(kernel.profile());
+  const int m = scale.num_parameters();
+  std::vector<double> metric(gradient ? m : 0), node(gradient ? m : 0);
+  double mean = 0.0;
+  if (point_a || point_b) {
+    const Observations& points = point_a ? a : b;
+    const Observations& segments = point_a ? b : a;
+    const int p = point_a ? i : j;
+    const int q = point_a ? j : i;
+    const double length = WhitenedLength(scale, segments, q);
+    if (length < kShortestTabulatedSegment) return false;
+    mean = TabulatedPointSegment(scale, table, points.start(p), segments.start(q), segments.end(q),
+                                 length, gradient ? metric.data() : nullptr);
+  } else {
+    // Outer quadrature along the longer segment of the tabulated inner integral.
+    const bool swap = SecondIsOuter(a, i, b, j);
+    const double inner_length = swap ? WhitenedLength(scale, a, i) : WhitenedLength(scale, b, j);
+    if (inner_length < kShortestTabulatedSegment) return false;
+    const int d = a.dimension();
+    const double* s1 = swap ? b.start(j) : a.start(i);
+    const double* e1 = swap ? b.end(j) : a.end(i);
+    const double* s2 = swap ? a.start(i) : b.start(j);
+    const double* e2 = swap ? a.end(i) : b.end(j);
+    const double split = Closest(s1, e1, s2, e2, d).t1;
+    ForSegmentNodes(s1, e1, d, split, order_for, [&](const double* x, double w) {
+      mean += w * TabulatedPointSegment(scale, table, x, s2, e2, inner_length,
+                                        gradient ? node.data() : nullptr);
+      for (int k = 0; k < static_cast<int>(node.size()); ++k) metric[k] += w * node[k];
+    });
+  }
+  *value = kernel.sf2() * mean;
+  if (gradient) {
+    gradient[0] = *value;  // d / d log sf2
+    for (int k = 0; k < m; ++k) gradient[1 + k] = kernel.sf2() * metric[k];
+  }
+  return true;
+}
+
 }  // namespace
 
 ObservationCovariance::ObservationCovariance(const Kernel& kernel, QuadratureOptions options)
@@ -235,7 +341,9 @@ ObservationCovariance::ObservationCovariance(const Kernel& kernel, QuadratureOpt
     const auto* stationary = dynamic_cast<const StationaryKernel*>(pending.kernel);
     const bool closed = options_.use_closed_forms && stationary &&
                         stationary->profile() == StationaryKernel::Profile::kSquaredExponential;
-    terms_.push_back({pending.kernel, pending.offset, closed});
+    const bool tabulated = options_.use_closed_forms && stationary &&
+                           internal::ProfileIntegralTable::Supports(stationary->profile());
+    terms_.push_back({pending.kernel, pending.offset, closed, tabulated});
   }
 }
 
@@ -285,6 +393,13 @@ double ObservationCovariance::EvaluateTerm(const Term& term, const Observations&
     });
     return se.sf2() * sum;
   }
+  if (term.tabulated) {
+    double value;
+    if (TabulatedTerm(static_cast<const StationaryKernel&>(*term.kernel), a, i, b, j, order_for,
+                      &value, nullptr)) {
+      return value;
+    }
+  }
   double sum = 0.0;
   ForPairNodes(a, i, b, j, order_for,
                [&](const double* x, const double* y, double w) { sum += w * term.kernel->Evaluate(x, y); });
@@ -313,7 +428,15 @@ void ObservationCovariance::EvaluateGradient(const Observations& a, int i, const
         ObservationDistance(a, i, b, j) > term.kernel->NegligibleDistance()) {
       continue;  // the gradient is as negligible as the value
     }
-    ForPairNodes(a, i, b, j, [&](double length) { return OrderFor(length, ell); },
+    auto order_for = [&](double length) { return OrderFor(length, ell); };
+    if (term.tabulated) {
+      double value;
+      if (TabulatedTerm(static_cast<const StationaryKernel&>(*term.kernel), a, i, b, j, order_for,
+                        &value, out)) {
+        continue;
+      }
+    }
+    ForPairNodes(a, i, b, j, order_for,
                  [&](const double* x, const double* y, double w) {
                    term.kernel->EvaluateWithGradient(x, y, scratch);
                    for (int p = 0; p < count; ++p) out[p] += w * scratch[p];

@@ -60,7 +60,8 @@ void BM_AssemblePointSegment(benchmark::State& state) {
 }
 BENCHMARK(BM_AssemblePointSegment)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 
-// Line-line at ell = 1: the SE closed form (semi-analytic) and Matern 3 quadrature.
+// Line-line at ell = 1: the SE closed form and Matern 3 (tabulated inner integral), both with an
+// outer Clenshaw-Curtis rule.
 void BM_AssembleSegmentSegment(benchmark::State& state, bool squared_exponential) {
   const int n = static_cast<int>(state.range(0));
   const Observations segments = RandomSegments(n, 4);
@@ -71,7 +72,7 @@ void BM_AssembleSegmentSegment(benchmark::State& state, bool squared_exponential
 }
 BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, se_closed_form, true)
     ->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, matern3_quadrature, false)
+BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, matern3, false)
     ->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 
 // Appending k (default 100) observations to a model of n, against refactorising all n + 100 from

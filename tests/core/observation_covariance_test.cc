@@ -201,6 +201,53 @@ TEST(ObservationCovarianceTest, GradientsMatchFiniteDifferences) {
   }
 }
 
+// Matern 3 and 5 line integrals come from tabulated profile integrals in whitened coordinates:
+// they must agree with quadrature for isotropic, ARD and full length scales, and their
+// gradients must be the derivatives of the values.
+TEST(ObservationCovarianceTest, TabulatedMaternAgreesWithQuadratureAndItsGradients) {
+  Eigen::MatrixXd factor(2, 2);
+  factor << 1.4, 0.0, -0.5, 0.9;
+  std::vector<std::unique_ptr<Kernel>> kernels;
+  kernels.push_back(MakeMatern3(2, 0.7, 1.3));
+  // Length scales chosen so that no quadrature order sits exactly on an integer boundary (the
+  // order is piecewise constant in ell, so finite differences across a change would jump).
+  kernels.push_back(std::make_unique<StationaryKernel>(StationaryKernel::Profile::kMatern5, 0.8,
+                                                       LengthScale::Ard(Eigen::Vector2d(0.61, 1.7))));
+  kernels.push_back(std::make_unique<StationaryKernel>(StationaryKernel::Profile::kMatern3, 2.0,
+                                                       LengthScale::Full(factor)));
+  Geometry g = MakeGeometry();
+  Observations all = g.points;
+  all.Append(g.segments);
+  all.AddSegment(Eigen::Vector2d(0.2, 0.1), Eigen::Vector2d(0.25, 0.12), -1.0);  // short: quadrature
+  QuadratureOptions quadrature_only;
+  quadrature_only.use_closed_forms = false;
+  quadrature_only.nodes_per_length_scale = 30;
+  quadrature_only.max_order = 512;
+  for (auto& kernel : kernels) {
+    ObservationCovariance tabulated(*kernel);
+    ObservationCovariance reference(*kernel, quadrature_only);
+    const Eigen::MatrixXd a = tabulated.Matrix(all);
+    const Eigen::MatrixXd b = reference.Matrix(all);
+    EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 2e-6 * kernel->Evaluate(all.start(0), all.start(0)))
+        << kernel->Describe();
+    const std::vector<Eigen::MatrixXd> gradients = tabulated.MatrixGradients(all);
+    const Eigen::VectorXd theta = kernel->GetParameters();
+    for (int q = 0; q < kernel->num_parameters(); ++q) {
+      const double h = 1e-6;
+      Eigen::VectorXd plus = theta, minus = theta;
+      plus[q] += h;
+      minus[q] -= h;
+      kernel->SetParameters(plus);
+      const Eigen::MatrixXd up = tabulated.Matrix(all);
+      kernel->SetParameters(minus);
+      const Eigen::MatrixXd down = tabulated.Matrix(all);
+      kernel->SetParameters(theta);
+      EXPECT_LT((gradients[q] - (up - down) / (2 * h)).cwiseAbs().maxCoeff(), 1e-6)
+          << kernel->Describe() << " parameter " << q;
+    }
+  }
+}
+
 TEST(ObservationCovarianceTest, PairsBeyondTheNegligibleDistanceAreExactlyZero) {
   auto kernel = MakeSquaredExponential(2, 0.5, 1.0);
   ObservationCovariance covariance(*kernel);
@@ -230,11 +277,15 @@ TEST(ObservationCovarianceTest, QuadratureOrderFollowsLengthOverLengthScale) {
   observations.AddSegment(Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(10.0, 0.0), -1.0);
   const double reference = ReferencePointSegment(
       *kernel, Eigen::Vector2d(3.0, 0.1), Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(10.0, 0.0));
+  // Quadrature only (Matern 3 point-segment pairs otherwise come from the profile table).
   QuadratureOptions coarse;
   coarse.nodes_per_length_scale = 0.5;
   coarse.min_order = 2;
+  coarse.use_closed_forms = false;
+  QuadratureOptions standard;
+  standard.use_closed_forms = false;
   ObservationCovariance coarse_covariance(*kernel, coarse);
-  ObservationCovariance default_covariance(*kernel);
+  ObservationCovariance default_covariance(*kernel, standard);
   const double coarse_error = std::abs(coarse_covariance.Evaluate(observations, 0, observations, 1) - reference);
   const double default_error = std::abs(default_covariance.Evaluate(observations, 0, observations, 1) - reference);
   EXPECT_LT(default_error, 1e-6 * reference);

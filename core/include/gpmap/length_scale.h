@@ -38,6 +38,8 @@ class LengthScale {
 
   // u = L^T d with r^2 = |u|^2 (for ARD/isotropic, u_i = d_i / ell_i).
   void Transform(const double* d, double* u) const;
+  // jacobian[p * dimension() + k] = d u_k / d parameter p for u = Transform(d).
+  void TransformJacobian(const double* d, double* jacobian) const;
   double SquaredDistance(const double* a, const double* b) const;
   // Gradient of r^2 with respect to the parameters, given d = a - b.
   void SquaredDistanceGradient(const double* d, double* gradient) const;

@@ -12,7 +12,12 @@
 // its own length scale asks for). For squared-exponential terms (any LengthScale) the
 // point-segment mean has a closed form in erf and the segment-segment mean is a 1D quadrature
 // of that closed form (semi-analytic); values use these closed forms when
-// use_closed_forms is set, gradients always use quadrature of the kernel gradient.
+// use_closed_forms is set, gradients always use quadrature of the kernel gradient. Matern 3 and
+// 5 terms get the same treatment from a tabulated line integral of their profile (bicubic
+// interpolation, ~1e-8 of the prior variance; segments shorter than half a length scale use
+// quadrature, where dividing by the length would magnify the table's error).
+// The order is piecewise constant in the length scale, so covariances are smooth in the
+// hyperparameters between order changes (and jump by the quadrature error across one).
 // Point-point entries of assembled matrices are computed in vectorised blocks
 // (Kernel::AddBlock); pairs whose distance exceeds the kernel's NegligibleDistance() are 0.
 //
@@ -71,6 +76,7 @@ class ObservationCovariance {
     const Kernel* kernel;
     int parameter_offset;
     bool closed_form;  // squared exponential
+    bool tabulated;    // Matern 3 or 5: line integrals from ProfileIntegralTable
   };
   double EvaluateTerm(const Term& term, const Observations& a, int i, const Observations& b,
                       int j) const;
