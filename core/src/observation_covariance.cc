@@ -192,26 +192,41 @@ double ErfDifference(double x1, double x2) {
   return std::erf(x2) - std::erf(x1);
 }
 
-// Mean over segment [s, e] of exp(-|T(p - x)|^2 / 2) (unit-variance SE in whitened space).
-double SquaredExponentialPointSegment(const LengthScale& scale, const double* p, const double* s,
-                                      const double* e) {
+// A point and a segment [s, e] in whitened coordinates (u = T x): the offsets tw = T(p - s) and
+// tv = T(e - s), the segment's length, the position of the foot of the perpendicular from p
+// along it, and the squared distance of p from its line.
+struct WhitenedPair {
+  double tw[kMaxDimension], tv[kMaxDimension];
+  double length, along, h2;
+};
+
+WhitenedPair Whiten(const LengthScale& scale, const double* p, const double* s, const double* e) {
   const int d = scale.dimension();
-  double w[kMaxDimension], v[kMaxDimension], tw[kMaxDimension], tv[kMaxDimension];
+  double w[kMaxDimension], v[kMaxDimension];
   for (int k = 0; k < d; ++k) {
     w[k] = p[k] - s[k];
     v[k] = e[k] - s[k];
   }
-  scale.Transform(w, tw);
-  scale.Transform(v, tv);
-  const double length = std::sqrt(Dot(tv, tv, d));
-  const double ww = Dot(tw, tw, d);
-  if (length <= kDegenerateLength) return std::exp(-0.5 * ww);
-  const double along = Dot(tw, tv, d) / length;
-  const double h2 = std::max(ww - along * along, 0.0);
+  WhitenedPair pair;
+  scale.Transform(w, pair.tw);
+  scale.Transform(v, pair.tv);
+  pair.length = std::sqrt(Dot(pair.tv, pair.tv, d));
+  const double ww = Dot(pair.tw, pair.tw, d);
+  pair.along = pair.length > kDegenerateLength ? Dot(pair.tw, pair.tv, d) / pair.length : 0.0;
+  pair.h2 = pair.length > kDegenerateLength ? std::max(ww - pair.along * pair.along, 0.0) : ww;
+  return pair;
+}
+
+// Mean over segment [s, e] of exp(-|T(p - x)|^2 / 2) (unit-variance SE in whitened space).
+double SquaredExponentialPointSegment(const LengthScale& scale, const double* p, const double* s,
+                                      const double* e) {
+  const WhitenedPair pair = Whiten(scale, p, s, e);
+  if (pair.length <= kDegenerateLength) return std::exp(-0.5 * pair.h2);
   constexpr double kInverseSqrt2 = 0.70710678118654752;
-  const double integral = std::sqrt(std::numbers::pi / 2.0) *
-                          ErfDifference(-along * kInverseSqrt2, (length - along) * kInverseSqrt2);
-  return std::exp(-0.5 * h2) * integral / length;
+  const double integral =
+      std::sqrt(std::numbers::pi / 2.0) *
+      ErfDifference(-pair.along * kInverseSqrt2, (pair.length - pair.along) * kInverseSqrt2);
+  return std::exp(-0.5 * pair.h2) * integral / pair.length;
 }
 
 // Mean over segment [s, e] of g(|T(p - x)|) for a tabulated profile g, `length` = |T(e - s)|.
@@ -221,15 +236,11 @@ double TabulatedPointSegment(const LengthScale& scale, const internal::ProfileIn
                              const double* p, const double* s, const double* e, double length,
                              double* gradient) {
   const int d = scale.dimension();
-  double w[kMaxDimension], v[kMaxDimension], tw[kMaxDimension], tv[kMaxDimension];
-  for (int k = 0; k < d; ++k) {
-    w[k] = p[k] - s[k];
-    v[k] = e[k] - s[k];
-  }
-  scale.Transform(w, tw);
-  scale.Transform(v, tv);
-  const double along = Dot(tw, tv, d) / length;
-  const double h = std::sqrt(std::max(Dot(tw, tw, d) - along * along, 0.0));
+  const WhitenedPair pair = Whiten(scale, p, s, e);
+  const double* tw = pair.tw;
+  const double* tv = pair.tv;
+  const double along = pair.along;
+  const double h = std::sqrt(pair.h2);
   if (gradient == nullptr) {
     return (table.Integral(h, length - along) - table.Integral(h, -along)) / length;
   }
@@ -237,6 +248,11 @@ double TabulatedPointSegment(const LengthScale& scale, const internal::ProfileIn
   const double g1 = table.Integral(h, length - along, &g1_h, &g1_u);
   const double g2 = table.Integral(h, -along, &g2_h, &g2_u);
   const double mean = (g1 - g2) / length;
+  double w[kMaxDimension], v[kMaxDimension];
+  for (int k = 0; k < d; ++k) {
+    w[k] = p[k] - s[k];
+    v[k] = e[k] - s[k];
+  }
   const int m = scale.num_parameters();
   std::vector<double> jw(static_cast<size_t>(m) * d), jv(static_cast<size_t>(m) * d);
   scale.TransformJacobian(w, jw.data());

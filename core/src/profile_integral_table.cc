@@ -85,33 +85,19 @@ ProfileIntegralTable::ProfileIntegralTable(StationaryKernel::Profile profile) : 
 }
 
 double ProfileIntegralTable::Integral(double h, double u) const {
-  const double sign = u < 0 ? -1.0 : 1.0;
-  u = std::min(std::abs(u), radius_);
-  if (h >= radius_) return 0.0;
-  // Cell and fractions; samples at index - 1 .. index + 2, mirrored across 0 (G is even in h
-  // and odd in u).
-  const double x = h / step_, y = u / step_;
-  const int i = std::min(static_cast<int>(x), size_ - 3);
-  const int j = std::min(static_cast<int>(y), size_ - 3);
-  const auto wi = CubicWeights(x - i);
-  const auto wj = CubicWeights(y - j);
-  double result = 0.0;
-  for (int a = 0; a < 4; ++a) {
-    const int row = std::abs(i - 1 + a);
-    double inner = 0.0;
-    for (int b = 0; b < 4; ++b) {
-      const int column = j - 1 + b;
-      const double value = values_[static_cast<size_t>(row) * size_ + std::abs(column)];
-      inner += wj[b] * (column < 0 ? -value : value);
-    }
-    result += wi[a] * inner;
-  }
-  return sign * result;
+  return Interpolate<false>(h, u, nullptr, nullptr);
 }
 
 double ProfileIntegralTable::Integral(double h, double u, double* d_dh, double* d_du) const {
-  *d_dh = 0.0;
-  *d_du = 0.0;
+  return Interpolate<true>(h, u, d_dh, d_du);
+}
+
+template <bool kDerivatives>
+double ProfileIntegralTable::Interpolate(double h, double u, double* d_dh, double* d_du) const {
+  if constexpr (kDerivatives) {
+    *d_dh = 0.0;
+    *d_du = 0.0;
+  }
   const double sign = u < 0 ? -1.0 : 1.0;
   const bool saturated = std::abs(u) >= radius_;
   u = std::min(std::abs(u), radius_);
@@ -123,8 +109,11 @@ double ProfileIntegralTable::Integral(double h, double u, double* d_dh, double* 
   const int j = std::min(static_cast<int>(y), size_ - 3);
   const auto wi = CubicWeights(x - i);
   const auto wj = CubicWeights(y - j);
-  const auto di = CubicWeightDerivatives(x - i);
-  const auto dj = CubicWeightDerivatives(y - j);
+  std::array<double, 4> di{}, dj{};
+  if constexpr (kDerivatives) {
+    di = CubicWeightDerivatives(x - i);
+    dj = CubicWeightDerivatives(y - j);
+  }
   double result = 0.0, along_h = 0.0, along_u = 0.0;
   for (int a = 0; a < 4; ++a) {
     const int row = std::abs(i - 1 + a);
@@ -134,14 +123,18 @@ double ProfileIntegralTable::Integral(double h, double u, double* d_dh, double* 
       double value = values_[static_cast<size_t>(row) * size_ + std::abs(column)];
       if (column < 0) value = -value;
       inner += wj[b] * value;
-      inner_du += dj[b] * value;
+      if constexpr (kDerivatives) inner_du += dj[b] * value;
     }
     result += wi[a] * inner;
-    along_h += di[a] * inner;
-    along_u += wi[a] * inner_du;
+    if constexpr (kDerivatives) {
+      along_h += di[a] * inner;
+      along_u += wi[a] * inner_du;
+    }
   }
-  *d_dh = sign * along_h / step_;
-  *d_du = saturated ? 0.0 : along_u / step_;  // odd in u: the derivative is even
+  if constexpr (kDerivatives) {
+    *d_dh = sign * along_h / step_;
+    *d_du = saturated ? 0.0 : along_u / step_;  // odd in u: the derivative is even
+  }
   return sign * result;
 }
 

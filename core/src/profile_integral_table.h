@@ -34,6 +34,8 @@ class ProfileIntegralTable {
 
  private:
   ProfileIntegralTable(StationaryKernel::Profile profile);
+  template <bool kDerivatives>
+  double Interpolate(double h, double u, double* d_dh, double* d_du) const;
 
   double step_;
   double radius_;
