@@ -41,6 +41,14 @@ class Parser {
     return false;
   }
 
+  // A run of letters and digits (possibly empty) after any spaces.
+  std::string Identifier() {
+    SkipSpace();
+    const size_t start = position_;
+    while (position_ < text_.size() && std::isalnum(static_cast<unsigned char>(text_[position_]))) ++position_;
+    return std::string(text_.substr(start, position_ - start));
+  }
+
   absl::StatusOr<std::unique_ptr<Kernel>> Expression() {
     auto left = Product();
     if (!left.ok()) return left;
@@ -83,19 +91,13 @@ class Parser {
       if (!Accept(')')) return Error("expected ')'");
       return inner;
     }
-    SkipSpace();
-    const size_t start = position_;
-    while (position_ < text_.size() && std::isalnum(static_cast<unsigned char>(text_[position_]))) ++position_;
-    const std::string name(text_.substr(start, position_ - start));
+    const std::string name = Identifier();
     if (name.empty()) return Error("expected a kernel name");
     if (!Accept('(')) return Error("expected '(' after " + name);
     std::map<std::string, std::vector<double>> arguments;
     if (!Accept(')')) {
       do {
-        SkipSpace();
-        const size_t key_start = position_;
-        while (position_ < text_.size() && std::isalnum(static_cast<unsigned char>(text_[position_]))) ++position_;
-        const std::string key(text_.substr(key_start, position_ - key_start));
+        const std::string key = Identifier();
         if (key.empty()) return Error("expected a parameter name");
         if (!Accept('=')) return Error("expected '=' after " + key);
         std::vector<double> values;

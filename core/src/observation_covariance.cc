@@ -135,7 +135,10 @@ bool SecondIsOuter(const Observations& a, int i, const Observations& b, int j) {
   return false;
 }
 
-double ObservationDistance(const Observations& a, int i, const Observations& b, int j) {
+// The distance used for the negligible-distance cutoff: 0 for two points (never cut: their
+// covariance is one kernel evaluation anyway), else the exact distance between the observations.
+double PairDistance(const Observations& a, int i, const Observations& b, int j) {
+  if (!a.is_segment(i) && !b.is_segment(j)) return 0.0;
   const int d = a.dimension();
   if (IsDegenerate(a, i) && IsDegenerate(b, j)) return std::sqrt(SquaredDistance(a.start(i), b.start(j), d));
   if (IsDegenerate(a, i)) return PointSegmentDistance(a.start(i), b.start(j), b.end(j), d);
@@ -374,13 +377,10 @@ int ObservationCovariance::OrderFor(double length, double characteristic_length)
 }
 
 double ObservationCovariance::EvaluateTerm(const Term& term, const Observations& a, int i,
-                                           const Observations& b, int j) const {
+                                           const Observations& b, int j, double distance) const {
   const double ell = term.kernel->CharacteristicLength();
   auto order_for = [&](double length) { return OrderFor(length, ell); };
-  if ((a.is_segment(i) || b.is_segment(j)) &&
-      ObservationDistance(a, i, b, j) > term.kernel->NegligibleDistance()) {
-    return 0.0;
-  }
+  if (distance > term.kernel->NegligibleDistance()) return 0.0;
   if (term.closed_form) {
     const auto& se = static_cast<const StationaryKernel&>(*term.kernel);
     const bool point_a = IsDegenerate(a, i);
@@ -425,8 +425,9 @@ double ObservationCovariance::EvaluateTerm(const Term& term, const Observations&
 double ObservationCovariance::Evaluate(const Observations& a, int i, const Observations& b,
                                        int j) const {
   assert(a.dimension() == kernel_->dimension() && b.dimension() == kernel_->dimension());
+  const double distance = PairDistance(a, i, b, j);
   double sum = 0.0;
-  for (const Term& term : terms_) sum += EvaluateTerm(term, a, i, b, j);
+  for (const Term& term : terms_) sum += EvaluateTerm(term, a, i, b, j, distance);
   return sum;
 }
 
@@ -436,14 +437,12 @@ void ObservationCovariance::EvaluateGradient(const Observations& a, int i, const
   std::fill(gradient, gradient + total, 0.0);
   double scratch[128];
   assert(total <= 128);
+  const double distance = PairDistance(a, i, b, j);
   for (const Term& term : terms_) {
     const int count = term.kernel->num_parameters();
     double* out = gradient + term.parameter_offset;
     const double ell = term.kernel->CharacteristicLength();
-    if ((a.is_segment(i) || b.is_segment(j)) &&
-        ObservationDistance(a, i, b, j) > term.kernel->NegligibleDistance()) {
-      continue;  // the gradient is as negligible as the value
-    }
+    if (distance > term.kernel->NegligibleDistance()) continue;  // as negligible as the value
     auto order_for = [&](double length) { return OrderFor(length, ell); };
     if (term.tabulated) {
       double value;

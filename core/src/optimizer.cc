@@ -186,13 +186,18 @@ OptimizerSummary Anneal(Counted& counted, const Eigen::VectorXd& start,
 
 }  // namespace
 
+constexpr std::pair<const char*, OptimizerAlgorithm> kAlgorithmNames[] = {
+    {"lbfgs", OptimizerAlgorithm::kLbfgs},
+    {"slsqp", OptimizerAlgorithm::kSlsqp},
+    {"neldermead", OptimizerAlgorithm::kNelderMead},
+    {"direct", OptimizerAlgorithm::kDirect},
+    {"crs", OptimizerAlgorithm::kCrs},
+    {"mlsl", OptimizerAlgorithm::kMlsl},
+    {"sa", OptimizerAlgorithm::kSimulatedAnnealing},
+};
+
 bool ParseOptimizerAlgorithm(const std::string& name, OptimizerAlgorithm* algorithm) {
-  static const std::pair<const char*, OptimizerAlgorithm> kNames[] = {
-      {"lbfgs", OptimizerAlgorithm::kLbfgs},       {"slsqp", OptimizerAlgorithm::kSlsqp},
-      {"neldermead", OptimizerAlgorithm::kNelderMead}, {"direct", OptimizerAlgorithm::kDirect},
-      {"crs", OptimizerAlgorithm::kCrs},           {"mlsl", OptimizerAlgorithm::kMlsl},
-      {"sa", OptimizerAlgorithm::kSimulatedAnnealing}};
-  for (const auto& [text, value] : kNames) {
+  for (const auto& [text, value] : kAlgorithmNames) {
     if (name == text) {
       *algorithm = value;
       return true;
@@ -202,21 +207,8 @@ bool ParseOptimizerAlgorithm(const std::string& name, OptimizerAlgorithm* algori
 }
 
 std::string OptimizerAlgorithmName(OptimizerAlgorithm algorithm) {
-  switch (algorithm) {
-    case OptimizerAlgorithm::kLbfgs:
-      return "lbfgs";
-    case OptimizerAlgorithm::kSlsqp:
-      return "slsqp";
-    case OptimizerAlgorithm::kNelderMead:
-      return "neldermead";
-    case OptimizerAlgorithm::kDirect:
-      return "direct";
-    case OptimizerAlgorithm::kCrs:
-      return "crs";
-    case OptimizerAlgorithm::kMlsl:
-      return "mlsl";
-    case OptimizerAlgorithm::kSimulatedAnnealing:
-      return "sa";
+  for (const auto& [text, value] : kAlgorithmNames) {
+    if (value == algorithm) return text;
   }
   return "?";
 }

@@ -59,6 +59,21 @@ double ReferenceSegmentSegment(const Kernel& k, const Eigen::Vector2d& s1,
   }, 1e-11);
 }
 
+// Central finite difference of covariance.Matrix(all) in kernel parameter q.
+Eigen::MatrixXd NumericMatrixGradient(Kernel& kernel, const ObservationCovariance& covariance,
+                                      const Observations& all, int q, double h) {
+  const Eigen::VectorXd theta = kernel.GetParameters();
+  Eigen::VectorXd plus = theta, minus = theta;
+  plus[q] += h;
+  minus[q] -= h;
+  kernel.SetParameters(plus);
+  const Eigen::MatrixXd up = covariance.Matrix(all);
+  kernel.SetParameters(minus);
+  const Eigen::MatrixXd down = covariance.Matrix(all);
+  kernel.SetParameters(theta);
+  return (up - down) / (2 * h);
+}
+
 struct Geometry {
   Observations points{2};
   Observations segments{2};
@@ -182,21 +197,11 @@ TEST(ObservationCovarianceTest, GradientsMatchFiniteDifferences) {
   Geometry g = MakeGeometry();
   Observations all = g.points;
   all.Append(g.segments);
-  const Eigen::VectorXd theta = kernel->GetParameters();
   ObservationCovariance covariance(*kernel);
   const std::vector<Eigen::MatrixXd> gradients = covariance.MatrixGradients(all);
   ASSERT_EQ(static_cast<int>(gradients.size()), kernel->num_parameters());
   for (int q = 0; q < kernel->num_parameters(); ++q) {
-    const double h = 1e-5;
-    Eigen::VectorXd plus = theta, minus = theta;
-    plus[q] += h;
-    minus[q] -= h;
-    kernel->SetParameters(plus);
-    const Eigen::MatrixXd up = covariance.Matrix(all);
-    kernel->SetParameters(minus);
-    const Eigen::MatrixXd down = covariance.Matrix(all);
-    kernel->SetParameters(theta);
-    const Eigen::MatrixXd numeric = (up - down) / (2 * h);
+    const Eigen::MatrixXd numeric = NumericMatrixGradient(*kernel, covariance, all, q, 1e-5);
     EXPECT_LT((gradients[q] - numeric).cwiseAbs().maxCoeff(), 1e-6) << "parameter " << q;
   }
 }
@@ -231,18 +236,9 @@ TEST(ObservationCovarianceTest, TabulatedMaternAgreesWithQuadratureAndItsGradien
     EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 2e-6 * kernel->Evaluate(all.start(0), all.start(0)))
         << kernel->Describe();
     const std::vector<Eigen::MatrixXd> gradients = tabulated.MatrixGradients(all);
-    const Eigen::VectorXd theta = kernel->GetParameters();
     for (int q = 0; q < kernel->num_parameters(); ++q) {
-      const double h = 1e-6;
-      Eigen::VectorXd plus = theta, minus = theta;
-      plus[q] += h;
-      minus[q] -= h;
-      kernel->SetParameters(plus);
-      const Eigen::MatrixXd up = tabulated.Matrix(all);
-      kernel->SetParameters(minus);
-      const Eigen::MatrixXd down = tabulated.Matrix(all);
-      kernel->SetParameters(theta);
-      EXPECT_LT((gradients[q] - (up - down) / (2 * h)).cwiseAbs().maxCoeff(), 1e-6)
+      const Eigen::MatrixXd numeric = NumericMatrixGradient(*kernel, tabulated, all, q, 1e-6);
+      EXPECT_LT((gradients[q] - numeric).cwiseAbs().maxCoeff(), 1e-6)
           << kernel->Describe() << " parameter " << q;
     }
   }

@@ -78,8 +78,9 @@ class ObservationCovariance {
     bool closed_form;  // squared exponential
     bool tabulated;    // Matern 3 or 5: line integrals from ProfileIntegralTable
   };
+  // `distance` between the two observations, computed once per pair for all terms.
   double EvaluateTerm(const Term& term, const Observations& a, int i, const Observations& b,
-                      int j) const;
+                      int j, double distance) const;
   int OrderFor(double length, double characteristic_length) const;
   // out(rows[r] - row_offset, columns[c]) = k(point rows[r] of a, point columns[c] of b), by
   // vectorised kernel blocks (Kernel::AddBlock).
