@@ -25,9 +25,18 @@ add_library(gpmap_core
   src/carmen_log.cc
   src/sensor_model.cc
   src/simulator.cc
+  src/submap.cc
+  src/occupancy_map.cc
+  src/map_snapshot.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(gpmap_core
   PUBLIC Eigen3::Eigen absl::status absl::statusor
   PRIVATE TBB::tbb NLopt::nlopt PNG::PNG ZLIB::ZLIB)
+
+# The YAML `map:` section of config files (gpmap-replay, gpmapd).
+find_package(yaml-cpp REQUIRED)
+add_library(gpmap_config src/map_config.cc)
+add_library(gpmap::config ALIAS gpmap_config)
+target_link_libraries(gpmap_config PUBLIC gpmap::core PRIVATE yaml-cpp)

@@ -28,3 +28,4 @@ target_compile_definitions(carmen_log_test PRIVATE GPMAP_SHARED_DATA_DIR="${PROJ
 gpmap_test(sensor_model_test core/sensor_model_test.cc)
 gpmap_test(map_server_format_test core/map_server_format_test.cc)
 gpmap_test(simulator_test core/simulator_test.cc)
+gpmap_test(submap_test core/submap_test.cc)

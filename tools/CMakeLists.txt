@@ -7,3 +7,6 @@ target_link_libraries(gpmap-demo PRIVATE gpmap::core CLI11::CLI11)
 
 add_executable(gpmap-sim gpmap_sim.cc)
 target_link_libraries(gpmap-sim PRIVATE gpmap::core CLI11::CLI11)
+
+add_executable(gpmap-replay gpmap_replay.cc)
+target_link_libraries(gpmap-replay PRIVATE gpmap::core gpmap::config CLI11::CLI11)

@@ -1,5 +1,6 @@
 #include "gpmap/committee.h"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 
@@ -25,35 +26,48 @@ bool Factor(const Eigen::MatrixXd& matrix, Eigen::LLT<Eigen::MatrixXd>* llt) {
 
 }  // namespace
 
+FusedEstimate FusePoint(const double* means, const double* variances, int count,
+                        double prior_variance, CommitteeKind kind, double prior_mean) {
+  const double prior_precision = 1.0 / prior_variance;
+  double precision = 0.0, weighted = 0.0, weight_sum = 0.0;
+  for (int i = 0; i < count; ++i) {
+    // Floor the expert variance so a (numerically) exact expert does not divide by zero.
+    const double variance = std::max(variances[i], 1e-300);
+    const double weight = kind == CommitteeKind::kSlim
+                              ? 1.0
+                              : 0.5 * (std::log(prior_variance) - std::log(variance));
+    precision += weight / variance;
+    weighted += weight * means[i] / variance;
+    weight_sum += weight;
+  }
+  // Prior correction: subtract the prior counted (sum of weights - 1) times too often.
+  const double correction = weight_sum - 1.0;
+  precision -= correction * prior_precision;
+  weighted -= correction * prior_precision * prior_mean;
+  // With no experts, or experts that know nothing, precision equals the prior's.
+  precision = std::max(precision, 1e-300);
+  return {weighted / precision, 1.0 / precision};
+}
+
 Prediction FuseDiagonal(const std::vector<Prediction>& experts,
                         const Eigen::VectorXd& prior_variance, CommitteeKind kind,
                         const Eigen::VectorXd& prior_mean) {
   const int m = static_cast<int>(prior_variance.size());
-  const bool has_mean = prior_mean.size() > 0;
+  const int count = static_cast<int>(experts.size());
   Prediction fused;
   fused.mean.resize(m);
   fused.variance.resize(m);
+  std::vector<double> means(count), variances(count);
   for (int q = 0; q < m; ++q) {
-    const double prior_precision = 1.0 / prior_variance[q];
-    double precision = 0.0, weighted = 0.0, weight_sum = 0.0;
-    for (const Prediction& expert : experts) {
-      // Floor the expert variance so a (numerically) exact expert does not divide by zero.
-      const double variance = std::max(expert.variance[q], 1e-300);
-      const double weight = kind == CommitteeKind::kSlim
-                                ? 1.0
-                                : 0.5 * (std::log(prior_variance[q]) - std::log(variance));
-      precision += weight / variance;
-      weighted += weight * expert.mean[q] / variance;
-      weight_sum += weight;
+    for (int i = 0; i < count; ++i) {
+      means[i] = experts[i].mean[q];
+      variances[i] = experts[i].variance[q];
     }
-    // Prior correction: subtract the prior counted (sum of weights - 1) times too often.
-    const double correction = weight_sum - 1.0;
-    precision -= correction * prior_precision;
-    if (has_mean) weighted -= correction * prior_precision * prior_mean[q];
-    // With no experts, or experts that know nothing, precision equals the prior's.
-    precision = std::max(precision, 1e-300);
-    fused.variance[q] = 1.0 / precision;
-    fused.mean[q] = weighted / precision;
+    const FusedEstimate estimate = FusePoint(means.data(), variances.data(), count,
+                                             prior_variance[q], kind,
+                                             prior_mean.size() ? prior_mean[q] : 0.0);
+    fused.mean[q] = estimate.mean;
+    fused.variance[q] = estimate.variance;
   }
   return fused;
 }

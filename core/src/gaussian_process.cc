@@ -208,6 +208,49 @@ absl::Status GaussianProcess::Append(const Observations& added) {
   return absl::OkStatus();
 }
 
+absl::Status GaussianProcess::AppendWhitened(const Observations& one,
+                                             const Eigen::Ref<const Eigen::VectorXd>& whitened) {
+  if (one.dimension() != kernel_->dimension() || one.size() != 1) {
+    return absl::InvalidArgumentError("AppendWhitened takes one observation of the kernel's dimension");
+  }
+  const int n = size();
+  if (whitened.size() != n) return absl::InvalidArgumentError("whitened column has the wrong size");
+  if (n == 0) return Fit(one);
+  const double prior = covariance_.Evaluate(one, 0, one, 0);
+  const double noise = NoiseOf(one, 0);
+  const double schur = prior + noise - whitened.squaredNorm();
+  const double base = options_.initial_relative_jitter * std::max(prior, 1e-300);
+  FactorizationReport report;
+  double jitter = 0.0;
+  for (int attempt = 1;; ++attempt) {
+    if (attempt > 1) jitter = base * std::pow(10.0, attempt - 2);
+    if (std::isfinite(schur) && schur + jitter > 0.0) {
+      report.attempts = attempt;
+      report.jitter = jitter;
+      report.jittered_observations = jitter > 0.0 ? 1 : 0;
+      break;
+    }
+    if (attempt > options_.max_jitter_attempts) {
+      return absl::FailedPreconditionError(
+          "appended observation makes the covariance matrix singular even with the largest "
+          "jitter (a duplicate noise-free observation?)");
+    }
+  }
+  const double l22 = std::sqrt(schur + jitter);
+  ReserveFactor(n + 1, n);
+  factor_storage_.block(n, 0, 1, n) = whitened.transpose();
+  factor_storage_(n, n) = l22;
+  factor_storage_.block(0, n, n, 1).setZero();
+  const double residual = one.target(0) - mean_->EvaluateAll(one)[0] - whitened.dot(z_);
+  z_.conservativeResize(n + 1);
+  z_[n] = residual / l22;
+  noise_.conservativeResize(n + 1);
+  noise_[n] = noise + jitter;
+  observations_.Append(one);
+  report_ = report;
+  return absl::OkStatus();
+}
+
 void GaussianProcess::RemoveLast(int count) {
   assert(count >= 0 && count <= size());
   const int keep = size() - count;
@@ -279,6 +322,23 @@ Prediction GaussianProcess::Predict(const Observations& queries, bool full_covar
     prediction.variance.segment(begin, count) -= v.colwise().squaredNorm().transpose();
   });
   // Rounding can leave tiny negative variances where the data pin the function down.
+  prediction.variance = prediction.variance.cwiseMax(0.0);
+  return prediction;
+}
+
+Prediction GaussianProcess::PredictWhitened(const Observations& queries,
+                                            Eigen::MatrixXd* whitened) const {
+  assert(queries.dimension() == kernel_->dimension());
+  const int n = size();
+  Prediction prediction;
+  prediction.mean = mean_->EvaluateAll(queries);
+  prediction.variance = covariance_.PriorVariances(queries);
+  *whitened = covariance_.Cross(observations_, queries);
+  if (n == 0 || queries.empty()) return prediction;
+  ParallelLowerSolveInPlace(factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>(),
+                            *whitened);
+  prediction.mean.noalias() += whitened->transpose() * z_;
+  prediction.variance -= whitened->colwise().squaredNorm().transpose();
   prediction.variance = prediction.variance.cwiseMax(0.0);
   return prediction;
 }

@@ -12,11 +12,12 @@ target_link_libraries(gpmap_evaluation PUBLIC gpmap::core)
 
 find_package(octomap CONFIG QUIET)
 if(octomap_FOUND)
-  add_executable(compare_octomap compare_octomap.cc)
-  target_include_directories(compare_octomap PRIVATE ${OCTOMAP_INCLUDE_DIRS})
-  target_link_libraries(compare_octomap PRIVATE gpmap_evaluation CLI11::CLI11 ${OCTOMAP_LIBRARIES})
+  add_executable(compare_maps compare_maps.cc)
+  target_include_directories(compare_maps PRIVATE ${OCTOMAP_INCLUDE_DIRS})
+  target_link_libraries(compare_maps PRIVATE gpmap_evaluation gpmap::config CLI11::CLI11
+                        ${OCTOMAP_LIBRARIES})
 else()
-  message(STATUS "liboctomap-dev not found: compare_octomap is not built")
+  message(STATUS "liboctomap-dev not found: compare_maps is not built")
 endif()
 
 if(GPMAP_BUILD_TESTS)

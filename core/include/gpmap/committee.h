@@ -24,6 +24,15 @@ namespace gpmap {
 
 enum class CommitteeKind { kSlim, kRobust };
 
+// One query point: fuses `count` experts' means and variances (arrays of `count`) against the
+// prior (prior_variance > 0, prior_mean). With count = 0 the result is the prior.
+struct FusedEstimate {
+  double mean = 0.0;
+  double variance = 0.0;
+};
+FusedEstimate FusePoint(const double* means, const double* variances, int count,
+                        double prior_variance, CommitteeKind kind, double prior_mean = 0.0);
+
 // Per-point fusion. Every expert's mean/variance has one entry per query; `prior_variance`
 // likewise (and `prior_mean`, if not empty).
 Prediction FuseDiagonal(const std::vector<Prediction>& experts,

@@ -71,6 +71,11 @@ class GaussianProcess {
   absl::Status Fit(const Observations& observations);
   // Appends observations and extends the factor (eqs 4.7-4.9; O(n^2 k + k^3)).
   absl::Status Append(const Observations& observations);
+  // Appends one observation whose whitened cross-covariance w = L^-1 K(X, o) (size() values)
+  // the caller already has, e.g. from PredictWhitened(): the new factor row is [w^T, l22] with
+  // l22^2 = k(o, o) + noise - |w|^2, so no covariance column and no solve is recomputed
+  // (O(n) instead of O(n^2)). Jitter and errors as Append().
+  absl::Status AppendWhitened(const Observations& one, const Eigen::Ref<const Eigen::VectorXd>& whitened);
   // Drops the newest `count` observations; the factor shrinks with them (O(1) on the factor,
   // O(n) for z). This is how active sampling rejects a measurement it just added.
   void RemoveLast(int count = 1);
@@ -89,6 +94,10 @@ class GaussianProcess {
   // Latent mean and variance at the query observations (points or segments).
   Prediction Predict(const Observations& queries, bool full_covariance = false) const;
 
+  // The same prediction, also returning V = L^-1 K(X, Q) (size() x queries.size()) in
+  // *whitened. Active sampling updates V row by row as it accepts observations (see Submap).
+  Prediction PredictWhitened(const Observations& queries, Eigen::MatrixXd* whitened) const;
+
   // log p(y | X, theta) (eq 2.52) and its gradient with respect to GetHyperparameters().
   double LogMarginalLikelihood() const;
   double LogMarginalLikelihood(Eigen::VectorXd* gradient) const;
@@ -100,6 +109,8 @@ class GaussianProcess {
   std::vector<Eigen::MatrixXd> CovarianceGradients() const;
 
   int size() const { return observations_.size(); }
+  // Observations the factor's storage holds without reallocating.
+  int capacity() const { return static_cast<int>(factor_storage_.rows()); }
   const Observations& observations() const { return observations_; }
   const Kernel& kernel() const { return *kernel_; }
   const MeanFunction& mean_function() const { return *mean_; }
@@ -109,6 +120,8 @@ class GaussianProcess {
   // The lower Cholesky factor of K + diag(s).
   Eigen::Ref<const Eigen::MatrixXd> factor() const;
   const FactorizationReport& last_factorization() const { return report_; }
+  // z = L^-1 (y - m): predictions' means are m(Q) + V^T z.
+  const Eigen::VectorXd& whitened_residuals() const { return z_; }
   // Noise variance of each observation, including any jitter the factorisation added.
   const Eigen::VectorXd& effective_noise() const { return noise_; }
 

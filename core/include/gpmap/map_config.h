@@ -1,0 +1,49 @@
+// Map configuration in YAML: the `map:` section of a gpmap config file (gpmap-replay's
+// --config, and gpmapd's config later), mapped onto OccupancyMapOptions. Every key is optional;
+// absent keys keep the values of `base`. Unknown keys are errors, so a typo never silently falls
+// back to a default.
+//
+//   map:
+//     kernel: "matern3(ell=1.1524,sf2=2.3134)+matern3(ell=1.7172,sf2=1.4413)"
+//     noise_variance: 0.01
+//     alpha: 566.604            # probit calibration
+//     beta: -111.811
+//     tile_size: 3.0            # metres
+//     committee_margin: 1.0     # metres
+//     free_space: points        # or segments
+//     free_point_spacing: 0.5
+//     max_segment_length: 1.0
+//     kl_threshold: 2.0         # active sampling; 0 keeps everything
+//     max_observations: 1000    # per submap
+//     fusion: slim              # or robust, full
+//     occupied_threshold: 0.7
+//     free_threshold: 0.3
+//     sensor:
+//       free_end_margin: 0.1
+//       usable_range: 0.0       # 0 drops no-return readings
+//       beam_stride: 1
+//       min_travel: 0.0
+//
+// Stateless; thread-safe.
+#ifndef GPMAP_MAP_CONFIG_H_
+#define GPMAP_MAP_CONFIG_H_
+
+#include <string>
+#include <string_view>
+
+#include "absl/status/statusor.h"
+#include "gpmap/occupancy_map.h"
+
+namespace gpmap {
+
+// Errors: kInvalidArgument for malformed YAML, unknown keys, values of the wrong type (each
+// naming the key), or options that do not validate.
+absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
+                                                   const OccupancyMapOptions& base = {});
+// As ParseMapConfig on the file's contents; kNotFound if it cannot be read.
+absl::StatusOr<OccupancyMapOptions> LoadMapConfig(const std::string& path,
+                                                  const OccupancyMapOptions& base = {});
+
+}  // namespace gpmap
+
+#endif  // GPMAP_MAP_CONFIG_H_

@@ -1,0 +1,133 @@
+#include "gpmap/map_config.h"
+
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include <yaml-cpp/yaml.h>
+
+namespace gpmap {
+namespace {
+
+// Reads the keys of one YAML mapping, remembering which ones were used.
+class Section {
+ public:
+  Section(const YAML::Node& node, std::string path) : node_(node), path_(std::move(path)) {}
+
+  template <class T>
+  absl::Status Read(const char* key, T* value) {
+    used_.insert(key);
+    const YAML::Node child = node_[key];
+    if (!child) return absl::OkStatus();
+    try {
+      *value = child.as<T>();
+    } catch (const YAML::Exception&) {
+      return absl::InvalidArgumentError(path_ + key + ": expected a " + TypeName<T>() +
+                                        " at line " + std::to_string(child.Mark().line + 1));
+    }
+    return absl::OkStatus();
+  }
+
+  YAML::Node Child(const char* key) {
+    used_.insert(key);
+    return node_[key];
+  }
+
+  absl::Status CheckUnknown() const {
+    for (const auto& entry : node_) {
+      const std::string key = entry.first.as<std::string>();
+      if (!used_.count(key)) {
+        return absl::InvalidArgumentError("unknown key " + path_ + key + " at line " +
+                                          std::to_string(entry.first.Mark().line + 1));
+      }
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  template <class T>
+  static const char* TypeName() {
+    if constexpr (std::is_same_v<T, std::string>) return "string";
+    else if constexpr (std::is_integral_v<T>) return "integer";
+    else return "number";
+  }
+
+  YAML::Node node_;
+  std::string path_;
+  std::set<std::string> used_;
+};
+
+#define GPMAP_RETURN_IF_ERROR(expr)          \
+  do {                                       \
+    if (absl::Status s = (expr); !s.ok()) return s; \
+  } while (false)
+
+}  // namespace
+
+absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
+                                                   const OccupancyMapOptions& base) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(std::string(yaml));
+  } catch (const YAML::Exception& error) {
+    return absl::InvalidArgumentError(std::string("malformed YAML: ") + error.what());
+  }
+  OccupancyMapOptions options = base;
+  if (!root || root.IsNull()) return options;
+  if (!root.IsMap()) return absl::InvalidArgumentError("config must be a YAML mapping");
+  const YAML::Node node = root["map"];
+  if (!node) return options;
+  if (!node.IsMap()) return absl::InvalidArgumentError("map: must be a mapping");
+  Section map(node, "map.");
+  std::string free_space = FreeSpaceModelName(options.free_space);
+  std::string fusion = FusionKindName(options.fusion);
+  GPMAP_RETURN_IF_ERROR(map.Read("kernel", &options.kernel));
+  GPMAP_RETURN_IF_ERROR(map.Read("noise_variance", &options.noise_variance));
+  GPMAP_RETURN_IF_ERROR(map.Read("alpha", &options.calibration.alpha));
+  GPMAP_RETURN_IF_ERROR(map.Read("beta", &options.calibration.beta));
+  GPMAP_RETURN_IF_ERROR(map.Read("tile_size", &options.tile_size));
+  GPMAP_RETURN_IF_ERROR(map.Read("committee_margin", &options.committee_margin));
+  GPMAP_RETURN_IF_ERROR(map.Read("free_space", &free_space));
+  GPMAP_RETURN_IF_ERROR(map.Read("free_point_spacing", &options.free_point_spacing));
+  GPMAP_RETURN_IF_ERROR(map.Read("max_segment_length", &options.max_segment_length));
+  GPMAP_RETURN_IF_ERROR(map.Read("kl_threshold", &options.submap.kl_threshold));
+  GPMAP_RETURN_IF_ERROR(map.Read("max_observations", &options.submap.max_observations));
+  GPMAP_RETURN_IF_ERROR(map.Read("fusion", &fusion));
+  GPMAP_RETURN_IF_ERROR(map.Read("occupied_threshold", &options.occupied_threshold));
+  GPMAP_RETURN_IF_ERROR(map.Read("free_threshold", &options.free_threshold));
+  if (!ParseFreeSpaceModel(free_space, &options.free_space)) {
+    return absl::InvalidArgumentError("map.free_space: expected points or segments, got " + free_space);
+  }
+  if (!ParseFusionKind(fusion, &options.fusion)) {
+    return absl::InvalidArgumentError("map.fusion: expected slim, robust or full, got " + fusion);
+  }
+  if (const YAML::Node sensor_node = map.Child("sensor")) {
+    if (!sensor_node.IsMap()) return absl::InvalidArgumentError("map.sensor: must be a mapping");
+    Section sensor(sensor_node, "map.sensor.");
+    GPMAP_RETURN_IF_ERROR(sensor.Read("free_end_margin", &options.sensor.free_end_margin));
+    GPMAP_RETURN_IF_ERROR(sensor.Read("usable_range", &options.sensor.usable_range));
+    GPMAP_RETURN_IF_ERROR(sensor.Read("beam_stride", &options.sensor.beam_stride));
+    GPMAP_RETURN_IF_ERROR(sensor.Read("min_travel", &options.sensor.min_travel));
+    GPMAP_RETURN_IF_ERROR(sensor.CheckUnknown());
+  }
+  GPMAP_RETURN_IF_ERROR(map.CheckUnknown());
+  if (absl::Status status = options.Validate(); !status.ok()) {
+    return absl::InvalidArgumentError("map: " + std::string(status.message()));
+  }
+  return options;
+}
+
+absl::StatusOr<OccupancyMapOptions> LoadMapConfig(const std::string& path,
+                                                  const OccupancyMapOptions& base) {
+  std::ifstream in(path);
+  if (!in) return absl::NotFoundError("cannot open config " + path);
+  std::ostringstream text;
+  text << in.rdbuf();
+  absl::StatusOr<OccupancyMapOptions> options = ParseMapConfig(text.str(), base);
+  if (!options.ok()) {
+    return absl::Status(options.status().code(), path + ": " + std::string(options.status().message()));
+  }
+  return options;
+}
+
+}  // namespace gpmap

@@ -1,0 +1,379 @@
+// The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
+//
+//   "GPMAPSNP"            8 bytes
+//   version               u32 (kVersion; readers refuse others with kUnimplemented)
+//   payload size          u64
+//   payload               options, hyperparameters, counters, submaps (below)
+//   checksum              u32 CRC-32 (zlib) of the payload
+//
+// payload:
+//   options     the fields of OccupancyMapOptions in declaration order (strings as u32 length +
+//               bytes, enums and bools as u8, ints as i32)
+//   model       u32 count + f64 GP hyperparameters; f64 alpha, f64 beta
+//   counters    7 x i64: scans, gated, beams used, invalid, no return, candidates, refused full
+//   submaps     u32 count, then per quadtree cell in key order: i32 level, i32 x, i32 y, u8 split
+//               (1: replaced by its children, holds no observations), observations
+//   reservoir   i64 scans seen, u64 generator state, u32 count, then count observation lists
+//
+// observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
+// variance (-1 = the model's).
+//
+// Factors are not stored: loading refits every submap (O(n^3) each, in parallel).
+#include <zlib.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <bit>
+#include <fstream>
+#include <sstream>
+
+#include <tbb/parallel_for.h>
+
+#include "gpmap/occupancy_map.h"
+#include "occupancy_map_internal.h"
+
+namespace gpmap {
+namespace {
+
+static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
+
+constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
+constexpr std::uint32_t kVersion = 1;
+
+class Writer {
+ public:
+  template <class T>
+  void Put(T value) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    const char* bytes = reinterpret_cast<const char*>(&value);
+    out_.append(bytes, sizeof(T));
+  }
+  void PutString(const std::string& s) {
+    Put<std::uint32_t>(static_cast<std::uint32_t>(s.size()));
+    out_.append(s);
+  }
+  std::string& bytes() { return out_; }
+
+ private:
+  std::string out_;
+};
+
+class Reader {
+ public:
+  explicit Reader(std::string_view in) : in_(in) {}
+  template <class T>
+  bool Get(T* value) {
+    if (in_.size() - position_ < sizeof(T)) return false;
+    std::memcpy(value, in_.data() + position_, sizeof(T));
+    position_ += sizeof(T);
+    return true;
+  }
+  bool GetString(std::string* s) {
+    std::uint32_t size;
+    if (!Get(&size) || in_.size() - position_ < size) return false;
+    s->assign(in_.data() + position_, size);
+    position_ += size;
+    return true;
+  }
+  bool done() const { return position_ == in_.size(); }
+
+ private:
+  std::string_view in_;
+  size_t position_ = 0;
+};
+
+void PutOptions(const OccupancyMapOptions& o, Writer* w) {
+  w->Put(o.sensor.free_end_margin);
+  w->Put(o.sensor.usable_range);
+  w->Put<std::int32_t>(o.sensor.beam_stride);
+  w->Put(o.sensor.min_travel);
+  w->PutString(o.kernel);
+  w->Put(o.noise_variance);
+  w->Put(o.calibration.alpha);
+  w->Put(o.calibration.beta);
+  w->Put(o.tile_size);
+  w->Put<std::int32_t>(o.max_split_depth);
+  w->Put(o.committee_margin);
+  w->Put<std::uint8_t>(static_cast<std::uint8_t>(o.free_space));
+  w->Put(o.free_point_spacing);
+  w->Put(o.max_segment_length);
+  w->Put(o.submap.kl_threshold);
+  w->Put<std::int32_t>(o.submap.max_observations);
+  w->Put<std::uint8_t>(static_cast<std::uint8_t>(o.fusion));
+  w->Put<std::int32_t>(o.max_full_fusion_points);
+  w->Put(o.occupied_threshold);
+  w->Put(o.free_threshold);
+  w->Put(o.quadrature.nodes_per_length_scale);
+  w->Put<std::int32_t>(o.quadrature.min_order);
+  w->Put<std::int32_t>(o.quadrature.max_order);
+  w->Put<std::uint8_t>(o.quadrature.use_closed_forms ? 1 : 0);
+  w->Put<std::int32_t>(o.training_reservoir_scans);
+}
+
+void PutObservations(const Observations& o, Writer* w) {
+  w->Put<std::uint32_t>(static_cast<std::uint32_t>(o.size()));
+  for (int i = 0; i < o.size(); ++i) {
+    w->Put<std::uint8_t>(o.is_segment(i) ? 1 : 0);
+    w->Put(o.start(i)[0]);
+    w->Put(o.start(i)[1]);
+    w->Put(o.end(i)[0]);
+    w->Put(o.end(i)[1]);
+    w->Put(o.target(i));
+    w->Put(o.noise_variance(i));
+  }
+}
+
+bool GetObservations(Reader* r, Observations* o) {
+  std::uint32_t n;
+  if (!r->Get(&n)) return false;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    std::uint8_t segment;
+    double s[2], e[2], target, noise;
+    if (!r->Get(&segment) || !r->Get(&s[0]) || !r->Get(&s[1]) || !r->Get(&e[0]) ||
+        !r->Get(&e[1]) || !r->Get(&target) || !r->Get(&noise)) {
+      return false;
+    }
+    if (segment) o->AddSegment(s, e, target, noise);
+    else o->AddPoint(s, target, noise);
+  }
+  return true;
+}
+
+bool GetOptions(Reader* r, OccupancyMapOptions* o) {
+  std::int32_t stride, max_observations, max_full, min_order, max_order, depth;
+  std::uint8_t free_space, fusion, closed;
+  const bool ok =
+      r->Get(&o->sensor.free_end_margin) && r->Get(&o->sensor.usable_range) && r->Get(&stride) &&
+      r->Get(&o->sensor.min_travel) && r->GetString(&o->kernel) && r->Get(&o->noise_variance) &&
+      r->Get(&o->calibration.alpha) && r->Get(&o->calibration.beta) && r->Get(&o->tile_size) &&
+      r->Get(&depth) && r->Get(&o->committee_margin) && r->Get(&free_space) && r->Get(&o->free_point_spacing) &&
+      r->Get(&o->max_segment_length) && r->Get(&o->submap.kl_threshold) &&
+      r->Get(&max_observations) && r->Get(&fusion) && r->Get(&max_full) &&
+      r->Get(&o->occupied_threshold) && r->Get(&o->free_threshold) &&
+      r->Get(&o->quadrature.nodes_per_length_scale) && r->Get(&min_order) &&
+      r->Get(&max_order) && r->Get(&closed) && r->Get(&o->training_reservoir_scans);
+  if (!ok || free_space > 1 || fusion > 2) return false;
+  o->sensor.beam_stride = stride;
+  o->max_split_depth = depth;
+  o->free_space = static_cast<FreeSpaceModel>(free_space);
+  o->submap.max_observations = max_observations;
+  o->fusion = static_cast<FusionKind>(fusion);
+  o->max_full_fusion_points = max_full;
+  o->quadrature.min_order = min_order;
+  o->quadrature.max_order = max_order;
+  o->quadrature.use_closed_forms = closed != 0;
+  return true;
+}
+
+std::uint32_t Checksum(std::string_view bytes) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  // zlib takes uInt lengths: feed large payloads in pieces.
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const size_t piece = std::min<size_t>(bytes.size() - done, 1u << 30);
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data() + done), static_cast<uInt>(piece));
+    done += piece;
+  }
+  return static_cast<std::uint32_t>(crc);
+}
+
+absl::Status SystemError(const std::string& what, const std::string& path) {
+  return absl::InternalError(what + " " + path + ": " + std::strerror(errno));
+}
+
+}  // namespace
+
+std::string OccupancyMap::SerializeSnapshot() const {
+  Writer payload;
+  PutOptions(options_, &payload);
+  const MapHyperparameters h = hyperparameters();
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(h.gp.size()));
+  for (double v : h.gp) payload.Put(v);
+  payload.Put(h.calibration.alpha);
+  payload.Put(h.calibration.beta);
+  for (std::int64_t v : {scans_.load(), scans_gated_.load(), beams_used_.load(), invalid_.load(),
+                         no_return_.load(), candidates_.load(), refused_full_.load()}) {
+    payload.Put(v);
+  }
+  std::vector<std::shared_ptr<Tile>> tiles;  // leaves and split markers, in key order
+  {
+    std::shared_lock lock(index_mutex_);
+    for (const auto& [key, tile] : tiles_) tiles.push_back(tile);
+  }
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(tiles.size()));
+  for (const std::shared_ptr<Tile>& tile : tiles) {
+    std::shared_lock lock(tile->mutex);
+    const Observations& o = tile->submap.gp().observations();
+    payload.Put<std::int32_t>(tile->key.level);
+    payload.Put<std::int32_t>(tile->key.x);
+    payload.Put<std::int32_t>(tile->key.y);
+    payload.Put<std::uint8_t>(tile->split ? 1 : 0);
+    PutObservations(o, &payload);
+  }
+  {
+    std::lock_guard lock(reservoir_mutex_);
+    payload.Put<std::int64_t>(reservoir_seen_);
+    payload.Put<std::uint64_t>(reservoir_state_);
+    payload.Put<std::uint32_t>(static_cast<std::uint32_t>(reservoir_.size()));
+    for (const Observations& scan : reservoir_) PutObservations(scan, &payload);
+  }
+  Writer out;
+  out.bytes().append(kMagic, sizeof(kMagic));
+  out.Put(kVersion);
+  out.Put<std::uint64_t>(payload.bytes().size());
+  out.bytes().append(payload.bytes());
+  out.Put(Checksum(payload.bytes()));
+  return std::move(out.bytes());
+}
+
+absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
+    std::string_view bytes) {
+  if (bytes.size() < sizeof(kMagic) + 16 || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
+    return absl::DataLossError("not a gpmap snapshot (bad magic or too short)");
+  }
+  Reader header(bytes.substr(sizeof(kMagic)));
+  std::uint32_t version;
+  std::uint64_t size;
+  header.Get(&version);
+  if (version != kVersion) {
+    return absl::UnimplementedError("snapshot version " + std::to_string(version) +
+                                    " is not supported (this build reads version " +
+                                    std::to_string(kVersion) + ")");
+  }
+  header.Get(&size);
+  const size_t offset = sizeof(kMagic) + 12;
+  if (bytes.size() != offset + size + 4) {
+    return absl::DataLossError("snapshot is truncated or has trailing bytes");
+  }
+  const std::string_view payload = bytes.substr(offset, size);
+  std::uint32_t stored;
+  std::memcpy(&stored, bytes.data() + offset + size, 4);
+  if (stored != Checksum(payload)) return absl::DataLossError("snapshot checksum mismatch");
+
+  Reader r(payload);
+  OccupancyMapOptions options;
+  if (!GetOptions(&r, &options)) return absl::DataLossError("snapshot options are malformed");
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = Create(options);
+  if (!map.ok()) return map.status();
+  std::uint32_t count;
+  if (!r.Get(&count) || count > 4096) return absl::DataLossError("snapshot model is malformed");
+  MapHyperparameters h;
+  h.gp.resize(count);
+  for (std::uint32_t i = 0; i < count; ++i) {
+    if (!r.Get(&h.gp[i])) return absl::DataLossError("snapshot model is truncated");
+  }
+  if (!r.Get(&h.calibration.alpha) || !r.Get(&h.calibration.beta)) {
+    return absl::DataLossError("snapshot model is truncated");
+  }
+  OccupancyMap& m = **map;
+  if (absl::Status status = m.ApplyHyperparameters(h); !status.ok()) return status;
+  std::int64_t counters[7];
+  for (std::int64_t& c : counters) {
+    if (!r.Get(&c)) return absl::DataLossError("snapshot counters are truncated");
+  }
+  m.scans_ = counters[0];
+  m.scans_gated_ = counters[1];
+  m.beams_used_ = counters[2];
+  m.invalid_ = counters[3];
+  m.no_return_ = counters[4];
+  m.candidates_ = counters[5];
+  m.refused_full_ = counters[6];
+  std::uint32_t tiles;
+  if (!r.Get(&tiles)) return absl::DataLossError("snapshot submaps are truncated");
+  std::vector<std::pair<TileKey, Observations>> contents;
+  std::vector<bool> split;
+  contents.reserve(tiles);
+  for (std::uint32_t t = 0; t < tiles; ++t) {
+    std::int32_t level, x, y;
+    std::uint8_t is_split;
+    if (!r.Get(&level) || !r.Get(&x) || !r.Get(&y) || !r.Get(&is_split)) {
+      return absl::DataLossError("snapshot submap is truncated");
+    }
+    if (level < 0 || level > options.max_split_depth) {
+      return absl::DataLossError("snapshot submap has an impossible level");
+    }
+    split.push_back(is_split != 0);
+    Observations o(2);
+    if (!GetObservations(&r, &o)) return absl::DataLossError("snapshot observations are truncated");
+    contents.emplace_back(TileKey{level, x, y}, std::move(o));
+  }
+  std::uint32_t reservoir_count;
+  if (!r.Get(&m.reservoir_seen_) || !r.Get(&m.reservoir_state_) || !r.Get(&reservoir_count)) {
+    return absl::DataLossError("snapshot training reservoir is truncated");
+  }
+  for (std::uint32_t i = 0; i < reservoir_count; ++i) {
+    Observations scan(2);
+    if (!GetObservations(&r, &scan)) return absl::DataLossError("snapshot training reservoir is truncated");
+    m.reservoir_.push_back(std::move(scan));
+  }
+  if (!r.done()) return absl::DataLossError("snapshot has unread bytes");
+  std::vector<std::shared_ptr<Tile>> built(contents.size());
+  std::vector<absl::Status> statuses(contents.size());
+  const std::shared_ptr<const Model> model = m.CurrentModel();
+  tbb::parallel_for(0, static_cast<int>(contents.size()), [&](int t) {
+    Submap submap(*model->prototype, options.submap);
+    statuses[t] = submap.Load(contents[t].second);
+    built[t] = std::make_shared<Tile>(contents[t].first, std::move(submap));
+    built[t]->split = split[t];
+  });
+  for (const absl::Status& status : statuses) {
+    if (!status.ok()) return status;
+  }
+  std::unique_lock lock(m.index_mutex_);
+  for (std::shared_ptr<Tile>& tile : built) m.tiles_.emplace(tile->key, std::move(tile));
+  return map;
+}
+
+absl::Status OccupancyMap::SaveSnapshot(const std::string& path) const {
+  const std::string bytes = SerializeSnapshot();
+  const std::string temporary = path + ".tmp";
+  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return SystemError("cannot create", temporary);
+  size_t written = 0;
+  while (written < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      absl::Status status = SystemError("cannot write", temporary);
+      ::close(fd);
+      return status;
+    }
+    written += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0) {
+    absl::Status status = SystemError("cannot fsync", temporary);
+    ::close(fd);
+    return status;
+  }
+  if (::close(fd) != 0) return SystemError("cannot close", temporary);
+  if (::rename(temporary.c_str(), path.c_str()) != 0) return SystemError("cannot rename to", path);
+  // Make the rename durable: fsync the directory.
+  const size_t slash = path.find_last_of('/');
+  const std::string directory = slash == std::string::npos ? "." : path.substr(0, slash + 1);
+  const int dir = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::LoadSnapshot(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError("cannot open snapshot " + path + ": " + std::strerror(errno));
+  std::ostringstream buffer;
+  buffer << in.rdbuf();
+  if (in.bad()) return absl::InternalError("cannot read snapshot " + path);
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = DeserializeSnapshot(buffer.str());
+  if (!map.ok()) {
+    return absl::Status(map.status().code(), path + ": " + std::string(map.status().message()));
+  }
+  return map;
+}
+
+}  // namespace gpmap

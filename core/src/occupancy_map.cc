@@ -1,0 +1,878 @@
+#include "gpmap/occupancy_map.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include <tbb/parallel_for.h>
+
+#include "gpmap/kernel_spec.h"
+#include "gpmap/learning.h"
+#include "occupancy_map_internal.h"
+
+namespace gpmap {
+
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+bool Finite(double v) { return std::isfinite(v); }
+
+}  // namespace
+
+absl::Status OccupancyMapOptions::Validate() const {
+  if (absl::Status status = sensor.Validate(); !status.ok()) return status;
+  if (absl::Status status = submap.Validate(); !status.ok()) return status;
+  if (!(noise_variance > 0.0) || !Finite(noise_variance)) {
+    return absl::InvalidArgumentError("noise_variance must be positive and finite");
+  }
+  if (!(calibration.alpha > 0.0) || !Finite(calibration.alpha) || !Finite(calibration.beta)) {
+    return absl::InvalidArgumentError("calibration alpha must be positive, beta finite");
+  }
+  if (!(tile_size > 0.0) || !Finite(tile_size)) {
+    return absl::InvalidArgumentError("tile_size must be positive and finite");
+  }
+  if (max_split_depth < 0 || max_split_depth > 10) {
+    return absl::InvalidArgumentError("max_split_depth must be in [0, 10]");
+  }
+  if (!(committee_margin >= 0.0) ||
+      committee_margin > 0.5 * std::ldexp(tile_size, -max_split_depth)) {
+    return absl::InvalidArgumentError(
+        "committee_margin must be in [0, half the smallest tile: tile_size / 2^(max_split_depth + 1)]");
+  }
+  if (!(free_point_spacing > 0.0) || !Finite(free_point_spacing)) {
+    return absl::InvalidArgumentError("free_point_spacing must be positive and finite");
+  }
+  if (!(max_segment_length > 0.0) || !Finite(max_segment_length)) {
+    return absl::InvalidArgumentError("max_segment_length must be positive and finite");
+  }
+  if (training_reservoir_scans < 0) {
+    return absl::InvalidArgumentError("training_reservoir_scans must be >= 0");
+  }
+  if (max_full_fusion_points < 1) {
+    return absl::InvalidArgumentError("max_full_fusion_points must be >= 1");
+  }
+  if (!(free_threshold >= 0.0 && free_threshold < occupied_threshold && occupied_threshold <= 1.0)) {
+    return absl::InvalidArgumentError("thresholds must satisfy 0 <= free < occupied <= 1");
+  }
+  return absl::OkStatus();
+}
+
+const char* FreeSpaceModelName(FreeSpaceModel model) {
+  return model == FreeSpaceModel::kPoints ? "points" : "segments";
+}
+
+const char* FusionKindName(FusionKind kind) {
+  switch (kind) {
+    case FusionKind::kSlim: return "slim";
+    case FusionKind::kRobust: return "robust";
+    case FusionKind::kFull: return "full";
+  }
+  return "?";
+}
+
+bool ParseFreeSpaceModel(std::string_view name, FreeSpaceModel* model) {
+  if (name == "points") *model = FreeSpaceModel::kPoints;
+  else if (name == "segments") *model = FreeSpaceModel::kSegments;
+  else return false;
+  return true;
+}
+
+bool ParseFusionKind(std::string_view name, FusionKind* kind) {
+  if (name == "slim") *kind = FusionKind::kSlim;
+  else if (name == "robust") *kind = FusionKind::kRobust;
+  else if (name == "full") *kind = FusionKind::kFull;
+  else return false;
+  return true;
+}
+
+GridSpec GridSpec::Covering(double min_x, double min_y, double max_x, double max_y,
+                            double resolution) {
+  GridSpec grid;
+  grid.min_x = min_x;
+  grid.min_y = min_y;
+  grid.resolution = resolution;
+  grid.width = std::max(1, static_cast<int>(std::ceil((max_x - min_x) / resolution - 1e-9)));
+  grid.height = std::max(1, static_cast<int>(std::ceil((max_y - min_y) / resolution - 1e-9)));
+  return grid;
+}
+
+absl::Status TrainingOptions::Validate() const {
+  if (sample_size < 2) return absl::InvalidArgumentError("sample_size must be >= 2");
+  if (max_per_submap < 2) return absl::InvalidArgumentError("max_per_submap must be >= 2");
+  if (!(log_range > 0.0) || !Finite(log_range)) {
+    return absl::InvalidArgumentError("log_range must be positive and finite");
+  }
+  if (!learn_kernel && !learn_calibration) {
+    return absl::InvalidArgumentError("nothing to learn: enable learn_kernel or learn_calibration");
+  }
+  return absl::OkStatus();
+}
+
+// ---------------------------------------------------------------------------------------------
+
+OccupancyMap::OccupancyMap(OccupancyMapOptions options, std::unique_ptr<GaussianProcess> prototype)
+    : options_(std::move(options)) {
+  auto model = std::make_shared<Model>();
+  model->prototype = std::move(prototype);
+  model->calibration = options_.calibration;
+  model_ = std::move(model);
+}
+
+OccupancyMap::~OccupancyMap() = default;
+
+absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::Create(OccupancyMapOptions options) {
+  if (absl::Status status = options.Validate(); !status.ok()) return status;
+  absl::StatusOr<std::unique_ptr<Kernel>> kernel = ParseKernelSpec(options.kernel, 2);
+  if (!kernel.ok()) {
+    return absl::InvalidArgumentError("kernel: " + std::string(kernel.status().message()));
+  }
+  GaussianProcessOptions gp_options;
+  gp_options.noise_variance = options.noise_variance;
+  gp_options.quadrature = options.quadrature;
+  auto prototype = std::make_unique<GaussianProcess>(std::move(*kernel), gp_options);
+  return std::unique_ptr<OccupancyMap>(new OccupancyMap(std::move(options), std::move(prototype)));
+}
+
+double OccupancyMap::SideAt(int level) const { return std::ldexp(options_.tile_size, -level); }
+
+OccupancyMap::TileKey OccupancyMap::KeyAt(int level, double x, double y) const {
+  const double side = SideAt(level);
+  return {level, static_cast<int>(std::floor(x / side)), static_cast<int>(std::floor(y / side))};
+}
+
+OccupancyMap::Tile* OccupancyMap::FindLeafLocked(double x, double y) const {
+  for (int level = 0; level <= options_.max_split_depth; ++level) {
+    auto it = tiles_.find(KeyAt(level, x, y));
+    if (it == tiles_.end()) return nullptr;
+    if (!it->second->split) return it->second.get();
+  }
+  return nullptr;
+}
+
+std::shared_ptr<const OccupancyMap::Model> OccupancyMap::CurrentModel() const {
+  std::shared_lock lock(index_mutex_);
+  return model_;
+}
+
+std::vector<std::shared_ptr<OccupancyMap::Tile>> OccupancyMap::AllTiles() const {
+  std::shared_lock lock(index_mutex_);
+  std::vector<std::shared_ptr<Tile>> tiles;
+  tiles.reserve(tiles_.size());
+  for (const auto& [key, tile] : tiles_) {
+    if (!tile->split) tiles.push_back(tile);
+  }
+  return tiles;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Ingestion
+
+Observations OccupancyMap::MakeCandidates(const Observations& observations) const {
+  Observations out(2);
+  auto add_point = [&](double x, double y, double target, double noise) {
+    const double p[2] = {x, y};
+    out.AddPoint(p, target, noise);
+  };
+  const double tile = options_.tile_size;
+  std::vector<double> cuts;
+  for (int i = 0; i < observations.size(); ++i) {
+    const double* a = observations.start(i);
+    const double* b = observations.end(i);
+    const double target = observations.target(i);
+    const double noise = observations.noise_variance(i);
+    const double dx = b[0] - a[0], dy = b[1] - a[1];
+    const double length = std::hypot(dx, dy);
+    if (!observations.is_segment(i) || length == 0.0) {
+      add_point(a[0], a[1], target, noise);
+      continue;
+    }
+    if (options_.free_space == FreeSpaceModel::kPoints) {
+      // Points at (k + 1/2) spacing from the sensor, so a beam's points do not depend on tiles.
+      const double spacing = options_.free_point_spacing;
+      const int count = static_cast<int>(std::floor(length / spacing + 0.5));
+      if (count == 0) {
+        add_point(a[0] + 0.5 * dx, a[1] + 0.5 * dy, target, noise);
+        continue;
+      }
+      for (int k = 0; k < count; ++k) {
+        const double t = std::min((k + 0.5) * spacing, length) / length;
+        add_point(a[0] + t * dx, a[1] + t * dy, target, noise);
+      }
+      continue;
+    }
+    // Segments: cut at every tile border the beam crosses, then split long pieces evenly.
+    cuts.assign({0.0, 1.0});
+    for (int axis = 0; axis < 2; ++axis) {
+      const double from = a[axis], to = b[axis];
+      if (from == to) continue;
+      const double lo = std::min(from, to), hi = std::max(from, to);
+      for (double border = std::ceil(lo / tile) * tile; border < hi; border += tile) {
+        const double t = (border - from) / (to - from);
+        if (t > 0.0 && t < 1.0) cuts.push_back(t);
+      }
+    }
+    std::sort(cuts.begin(), cuts.end());
+    for (size_t c = 0; c + 1 < cuts.size(); ++c) {
+      const double t0 = cuts[c], t1 = cuts[c + 1];
+      const double piece = (t1 - t0) * length;
+      if (piece <= 1e-9) continue;
+      const int parts = std::max(1, static_cast<int>(std::ceil(piece / options_.max_segment_length)));
+      for (int k = 0; k < parts; ++k) {
+        const double u0 = t0 + (t1 - t0) * k / parts, u1 = t0 + (t1 - t0) * (k + 1) / parts;
+        const double s[2] = {a[0] + u0 * dx, a[1] + u0 * dy};
+        const double e[2] = {a[0] + u1 * dx, a[1] + u1 * dy};
+        out.AddSegment(s, e, target, noise);
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<OccupancyMap::Batch> OccupancyMap::GroupByLeaf(const Observations& candidates) {
+  std::vector<Batch> batches;
+  std::unordered_map<const Tile*, int> index;
+  std::unique_lock lock(index_mutex_);
+  for (int i = 0; i < candidates.size(); ++i) {
+    const double* a = candidates.start(i);
+    const double* b = candidates.end(i);
+    const double x = 0.5 * (a[0] + b[0]), y = 0.5 * (a[1] + b[1]);
+    Tile* leaf = FindLeafLocked(x, y);
+    std::shared_ptr<Tile> owner;
+    if (leaf == nullptr) {
+      const TileKey key = KeyAt(0, x, y);
+      owner = std::make_shared<Tile>(key, Submap(*model_->prototype, options_.submap));
+      tiles_.emplace(key, owner);
+      leaf = owner.get();
+    }
+    auto [entry, inserted] = index.try_emplace(leaf, static_cast<int>(batches.size()));
+    if (inserted) {
+      if (!owner) owner = tiles_.at(leaf->key);
+      batches.emplace_back(std::move(owner), Observations(2));
+    }
+    batches[entry->second].second.AddFrom(candidates, i);
+  }
+  return batches;
+}
+
+absl::Status OccupancyMap::SplitLeaf(const std::shared_ptr<Tile>& leaf) {
+  // The children are built beside the leaf, which stays valid (and unchanged) for queries that
+  // already hold it; the index then points at the children.
+  const TileKey key = leaf->key;
+  const double side = SideAt(key.level + 1);
+  std::shared_ptr<const Model> model = CurrentModel();
+  std::array<Observations, 4> parts{Observations(2), Observations(2), Observations(2), Observations(2)};
+  {
+    std::shared_lock lock(leaf->mutex);
+    const Observations& o = leaf->submap.gp().observations();
+    for (int i = 0; i < o.size(); ++i) {
+      const double x = 0.5 * (o.start(i)[0] + o.end(i)[0]);
+      const double y = 0.5 * (o.start(i)[1] + o.end(i)[1]);
+      const int cx = std::clamp(static_cast<int>(std::floor(x / side)) - 2 * key.x, 0, 1);
+      const int cy = std::clamp(static_cast<int>(std::floor(y / side)) - 2 * key.y, 0, 1);
+      parts[cy * 2 + cx].AddFrom(o, i);
+    }
+  }
+  std::array<std::shared_ptr<Tile>, 4> children;
+  std::array<absl::Status, 4> statuses;
+  tbb::parallel_for(0, 4, [&](int c) {
+    Submap submap(*model->prototype, options_.submap);
+    statuses[c] = submap.Load(parts[c]);
+    children[c] = std::make_shared<Tile>(
+        TileKey{key.level + 1, 2 * key.x + c % 2, 2 * key.y + c / 2}, std::move(submap));
+  });
+  for (const absl::Status& status : statuses) {
+    if (!status.ok()) return status;
+  }
+  // A marker without observations replaces the leaf in the index; the leaf itself is freed
+  // when the last query holding it is done.
+  auto marker = std::make_shared<Tile>(key, Submap(*model->prototype, options_.submap));
+  marker->split = true;
+  std::unique_lock lock(index_mutex_);
+  for (std::shared_ptr<Tile>& child : children) tiles_[child->key] = std::move(child);
+  tiles_[key] = std::move(marker);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<OfferSummary> OccupancyMap::Offer(const Observations& candidates) {
+  // Caller holds writer_mutex_.
+  OfferSummary total;
+  total.offered = candidates.size();
+  candidates_ += candidates.size();
+  std::vector<Batch> batches = GroupByLeaf(candidates);
+  while (!batches.empty()) {
+    std::vector<OfferSummary> summaries(batches.size());
+    std::vector<absl::Status> statuses(batches.size());
+    std::vector<int> first_refused(batches.size());
+    tbb::parallel_for(0, static_cast<int>(batches.size()), [&](int w) {
+      Tile& tile = *batches[w].first;
+      std::unique_lock lock(tile.mutex);
+      statuses[w] = tile.submap.Offer(batches[w].second, &summaries[w], &first_refused[w]);
+    });
+    for (size_t w = 0; w < batches.size(); ++w) {
+      if (!statuses[w].ok()) return statuses[w];
+      total.kept += summaries[w].kept;
+    }
+    // Full leaves split and the candidates they refused go to their children.
+    Observations refused(2);
+    for (size_t w = 0; w < batches.size(); ++w) {
+      const Observations& batch = batches[w].second;
+      if (first_refused[w] == batch.size()) continue;
+      if (batches[w].first->key.level >= options_.max_split_depth) {
+        total.refused_full += batch.size() - first_refused[w];
+        continue;
+      }
+      if (absl::Status status = SplitLeaf(batches[w].first); !status.ok()) return status;
+      for (int i = first_refused[w]; i < batch.size(); ++i) refused.AddFrom(batch, i);
+    }
+    batches = refused.empty() ? std::vector<Batch>{} : GroupByLeaf(refused);
+  }
+  refused_full_ += total.refused_full;
+  return total;
+}
+
+void OccupancyMap::AddToReservoir(const Observations& scan_observations) {
+  const int capacity = options_.training_reservoir_scans;
+  if (capacity == 0 || scan_observations.empty()) return;
+  std::lock_guard lock(reservoir_mutex_);
+  ++reservoir_seen_;
+  if (static_cast<int>(reservoir_.size()) < capacity) {
+    reservoir_.push_back(scan_observations);
+    return;
+  }
+  // Algorithm R with a splitmix64 generator (its state is one integer, kept in snapshots).
+  std::uint64_t z = (reservoir_state_ += 0x9e3779b97f4a7c15ULL);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  z ^= z >> 31;
+  const std::uint64_t slot = z % static_cast<std::uint64_t>(reservoir_seen_);
+  if (slot < static_cast<std::uint64_t>(capacity)) reservoir_[slot] = scan_observations;
+}
+
+absl::StatusOr<InsertSummary> OccupancyMap::Insert(const LaserScan& scan) {
+  std::lock_guard writer(writer_mutex_);
+  auto it = sensor_models_.try_emplace(scan.source_id, options_.sensor).first;
+  absl::StatusOr<ScanObservations> converted = it->second.Convert(scan);
+  if (!converted.ok()) return converted.status();
+  InsertSummary summary;
+  summary.beams_used = converted->beams_used;
+  summary.hits = converted->hits;
+  summary.no_return = converted->no_return;
+  summary.invalid = converted->invalid;
+  summary.skipped_by_stride = converted->skipped_by_stride;
+  summary.gated = converted->gated;
+  ++scans_;
+  if (summary.gated) ++scans_gated_;
+  beams_used_ += summary.beams_used;
+  invalid_ += summary.invalid;
+  no_return_ += summary.no_return;
+  AddToReservoir(converted->observations);
+  absl::StatusOr<OfferSummary> offers = Offer(MakeCandidates(converted->observations));
+  if (!offers.ok()) return offers.status();
+  summary.offers = *offers;
+  return summary;
+}
+
+absl::StatusOr<OfferSummary> OccupancyMap::InsertObservations(const Observations& observations) {
+  if (observations.dimension() != 2) {
+    return absl::InvalidArgumentError("map observations must be 2D");
+  }
+  for (int i = 0; i < observations.size(); ++i) {
+    const double* s = observations.start(i);
+    const double* e = observations.end(i);
+    if (!Finite(s[0]) || !Finite(s[1]) || !Finite(e[0]) || !Finite(e[1]) ||
+        !Finite(observations.target(i))) {
+      return absl::InvalidArgumentError("observation " + std::to_string(i) + " is not finite");
+    }
+  }
+  std::lock_guard writer(writer_mutex_);
+  AddToReservoir(observations);
+  return Offer(MakeCandidates(observations));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Queries
+
+double OccupancyMap::Probability(double mean, double variance) const {
+  return ProbitProbability(mean, variance, CurrentModel()->calibration);
+}
+
+OccupancyClass OccupancyMap::Classify(double probability) const {
+  if (probability >= options_.occupied_threshold) return OccupancyClass::kOccupied;
+  if (probability <= options_.free_threshold) return OccupancyClass::kFree;
+  return OccupancyClass::kUnknown;
+}
+
+absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
+    const Eigen::Ref<const Eigen::Matrix2Xd>& points) const {
+  const int m = static_cast<int>(points.cols());
+  if (!points.allFinite()) return absl::InvalidArgumentError("query points must be finite");
+  const bool full = options_.fusion == FusionKind::kFull;
+  if (full && m > options_.max_full_fusion_points) {
+    return absl::InvalidArgumentError("full BCM fusion takes at most " +
+                                      std::to_string(options_.max_full_fusion_points) +
+                                      " points per query; split the batch or use slim");
+  }
+  // Which experts each point asks: its own tile and the neighbours within the margin.
+  constexpr int kSlots = 4;
+  std::vector<std::shared_ptr<Tile>> experts;
+  std::vector<std::vector<int>> expert_queries;  // per expert: query indices
+  std::vector<std::vector<int>> expert_slots;
+  std::shared_ptr<const Model> model;
+  {
+    std::shared_lock lock(index_mutex_);
+    model = model_;
+    std::unordered_map<const Tile*, int> expert_index;
+    const double margin = options_.committee_margin;
+    for (int q = 0; q < m; ++q) {
+      const double x = points(0, q), y = points(1, q);
+      Tile* own = FindLeafLocked(x, y);
+      // The leaf's neighbours within the margin, found at probe points beside the query.
+      int dx = 0, dy = 0;
+      if (own != nullptr) {
+        const double side = SideAt(own->key.level);
+        const double fx = x - own->key.x * side, fy = y - own->key.y * side;
+        dx = fx < margin ? -1 : (fx > side - margin ? 1 : 0);
+        dy = fy < margin ? -1 : (fy > side - margin ? 1 : 0);
+      } else {
+        const TileKey key = KeyAt(0, x, y);
+        const double side = options_.tile_size;
+        const double fx = x - key.x * side, fy = y - key.y * side;
+        dx = fx < margin ? -1 : (fx > side - margin ? 1 : 0);
+        dy = fy < margin ? -1 : (fy > side - margin ? 1 : 0);
+      }
+      Tile* found[kSlots] = {own, nullptr, nullptr, nullptr};
+      if (dx != 0) found[1] = FindLeafLocked(x + dx * margin, y);
+      if (dy != 0) found[2] = FindLeafLocked(x, y + dy * margin);
+      if (dx != 0 && dy != 0) found[3] = FindLeafLocked(x + dx * margin, y + dy * margin);
+      int slot = 0;
+      for (int s = 0; s < kSlots; ++s) {
+        Tile* tile = found[s];
+        if (tile == nullptr || std::find(found, found + s, tile) != found + s) continue;
+        auto [entry, inserted] = expert_index.try_emplace(tile, experts.size());
+        if (inserted) {
+          experts.push_back(tiles_.at(tile->key));
+          expert_queries.emplace_back();
+          expert_slots.emplace_back();
+        }
+        expert_queries[entry->second].push_back(q);
+        expert_slots[entry->second].push_back(slot++);
+      }
+    }
+  }
+  Observations all(2);
+  if (full) {
+    for (int q = 0; q < m; ++q) all.AddPoint(points.col(q).data(), 0.0);
+  }
+  const Eigen::VectorXd prior_variance = [&] {
+    Observations probe(2);
+    const double origin[2] = {0.0, 0.0};
+    probe.AddPoint(origin, 0.0);  // stationary kernels: the same prior variance everywhere
+    return model->prototype->covariance().PriorVariances(full ? all : probe);
+  }();
+  auto prior_at = [&](int q) { return prior_variance.size() == 1 ? prior_variance[0] : prior_variance[q]; };
+
+  OccupancyQueryResult result;
+  result.mean = Eigen::VectorXd::Zero(m);
+  result.variance.resize(m);
+  for (int q = 0; q < m; ++q) result.variance[q] = prior_at(q);
+
+  if (full) {
+    // Every expert that covers any point predicts all of them jointly.
+    std::vector<Prediction> predictions(experts.size());
+    tbb::parallel_for(0, static_cast<int>(experts.size()), [&](int e) {
+      std::shared_lock lock(experts[e]->mutex);
+      predictions[e] = experts[e]->submap.gp().Predict(all, /*full_covariance=*/true);
+    });
+    if (!experts.empty()) {
+      Eigen::MatrixXd prior = model->prototype->covariance().Matrix(all);
+      absl::StatusOr<Prediction> fused = FuseFull(predictions, prior);
+      if (!fused.ok()) return fused.status();
+      result.mean = fused->mean;
+      result.variance = fused->variance;
+    }
+  } else {
+    std::vector<double> means(static_cast<size_t>(m) * kSlots), variances(means.size());
+    std::vector<std::uint8_t> counts(m, 0);
+    tbb::parallel_for(0, static_cast<int>(experts.size()), [&](int e) {
+      const std::vector<int>& queries = expert_queries[e];
+      Observations batch(2);
+      for (int q : queries) batch.AddPoint(points.col(q).data(), 0.0);
+      Prediction prediction;
+      {
+        std::shared_lock lock(experts[e]->mutex);
+        prediction = experts[e]->submap.Predict(batch);
+      }
+      for (size_t i = 0; i < queries.size(); ++i) {
+        const size_t at = static_cast<size_t>(queries[i]) * kSlots + expert_slots[e][i];
+        means[at] = prediction.mean[i];
+        variances[at] = prediction.variance[i];
+      }
+    });
+    for (size_t e = 0; e < experts.size(); ++e) {
+      for (int q : expert_queries[e]) ++counts[q];
+    }
+    const CommitteeKind kind =
+        options_.fusion == FusionKind::kRobust ? CommitteeKind::kRobust : CommitteeKind::kSlim;
+    for (int q = 0; q < m; ++q) {
+      if (counts[q] == 0) continue;
+      const FusedEstimate estimate =
+          FusePoint(&means[static_cast<size_t>(q) * kSlots], &variances[static_cast<size_t>(q) * kSlots],
+                    counts[q], prior_at(q), kind);
+      result.mean[q] = estimate.mean;
+      result.variance[q] = estimate.variance;
+    }
+  }
+  result.probability.resize(m);
+  result.classes.resize(m);
+  for (int q = 0; q < m; ++q) {
+    result.probability[q] = ProbitProbability(result.mean[q], result.variance[q], model->calibration);
+    result.classes[q] = Classify(result.probability[q]);
+  }
+  return result;
+}
+
+absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& grid,
+                                                             std::int64_t max_cells) const {
+  if (!(grid.resolution > 0.0) || !Finite(grid.resolution) || !Finite(grid.min_x) ||
+      !Finite(grid.min_y)) {
+    return absl::InvalidArgumentError("grid resolution must be positive and the origin finite");
+  }
+  if (grid.width < 1 || grid.height < 1) {
+    return absl::InvalidArgumentError("grid width and height must be >= 1");
+  }
+  if (grid.cells() > max_cells) {
+    return absl::InvalidArgumentError("grid has " + std::to_string(grid.cells()) +
+                                      " cells, more than the limit of " +
+                                      std::to_string(max_cells));
+  }
+  const int rows_per_batch =
+      options_.fusion == FusionKind::kFull
+          ? std::max(1, options_.max_full_fusion_points / grid.width)
+          : grid.height;
+  if (options_.fusion == FusionKind::kFull && grid.width > options_.max_full_fusion_points) {
+    return absl::InvalidArgumentError("grid rows are wider than max_full_fusion_points");
+  }
+  OccupancyQueryResult result;
+  const std::int64_t cells = grid.cells();
+  result.probability.resize(cells);
+  result.mean.resize(cells);
+  result.variance.resize(cells);
+  result.classes.resize(cells);
+  for (int row = 0; row < grid.height; row += rows_per_batch) {
+    const int rows = std::min(rows_per_batch, grid.height - row);
+    Eigen::Matrix2Xd points(2, static_cast<Eigen::Index>(rows) * grid.width);
+    for (int j = 0; j < rows; ++j) {
+      for (int i = 0; i < grid.width; ++i) {
+        points(0, j * grid.width + i) = grid.min_x + (i + 0.5) * grid.resolution;
+        points(1, j * grid.width + i) = grid.min_y + (row + j + 0.5) * grid.resolution;
+      }
+    }
+    absl::StatusOr<OccupancyQueryResult> part = Query(points);
+    if (!part.ok()) return part.status();
+    const std::int64_t offset = static_cast<std::int64_t>(row) * grid.width;
+    const Eigen::Index count = points.cols();
+    result.probability.segment(offset, count) = part->probability;
+    result.mean.segment(offset, count) = part->mean;
+    result.variance.segment(offset, count) = part->variance;
+    std::copy(part->classes.begin(), part->classes.end(), result.classes.begin() + offset);
+  }
+  return result;
+}
+
+MapBounds OccupancyMap::Bounds() const {
+  MapBounds bounds;
+  for (const std::shared_ptr<Tile>& tile : AllTiles()) {
+    std::shared_lock lock(tile->mutex);
+    const Observations& o = tile->submap.gp().observations();
+    for (int i = 0; i < o.size(); ++i) {
+      for (const double* p : {o.start(i), o.end(i)}) {
+        if (bounds.empty) {
+          bounds = {false, p[0], p[1], p[0], p[1]};
+        } else {
+          bounds.min_x = std::min(bounds.min_x, p[0]);
+          bounds.min_y = std::min(bounds.min_y, p[1]);
+          bounds.max_x = std::max(bounds.max_x, p[0]);
+          bounds.max_y = std::max(bounds.max_y, p[1]);
+        }
+      }
+    }
+  }
+  return bounds;
+}
+
+std::vector<SubmapInfo> OccupancyMap::Submaps() const {
+  std::vector<SubmapInfo> infos;
+  for (const std::shared_ptr<Tile>& t : AllTiles()) {
+    std::shared_lock lock(t->mutex);
+    const double side = SideAt(t->key.level);
+    SubmapInfo info;
+    info.level = t->key.level;
+    info.tile_x = t->key.x;
+    info.tile_y = t->key.y;
+    info.min_x = t->key.x * side;
+    info.min_y = t->key.y * side;
+    info.max_x = info.min_x + side;
+    info.max_y = info.min_y + side;
+    info.observations = t->submap.size();
+    infos.push_back(info);
+  }
+  return infos;
+}
+
+MapStatistics OccupancyMap::Statistics() const {
+  MapStatistics stats;
+  stats.scans = scans_;
+  stats.scans_gated = scans_gated_;
+  stats.beams_used = beams_used_;
+  stats.invalid_readings = invalid_;
+  stats.no_return_readings = no_return_;
+  stats.candidates = candidates_;
+  stats.refused_full = refused_full_;
+  for (const std::shared_ptr<Tile>& tile : AllTiles()) {
+    std::shared_lock lock(tile->mutex);
+    stats.observations += tile->submap.size();
+    ++stats.submaps;
+  }
+  return stats;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hyperparameters
+
+MapHyperparameters OccupancyMap::hyperparameters() const {
+  std::shared_ptr<const Model> model = CurrentModel();
+  return {model->prototype->GetHyperparameters(), model->calibration};
+}
+
+std::vector<std::string> OccupancyMap::HyperparameterNames() const {
+  std::shared_ptr<const Model> model = CurrentModel();
+  std::vector<std::string> names = model->prototype->kernel().ParameterNames();
+  names.push_back("log_noise_variance");
+  return names;
+}
+
+absl::Status OccupancyMap::ApplyHyperparameters(const MapHyperparameters& hyperparameters) {
+  // Caller holds writer_mutex_.
+  std::shared_ptr<const Model> current = CurrentModel();
+  if (hyperparameters.gp.size() != current->prototype->num_hyperparameters()) {
+    return absl::InvalidArgumentError(
+        "expected " + std::to_string(current->prototype->num_hyperparameters()) +
+        " GP hyperparameters, got " + std::to_string(hyperparameters.gp.size()));
+  }
+  if (!hyperparameters.gp.allFinite() || !Finite(hyperparameters.calibration.beta) ||
+      !(hyperparameters.calibration.alpha > 0.0) || !Finite(hyperparameters.calibration.alpha)) {
+    return absl::InvalidArgumentError("hyperparameters must be finite and alpha positive");
+  }
+  auto model = std::make_shared<Model>();
+  model->prototype = std::make_unique<GaussianProcess>(*current->prototype);
+  if (absl::Status status = model->prototype->SetHyperparameters(hyperparameters.gp); !status.ok()) {
+    return status;
+  }
+  model->calibration = hyperparameters.calibration;
+  // Refactorise copies outside the submaps' locks, then swap them in.
+  const std::vector<std::shared_ptr<Tile>> tiles = AllTiles();
+  std::vector<std::unique_ptr<Submap>> refactored(tiles.size());
+  std::vector<absl::Status> statuses(tiles.size());
+  tbb::parallel_for(0, static_cast<int>(tiles.size()), [&](int t) {
+    {
+      std::shared_lock lock(tiles[t]->mutex);
+      refactored[t] = std::make_unique<Submap>(tiles[t]->submap);
+    }
+    statuses[t] = refactored[t]->SetHyperparameters(hyperparameters.gp);
+  });
+  for (const absl::Status& status : statuses) {
+    if (!status.ok()) return status;
+  }
+  {
+    std::unique_lock lock(index_mutex_);
+    model_ = std::move(model);
+  }
+  for (size_t t = 0; t < tiles.size(); ++t) {
+    std::unique_lock lock(tiles[t]->mutex);
+    tiles[t]->submap = std::move(*refactored[t]);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status OccupancyMap::SetHyperparameters(const MapHyperparameters& hyperparameters) {
+  std::lock_guard writer(writer_mutex_);
+  return ApplyHyperparameters(hyperparameters);
+}
+
+namespace {
+
+// Sum of the negative log marginal likelihoods of several GPs sharing hyperparameters.
+class SummedMarginalLikelihood : public Objective {
+ public:
+  explicit SummedMarginalLikelihood(std::vector<GaussianProcess>* gps) : gps_(gps) {}
+  int dimension() const override { return gps_->front().num_hyperparameters(); }
+  double Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd* gradient) override {
+    std::vector<double> costs(gps_->size());
+    std::vector<Eigen::VectorXd> gradients(gps_->size());
+    tbb::parallel_for(0, static_cast<int>(gps_->size()), [&](int g) {
+      MarginalLikelihoodObjective objective(&(*gps_)[g]);
+      costs[g] = objective.Evaluate(x, gradient ? &gradients[g] : nullptr);
+    });
+    double cost = 0.0;
+    if (gradient) gradient->setZero(dimension());
+    for (size_t g = 0; g < costs.size(); ++g) {
+      cost += costs[g];
+      if (gradient) *gradient += gradients[g];
+    }
+    return cost;
+  }
+
+ private:
+  std::vector<GaussianProcess>* gps_;
+};
+
+}  // namespace
+
+absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& options) {
+  if (absl::Status status = options.Validate(); !status.ok()) return status;
+  auto report = [&](std::string_view stage, double fraction) {
+    if (options.progress) options.progress(stage, fraction);
+  };
+  const auto started = std::chrono::steady_clock::now();
+  TrainingSummary summary;
+  summary.before = hyperparameters();
+  summary.parameter_names = HyperparameterNames();
+  // Local groups of observations: the reservoir's candidates by level-0 tile, or the kept
+  // observations of each submap.
+  std::vector<Observations> groups;
+  {
+    std::vector<Observations> scans;
+    {
+      std::lock_guard lock(reservoir_mutex_);
+      scans = reservoir_;
+    }
+    std::map<TileKey, Observations> by_tile;
+    for (const Observations& scan : scans) {
+      const Observations candidates = MakeCandidates(scan);
+      for (int i = 0; i < candidates.size(); ++i) {
+        const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
+        const double y = 0.5 * (candidates.start(i)[1] + candidates.end(i)[1]);
+        by_tile.try_emplace(KeyAt(0, x, y), 2).first->second.AddFrom(candidates, i);
+      }
+    }
+    for (auto& [key, group] : by_tile) groups.push_back(std::move(group));
+  }
+  if (groups.empty()) {
+    for (const std::shared_ptr<Tile>& tile : AllTiles()) {
+      std::shared_lock lock(tile->mutex);
+      groups.push_back(tile->submap.gp().observations());
+    }
+  }
+  std::mt19937_64 random(options.seed);
+  std::shuffle(groups.begin(), groups.end(), random);
+  std::shared_ptr<const Model> model = CurrentModel();
+  std::vector<GaussianProcess> gps;
+  for (const Observations& all : groups) {
+    if (summary.sampled_observations >= options.sample_size) break;
+    if (all.size() < 2) continue;
+    std::vector<int> indices(all.size());
+    std::iota(indices.begin(), indices.end(), 0);
+    std::shuffle(indices.begin(), indices.end(), random);
+    const int take = std::min({static_cast<int>(indices.size()), options.max_per_submap,
+                               options.sample_size - summary.sampled_observations});
+    if (take < 2) break;
+    indices.resize(take);
+    std::sort(indices.begin(), indices.end());
+    gps.emplace_back(*model->prototype);
+    summary.sampled_observations += take;
+    ++summary.sampled_submaps;
+    if (absl::Status status = gps.back().Fit(all.Subset(indices)); !status.ok()) return status;
+  }
+  if (gps.empty()) {
+    return absl::FailedPreconditionError("the map holds no observations to train on");
+  }
+  report("sampled", 1.0);
+  MapHyperparameters learned = summary.before;
+  if (options.learn_kernel) {
+    SummedMarginalLikelihood objective(&gps);
+    OptimizerOptions optimizer = options.optimizer;
+    const Eigen::VectorXd start = learned.gp;
+    optimizer.lower_bounds = start.array() - options.log_range;
+    optimizer.upper_bounds = start.array() + options.log_range;
+    const int noise = static_cast<int>(start.size()) - 1;
+    optimizer.lower_bounds[noise] = options.learn_noise ? std::log(1e-4) : start[noise];
+    optimizer.upper_bounds[noise] = options.learn_noise ? std::log(1.0) : start[noise];
+    Eigen::VectorXd clamped = start.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds);
+    summary.kernel = Minimize(objective, clamped, optimizer);
+    if (!summary.kernel.success && summary.kernel.x.size() != start.size()) {
+      return absl::InternalError("kernel learning failed: " + summary.kernel.termination);
+    }
+    learned.gp = summary.kernel.x;
+    for (GaussianProcess& gp : gps) {
+      if (absl::Status status = gp.SetHyperparameters(learned.gp); !status.ok()) return status;
+    }
+    report("kernel", 1.0);
+  }
+  if (options.learn_calibration) {
+    FunctionObjective objective(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
+      const ProbitCalibration calibration{x[0], x[1]};
+      double total = 0.0;
+      if (gradient) gradient->setZero(2);
+      for (const GaussianProcess& gp : gps) {
+        Eigen::VectorXd g;
+        total += LeaveOneOutLogProbability(gp, calibration, gradient ? &g : nullptr, true);
+        if (gradient) *gradient += g;
+      }
+      if (gradient) *gradient = -*gradient;
+      return -total;
+    });
+    OptimizerOptions optimizer = options.optimizer;
+    optimizer.lower_bounds = Eigen::Vector2d(1e-3, -1e4);
+    optimizer.upper_bounds = Eigen::Vector2d(1e4, 1e4);
+    // Two starts: the current calibration (the thesis's alpha = 566, beta = -112 by default,
+    // a plateau for maps whose latent scale differs) and the neutral alpha = 1, beta = 0.
+    for (const Eigen::Vector2d& start :
+         {Eigen::Vector2d(learned.calibration.alpha, learned.calibration.beta),
+          Eigen::Vector2d(1.0, 0.0)}) {
+      const Eigen::Vector2d clamped =
+          start.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds);
+      OptimizerSummary run = Minimize(objective, clamped, optimizer);
+      if (run.x.size() == 2 && (summary.calibration.x.size() != 2 ||
+                                run.final_cost < summary.calibration.final_cost)) {
+        summary.calibration = std::move(run);
+      }
+    }
+    if (summary.calibration.x.size() == 2) {
+      learned.calibration = {summary.calibration.x[0], summary.calibration.x[1]};
+    }
+    report("calibration", 1.0);
+  }
+  summary.learning_seconds = Seconds(started);
+  const auto refactor_started = std::chrono::steady_clock::now();
+  {
+    std::lock_guard writer(writer_mutex_);
+    if (absl::Status status = ApplyHyperparameters(learned); !status.ok()) return status;
+  }
+  summary.refactor_seconds = Seconds(refactor_started);
+  summary.after = hyperparameters();
+  report("refactor", 1.0);
+  return summary;
+}
+
+void OccupancyMap::Reset() {
+  std::lock_guard writer(writer_mutex_);
+  {
+    std::unique_lock lock(index_mutex_);
+    tiles_.clear();
+  }
+  sensor_models_.clear();
+  {
+    std::lock_guard reservoir(reservoir_mutex_);
+    reservoir_.clear();
+    reservoir_seen_ = 0;
+  }
+  scans_ = scans_gated_ = beams_used_ = invalid_ = no_return_ = candidates_ = refused_full_ = 0;
+}
+
+}  // namespace gpmap

@@ -1,0 +1,252 @@
+// The held-out-beam comparison of DESIGN.md section 5: gpmap and OctoMap fed the same training
+// scans of each shared dataset, queried at the same held-out test points, in one run. Prints a
+// Markdown table: AUC, NLL, ingest beams/s, query points/s, peak RSS.
+//
+//   compare_maps [--data DIR] [--seed N] [--dataset NAME]... [--config FILE]
+//                [--train-after N] [--usable-range R] [--no-octomap] [--no-gpmap]
+//
+// gpmap: the map of --config (defaults otherwise), fed the training scans in order as the
+// daemon would be; after the first N (default 200) it learns its hyperparameters with
+// OccupancyMap::Train (marginal likelihood for the kernel, LOO-CV for alpha and beta, on its
+// reservoir of scans), refactorises and goes on. Ingest beams/s excludes the training time,
+// which the notes give. Test points outside every submap get the prior, as any unobserved place.
+//
+// OctoMap (liboctomap-dev): the training scans in the z = 0 plane at 0.05 / 0.1 / 0.2 m,
+// unknown = 0.5. --usable-range R > 0 inserts no-return readings as free space up to R for both
+// (OctoMap's max-range ray truncation, gpmap's SensorModel usable_range); 0 drops them.
+//
+// Peak RSS is the process's high-water mark so far, so rows are in run order: OctoMap first.
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <octomap/octomap.h>
+
+#include "evaluation.h"
+#include "gpmap/carmen_log.h"
+#include "gpmap/map_config.h"
+#include "gpmap/occupancy_map.h"
+
+namespace {
+
+double PeakRssMegabytes() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;
+}
+
+double Since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+struct Row {
+  std::string dataset, method;
+  size_t train_scans = 0, test_points = 0;
+  double auc = 0, nll = 0, beams_per_second = 0, points_per_second = 0, peak_mb = 0;
+  std::string note;
+};
+
+void Print(const Row& row) {
+  std::printf("| %s | %s | %zu | %zu | %.3f | %.3f | %.3g | %.3g | %.0f | %s |\n",
+              row.dataset.c_str(), row.method.c_str(), row.train_scans, row.test_points, row.auc,
+              row.nll, row.beams_per_second, row.points_per_second, row.peak_mb, row.note.c_str());
+  std::fflush(stdout);
+}
+
+Row RunOctoMap(const std::vector<gpmap::LaserScan>& scans, const std::vector<int>& train,
+               const std::vector<gpmap::evaluation::TestPoint>& points,
+               const std::vector<int>& labels, double resolution, double usable_range) {
+  octomap::OcTree tree(resolution);
+  const auto start = std::chrono::steady_clock::now();
+  long beams = 0;
+  for (int index : train) {
+    const gpmap::LaserScan& scan = scans[index];
+    octomap::Pointcloud cloud;
+    bool has_no_return = false;
+    for (size_t b = 0; b < scan.ranges.size(); ++b) {
+      double d = scan.ranges[b];
+      if (!std::isfinite(d) || d < scan.range_min) continue;
+      if (d >= scan.range_max) {
+        if (usable_range <= 0) continue;
+        has_no_return = true;
+        d = scan.range_max;  // truncated to usable_range by the max range below
+      }
+      const double angle = scan.pose.theta + scan.angle_min + b * scan.angle_increment;
+      cloud.push_back(static_cast<float>(scan.pose.x + d * std::cos(angle)),
+                      static_cast<float>(scan.pose.y + d * std::sin(angle)), 0.0f);
+      ++beams;
+    }
+    tree.insertPointCloud(cloud, octomap::point3d(scan.pose.x, scan.pose.y, 0.0f),
+                          has_no_return ? usable_range : -1.0);
+  }
+  const double ingest = Since(start);
+  const auto query_start = std::chrono::steady_clock::now();
+  std::vector<double> p;
+  p.reserve(points.size());
+  for (const auto& point : points) {
+    const octomap::OcTreeNode* node = tree.search(point.x, point.y, 0.0);
+    p.push_back(node ? node->getOccupancy() : 0.5);
+  }
+  const double query = Since(query_start);
+  Row row;
+  row.method = "OctoMap " + std::to_string(resolution).substr(0, 4) + " m";
+  row.auc = gpmap::evaluation::RocAuc(p, labels);
+  row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
+  row.beams_per_second = beams / ingest;
+  row.points_per_second = points.size() / query;
+  row.peak_mb = PeakRssMegabytes();
+  return row;
+}
+
+// Builds a map from `scans[indices]`; returns beams used and ingest seconds.
+absl::Status Ingest(gpmap::OccupancyMap& map, const std::vector<gpmap::LaserScan>& scans,
+                    const std::vector<int>& indices, long* beams, double* seconds) {
+  const auto start = std::chrono::steady_clock::now();
+  *beams = 0;
+  for (int index : indices) {
+    auto inserted = map.Insert(scans[index]);
+    if (!inserted.ok()) return inserted.status();
+    *beams += inserted->beams_used;
+  }
+  *seconds = Since(start);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
+                             const std::vector<int>& train,
+                             const std::vector<gpmap::evaluation::TestPoint>& points,
+                             const std::vector<int>& labels, const gpmap::OccupancyMapOptions& options,
+                             int train_after) {
+  Row row;
+  row.method = "gpmap";
+  auto created = gpmap::OccupancyMap::Create(options);
+  if (!created.ok()) return created.status();
+  gpmap::OccupancyMap& map = **created;
+  // The daemon's flow: scans stream in; after the first train_after of them the map learns its
+  // hyperparameters (from its reservoir of scans), refactorises, and the stream goes on.
+  const size_t first = train_after > 0 ? std::min<size_t>(train_after, train.size()) : 0;
+  long beams_first = 0, beams_rest = 0;
+  double seconds_first = 0, seconds_rest = 0, train_seconds = 0;
+  std::string trained = "untrained (configured hyperparameters)";
+  if (auto status = Ingest(map, scans, {train.begin(), train.begin() + first}, &beams_first, &seconds_first);
+      !status.ok()) {
+    return status;
+  }
+  if (first > 0) {
+    const auto start = std::chrono::steady_clock::now();
+    auto summary = map.Train({});
+    if (!summary.ok()) return summary.status();
+    train_seconds = Since(start);
+    const gpmap::MapHyperparameters& h = summary->after;
+    trained = "trained after " + std::to_string(first) + " scans in " +
+              std::to_string(train_seconds).substr(0, 4) + " s:";
+    for (int i = 0; i < h.gp.size(); ++i) {
+      char buffer[64];
+      std::snprintf(buffer, sizeof(buffer), " %s=%.3g", summary->parameter_names[i].c_str(),
+                    std::exp(h.gp[i]));
+      trained += buffer;
+    }
+    char buffer[96];
+    std::snprintf(buffer, sizeof(buffer), " alpha=%.3g beta=%.3g", h.calibration.alpha,
+                  h.calibration.beta);
+    trained += buffer;
+  }
+  if (auto status = Ingest(map, scans, {train.begin() + first, train.end()}, &beams_rest, &seconds_rest);
+      !status.ok()) {
+    return status;
+  }
+  row.beams_per_second = (beams_first + beams_rest) / (seconds_first + seconds_rest);
+  Eigen::Matrix2Xd xy(2, points.size());
+  for (size_t i = 0; i < points.size(); ++i) xy.col(i) << points[i].x, points[i].y;
+  const auto query_start = std::chrono::steady_clock::now();
+  auto result = map.Query(xy);
+  if (!result.ok()) return result.status();
+  row.points_per_second = points.size() / Since(query_start);
+  std::vector<double> p(result->probability.data(), result->probability.data() + points.size());
+  row.auc = gpmap::evaluation::RocAuc(p, labels);
+  row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
+  const gpmap::MapStatistics stats = map.Statistics();
+  char more[200];
+  std::snprintf(more, sizeof(more), "; kept %lld of %lld candidates in %d submaps (%lld refused full)",
+                static_cast<long long>(stats.observations), static_cast<long long>(stats.candidates),
+                stats.submaps, static_cast<long long>(stats.refused_full));
+  row.note = trained + more;
+  row.peak_mb = PeakRssMegabytes();
+  return row;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"gpmap and OctoMap on the held-out-beam protocol of the shared datasets"};
+  std::string data = "../shared/data", config;
+  std::uint64_t seed = 1;
+  double usable_range = 0.0;
+  int train_after = 200;
+  bool no_octomap = false, no_gpmap = false;
+  std::vector<std::string> datasets = {"intel.gfs.log.gz", "fr079-complete.gfs.log.gz",
+                                       "csail.corrected.log.gz"};
+  app.add_option("--data", data, "folder with the CARMEN logs")->capture_default_str();
+  app.add_option("--dataset", datasets, "file names inside --data")->capture_default_str();
+  app.add_option("--seed", seed, "split seed")->capture_default_str();
+  app.add_option("--config", config, "gpmap YAML config (map: section)");
+  app.add_option("--train-after", train_after,
+                 "train the map's hyperparameters after this many scans (0: never)")->capture_default_str();
+  app.add_option("--usable-range", usable_range, "free space for no-return readings (0: drop)")
+      ->capture_default_str();
+  app.add_flag("--no-octomap", no_octomap, "skip OctoMap");
+  app.add_flag("--no-gpmap", no_gpmap, "skip gpmap");
+  CLI11_PARSE(app, argc, argv);
+
+  gpmap::OccupancyMapOptions options;
+  if (!config.empty()) {
+    auto loaded = gpmap::LoadMapConfig(config);
+    if (!loaded.ok()) {
+      std::fprintf(stderr, "compare_maps: %s\n", std::string(loaded.status().message()).c_str());
+      return 2;
+    }
+    options = *loaded;
+  }
+  options.sensor.usable_range = usable_range;
+
+  std::printf("| dataset | method | train scans | test points | AUC | NLL | ingest beams/s | query points/s | peak RSS MB | notes |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const std::string& name : datasets) {
+    const std::string path = data + "/" + name;
+    const auto scans = gpmap::ReadCarmenLog(path);
+    if (!scans.ok()) {
+      std::fprintf(stderr, "compare_maps: %s\n", std::string(scans.status().message()).c_str());
+      return 1;
+    }
+    const auto split = gpmap::evaluation::MakeHeldOutSplit(static_cast<int>(scans->size()), seed);
+    const auto points = gpmap::evaluation::MakeTestPoints(*scans, split.test, seed + 1);
+    std::vector<int> labels;
+    for (const auto& point : points) labels.push_back(point.label);
+    auto finish = [&](Row row) {
+      row.dataset = name.substr(0, name.find('.'));
+      row.train_scans = split.train.size();
+      row.test_points = points.size();
+      Print(row);
+    };
+    if (!no_octomap) {
+      for (double resolution : {0.05, 0.1, 0.2}) {
+        finish(RunOctoMap(*scans, split.train, points, labels, resolution, usable_range));
+      }
+    }
+    if (!no_gpmap) {
+      auto row = RunGpmap(*scans, split.train, points, labels, options, train_after);
+      if (!row.ok()) {
+        std::fprintf(stderr, "compare_maps: gpmap on %s: %s\n", name.c_str(),
+                     std::string(row.status().message()).c_str());
+        return 1;
+      }
+      finish(*row);
+    }
+  }
+  return 0;
+}

@@ -1,0 +1,267 @@
+// gpmap-replay: runs the mapping engine in-process over a CARMEN log, exactly as gpmapd will
+// (one OccupancyMap, scans inserted in log order), optionally trains the hyperparameters, answers
+// point queries and writes grid pictures. Prints a JSON summary on stdout; a progress bar on
+// stderr when stderr is a terminal.
+//
+// Exit codes: 0 success, 1 runtime failure (unreadable log, failed insert), 2 bad usage.
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "gpmap/carmen_log.h"
+#include "gpmap/image.h"
+#include "gpmap/map_config.h"
+#include "gpmap/map_server_format.h"
+#include "gpmap/occupancy_map.h"
+
+namespace {
+
+double Now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+double PeakRssMegabytes() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;  // Linux reports KiB
+}
+
+// A one-line progress bar on stderr, redrawn at most ten times a second.
+class ProgressBar {
+ public:
+  ProgressBar(std::string label, long total) : label_(std::move(label)), total_(total),
+                                               enabled_(isatty(STDERR_FILENO) != 0) {}
+  void Update(long done, const std::string& detail) {
+    if (!enabled_) return;
+    const double now = Now();
+    if (done < total_ && now - last_ < 0.1) return;
+    last_ = now;
+    const int width = 30;
+    const int filled = total_ > 0 ? static_cast<int>(width * done / total_) : width;
+    std::fprintf(stderr, "\r%s [%s%s] %ld/%ld %s\033[K", label_.c_str(),
+                 std::string(filled, '#').c_str(), std::string(width - filled, '.').c_str(), done,
+                 total_, detail.c_str());
+    if (done >= total_) std::fprintf(stderr, "\n");
+  }
+
+ private:
+  std::string label_;
+  long total_;
+  bool enabled_;
+  double last_ = 0.0;
+};
+
+int Fail(const std::string& message) {
+  std::cerr << "gpmap-replay: " << message << "\n";
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"gpmap-replay: build a gpmap occupancy map from a CARMEN log, in-process"};
+  std::string log_path, config_path, query_path, out_path, grid_png, variance_png, grid_pgm,
+      snapshot_path;
+  double resolution = 0.1;
+  bool train = false;
+  int train_after = 0, max_scans = 0, train_sample = 2000;
+  app.add_option("--log", log_path, "CARMEN log (FLASER/ROBOTLASER1, plain or .gz)")->required();
+  app.add_option("--config", config_path, "YAML config with a map: section (see map_config.h)");
+  app.add_option("--query-points", query_path, "lines 'x y [label]' to query after the replay");
+  app.add_option("--out", out_path, "where query results go: lines 'p mean var', same order");
+  app.add_option("--grid-png", grid_png, "classified map picture (occupied red, free blue, unknown green)");
+  app.add_option("--variance-png", variance_png, "latent variance picture");
+  app.add_option("--grid-pgm", grid_pgm, "map_server PGM (+ YAML beside it)");
+  app.add_option("--resolution", resolution, "grid resolution in metres")->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_flag("--train", train, "learn hyperparameters after the replay (then refactorise)");
+  app.add_option("--train-after", train_after,
+                 "learn hyperparameters once this many scans are in, then continue")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--train-sample", train_sample, "observations sampled for training")
+      ->capture_default_str()->check(CLI::Range(2, 1000000));
+  app.add_option("--max-scans", max_scans, "replay only the first N scans (0: all)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--save-snapshot", snapshot_path, "write the map snapshot here at the end");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    const int code = app.exit(error);
+    return code == 0 ? 0 : 2;
+  }
+  if (!query_path.empty() && out_path.empty()) {
+    std::cerr << "gpmap-replay: --query-points needs --out\n";
+    return 2;
+  }
+
+  gpmap::OccupancyMapOptions options;
+  if (!config_path.empty()) {
+    auto loaded = gpmap::LoadMapConfig(config_path);
+    if (!loaded.ok()) {
+      std::cerr << "gpmap-replay: " << loaded.status().message() << "\n";
+      return 2;
+    }
+    options = *loaded;
+  }
+  auto created = gpmap::OccupancyMap::Create(options);
+  if (!created.ok()) {
+    std::cerr << "gpmap-replay: " << created.status().message() << "\n";
+    return 2;
+  }
+  gpmap::OccupancyMap& map = **created;
+
+  auto scans = gpmap::ReadCarmenLog(log_path);
+  if (!scans.ok()) return Fail(std::string(scans.status().message()));
+  const long total = max_scans > 0 ? std::min<long>(max_scans, scans->size()) : scans->size();
+
+  auto train_map = [&](double* seconds) -> absl::StatusOr<gpmap::TrainingSummary> {
+    gpmap::TrainingOptions training;
+    training.sample_size = train_sample;
+    const double start = Now();
+    auto summary = map.Train(training);
+    *seconds = Now() - start;
+    return summary;
+  };
+
+  ProgressBar bar("replay", total);
+  double ingest_seconds = 0.0, train_seconds = 0.0;
+  long beams = 0;
+  std::vector<double> tenth_rates;
+  std::string training_json;
+  const long tenth = std::max<long>(1, total / 10);
+  long window_beams = 0;
+  double window_seconds = 0.0;
+  for (long s = 0; s < total; ++s) {
+    const double start = Now();
+    auto inserted = map.Insert((*scans)[s]);
+    const double elapsed = Now() - start;
+    if (!inserted.ok()) return Fail("scan " + std::to_string(s) + ": " + std::string(inserted.status().message()));
+    ingest_seconds += elapsed;
+    beams += inserted->beams_used;
+    window_beams += inserted->beams_used;
+    window_seconds += elapsed;
+    if ((s + 1) % tenth == 0 && tenth_rates.size() < 10) {
+      tenth_rates.push_back(window_seconds > 0 ? window_beams / window_seconds : 0.0);
+      window_beams = 0;
+      window_seconds = 0.0;
+    }
+    if (train_after > 0 && s + 1 == train_after) {
+      auto summary = train_map(&train_seconds);
+      if (!summary.ok()) return Fail("training: " + std::string(summary.status().message()));
+    }
+    std::ostringstream detail;
+    detail << beams / std::max(ingest_seconds, 1e-9) << " beams/s";
+    bar.Update(s + 1, detail.str());
+  }
+  if (train) {
+    auto summary = train_map(&train_seconds);
+    if (!summary.ok()) return Fail("training: " + std::string(summary.status().message()));
+  }
+
+  double query_seconds = 0.0;
+  long queried = 0;
+  if (!query_path.empty()) {
+    std::ifstream in(query_path);
+    if (!in) return Fail("cannot open " + query_path);
+    std::vector<double> xy;
+    std::string line;
+    int number = 0;
+    while (std::getline(in, line)) {
+      ++number;
+      if (line.empty() || line[0] == '#') continue;
+      std::istringstream fields(line);
+      double x, y;
+      if (!(fields >> x >> y)) return Fail(query_path + ":" + std::to_string(number) + ": expected 'x y [label]'");
+      xy.push_back(x);
+      xy.push_back(y);
+    }
+    const Eigen::Map<const Eigen::Matrix2Xd> points(xy.data(), 2, xy.size() / 2);
+    const double start = Now();
+    auto result = map.Query(points);
+    query_seconds = Now() - start;
+    if (!result.ok()) return Fail(std::string(result.status().message()));
+    queried = points.cols();
+    std::ofstream out(out_path);
+    if (!out) return Fail("cannot write " + out_path);
+    char buffer[96];
+    for (long q = 0; q < queried; ++q) {
+      std::snprintf(buffer, sizeof(buffer), "%.9g %.9g %.9g\n", result->probability[q],
+                    result->mean[q], result->variance[q]);
+      out << buffer;
+    }
+    if (!out) return Fail("cannot write " + out_path);
+  }
+
+  double grid_seconds = 0.0;
+  long grid_cells = 0;
+  if (!grid_png.empty() || !variance_png.empty() || !grid_pgm.empty()) {
+    const gpmap::MapBounds bounds = map.Bounds();
+    if (bounds.empty) return Fail("the map is empty: no grid to write");
+    const gpmap::GridSpec grid = gpmap::GridSpec::Covering(bounds.min_x, bounds.min_y, bounds.max_x,
+                                                           bounds.max_y, resolution);
+    const double start = Now();
+    auto result = map.QueryGrid(grid);
+    grid_seconds = Now() - start;
+    if (!result.ok()) return Fail(std::string(result.status().message()));
+    grid_cells = grid.cells();
+    const Eigen::Map<const Eigen::MatrixXd> probability(result->probability.data(), grid.width, grid.height);
+    const Eigen::Map<const Eigen::MatrixXd> variance(result->variance.data(), grid.width, grid.height);
+    if (!grid_png.empty()) {
+      auto status = gpmap::WritePng(grid_png, gpmap::ClassifiedImage(probability, options.occupied_threshold,
+                                                                    1.0 - options.free_threshold));
+      if (!status.ok()) return Fail(std::string(status.message()));
+    }
+    if (!variance_png.empty()) {
+      auto status = gpmap::WritePng(variance_png, gpmap::VarianceImage(variance, variance.maxCoeff()));
+      if (!status.ok()) return Fail(std::string(status.message()));
+    }
+    if (!grid_pgm.empty()) {
+      gpmap::MapServerMetadata metadata;
+      metadata.resolution = resolution;
+      metadata.origin_x = grid.min_x;
+      metadata.origin_y = grid.min_y;
+      metadata.occupied_threshold = options.occupied_threshold;
+      metadata.free_threshold = options.free_threshold;
+      const std::string yaml = grid_pgm.substr(0, grid_pgm.find_last_of('.')) + ".yaml";
+      auto status = gpmap::WriteMapServerFiles(probability, metadata, grid_pgm, yaml);
+      if (!status.ok()) return Fail(std::string(status.message()));
+    }
+  }
+  if (!snapshot_path.empty()) {
+    auto status = map.SaveSnapshot(snapshot_path);
+    if (!status.ok()) return Fail(std::string(status.message()));
+  }
+
+  const gpmap::MapStatistics stats = map.Statistics();
+  const gpmap::MapHyperparameters h = map.hyperparameters();
+  const std::vector<std::string> names = map.HyperparameterNames();
+  std::ostringstream json;
+  json.precision(10);
+  json << "{\"scans\":" << total << ",\"beams_used\":" << beams
+       << ",\"candidates\":" << stats.candidates << ",\"observations_kept\":" << stats.observations
+       << ",\"refused_full\":" << stats.refused_full << ",\"submaps\":" << stats.submaps
+       << ",\"invalid_readings\":" << stats.invalid_readings
+       << ",\"no_return_readings\":" << stats.no_return_readings
+       << ",\"ingest_seconds\":" << ingest_seconds
+       << ",\"beams_per_second\":" << beams / std::max(ingest_seconds, 1e-9)
+       << ",\"first_tenth_beams_per_second\":" << (tenth_rates.empty() ? 0.0 : tenth_rates.front())
+       << ",\"last_tenth_beams_per_second\":" << (tenth_rates.empty() ? 0.0 : tenth_rates.back())
+       << ",\"train_seconds\":" << train_seconds << ",\"query_points\":" << queried
+       << ",\"query_seconds\":" << query_seconds << ",\"grid_cells\":" << grid_cells
+       << ",\"grid_seconds\":" << grid_seconds << ",\"peak_rss_mb\":" << PeakRssMegabytes()
+       << ",\"hyperparameters\":{";
+  for (size_t i = 0; i < names.size(); ++i) json << "\"" << names[i] << "\":" << h.gp[i] << ",";
+  json << "\"alpha\":" << h.calibration.alpha << ",\"beta\":" << h.calibration.beta << "}}";
+  std::cout << json.str() << std::endl;
+  return 0;
+}
