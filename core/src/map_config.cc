@@ -86,6 +86,7 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
   GPMAP_RETURN_IF_ERROR(map.Read("alpha", &options.calibration.alpha));
   GPMAP_RETURN_IF_ERROR(map.Read("beta", &options.calibration.beta));
   GPMAP_RETURN_IF_ERROR(map.Read("tile_size", &options.tile_size));
+  GPMAP_RETURN_IF_ERROR(map.Read("max_split_depth", &options.max_split_depth));
   GPMAP_RETURN_IF_ERROR(map.Read("committee_margin", &options.committee_margin));
   GPMAP_RETURN_IF_ERROR(map.Read("free_space", &free_space));
   GPMAP_RETURN_IF_ERROR(map.Read("free_point_spacing", &options.free_point_spacing));
@@ -95,6 +96,7 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
   GPMAP_RETURN_IF_ERROR(map.Read("fusion", &fusion));
   GPMAP_RETURN_IF_ERROR(map.Read("occupied_threshold", &options.occupied_threshold));
   GPMAP_RETURN_IF_ERROR(map.Read("free_threshold", &options.free_threshold));
+  GPMAP_RETURN_IF_ERROR(map.Read("training_reservoir_scans", &options.training_reservoir_scans));
   if (!ParseFreeSpaceModel(free_space, &options.free_space)) {
     return absl::InvalidArgumentError("map.free_space: expected points or segments, got " + free_space);
   }

@@ -8,16 +8,18 @@
 //     noise_variance: 0.01
 //     alpha: 566.604            # probit calibration
 //     beta: -111.811
-//     tile_size: 3.0            # metres
-//     committee_margin: 1.0     # metres
+//     tile_size: 2.0            # metres, side of a level-0 tile
+//     max_split_depth: 3        # a full submap splits in four, at most this many times
+//     committee_margin: 0.125   # metres
 //     free_space: points        # or segments
 //     free_point_spacing: 0.5
 //     max_segment_length: 1.0
-//     kl_threshold: 2.0         # active sampling; 0 keeps everything
-//     max_observations: 1000    # per submap
+//     kl_threshold: 0.5         # active sampling; 0 keeps everything
+//     max_observations: 300     # per submap
 //     fusion: slim              # or robust, full
 //     occupied_threshold: 0.7
 //     free_threshold: 0.3
+//     training_reservoir_scans: 200
 //     sensor:
 //       free_end_margin: 0.1
 //       usable_range: 0.0       # 0 drops no-return readings

@@ -79,10 +79,10 @@ struct OccupancyMapOptions {
   double tile_size = 2.0;          // metres: side of a level-0 tile
   // A submap that is full splits into four (a quadtree), at most this many times; at the
   // deepest level it refuses further observations (counted in MapStatistics::refused_full).
-  int max_split_depth = 2;
+  int max_split_depth = 3;
   // Metres; at most half the side of the smallest tile. Queries this close to a neighbouring
   // tile also ask it.
-  double committee_margin = 0.25;
+  double committee_margin = 0.125;
   FreeSpaceModel free_space = FreeSpaceModel::kPoints;
   double free_point_spacing = 0.5;     // kPoints: metres between free points along a beam
   double max_segment_length = 1.0;     // kSegments: longer pieces are split evenly

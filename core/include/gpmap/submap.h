@@ -30,7 +30,7 @@ struct SubmapOptions {
   // (tests/bench/README.md has the measurements).
   double kl_threshold = 0.5;
   // Observations a submap keeps at most; then it is full (OccupancyMap splits it).
-  int max_observations = 600;
+  int max_observations = 300;
 
   absl::Status Validate() const;
 };
