@@ -6,7 +6,6 @@
 #include <numbers>
 
 #include <Eigen/Cholesky>
-#include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -383,21 +382,22 @@ double GaussianProcess::LogMarginalLikelihood(Eigen::VectorXd* gradient) const {
   gradient->setZero(p + 1);
   if (n == 0) return value;
   // d log p / d theta = 1/2 tr((alpha alpha^T - K^-1) dK/dtheta), accumulated pair by pair so
-  // that no n x n gradient matrix is stored.
+  // that no n x n gradient matrix is stored. Each row's sum has its own column and the columns
+  // are added in order, so the result does not depend on how the rows were scheduled.
   const Eigen::VectorXd alpha = Alpha();
   Eigen::MatrixXd w = Inverse();
   w = alpha * alpha.transpose() - w;
-  tbb::combinable<Eigen::VectorXd> partial([p] { return Eigen::VectorXd::Zero(p).eval(); });
+  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(p, n);
   tbb::parallel_for(0, n, [&](int i) {
-    Eigen::VectorXd& sum = partial.local();
     double g[128];
+    double* sum = rows.col(i).data();
     for (int j = i; j < n; ++j) {
       covariance_.EvaluateGradient(observations_, i, observations_, j, g);
       const double weight = (i == j ? 0.5 : 1.0) * w(i, j);
       for (int q = 0; q < p; ++q) sum[q] += weight * g[q];
     }
   });
-  partial.combine_each([&](const Eigen::VectorXd& sum) { gradient->head(p) += sum; });
+  for (int i = 0; i < n; ++i) gradient->head(p) += rows.col(i);
   double noise_term = 0.0;
   for (int i = 0; i < n; ++i) {
     if (observations_.noise_variance(i) < 0.0) noise_term += w(i, i);

@@ -22,7 +22,7 @@ class Section {
     try {
       *value = child.as<T>();
     } catch (const YAML::Exception&) {
-      return absl::InvalidArgumentError(path_ + key + ": expected a " + TypeName<T>() +
+      return absl::InvalidArgumentError(path_ + key + ": expected " + TypeName<T>() +
                                         " at line " + std::to_string(child.Mark().line + 1));
     }
     return absl::OkStatus();
@@ -47,9 +47,9 @@ class Section {
  private:
   template <class T>
   static const char* TypeName() {
-    if constexpr (std::is_same_v<T, std::string>) return "string";
-    else if constexpr (std::is_integral_v<T>) return "integer";
-    else return "number";
+    if constexpr (std::is_same_v<T, std::string>) return "a string";
+    else if constexpr (std::is_integral_v<T>) return "an integer";
+    else return "a number";
   }
 
   YAML::Node node_;

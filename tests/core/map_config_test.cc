@@ -1,0 +1,88 @@
+// The YAML map: section: every key reaches OccupancyMapOptions, typos and wrong types are
+// errors that name the key and line.
+#include "gpmap/map_config.h"
+
+#include <gtest/gtest.h>
+
+namespace gpmap {
+namespace {
+
+TEST(MapConfigTest, ReadsEveryKey) {
+  auto options = ParseMapConfig(R"yaml(
+server: {listen: "127.0.0.1:0"}   # other sections are not this parser's business
+map:
+  kernel: "matern3(ell=0.4,sf2=1.2)"
+  noise_variance: 0.03
+  alpha: 3.5
+  beta: -0.4
+  tile_size: 4.0
+  max_split_depth: 2
+  committee_margin: 0.5
+  free_space: segments
+  free_point_spacing: 0.25
+  max_segment_length: 0.8
+  kl_threshold: 1.5
+  max_observations: 250
+  fusion: robust
+  occupied_threshold: 0.9
+  free_threshold: 0.1
+  training_reservoir_scans: 50
+  sensor:
+    free_end_margin: 0.2
+    usable_range: 12
+    beam_stride: 2
+    min_travel: 0.5
+)yaml");
+  ASSERT_TRUE(options.ok()) << options.status();
+  EXPECT_EQ(options->kernel, "matern3(ell=0.4,sf2=1.2)");
+  EXPECT_EQ(options->noise_variance, 0.03);
+  EXPECT_EQ(options->calibration.alpha, 3.5);
+  EXPECT_EQ(options->calibration.beta, -0.4);
+  EXPECT_EQ(options->tile_size, 4.0);
+  EXPECT_EQ(options->max_split_depth, 2);
+  EXPECT_EQ(options->committee_margin, 0.5);
+  EXPECT_EQ(options->free_space, FreeSpaceModel::kSegments);
+  EXPECT_EQ(options->free_point_spacing, 0.25);
+  EXPECT_EQ(options->max_segment_length, 0.8);
+  EXPECT_EQ(options->submap.kl_threshold, 1.5);
+  EXPECT_EQ(options->submap.max_observations, 250);
+  EXPECT_EQ(options->fusion, FusionKind::kRobust);
+  EXPECT_EQ(options->occupied_threshold, 0.9);
+  EXPECT_EQ(options->free_threshold, 0.1);
+  EXPECT_EQ(options->training_reservoir_scans, 50);
+  EXPECT_EQ(options->sensor.free_end_margin, 0.2);
+  EXPECT_EQ(options->sensor.usable_range, 12.0);
+  EXPECT_EQ(options->sensor.beam_stride, 2);
+  EXPECT_EQ(options->sensor.min_travel, 0.5);
+}
+
+TEST(MapConfigTest, AbsentKeysKeepTheDefaults) {
+  auto options = ParseMapConfig("map: {tile_size: 3.0}\n");
+  ASSERT_TRUE(options.ok());
+  EXPECT_EQ(options->tile_size, 3.0);
+  EXPECT_EQ(options->kernel, OccupancyMapOptions{}.kernel);
+  EXPECT_TRUE(ParseMapConfig("").ok());
+}
+
+TEST(MapConfigTest, ErrorsNameTheKeyAndLine) {
+  auto typo = ParseMapConfig("map:\n  tile_sise: 2\n");
+  ASSERT_FALSE(typo.ok());
+  EXPECT_NE(typo.status().message().find("map.tile_sise"), std::string::npos) << typo.status();
+  EXPECT_NE(typo.status().message().find("line 2"), std::string::npos) << typo.status();
+  auto nested = ParseMapConfig("map:\n  sensor:\n    range: 3\n");
+  EXPECT_NE(nested.status().message().find("map.sensor.range"), std::string::npos);
+  auto type = ParseMapConfig("map:\n  max_observations: lots\n");
+  ASSERT_FALSE(type.ok());
+  EXPECT_NE(type.status().message().find("max_observations: expected an integer"), std::string::npos)
+      << type.status();
+  auto value = ParseMapConfig("map: {fusion: median}\n");
+  EXPECT_NE(value.status().message().find("median"), std::string::npos);
+  auto invalid = ParseMapConfig("map: {tile_size: -1}\n");
+  EXPECT_EQ(invalid.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(invalid.status().message().find("tile_size"), std::string::npos);
+  EXPECT_FALSE(ParseMapConfig("map: [1, 2").ok());
+  EXPECT_EQ(LoadMapConfig("/nonexistent/gpmap.yaml").status().code(), absl::StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace gpmap

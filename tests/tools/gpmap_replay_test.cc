@@ -1,0 +1,152 @@
+// gpmap-replay end to end on a simulated CARMEN log: its JSON summary, its query output equal
+// to the engine run in-process on the same log, its pictures and map_server files, its
+// snapshot, and its exit codes.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "gpmap/carmen_log.h"
+#include "gpmap/occupancy_map.h"
+#include "gpmap/simulator.h"
+
+namespace {
+
+struct ToolRun {
+  int exit_code;
+  std::string output;
+};
+
+ToolRun Execute(const std::string& arguments) {
+  const std::string command = std::string(GPMAP_REPLAY_BINARY) + " " + arguments + " 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  std::string output;
+  char buffer[4096];
+  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) output.append(buffer, n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+}
+
+double Field(const std::string& json, const std::string& key) {
+  const size_t at = json.find("\"" + key + "\":");
+  EXPECT_NE(at, std::string::npos) << key << " missing in " << json;
+  return at == std::string::npos ? -1 : std::stod(json.substr(at + key.size() + 3));
+}
+
+class GpmapReplayTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    directory_ = std::filesystem::temp_directory_path() /
+                 ("gpmap_replay_test_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(directory_);
+    gpmap::SimulatedLaser laser;
+    laser.beams = 90;
+    const auto scans = gpmap::SimulateScans(gpmap::SimulatedWorld::ThesisRoom(),
+                                            gpmap::ThesisTrajectory(40), laser, 11);
+    log_ = (directory_ / "room.log").string();
+    ASSERT_TRUE(gpmap::WriteCarmenLog(log_, scans).ok());
+    points_ = (directory_ / "points.txt").string();
+    std::ofstream out(points_);
+    out << "# x y [label]\n";
+    for (int i = 0; i < 50; ++i) out << 0.5 + 0.18 * i << " " << 1.0 + 0.15 * i << " 1\n";
+    out << "20 20\n";  // far outside: the prior
+  }
+  void TearDown() override { std::filesystem::remove_all(directory_); }
+  std::string Path(const std::string& name) const { return (directory_ / name).string(); }
+
+  std::filesystem::path directory_;
+  std::string log_, points_;
+};
+
+TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
+  const ToolRun run = Execute("--log " + log_ + " --train --query-points " + points_ + " --out " +
+                          Path("out.txt") + " --grid-png " + Path("map.png") +
+                          " --variance-png " + Path("variance.png") + " --grid-pgm " +
+                          Path("map.pgm") + " --resolution 0.1 --save-snapshot " +
+                          Path("map.gpmap"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_EQ(Field(run.output, "scans"), 40);
+  EXPECT_EQ(Field(run.output, "query_points"), 51);
+  EXPECT_GT(Field(run.output, "beams_used"), 3000);
+  EXPECT_GT(Field(run.output, "observations_kept"), 100);
+  EXPECT_GT(Field(run.output, "submaps"), 4);
+  EXPECT_GT(Field(run.output, "beams_per_second"), 0);
+  EXPECT_GT(Field(run.output, "peak_rss_mb"), 1);
+  EXPECT_GT(Field(run.output, "grid_cells"), 1000);
+
+  // The same log through the library.
+  auto scans = gpmap::ReadCarmenLog(log_);
+  ASSERT_TRUE(scans.ok());
+  auto map = gpmap::OccupancyMap::Create({});
+  ASSERT_TRUE(map.ok());
+  for (const auto& scan : *scans) ASSERT_TRUE((*map)->Insert(scan).ok());
+  ASSERT_TRUE((*map)->Train({}).ok());
+  Eigen::Matrix2Xd xy(2, 51);
+  for (int i = 0; i < 50; ++i) xy.col(i) << 0.5 + 0.18 * i, 1.0 + 0.15 * i;
+  xy.col(50) << 20, 20;
+  auto expected = (*map)->Query(xy);
+  ASSERT_TRUE(expected.ok());
+  std::ifstream in(Path("out.txt"));
+  for (int i = 0; i < 51; ++i) {
+    double p, mean, variance;
+    ASSERT_TRUE(in >> p >> mean >> variance) << "line " << i;
+    EXPECT_NEAR(p, expected->probability[i], 1e-8) << i;
+    EXPECT_NEAR(mean, expected->mean[i], 1e-8) << i;
+    EXPECT_NEAR(variance, expected->variance[i], 1e-8) << i;
+  }
+  double extra;
+  EXPECT_FALSE(in >> extra);
+
+  for (const char* name : {"map.png", "variance.png"}) {
+    std::ifstream png(Path(name), std::ios::binary);
+    char signature[8] = {};
+    png.read(signature, 8);
+    EXPECT_EQ(std::string(signature + 1, 3), "PNG") << name;
+  }
+  std::ifstream pgm(Path("map.pgm"));
+  std::string magic;
+  pgm >> magic;
+  EXPECT_EQ(magic, "P5");
+  std::ifstream yaml(Path("map.yaml"));
+  std::stringstream text;
+  text << yaml.rdbuf();
+  EXPECT_NE(text.str().find("resolution: 0.1"), std::string::npos) << text.str();
+  EXPECT_NE(text.str().find("image: map.pgm"), std::string::npos) << text.str();
+
+  auto loaded = gpmap::OccupancyMap::LoadSnapshot(Path("map.gpmap"));
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  auto again = (*loaded)->Query(xy);
+  ASSERT_TRUE(again.ok());
+  EXPECT_LT((again->probability - expected->probability).cwiseAbs().maxCoeff(), 1e-8);
+}
+
+TEST_F(GpmapReplayTest, ReadsItsConfig) {
+  std::ofstream(Path("config.yaml")) << "map:\n  tile_size: 4.0\n  max_split_depth: 1\n"
+                                        "  committee_margin: 0.5\n  kl_threshold: 0\n";
+  const ToolRun run = Execute("--log " + log_ + " --config " + Path("config.yaml"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  // No active sampling: every candidate is kept unless a deepest submap was full.
+  EXPECT_EQ(Field(run.output, "observations_kept") + Field(run.output, "refused_full"),
+            Field(run.output, "candidates"));
+}
+
+TEST_F(GpmapReplayTest, ExitCodesAScriptCanRelyOn) {
+  EXPECT_EQ(Execute("").exit_code, 2);  // --log is required
+  EXPECT_EQ(Execute("--help").exit_code, 0);
+  std::ofstream(Path("bad.yaml")) << "map:\n  tile_sise: 2\n";
+  const ToolRun bad_config = Execute("--log " + log_ + " --config " + Path("bad.yaml"));
+  EXPECT_EQ(bad_config.exit_code, 2);
+  EXPECT_NE(bad_config.output.find("tile_sise"), std::string::npos) << bad_config.output;
+  const ToolRun missing = Execute("--log " + Path("missing.log"));
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.output.find("missing.log"), std::string::npos) << missing.output;
+  EXPECT_EQ(Execute("--log " + log_ + " --query-points " + points_).exit_code, 2);  // no --out
+}
+
+}  // namespace
