@@ -74,7 +74,7 @@ int main(int argc, char** argv) {
       snapshot_path;
   double resolution = 0.1;
   bool train = false;
-  int train_after = 0, max_scans = 0, train_sample = 2000;
+  int train_after = 0, max_scans = 0, train_sample = gpmap::TrainingOptions{}.sample_size;
   app.add_option("--log", log_path, "CARMEN log (FLASER/ROBOTLASER1, plain or .gz)")->required();
   app.add_option("--config", config_path, "YAML config with a map: section (see map_config.h)");
   app.add_option("--query-points", query_path, "lines 'x y [label]' to query after the replay");

@@ -308,7 +308,9 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   }
   for (std::uint32_t i = 0; i < reservoir_count; ++i) {
     Observations scan(2);
-    if (!GetObservations(&r, &scan)) return absl::DataLossError("snapshot training reservoir is truncated");
+    if (!GetObservations(&r, &scan)) {
+      return absl::DataLossError("snapshot training reservoir is truncated");
+    }
     m.reservoir_.push_back(std::move(scan));
   }
   if (!r.done()) return absl::DataLossError("snapshot has unread bytes");

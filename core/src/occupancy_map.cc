@@ -40,10 +40,8 @@ absl::Status OccupancyMapOptions::Validate() const {
   if (max_split_depth < 0 || max_split_depth > 10) {
     return absl::InvalidArgumentError("max_split_depth must be in [0, 10]");
   }
-  if (!(committee_margin >= 0.0) ||
-      committee_margin > 0.5 * std::ldexp(tile_size, -max_split_depth)) {
-    return absl::InvalidArgumentError(
-        "committee_margin must be in [0, half the smallest tile: tile_size / 2^(max_split_depth + 1)]");
+  if (!(committee_margin >= 0.0) || committee_margin > 0.5 * tile_size) {
+    return absl::InvalidArgumentError("committee_margin must be in [0, tile_size / 2]");
   }
   if (!(free_point_spacing > 0.0) || !Finite(free_point_spacing)) {
     return absl::InvalidArgumentError("free_point_spacing must be positive and finite");
@@ -105,6 +103,9 @@ GridSpec GridSpec::Covering(double min_x, double min_y, double max_x, double max
 absl::Status TrainingOptions::Validate() const {
   if (sample_size < 2) return absl::InvalidArgumentError("sample_size must be >= 2");
   if (max_per_submap < 2) return absl::InvalidArgumentError("max_per_submap must be >= 2");
+  if (!(min_noise_variance > 0.0) || !(min_noise_variance < 1.0)) {
+    return absl::InvalidArgumentError("min_noise_variance must be in (0, 1)");
+  }
   if (!(log_range > 0.0) || !Finite(log_range)) {
     return absl::InvalidArgumentError("log_range must be positive and finite");
   }
@@ -144,6 +145,31 @@ double OccupancyMap::SideAt(int level) const { return std::ldexp(options_.tile_s
 OccupancyMap::TileKey OccupancyMap::KeyAt(int level, double x, double y) const {
   const double side = SideAt(level);
   return {level, static_cast<int>(std::floor(x / side)), static_cast<int>(std::floor(y / side))};
+}
+
+void OccupancyMap::CollectLeavesLocked(double min_x, double min_y, double max_x, double max_y,
+                                       std::vector<Tile*>* leaves) const {
+  // Depth first from the level-0 tiles that meet the box, into the children that meet it.
+  auto visit = [&](auto&& self, const TileKey& key) -> void {
+    auto it = tiles_.find(key);
+    if (it == tiles_.end()) return;
+    if (!it->second->split) {
+      leaves->push_back(it->second.get());
+      return;
+    }
+    const double side = SideAt(key.level + 1);
+    for (int c = 0; c < 4; ++c) {
+      const TileKey child{key.level + 1, 2 * key.x + c % 2, 2 * key.y + c / 2};
+      if (child.x * side <= max_x && (child.x + 1) * side >= min_x && child.y * side <= max_y &&
+          (child.y + 1) * side >= min_y) {
+        self(self, child);
+      }
+    }
+  };
+  const TileKey low = KeyAt(0, min_x, min_y), high = KeyAt(0, max_x, max_y);
+  for (int ty = low.y; ty <= high.y; ++ty) {
+    for (int tx = low.x; tx <= high.x; ++tx) visit(visit, TileKey{0, tx, ty});
+  }
 }
 
 OccupancyMap::Tile* OccupancyMap::FindLeafLocked(double x, double y) const {
@@ -419,41 +445,27 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
                                       " points per query; split the batch or use slim");
   }
   // Which experts each point asks: its own tile and the neighbours within the margin.
-  constexpr int kSlots = 4;
+  // Which experts each point asks: every leaf that meets the square of half-side
+  // committee_margin around it (its own leaf first). Query q's experts take the slots
+  // [offsets[q], offsets[q + 1]) of the fusion arrays.
   std::vector<std::shared_ptr<Tile>> experts;
   std::vector<std::vector<int>> expert_queries;  // per expert: query indices
-  std::vector<std::vector<int>> expert_slots;
+  std::vector<std::vector<int>> expert_slots;    // per expert: the slot of each of them
+  std::vector<int> offsets(m + 1, 0);
   std::shared_ptr<const Model> model;
   {
     std::shared_lock lock(index_mutex_);
     model = model_;
     std::unordered_map<const Tile*, int> expert_index;
     const double margin = options_.committee_margin;
+    std::vector<Tile*> found;
+    int slot = 0;
     for (int q = 0; q < m; ++q) {
       const double x = points(0, q), y = points(1, q);
-      Tile* own = FindLeafLocked(x, y);
-      // The leaf's neighbours within the margin, found at probe points beside the query.
-      int dx = 0, dy = 0;
-      if (own != nullptr) {
-        const double side = SideAt(own->key.level);
-        const double fx = x - own->key.x * side, fy = y - own->key.y * side;
-        dx = fx < margin ? -1 : (fx > side - margin ? 1 : 0);
-        dy = fy < margin ? -1 : (fy > side - margin ? 1 : 0);
-      } else {
-        const TileKey key = KeyAt(0, x, y);
-        const double side = options_.tile_size;
-        const double fx = x - key.x * side, fy = y - key.y * side;
-        dx = fx < margin ? -1 : (fx > side - margin ? 1 : 0);
-        dy = fy < margin ? -1 : (fy > side - margin ? 1 : 0);
-      }
-      Tile* found[kSlots] = {own, nullptr, nullptr, nullptr};
-      if (dx != 0) found[1] = FindLeafLocked(x + dx * margin, y);
-      if (dy != 0) found[2] = FindLeafLocked(x, y + dy * margin);
-      if (dx != 0 && dy != 0) found[3] = FindLeafLocked(x + dx * margin, y + dy * margin);
-      int slot = 0;
-      for (int s = 0; s < kSlots; ++s) {
-        Tile* tile = found[s];
-        if (tile == nullptr || std::find(found, found + s, tile) != found + s) continue;
+      found.clear();
+      CollectLeavesLocked(x - margin, y - margin, x + margin, y + margin, &found);
+      offsets[q] = slot;
+      for (Tile* tile : found) {
         auto [entry, inserted] = expert_index.try_emplace(tile, experts.size());
         if (inserted) {
           experts.push_back(tiles_.at(tile->key));
@@ -464,6 +476,7 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
         expert_slots[entry->second].push_back(slot++);
       }
     }
+    offsets[m] = slot;
   }
   Observations all(2);
   if (full) {
@@ -497,8 +510,7 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
       result.variance = fused->variance;
     }
   } else {
-    std::vector<double> means(static_cast<size_t>(m) * kSlots), variances(means.size());
-    std::vector<std::uint8_t> counts(m, 0);
+    std::vector<double> means(offsets[m]), variances(offsets[m]);
     tbb::parallel_for(0, static_cast<int>(experts.size()), [&](int e) {
       const std::vector<int>& queries = expert_queries[e];
       Observations batch(2);
@@ -509,21 +521,18 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
         prediction = experts[e]->submap.Predict(batch);
       }
       for (size_t i = 0; i < queries.size(); ++i) {
-        const size_t at = static_cast<size_t>(queries[i]) * kSlots + expert_slots[e][i];
+        const int at = expert_slots[e][i];
         means[at] = prediction.mean[i];
         variances[at] = prediction.variance[i];
       }
     });
-    for (size_t e = 0; e < experts.size(); ++e) {
-      for (int q : expert_queries[e]) ++counts[q];
-    }
     const CommitteeKind kind =
         options_.fusion == FusionKind::kRobust ? CommitteeKind::kRobust : CommitteeKind::kSlim;
     for (int q = 0; q < m; ++q) {
-      if (counts[q] == 0) continue;
-      const FusedEstimate estimate =
-          FusePoint(&means[static_cast<size_t>(q) * kSlots], &variances[static_cast<size_t>(q) * kSlots],
-                    counts[q], prior_at(q), kind);
+      const int count = offsets[q + 1] - offsets[q];
+      if (count == 0) continue;
+      const FusedEstimate estimate = FusePoint(&means[offsets[q]], &variances[offsets[q]], count,
+                                               prior_at(q), kind);
       result.mean[q] = estimate.mean;
       result.variance[q] = estimate.variance;
     }
@@ -747,13 +756,13 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
   // observations of each submap.
   std::vector<Observations> groups;
   {
-    std::vector<Observations> scans;
+    std::vector<Observations> reservoir;
     {
       std::lock_guard lock(reservoir_mutex_);
-      scans = reservoir_;
+      reservoir = reservoir_;
     }
     std::map<TileKey, Observations> by_tile;
-    for (const Observations& scan : scans) {
+    for (const Observations& scan : reservoir) {
       const Observations candidates = MakeCandidates(scan);
       for (int i = 0; i < candidates.size(); ++i) {
         const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
@@ -776,6 +785,9 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
   for (const Observations& all : groups) {
     if (summary.sampled_observations >= options.sample_size) break;
     if (all.size() < 2) continue;
+    int positives = 0;
+    for (int i = 0; i < all.size(); ++i) positives += all.target(i) > 0.0 ? 1 : 0;
+    if (std::min(positives, all.size() - positives) < 0.05 * all.size()) continue;
     std::vector<int> indices(all.size());
     std::iota(indices.begin(), indices.end(), 0);
     std::shuffle(indices.begin(), indices.end(), random);
@@ -790,7 +802,9 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
     if (absl::Status status = gps.back().Fit(all.Subset(indices)); !status.ok()) return status;
   }
   if (gps.empty()) {
-    return absl::FailedPreconditionError("the map holds no observations to train on");
+    return absl::FailedPreconditionError(
+        "nothing to train on: no tile of the training sample holds both free and occupied "
+        "observations (insert scans first)");
   }
   report("sampled", 1.0);
   MapHyperparameters learned = summary.before;
@@ -801,7 +815,8 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
     optimizer.lower_bounds = start.array() - options.log_range;
     optimizer.upper_bounds = start.array() + options.log_range;
     const int noise = static_cast<int>(start.size()) - 1;
-    optimizer.lower_bounds[noise] = options.learn_noise ? std::log(1e-4) : start[noise];
+    optimizer.lower_bounds[noise] =
+        options.learn_noise ? std::log(options.min_noise_variance) : start[noise];
     optimizer.upper_bounds[noise] = options.learn_noise ? std::log(1.0) : start[noise];
     Eigen::VectorXd clamped = start.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds);
     summary.kernel = Minimize(objective, clamped, optimizer);
@@ -815,6 +830,7 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
     report("kernel", 1.0);
   }
   if (options.learn_calibration) {
+    // LOO-CV (eq 2.39) summed over the sampled local GPs, with the learned kernel.
     FunctionObjective objective(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
       const ProbitCalibration calibration{x[0], x[1]};
       double total = 0.0;
@@ -829,20 +845,11 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
     });
     OptimizerOptions optimizer = options.optimizer;
     optimizer.lower_bounds = Eigen::Vector2d(1e-3, -1e4);
-    optimizer.upper_bounds = Eigen::Vector2d(1e4, 1e4);
-    // Two starts: the current calibration (the thesis's alpha = 566, beta = -112 by default,
-    // a plateau for maps whose latent scale differs) and the neutral alpha = 1, beta = 0.
-    for (const Eigen::Vector2d& start :
-         {Eigen::Vector2d(learned.calibration.alpha, learned.calibration.beta),
-          Eigen::Vector2d(1.0, 0.0)}) {
-      const Eigen::Vector2d clamped =
-          start.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds);
-      OptimizerSummary run = Minimize(objective, clamped, optimizer);
-      if (run.x.size() == 2 && (summary.calibration.x.size() != 2 ||
-                                run.final_cost < summary.calibration.final_cost)) {
-        summary.calibration = std::move(run);
-      }
-    }
+    optimizer.upper_bounds = Eigen::Vector2d(options.max_alpha, 1e4);
+    // From the neutral alpha = 1, beta = 0 (not from the current values) and alpha at most
+    // max_alpha: the LOO objective has a basin at very large alpha (the thesis's 566.6 lies in
+    // it) that scores alike on the training data but not on new scans (tests/bench/README.md).
+    summary.calibration = Minimize(objective, Eigen::Vector2d(1.0, 0.0), optimizer);
     if (summary.calibration.x.size() == 2) {
       learned.calibration = {summary.calibration.x[0], summary.calibration.x[1]};
     }

@@ -264,7 +264,7 @@ TEST(OccupancyMapTest, BadInputIsRefusedAndLeavesTheMapUnchanged) {
   options.kernel = "matern3(ell=";
   EXPECT_EQ(OccupancyMap::Create(options).status().code(), absl::StatusCode::kInvalidArgument);
   options = SmallOptions();
-  options.committee_margin = 0.3;  // more than half of the smallest (0.5 m) tile
+  options.committee_margin = 1.5;  // more than half a tile
   EXPECT_FALSE(OccupancyMap::Create(options).ok());
   EXPECT_FALSE(map->SetHyperparameters({Eigen::VectorXd::Zero(2), {1.0, 0.0}}).ok());
 }

@@ -80,8 +80,8 @@ struct OccupancyMapOptions {
   // A submap that is full splits into four (a quadtree), at most this many times; at the
   // deepest level it refuses further observations (counted in MapStatistics::refused_full).
   int max_split_depth = 3;
-  // Metres; at most half the side of the smallest tile. Queries this close to a neighbouring
-  // tile also ask it.
+  // Metres, at most tile_size / 2: a query asks every submap whose square meets the square of
+  // this half-side around it.
   double committee_margin = 0.125;
   FreeSpaceModel free_space = FreeSpaceModel::kPoints;
   double free_point_spacing = 0.5;     // kPoints: metres between free points along a beam
@@ -172,19 +172,28 @@ struct SubmapInfo {
 struct TrainingOptions {
   // Observations sampled for learning: the candidates of the training reservoir (see
   // OccupancyMapOptions::training_reservoir_scans) grouped by level-0 tile, whole tiles at
-  // random, at most max_per_submap from each, drawn at random inside a tile. Each tile is one
-  // local GP of the summed marginal likelihood, as the map's submaps are.
-  int sample_size = 2000;
-  int max_per_submap = 500;
+  // random, at most max_per_submap from each, drawn at random inside a tile. Only tiles that
+  // hold both labels (at least 5 % of the rarer one) are used: where the occupancy does not
+  // change, a constant explains the data and the marginal likelihood drives the noise to zero.
+  // Each tile is one local GP of the summed marginal likelihood, as the map's submaps are.
+  int sample_size = 3000;
+  int max_per_submap = 250;
   bool learn_kernel = true;       // maximise the summed marginal likelihood of the sampled submaps
   bool learn_calibration = true;  // then alpha, beta by LOO-CV (eq 2.39) on the same sample
+  // Upper bound on alpha. Large alpha turns eq 2.37 into Phi((mu + beta/alpha) / sigma), which
+  // trusts the latent variance as the whole uncertainty; that variance only counts
+  // observations, not people walking by or pose error. LOO on the training data sometimes
+  // prefers that basin; new scans punish it (tests/bench/README.md).
+  double max_alpha = 20.0;
   // Learn the noise variance too. The noise bounds how much one observation can change the
   // GP's belief about itself (KL <= 1/2 log(1 + sf2 / noise) + a mean term), so it decides
   // what active sampling keeps: learned values (0.03-0.08 on the shared datasets) need a
   // threshold below the thesis's 2 (see SubmapOptions::kl_threshold).
   bool learn_noise = true;
-  // Every log-space kernel hyperparameter stays within +-log_range of its start (a learned noise
-  // within [1e-4, 1]).
+  // Every log-space kernel hyperparameter stays within +-log_range of its start; a learned
+  // noise variance within [min_noise_variance, 1]. The floor keeps active sampling selective: a
+  // tiny noise makes every observation look informative, and the map keeps everything.
+  double min_noise_variance = 0.01;
   double log_range = 4.0;
   OptimizerOptions optimizer;  // bounds are set from log_range; algorithm etc. from here
   std::uint64_t seed = 1;
@@ -279,6 +288,9 @@ class OccupancyMap {
   // The leaf holding (x, y), or null if its level-0 tile does not exist. Caller holds
   // index_mutex_.
   Tile* FindLeafLocked(double x, double y) const;
+  // Appends the leaves that meet the box (closed). Caller holds index_mutex_.
+  void CollectLeavesLocked(double min_x, double min_y, double max_x, double max_y,
+                           std::vector<Tile*>* leaves) const;
   // Map-frame observations as candidates: free beams cut at level-0 tile borders (kSegments)
   // or sampled as points (kPoints); each candidate lies in one level-0 tile.
   Observations MakeCandidates(const Observations& observations) const;
