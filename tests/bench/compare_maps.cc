@@ -4,6 +4,7 @@
 //
 //   compare_maps [--data DIR] [--seed N] [--dataset NAME]... [--config FILE]
 //                [--train-after N] [--usable-range R] [--no-octomap] [--no-gpmap]
+//                [--no-synthetic | --synthetic-only]
 //
 // gpmap: the map of --config (defaults otherwise), fed the training scans in order as the
 // daemon would be; after the first N (default 200) it learns its hyperparameters with
@@ -14,6 +15,10 @@
 // OctoMap (liboctomap-dev): the training scans in the z = 0 plane at 0.05 / 0.1 / 0.2 m,
 // unknown = 0.5. --usable-range R > 0 inserts no-return readings as free space up to R for both
 // (OctoMap's max-range ray truncation, gpmap's SensorModel usable_range); 0 drops them.
+//
+// Then the simulator's room (protocol 2): 200 scans of 181 beams, and every tenth beam of them,
+// scored against the true raster (surfaces occupied) at the centres of the 0.05 m cells some
+// beam crossed or ended in. Both maps see no-return readings the same way (--usable-range).
 //
 // Peak RSS is the process's high-water mark so far, so rows are in run order: OctoMap first.
 #include <sys/resource.h>
@@ -31,6 +36,7 @@
 #include "gpmap/carmen_log.h"
 #include "gpmap/map_config.h"
 #include "gpmap/occupancy_map.h"
+#include "gpmap/simulator.h"
 
 namespace {
 
@@ -180,6 +186,55 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
   return row;
 }
 
+// Every `stride`-th beam of each scan, as a scan of its own geometry.
+std::vector<gpmap::LaserScan> Thinned(const std::vector<gpmap::LaserScan>& scans, int stride) {
+  std::vector<gpmap::LaserScan> out;
+  for (const gpmap::LaserScan& scan : scans) {
+    gpmap::LaserScan thin = scan;
+    thin.ranges.clear();
+    for (size_t b = 0; b < scan.ranges.size(); b += stride) thin.ranges.push_back(scan.ranges[b]);
+    thin.angle_increment = scan.angle_increment * stride;
+    out.push_back(std::move(thin));
+  }
+  return out;
+}
+
+// Protocol 2 of DESIGN.md section 5: the simulator's room, scored against its true raster at
+// the centres of the 0.05 m cells that some beam crossed or ended in.
+std::vector<gpmap::evaluation::TestPoint> ObservedTruth(const gpmap::SimulatedWorld& world,
+                                                        const std::vector<gpmap::LaserScan>& scans,
+                                                        double resolution) {
+  const double min = -0.5, max = 10.5;
+  const int cells = static_cast<int>(std::round((max - min) / resolution));
+  const Eigen::MatrixXd truth = gpmap::TruthRaster(world, min, min, resolution, cells, cells);
+  Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic> seen =
+      Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic>::Constant(cells, cells, false);
+  auto mark = [&](double x, double y) {
+    const int i = static_cast<int>(std::floor((x - min) / resolution));
+    const int j = static_cast<int>(std::floor((y - min) / resolution));
+    if (i >= 0 && j >= 0 && i < cells && j < cells) seen(i, j) = true;
+  };
+  for (const gpmap::LaserScan& scan : scans) {
+    for (size_t b = 0; b < scan.ranges.size(); ++b) {
+      const double range = std::min(scan.ranges[b], scan.range_max);
+      if (!std::isfinite(range)) continue;
+      const double angle = scan.pose.theta + scan.angle_min + b * scan.angle_increment;
+      for (double t = 0.0; t <= range; t += 0.5 * resolution) {
+        mark(scan.pose.x + t * std::cos(angle), scan.pose.y + t * std::sin(angle));
+      }
+    }
+  }
+  std::vector<gpmap::evaluation::TestPoint> points;
+  for (int j = 0; j < cells; ++j) {
+    for (int i = 0; i < cells; ++i) {
+      if (!seen(i, j)) continue;
+      points.push_back({min + (i + 0.5) * resolution, min + (j + 0.5) * resolution,
+                        truth(i, j) > 0.5 ? 1 : 0});
+    }
+  }
+  return points;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -188,7 +243,7 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1;
   double usable_range = 0.0;
   int train_after = 200;
-  bool no_octomap = false, no_gpmap = false;
+  bool no_octomap = false, no_gpmap = false, no_synthetic = false, synthetic_only = false;
   std::vector<std::string> datasets = {"intel.gfs.log.gz", "fr079-complete.gfs.log.gz",
                                        "csail.corrected.log.gz"};
   app.add_option("--data", data, "folder with the CARMEN logs")->capture_default_str();
@@ -201,6 +256,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--no-octomap", no_octomap, "skip OctoMap");
   app.add_flag("--no-gpmap", no_gpmap, "skip gpmap");
+  app.add_flag("--no-synthetic", no_synthetic, "skip the simulated room against ground truth");
+  app.add_flag("--synthetic-only", synthetic_only, "only the simulated room");
   CLI11_PARSE(app, argc, argv);
 
   gpmap::OccupancyMapOptions options;
@@ -216,6 +273,7 @@ int main(int argc, char** argv) {
 
   std::printf("| dataset | method | train scans | test points | AUC | NLL | ingest beams/s | query points/s | peak RSS MB | notes |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+  if (synthetic_only) datasets.clear();
   for (const std::string& name : datasets) {
     const std::string path = data + "/" + name;
     const auto scans = gpmap::ReadCarmenLog(path);
@@ -242,6 +300,41 @@ int main(int argc, char** argv) {
       auto row = RunGpmap(*scans, split.train, points, labels, options, train_after);
       if (!row.ok()) {
         std::fprintf(stderr, "compare_maps: gpmap on %s: %s\n", name.c_str(),
+                     std::string(row.status().message()).c_str());
+        return 1;
+      }
+      finish(*row);
+    }
+  }
+  if (no_synthetic) return 0;
+  // The simulator's room: 200 scans of 181 beams along the thesis's loop, all beams and every
+  // tenth, against the true raster over the observed cells.
+  const gpmap::SimulatedWorld world = gpmap::SimulatedWorld::ThesisRoom();
+  gpmap::SimulatedLaser laser;
+  laser.beams = 181;
+  const auto room = gpmap::SimulateScans(world, gpmap::ThesisTrajectory(200), laser, seed);
+  std::vector<int> all(room.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  for (int stride : {1, 10}) {
+    const std::vector<gpmap::LaserScan> scans = stride == 1 ? room : Thinned(room, stride);
+    const auto points = ObservedTruth(world, scans, 0.05);
+    std::vector<int> labels;
+    for (const auto& point : points) labels.push_back(point.label);
+    auto finish = [&](Row row) {
+      row.dataset = stride == 1 ? "room, every beam" : "room, every 10th beam";
+      row.train_scans = scans.size();
+      row.test_points = points.size();
+      Print(row);
+    };
+    if (!no_octomap) {
+      for (double resolution : {0.05, 0.1, 0.2}) {
+        finish(RunOctoMap(scans, all, points, labels, resolution, usable_range));
+      }
+    }
+    if (!no_gpmap) {
+      auto row = RunGpmap(scans, all, points, labels, options, std::min(train_after, 50));
+      if (!row.ok()) {
+        std::fprintf(stderr, "compare_maps: gpmap on the room: %s\n",
                      std::string(row.status().message()).c_str());
         return 1;
       }

@@ -101,42 +101,84 @@ TEST(OccupancyMapTest, InsideOneTileItIsExactlyThatTilesGaussianProcess) {
   }
 }
 
-TEST(OccupancyMapTest, NearABorderTheTwoTilesAreFusedByTheSlimBcm) {
-  auto map = MakeMap(SmallOptions());
-  Observations o(2);
-  Observations left(2), right(2);
-  for (int i = 0; i < 10; ++i) {
-    const double a[2] = {1.6 + 0.03 * i, 0.5 + 0.1 * i};  // tile (0, 0)
-    const double b[2] = {2.05 + 0.03 * i, 0.55 + 0.1 * i};  // tile (1, 0)
-    o.AddPoint(a, 1.0);
-    o.AddPoint(b, -1.0);
-    left.AddPoint(a, 1.0);
-    right.AddPoint(b, -1.0);
+// Two tiles either side of x = 2, and the same two GPs built by hand.
+struct TwoTiles {
+  Observations all{2}, left{2}, right{2};
+  GaussianProcess a, b;
+  TwoTiles()
+      : a(std::move(*ParseKernelSpec("matern3(ell=0.5,sf2=1)", 2)), NoiseOption()), b(a) {
+    for (int i = 0; i < 10; ++i) {
+      const double p[2] = {1.6 + 0.03 * i, 0.5 + 0.1 * i};   // tile (0, 0)
+      const double q[2] = {2.05 + 0.03 * i, 0.55 + 0.1 * i};  // tile (1, 0)
+      all.AddPoint(p, 1.0);
+      all.AddPoint(q, -1.0);
+      left.AddPoint(p, 1.0);
+      right.AddPoint(q, -1.0);
+    }
+    EXPECT_TRUE(a.Fit(left).ok());
+    EXPECT_TRUE(b.Fit(right).ok());
   }
-  ASSERT_TRUE(map->InsertObservations(o).ok());
+  static GaussianProcessOptions NoiseOption() {
+    GaussianProcessOptions options;
+    options.noise_variance = 0.01;
+    return options;
+  }
+};
+
+void ExpectDiagonalFusion(FusionKind fusion, CommitteeKind kind) {
+  OccupancyMapOptions options = SmallOptions();
+  options.fusion = fusion;
+  auto map = MakeMap(options);
+  TwoTiles tiles;
+  ASSERT_TRUE(map->InsertObservations(tiles.all).ok());
   EXPECT_EQ(map->Statistics().submaps, 2);
-  GaussianProcessOptions gp_options;
-  gp_options.noise_variance = 0.01;
-  GaussianProcess a(std::move(*ParseKernelSpec("matern3(ell=0.5,sf2=1)", 2)), gp_options);
-  GaussianProcess b(a);
-  ASSERT_TRUE(a.Fit(left).ok());
-  ASSERT_TRUE(b.Fit(right).ok());
-  // 1.9 is within the 0.25 m margin of the border at x = 2; 1.5 is not.
+  // 1.9 and 2.1 are within the 0.25 m margin of the border at x = 2; 1.5 is not.
   const Eigen::Matrix2Xd probes = Points({{1.9, 1.0}, {2.1, 1.0}, {1.5, 1.0}});
   auto result = map->Query(probes);
   ASSERT_TRUE(result.ok());
   Observations queries(2);
   for (int q = 0; q < 3; ++q) queries.AddPoint(probes.col(q).data(), 0.0);
-  const Prediction pa = a.Predict(queries), pb = b.Predict(queries);
+  const Prediction pa = tiles.a.Predict(queries), pb = tiles.b.Predict(queries);
   for (int q = 0; q < 2; ++q) {
     const double means[2] = {pa.mean[q], pb.mean[q]};
     const double variances[2] = {pa.variance[q], pb.variance[q]};
-    const FusedEstimate fused = FusePoint(means, variances, 2, 1.0, CommitteeKind::kSlim);
+    const FusedEstimate fused = FusePoint(means, variances, 2, 1.0, kind);
     EXPECT_NEAR(result->mean[q], fused.mean, 1e-10) << q;
     EXPECT_NEAR(result->variance[q], fused.variance, 1e-10) << q;
   }
-  EXPECT_NEAR(result->mean[2], pa.mean[2], 1e-10);  // only its own tile
-  EXPECT_NEAR(result->variance[2], pa.variance[2], 1e-10);
+  const FusedEstimate own = FusePoint(&pa.mean[2], &pa.variance[2], 1, 1.0, kind);
+  EXPECT_NEAR(result->mean[2], own.mean, 1e-10);  // only its own tile
+  EXPECT_NEAR(result->variance[2], own.variance, 1e-10);
+}
+
+TEST(OccupancyMapTest, NearABorderTheTwoTilesAreFusedByTheSlimBcm) {
+  ExpectDiagonalFusion(FusionKind::kSlim, CommitteeKind::kSlim);
+}
+
+TEST(OccupancyMapTest, TheRobustBcmWeighsTheTilesByWhatTheyKnow) {
+  ExpectDiagonalFusion(FusionKind::kRobust, CommitteeKind::kRobust);
+}
+
+TEST(OccupancyMapTest, TheFullBcmFusesJointCovariances) {
+  OccupancyMapOptions options = SmallOptions();
+  options.fusion = FusionKind::kFull;
+  options.max_full_fusion_points = 8;
+  auto map = MakeMap(options);
+  TwoTiles tiles;
+  ASSERT_TRUE(map->InsertObservations(tiles.all).ok());
+  const Eigen::Matrix2Xd probes = Points({{1.9, 1.0}, {2.1, 1.0}, {1.95, 0.7}});
+  auto result = map->Query(probes);
+  ASSERT_TRUE(result.ok()) << result.status();
+  Observations queries(2);
+  for (int q = 0; q < 3; ++q) queries.AddPoint(probes.col(q).data(), 0.0);
+  auto fused = FuseFull({tiles.a.Predict(queries, true), tiles.b.Predict(queries, true)},
+                        tiles.a.covariance().Matrix(queries));
+  ASSERT_TRUE(fused.ok());
+  EXPECT_LT((result->mean - fused->mean).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((result->variance - fused->variance).cwiseAbs().maxCoeff(), 1e-9);
+  // Joint fusion has a size limit, and says so.
+  EXPECT_EQ(map->Query(Eigen::Matrix2Xd::Zero(2, 9)).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST(OccupancyMapTest, SegmentsAreCutAtTileBordersIntoPiecesOfBoundedLength) {

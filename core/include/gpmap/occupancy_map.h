@@ -2,24 +2,25 @@
 // probability, latent mean and variance out, at any point or over any grid.
 //
 //   scan ─► SensorModel (one per source_id) ─► free beams (target -1) + hits (target +1)
-//        ─► tiles: a square grid of side tile_size; each observation goes to the tile that
-//           holds it (a free beam is cut at tile borders, so every piece lies in one tile)
-//        ─► Submap per tile: incremental Cholesky + active sampling, bounded size
-//   query ─► the tile holding the point and the neighbours within committee_margin of it
+//        ─► candidates: free beams as points every free_point_spacing (kPoints) or as line
+//           observations cut at tile borders (kSegments)
+//        ─► the leaf of a quadtree of square tiles (level 0 has side tile_size) that holds the
+//           candidate: a Submap with incremental Cholesky and active sampling, at most
+//           max_observations; a full leaf splits into four, down to max_split_depth
+//   query ─► every leaf that meets the square of half-side committee_margin around the point
 //        ─► per-submap mean/variance ─► BCM (slim by default) ─► probit p (eq 4.4) ─► class
 //
-// Tiles hold disjoint data, as the BCM assumes; the margin only decides which neighbours are
+// Leaves hold disjoint data, as the BCM assumes; the margin only decides which neighbours are
 // asked, and an expert that knows nothing about a point fuses back to the prior exactly, so a
 // wider margin changes the answer only where a neighbour's data are within a few length scales.
-// Cost per scan depends on the tiles the scan touches and their (bounded) size, never on the
+// Cost per scan depends on the leaves the scan touches and their (bounded) size, never on the
 // size of the whole map.
 //
 // Free space (FreeSpaceModel): kSegments keeps each free beam piece as a line observation whose
 // target is the MEAN of the latent function along it (observation.h), computed through the
 // integral kernels; kPoints (the default) samples the free beam at free_point_spacing and keeps
-// point observations with target -1. Both are measured in tests/bench/README.md: points are
-// about two orders of magnitude cheaper to offer and to query and as accurate on the held-out
-// protocol, which is why they are the default.
+// point observations with target -1. A segment pair costs ~3 us against ~5 ns for two points,
+// so kPoints ingests ~15x faster from the first scans on (tests/bench/README.md).
 //
 // Hyperparameters are shared by all submaps: the GP's (kernel parameters in log space, then log
 // noise variance) and the probit calibration (alpha, beta). Defaults are the thesis's table 5.1
