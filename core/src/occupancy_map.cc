@@ -560,10 +560,12 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& gri
                                       " cells, more than the limit of " +
                                       std::to_string(max_cells));
   }
+  // Batches of whole rows: at most max_full_fusion_points cells for the full BCM, about a
+  // million otherwise (bounded temporaries however large the grid).
   const int rows_per_batch =
       options_.fusion == FusionKind::kFull
           ? std::max(1, options_.max_full_fusion_points / grid.width)
-          : grid.height;
+          : std::max(1, 1'000'000 / grid.width);
   if (options_.fusion == FusionKind::kFull && grid.width > options_.max_full_fusion_points) {
     return absl::InvalidArgumentError("grid rows are wider than max_full_fusion_points");
   }

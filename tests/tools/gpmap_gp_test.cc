@@ -17,24 +17,14 @@
 #include "gpmap/kernel_spec.h"
 #include "gpmap/observation_csv.h"
 #include "gpmap/probabilistic_least_squares.h"
+#include "tools/run_tool.h"
 
 namespace gpmap {
 namespace {
 
-struct Result {
-  int exit_code;
-  std::string output;  // stdout and stderr
-};
+using Result = testing::ToolRun;
 
-Result RunTool(const std::string& arguments) {
-  const std::string command = std::string(GPMAP_GP_BINARY) + " " + arguments + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  std::string output;
-  char buffer[4096];
-  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) output.append(buffer, n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
-}
+Result RunTool(const std::string& arguments) { return testing::RunTool(GPMAP_GP_BINARY, arguments); }
 
 class GpmapGpTest : public ::testing::Test {
  protected:

@@ -15,22 +15,14 @@
 #include "gpmap/carmen_log.h"
 #include "gpmap/occupancy_map.h"
 #include "gpmap/simulator.h"
+#include "tools/run_tool.h"
 
 namespace {
 
-struct ToolRun {
-  int exit_code;
-  std::string output;
-};
+using gpmap::testing::ToolRun;
 
 ToolRun Execute(const std::string& arguments) {
-  const std::string command = std::string(GPMAP_REPLAY_BINARY) + " " + arguments + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  std::string output;
-  char buffer[4096];
-  while (size_t n = fread(buffer, 1, sizeof buffer, pipe)) output.append(buffer, n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+  return gpmap::testing::RunTool(GPMAP_REPLAY_BINARY, arguments);
 }
 
 double Field(const std::string& json, const std::string& key) {

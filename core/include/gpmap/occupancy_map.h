@@ -300,6 +300,7 @@ class OccupancyMap {
   // Replaces a full leaf by its four children, which share its observations by position.
   absl::Status SplitLeaf(const std::shared_ptr<Tile>& leaf);
   absl::StatusOr<OfferSummary> Offer(const Observations& candidates);
+  // The leaves (submaps holding observations), in key order.
   std::vector<std::shared_ptr<Tile>> AllTiles() const;
   std::shared_ptr<const Model> CurrentModel() const;
   absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters);
