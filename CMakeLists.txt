@@ -55,6 +55,7 @@ find_package(PNG REQUIRED)
 find_package(ZLIB REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(proto)
 add_subdirectory(tools)
 
 if(GPMAP_BUILD_TESTS)

@@ -103,6 +103,9 @@ GridSpec GridSpec::Covering(double min_x, double min_y, double max_x, double max
 absl::Status TrainingOptions::Validate() const {
   if (sample_size < 2) return absl::InvalidArgumentError("sample_size must be >= 2");
   if (max_per_submap < 2) return absl::InvalidArgumentError("max_per_submap must be >= 2");
+  if (!(max_alpha > 1e-3) || !Finite(max_alpha)) {
+    return absl::InvalidArgumentError("max_alpha must be finite and above 1e-3");
+  }
   if (!(min_noise_variance > 0.0) || !(min_noise_variance < 1.0)) {
     return absl::InvalidArgumentError("min_noise_variance must be in (0, 1)");
   }

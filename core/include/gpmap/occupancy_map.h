@@ -188,7 +188,7 @@ struct TrainingOptions {
   double max_alpha = 20.0;
   // Learn the noise variance too. The noise bounds how much one observation can change the
   // GP's belief about itself (KL <= 1/2 log(1 + sf2 / noise) + a mean term), so it decides
-  // what active sampling keeps: learned values (0.03-0.08 on the shared datasets) need a
+  // what active sampling keeps: learned values (0.01-0.06 on the shared datasets) need a
   // threshold below the thesis's 2 (see SubmapOptions::kl_threshold).
   bool learn_noise = true;
   // Every log-space kernel hyperparameter stays within +-log_range of its start; a learned

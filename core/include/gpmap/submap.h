@@ -25,7 +25,7 @@ namespace gpmap {
 
 struct SubmapOptions {
   // KL threshold of active sampling; 0 keeps every observation. The thesis used 2 with a
-  // small noise variance; with the noise learned from data (0.03-0.08 on the shared datasets)
+  // small noise variance; with the noise learned from data (0.01-0.06 on the shared datasets)
   // a fresh observation's KL is below 2 almost everywhere, so the default is 0.5
   // (tests/bench/README.md has the measurements).
   double kl_threshold = 0.5;
