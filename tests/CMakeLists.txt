@@ -39,3 +39,5 @@ target_compile_definitions(gpmap_replay_test PRIVATE GPMAP_REPLAY_BINARY="$<TARG
 add_dependencies(gpmap_replay_test gpmap-replay)
 gpmap_test(map_service_proto_test proto/map_service_proto_test.cc)
 target_link_libraries(map_service_proto_test PRIVATE gpmap::proto)
+gpmap_test(scan_store_test server/scan_store_test.cc)
+target_link_libraries(scan_store_test PRIVATE gpmap::scan_store)
