@@ -1,0 +1,127 @@
+#include "conversions.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace gpmap::server {
+
+grpc::Status ToGrpcStatus(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+}
+
+absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan) {
+  if (scan.source_id().empty()) return absl::InvalidArgumentError("scan has no source_id");
+  LaserScan out;
+  out.source_id = scan.source_id();
+  out.seq = scan.seq();
+  out.timestamp = scan.timestamp();
+  out.pose = {scan.pose().x(), scan.pose().y(), scan.pose().theta()};
+  out.angle_min = scan.angle_min();
+  out.angle_increment = scan.angle_increment();
+  out.range_min = scan.range_min();
+  out.range_max = scan.range_max();
+  out.ranges.assign(scan.ranges().begin(), scan.ranges().end());
+  if (absl::Status status = out.Validate(); !status.ok()) {
+    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) +
+                                      ": " + std::string(status.message()));
+  }
+  return out;
+}
+
+void ToProto(const LaserScan& scan, v1::LaserScan* out) {
+  out->Clear();
+  out->set_source_id(scan.source_id);
+  out->set_seq(scan.seq);
+  out->set_timestamp(scan.timestamp);
+  out->mutable_pose()->set_x(scan.pose.x);
+  out->mutable_pose()->set_y(scan.pose.y);
+  out->mutable_pose()->set_theta(scan.pose.theta);
+  out->set_angle_min(static_cast<float>(scan.angle_min));
+  out->set_angle_increment(static_cast<float>(scan.angle_increment));
+  out->set_range_min(static_cast<float>(scan.range_min));
+  out->set_range_max(static_cast<float>(scan.range_max));
+  out->mutable_ranges()->Reserve(static_cast<int>(scan.ranges.size()));
+  for (double range : scan.ranges) out->add_ranges(static_cast<float>(range));
+}
+
+v1::OccupancyClass ToProto(OccupancyClass value) {
+  switch (value) {
+    case OccupancyClass::kFree: return v1::OCCUPANCY_CLASS_FREE;
+    case OccupancyClass::kOccupied: return v1::OCCUPANCY_CLASS_OCCUPIED;
+    case OccupancyClass::kUnknown: return v1::OCCUPANCY_CLASS_UNKNOWN;
+  }
+  return v1::OCCUPANCY_CLASS_UNSPECIFIED;
+}
+
+void ToProto(const OccupancyQueryResult& result, v1::QueryPointsResponse* out) {
+  out->Clear();
+  const int n = static_cast<int>(result.probability.size());
+  out->mutable_probability()->Reserve(n);
+  out->mutable_mean()->Reserve(n);
+  out->mutable_variance()->Reserve(n);
+  out->mutable_classes()->Reserve(n);
+  for (int i = 0; i < n; ++i) {
+    out->add_probability(result.probability[i]);
+    out->add_mean(result.mean[i]);
+    out->add_variance(result.variance[i]);
+    out->add_classes(ToProto(result.classes[i]));
+  }
+}
+
+absl::StatusOr<GridSpec> FromProto(const v1::GridSpec& grid, std::int64_t max_cells) {
+  if (!std::isfinite(grid.min_x()) || !std::isfinite(grid.min_y())) {
+    return absl::InvalidArgumentError("grid origin must be finite");
+  }
+  if (!(grid.resolution() > 0.0) || !std::isfinite(grid.resolution())) {
+    return absl::InvalidArgumentError("grid resolution must be positive");
+  }
+  if (grid.width() == 0 || grid.height() == 0) {
+    return absl::InvalidArgumentError("grid width and height must be positive");
+  }
+  const std::int64_t cells = static_cast<std::int64_t>(grid.width()) * grid.height();
+  if (cells > max_cells) {
+    return absl::InvalidArgumentError("grid of " + std::to_string(cells) +
+                                      " cells is larger than the limit of " +
+                                      std::to_string(max_cells));
+  }
+  GridSpec out;
+  out.min_x = grid.min_x();
+  out.min_y = grid.min_y();
+  out.resolution = grid.resolution();
+  out.width = static_cast<int>(grid.width());
+  out.height = static_cast<int>(grid.height());
+  return out;
+}
+
+void ToProto(const MapHyperparameters& hyperparameters, const std::vector<std::string>& names,
+             v1::Hyperparameters* out) {
+  out->Clear();
+  for (size_t i = 0; i < names.size() && static_cast<Eigen::Index>(i) < hyperparameters.gp.size(); ++i) {
+    (*out->mutable_gp())[names[i]] = hyperparameters.gp[static_cast<Eigen::Index>(i)];
+  }
+  out->set_alpha(hyperparameters.calibration.alpha);
+  out->set_beta(hyperparameters.calibration.beta);
+}
+
+absl::StatusOr<MapHyperparameters> FromProto(const v1::Hyperparameters& hyperparameters,
+                                             const std::vector<std::string>& names) {
+  MapHyperparameters out;
+  out.gp.resize(static_cast<Eigen::Index>(names.size()));
+  for (size_t i = 0; i < names.size(); ++i) {
+    auto it = hyperparameters.gp().find(names[i]);
+    if (it == hyperparameters.gp().end()) {
+      return absl::InvalidArgumentError("hyperparameter " + names[i] + " is missing");
+    }
+    out.gp[static_cast<Eigen::Index>(i)] = it->second;
+  }
+  for (const auto& [name, value] : hyperparameters.gp()) {
+    if (std::find(names.begin(), names.end(), name) == names.end()) {
+      return absl::InvalidArgumentError("unknown hyperparameter " + name);
+    }
+  }
+  out.calibration = {hyperparameters.alpha(), hyperparameters.beta()};
+  return out;
+}
+
+}  // namespace gpmap::server

@@ -1,0 +1,44 @@
+// Conversions between the gpmap.v1 wire messages (proto/gpmap/v1) and the engine's types
+// (core/), and the one-to-one mapping of absl::Status onto grpc::Status that DESIGN.md §6 asks
+// for. Pure functions; thread-safe.
+#ifndef GPMAP_SERVER_CONVERSIONS_H_
+#define GPMAP_SERVER_CONVERSIONS_H_
+
+#include <string>
+#include <vector>
+
+#include <grpcpp/support/status.h>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "gpmap/laser_scan.h"
+#include "gpmap/occupancy_map.h"
+#include "gpmap/v1/map_service.pb.h"
+
+namespace gpmap::server {
+
+// The same code and message (absl and gRPC share the canonical codes).
+grpc::Status ToGrpcStatus(const absl::Status& status);
+
+// Errors: kInvalidArgument from LaserScan::Validate() (non-finite pose or angles, empty scan,
+// bad range limits), or for a missing source_id.
+absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan);
+void ToProto(const LaserScan& scan, v1::LaserScan* out);
+
+v1::OccupancyClass ToProto(OccupancyClass value);
+void ToProto(const OccupancyQueryResult& result, v1::QueryPointsResponse* out);
+
+// Errors: kInvalidArgument for a non-finite origin, a non-positive resolution or size, or more
+// than max_cells cells.
+absl::StatusOr<GridSpec> FromProto(const v1::GridSpec& grid, std::int64_t max_cells);
+
+// `names` are the map's GP hyperparameter names (OccupancyMap::HyperparameterNames()).
+void ToProto(const MapHyperparameters& hyperparameters, const std::vector<std::string>& names,
+             v1::Hyperparameters* out);
+// Errors: kInvalidArgument naming a missing or unknown hyperparameter.
+absl::StatusOr<MapHyperparameters> FromProto(const v1::Hyperparameters& hyperparameters,
+                                             const std::vector<std::string>& names);
+
+}  // namespace gpmap::server
+
+#endif  // GPMAP_SERVER_CONVERSIONS_H_
