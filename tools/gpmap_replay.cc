@@ -133,6 +133,10 @@ int main(int argc, char** argv) {
     return summary;
   };
 
+  if (train_after > total) {
+    std::cerr << "gpmap-replay: --train-after " << train_after << " is beyond the " << total
+              << " scans replayed; not training\n";
+  }
   ProgressBar bar("replay", total);
   double ingest_seconds = 0.0, train_seconds = 0.0;
   long beams = 0;

@@ -19,8 +19,9 @@
 // Free space (FreeSpaceModel): kSegments keeps each free beam piece as a line observation whose
 // target is the MEAN of the latent function along it (observation.h), computed through the
 // integral kernels; kPoints (the default) samples the free beam at free_point_spacing and keeps
-// point observations with target -1. A segment pair costs ~3 us against ~5 ns for two points,
-// so kPoints ingests ~15x faster from the first scans on (tests/bench/README.md).
+// point observations with target -1. A segment pair costs ~3 us against ~5 ns for two points;
+// kPoints ingests 15-80x faster and was as accurate or better wherever both were measured
+// (tests/bench/README.md).
 //
 // Hyperparameters are shared by all submaps: the GP's (kernel parameters in log space, then log
 // noise variance) and the probit calibration (alpha, beta). Defaults are the thesis's table 5.1
