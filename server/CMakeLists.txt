@@ -1,4 +1,5 @@
-# gpmapd's parts. So far: the durable scan store (SQLite, WAL) and the wire conversions.
+# gpmapd's parts. So far: the durable scan store (SQLite, WAL), the wire conversions and the
+# ingest pipeline.
 find_package(SQLite3 REQUIRED)
 
 add_library(gpmap_scan_store scan_store.cc)
@@ -12,3 +13,9 @@ add_library(gpmap_conversions conversions.cc)
 add_library(gpmap::conversions ALIAS gpmap_conversions)
 target_include_directories(gpmap_conversions PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(gpmap_conversions PUBLIC gpmap::core gpmap::proto)
+
+# The bounded ingest queue: commit to the store, acknowledge, insert into the map; recovery.
+find_package(Threads REQUIRED)
+add_library(gpmap_ingest ingest_pipeline.cc)
+add_library(gpmap::ingest ALIAS gpmap_ingest)
+target_link_libraries(gpmap_ingest PUBLIC gpmap::scan_store gpmap::conversions Threads::Threads)

@@ -1,0 +1,125 @@
+#include "ingest_pipeline.h"
+
+#include <cassert>
+#include <vector>
+
+#include "conversions.h"
+
+namespace gpmap::server {
+
+absl::Status IngestPipelineOptions::Validate() const {
+  if (queue_capacity < 1) return absl::InvalidArgumentError("queue_capacity must be >= 1");
+  if (max_batch < 1) return absl::InvalidArgumentError("max_batch must be >= 1");
+  return absl::OkStatus();
+}
+
+IngestPipeline::IngestPipeline(ScanStore* store, OccupancyMap* map, IngestPipelineOptions options)
+    : store_(store), map_(map), options_(options), paused_(options.start_paused) {
+  assert(options_.Validate().ok());
+  worker_ = std::thread([this] { Run(); });
+}
+
+IngestPipeline::~IngestPipeline() { Drain(); }
+
+absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done) {
+  absl::StatusOr<LaserScan> converted = FromProto(scan);
+  if (!converted.ok()) return converted.status();
+  {
+    std::lock_guard lock(mutex_);
+    if (draining_) return absl::UnavailableError("the server is draining; no new scans");
+    if (static_cast<int>(queue_.size()) >= options_.queue_capacity) {
+      return absl::ResourceExhaustedError("ingest queue is full (" +
+                                          std::to_string(options_.queue_capacity) +
+                                          " scans); retry after the next ack");
+    }
+    queue_.push_back({std::move(scan), std::move(*converted), std::move(done)});
+  }
+  wake_.notify_one();
+  return absl::OkStatus();
+}
+
+void IngestPipeline::Resume() {
+  {
+    std::lock_guard lock(mutex_);
+    paused_ = false;
+  }
+  wake_.notify_one();
+}
+
+void IngestPipeline::Drain() {
+  {
+    std::lock_guard lock(mutex_);
+    draining_ = true;
+    paused_ = false;
+  }
+  wake_.notify_one();
+  if (worker_.joinable()) worker_.join();
+}
+
+int IngestPipeline::depth() const {
+  std::lock_guard lock(mutex_);
+  return static_cast<int>(queue_.size());
+}
+
+IngestCounters IngestPipeline::counters() const {
+  std::lock_guard lock(mutex_);
+  return counters_;
+}
+
+void IngestPipeline::Run() {
+  std::vector<Item> batch;
+  std::vector<const v1::LaserScan*> wire;
+  std::vector<bool> inserted;
+  for (;;) {
+    {
+      std::unique_lock lock(mutex_);
+      wake_.wait(lock, [&] { return (!paused_ && !queue_.empty()) || (draining_ && queue_.empty()); });
+      if (queue_.empty()) return;  // draining and nothing left
+      batch.clear();
+      while (!queue_.empty() && static_cast<int>(batch.size()) < options_.max_batch) {
+        batch.push_back(std::move(queue_.front()));
+        queue_.pop_front();
+      }
+    }
+    wire.clear();
+    for (const Item& item : batch) wire.push_back(&item.wire);
+    const absl::Status committed = store_->Append(wire, &inserted);
+    IngestCounters delta;
+    if (!committed.ok()) {
+      delta.store_failures = 1;
+      for (Item& item : batch) item.done(committed, false);
+    } else {
+      // Acknowledge first (the scans are durable), then grow the map.
+      for (size_t i = 0; i < batch.size(); ++i) {
+        (inserted[i] ? delta.committed : delta.duplicates) += 1;
+        batch[i].done(absl::OkStatus(), inserted[i]);
+      }
+      for (size_t i = 0; i < batch.size(); ++i) {
+        if (inserted[i] && !map_->Insert(batch[i].scan).ok()) ++delta.map_failures;
+      }
+    }
+    std::lock_guard lock(mutex_);
+    counters_.committed += delta.committed;
+    counters_.duplicates += delta.duplicates;
+    counters_.map_failures += delta.map_failures;
+    counters_.store_failures += delta.store_failures;
+  }
+}
+
+absl::StatusOr<std::int64_t> IngestPipeline::Recover(ScanStore& store, OccupancyMap& map,
+                                                     std::int64_t after_row) {
+  std::int64_t last = after_row;
+  absl::Status status =
+      store.ForEachAfter(after_row, [&](std::int64_t row, const v1::LaserScan& wire) {
+        last = row;
+        absl::StatusOr<LaserScan> scan = FromProto(wire);
+        // A stored scan was validated before it was committed; one that no longer converts
+        // (or that the map cannot insert) is skipped, not fatal: the rest of the map matters.
+        if (scan.ok()) map.Insert(*scan).IgnoreError();
+        return absl::OkStatus();
+      });
+  if (!status.ok()) return status;
+  return last;
+}
+
+}  // namespace gpmap::server

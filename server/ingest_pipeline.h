@@ -1,0 +1,97 @@
+// IngestPipeline: the path of a scan through gpmapd — a bounded queue, then one worker thread
+// that commits batches of scans to the ScanStore (one transaction per batch), acknowledges them,
+// and inserts the new ones into the OccupancyMap. A scan is acknowledged only once committed;
+// the map is derived state that Recover() rebuilds from the store after a crash.
+//
+// Flow control: Submit() never blocks and never lets the queue grow past queue_capacity; a full
+// queue answers kResourceExhausted (the service maps it to RESOURCE_EXHAUSTED, and a stream
+// slows down by waiting for its acks). After Drain() begins, Submit() answers kUnavailable.
+//
+// Ownership: borrows the store and the map, which must outlive it. Thread-safety: Submit(),
+// Resume(), Drain() and depth() may be called from any thread; `done` callbacks run on the
+// worker thread, in submission order, and must not call back into the pipeline.
+#ifndef GPMAP_SERVER_INGEST_PIPELINE_H_
+#define GPMAP_SERVER_INGEST_PIPELINE_H_
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <thread>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "gpmap/occupancy_map.h"
+#include "gpmap/v1/map_service.pb.h"
+#include "scan_store.h"
+
+namespace gpmap::server {
+
+struct IngestPipelineOptions {
+  int queue_capacity = 1024;  // scans waiting to be committed, at most
+  int max_batch = 64;         // scans per store transaction, at most
+  // Start with the worker paused (queued scans wait for Resume()), e.g. until recovery is done.
+  bool start_paused = false;
+
+  absl::Status Validate() const;
+};
+
+struct IngestCounters {
+  std::int64_t committed = 0;      // new scans written to the store
+  std::int64_t duplicates = 0;     // re-sends of scans already stored
+  std::int64_t map_failures = 0;   // committed scans the map could not insert (numerical)
+  std::int64_t store_failures = 0; // batches the store could not commit (their scans were not acked)
+};
+
+class IngestPipeline {
+ public:
+  // `done(status, inserted)`: status OK once the scan is committed (inserted = false for a
+  // re-send of a stored scan), or the store's error (the scan was not stored).
+  using Done = std::function<void(const absl::Status& status, bool inserted)>;
+
+  // Options must validate (checked).
+  IngestPipeline(ScanStore* store, OccupancyMap* map, IngestPipelineOptions options = {});
+  ~IngestPipeline();  // Drain()s
+  IngestPipeline(const IngestPipeline&) = delete;
+  IngestPipeline& operator=(const IngestPipeline&) = delete;
+
+  // Queues the scan. Errors, with `done` not called: kInvalidArgument if the scan does not
+  // convert (see conversions.h), kResourceExhausted if the queue is full, kUnavailable once
+  // draining.
+  absl::Status Submit(v1::LaserScan scan, Done done);
+  void Resume();
+  // Stops accepting, commits and inserts everything queued, and joins the worker.
+  void Drain();
+
+  int depth() const;
+  IngestCounters counters() const;
+
+  // Inserts every stored scan after `after_row` into the map, in commit order; returns the last
+  // row replayed (after_row if none). Errors: the store's.
+  static absl::StatusOr<std::int64_t> Recover(ScanStore& store, OccupancyMap& map,
+                                              std::int64_t after_row);
+
+ private:
+  struct Item {
+    v1::LaserScan wire;
+    LaserScan scan;
+    Done done;
+  };
+  void Run();
+
+  ScanStore* store_;
+  OccupancyMap* map_;
+  const IngestPipelineOptions options_;
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  std::deque<Item> queue_;
+  bool paused_;
+  bool draining_ = false;
+  IngestCounters counters_;
+  std::thread worker_;
+};
+
+}  // namespace gpmap::server
+
+#endif  // GPMAP_SERVER_INGEST_PIPELINE_H_
