@@ -19,3 +19,8 @@ find_package(Threads REQUIRED)
 add_library(gpmap_ingest ingest_pipeline.cc)
 add_library(gpmap::ingest ALIAS gpmap_ingest)
 target_link_libraries(gpmap_ingest PUBLIC gpmap::scan_store gpmap::conversions Threads::Threads)
+
+# The gpmap.v1.MapService implementation over the map, the store and the pipeline.
+add_library(gpmap_map_service map_service.cc)
+add_library(gpmap::map_service ALIAS gpmap_map_service)
+target_link_libraries(gpmap_map_service PUBLIC gpmap::ingest gpmap::proto)

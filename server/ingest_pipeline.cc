@@ -56,6 +56,11 @@ void IngestPipeline::Drain() {
   if (worker_.joinable()) worker_.join();
 }
 
+void IngestPipeline::WaitIdle() {
+  std::unique_lock lock(mutex_);
+  idle_.wait(lock, [&] { return queue_.empty() && !busy_; });
+}
+
 int IngestPipeline::depth() const {
   std::lock_guard lock(mutex_);
   return static_cast<int>(queue_.size());
@@ -75,6 +80,7 @@ void IngestPipeline::Run() {
       std::unique_lock lock(mutex_);
       wake_.wait(lock, [&] { return (!paused_ && !queue_.empty()) || (draining_ && queue_.empty()); });
       if (queue_.empty()) return;  // draining and nothing left
+      busy_ = true;
       batch.clear();
       while (!queue_.empty() && static_cast<int>(batch.size()) < options_.max_batch) {
         batch.push_back(std::move(queue_.front()));
@@ -103,6 +109,8 @@ void IngestPipeline::Run() {
     counters_.duplicates += delta.duplicates;
     counters_.map_failures += delta.map_failures;
     counters_.store_failures += delta.store_failures;
+    busy_ = false;
+    if (queue_.empty()) idle_.notify_all();
   }
 }
 

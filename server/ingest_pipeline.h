@@ -61,6 +61,9 @@ class IngestPipeline {
   // draining.
   absl::Status Submit(v1::LaserScan scan, Done done);
   void Resume();
+  // Blocks until everything submitted so far is committed and inserted into the map (the map
+  // lags the acknowledgements by the insertion of the current batch). Not while paused.
+  void WaitIdle();
   // Stops accepting, commits and inserts everything queued, and joins the worker.
   void Drain();
 
@@ -85,6 +88,8 @@ class IngestPipeline {
   const IngestPipelineOptions options_;
   mutable std::mutex mutex_;
   std::condition_variable wake_;
+  std::condition_variable idle_;
+  bool busy_ = false;  // the worker holds a batch
   std::deque<Item> queue_;
   bool paused_;
   bool draining_ = false;

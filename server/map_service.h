@@ -1,0 +1,72 @@
+// MapService: the gpmap.v1.MapService gRPC service (proto/gpmap/v1) over an OccupancyMap, its
+// ScanStore and its IngestPipeline. Scans go through the pipeline (acknowledged once
+// committed); queries go straight to the map, concurrently with ingestion.
+//
+// Implemented so far: PushScans, PushScan, QueryPoints, QueryGrid, GetBounds, ListSubmaps,
+// GetHyperparameters, SetHyperparameters, GetStats. StartTraining, GetTraining, Snapshot and
+// Reset answer UNIMPLEMENTED until the daemon's background jobs exist.
+//
+// Ownership: borrows the map, store and pipeline, which must outlive the server that serves
+// this service. Thread-safety: gRPC calls the methods from its thread pool; everything they
+// touch is thread-safe.
+#ifndef GPMAP_SERVER_MAP_SERVICE_H_
+#define GPMAP_SERVER_MAP_SERVICE_H_
+
+#include <cstdint>
+
+#include "gpmap/occupancy_map.h"
+#include "gpmap/v1/map_service.grpc.pb.h"
+#include "ingest_pipeline.h"
+#include "scan_store.h"
+
+namespace gpmap::server {
+
+struct MapServiceOptions {
+  int max_query_points = 1'000'000;       // per QueryPoints call
+  std::int64_t max_grid_cells = 50'000'000;  // per QueryGrid call
+  int grid_chunk_cells = 65'536;          // cells per GridChunk (~1 MiB with every field)
+  // How long a PushScan or a PushScans stream waits for room in a full ingest queue before it
+  // answers RESOURCE_EXHAUSTED.
+  double queue_wait_seconds = 5.0;
+};
+
+class MapService final : public v1::MapService::Service {
+ public:
+  MapService(OccupancyMap* map, ScanStore* store, IngestPipeline* pipeline,
+             MapServiceOptions options = {});
+
+  grpc::Status PushScans(grpc::ServerContext* context,
+                         grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) override;
+  grpc::Status PushScan(grpc::ServerContext* context, const v1::PushScanRequest* request,
+                        v1::PushScanResponse* response) override;
+  grpc::Status QueryPoints(grpc::ServerContext* context, const v1::QueryPointsRequest* request,
+                           v1::QueryPointsResponse* response) override;
+  grpc::Status QueryGrid(grpc::ServerContext* context, const v1::QueryGridRequest* request,
+                         grpc::ServerWriter<v1::GridChunk>* writer) override;
+  grpc::Status GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest* request,
+                         v1::GetBoundsResponse* response) override;
+  grpc::Status ListSubmaps(grpc::ServerContext* context, const v1::ListSubmapsRequest* request,
+                           v1::ListSubmapsResponse* response) override;
+  grpc::Status GetHyperparameters(grpc::ServerContext* context,
+                                  const v1::GetHyperparametersRequest* request,
+                                  v1::Hyperparameters* response) override;
+  grpc::Status SetHyperparameters(grpc::ServerContext* context,
+                                  const v1::SetHyperparametersRequest* request,
+                                  v1::Hyperparameters* response) override;
+  grpc::Status GetStats(grpc::ServerContext* context, const v1::GetStatsRequest* request,
+                        v1::Stats* response) override;
+
+ private:
+  // Submits, waiting for queue room up to queue_wait_seconds (or the call's cancellation).
+  absl::Status SubmitWithBackpressure(grpc::ServerContext* context, const v1::LaserScan& scan,
+                                      IngestPipeline::Done done);
+
+  OccupancyMap* map_;
+  ScanStore* store_;
+  IngestPipeline* pipeline_;
+  const MapServiceOptions options_;
+};
+
+}  // namespace gpmap::server
+
+#endif  // GPMAP_SERVER_MAP_SERVICE_H_

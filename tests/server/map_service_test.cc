@@ -1,0 +1,277 @@
+// MapService over a real gRPC server on 127.0.0.1 (port picked by the system): a robot's scan
+// stream acknowledged with its durable seq, the same probabilities as the engine in-process,
+// grids streamed in chunks that cover the grid once, bad input refused by code without changing
+// the map, re-sends not doubled.
+#include "map_service.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include "conversions.h"
+#include "gpmap/simulator.h"
+
+namespace gpmap::server {
+namespace {
+
+std::vector<LaserScan> Scans(int poses) {
+  SimulatedLaser laser;
+  laser.beams = 60;
+  std::vector<LaserScan> scans =
+      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, 9);
+  for (size_t i = 0; i < scans.size(); ++i) {
+    scans[i].source_id = "robot";
+    scans[i].seq = i;
+  }
+  return scans;
+}
+
+class MapServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    directory_ = std::filesystem::temp_directory_path() /
+                 ("gpmap_map_service_test_" + std::to_string(::getpid()) + "_" +
+                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::create_directories(directory_);
+    store_ = std::move(*ScanStore::Open((directory_ / "scans.sqlite").string()));
+    map_ = std::move(*OccupancyMap::Create({}));
+    pipeline_ = std::make_unique<IngestPipeline>(store_.get(), map_.get());
+    service_ = std::make_unique<MapService>(map_.get(), store_.get(), pipeline_.get(),
+                                            MapServiceOptions{.grid_chunk_cells = 1000});
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_NE(server_, nullptr);
+    ASSERT_GT(port, 0);
+    stub_ = v1::MapService::NewStub(
+        grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  }
+  void TearDown() override {
+    server_->Shutdown();
+    pipeline_->Drain();
+    std::filesystem::remove_all(directory_);
+  }
+
+  std::filesystem::path directory_;
+  std::unique_ptr<ScanStore> store_;
+  std::unique_ptr<OccupancyMap> map_;
+  std::unique_ptr<IngestPipeline> pipeline_;
+  std::unique_ptr<MapService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<v1::MapService::Stub> stub_;
+};
+
+TEST_F(MapServiceTest, StreamsScansAndAnswersAsTheEngineInProcess) {
+  const std::vector<LaserScan> scans = Scans(30);
+  grpc::ClientContext context;
+  auto stream = stub_->PushScans(&context);
+  for (const LaserScan& scan : scans) {
+    v1::PushScansRequest request;
+    ToProto(scan, request.mutable_scan());
+    ASSERT_TRUE(stream->Write(request));
+  }
+  ASSERT_TRUE(stream->WritesDone());
+  v1::PushScansAck ack, last;
+  int acks = 0;
+  while (stream->Read(&ack)) {
+    last = ack;
+    ++acks;
+  }
+  const grpc::Status status = stream->Finish();
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_GE(acks, 1);
+  EXPECT_EQ(last.source_id(), "robot");
+  EXPECT_EQ(last.durable_seq(), 29u);
+  EXPECT_EQ(last.accepted(), 30u);
+  EXPECT_EQ(store_->CountScans(), 30);
+  pipeline_->WaitIdle();  // acknowledged means durable; the map follows right after
+
+  // The same scans into a map in-process.
+  auto reference = std::move(*OccupancyMap::Create({}));
+  for (const LaserScan& scan : scans) {
+    v1::LaserScan wire;
+    ToProto(scan, &wire);  // through float ranges, as the wire carries them
+    ASSERT_TRUE(reference->Insert(*FromProto(wire)).ok());
+  }
+  v1::QueryPointsRequest query;
+  Eigen::Matrix2Xd points(2, 40);
+  for (int i = 0; i < 40; ++i) {
+    points.col(i) << 0.5 + 0.23 * i, 0.7 + 0.2 * i;
+    v1::Point2D* p = query.add_points();
+    p->set_x(points(0, i));
+    p->set_y(points(1, i));
+  }
+  v1::QueryPointsResponse answer;
+  grpc::ClientContext query_context;
+  ASSERT_TRUE(stub_->QueryPoints(&query_context, query, &answer).ok());
+  auto expected = reference->Query(points);
+  ASSERT_TRUE(expected.ok());
+  ASSERT_EQ(answer.probability_size(), 40);
+  for (int i = 0; i < 40; ++i) {
+    EXPECT_NEAR(answer.probability(i), expected->probability[i], 1e-12) << i;
+    EXPECT_NEAR(answer.variance(i), expected->variance[i], 1e-12) << i;
+  }
+
+  // A grid in chunks of at most 1000 cells, covering it once, equal to the engine's grid.
+  v1::QueryGridRequest grid_request;
+  v1::GridSpec* grid = grid_request.mutable_grid();
+  grid->set_min_x(0.0);
+  grid->set_min_y(0.0);
+  grid->set_resolution(0.1);
+  grid->set_width(100);
+  grid->set_height(100);
+  grid_request.set_with_variance(true);
+  grpc::ClientContext grid_context;
+  auto reader = stub_->QueryGrid(&grid_context, grid_request);
+  v1::GridChunk chunk;
+  std::vector<float> probability;
+  std::uint32_t next_row = 0;
+  int chunks = 0;
+  while (reader->Read(&chunk)) {
+    EXPECT_EQ(chunk.first_row(), next_row);
+    EXPECT_LE(chunk.probability_size(), 1000);
+    EXPECT_EQ(chunk.probability_size(), static_cast<int>(chunk.rows() * 100));
+    EXPECT_EQ(chunk.variance_size(), chunk.probability_size());
+    EXPECT_EQ(chunk.mean_size(), 0);
+    next_row += chunk.rows();
+    probability.insert(probability.end(), chunk.probability().begin(), chunk.probability().end());
+    ++chunks;
+  }
+  ASSERT_TRUE(reader->Finish().ok());
+  EXPECT_EQ(next_row, 100u);
+  EXPECT_EQ(chunks, 10);
+  auto cells = reference->QueryGrid(GridSpec{0.0, 0.0, 0.1, 100, 100});
+  ASSERT_TRUE(cells.ok());
+  for (int i = 0; i < 10000; i += 37) {
+    EXPECT_NEAR(probability[i], cells->probability[i], 1e-6) << i;
+  }
+}
+
+TEST_F(MapServiceTest, BadInputIsRefusedByCodeAndLeavesTheMapUnchanged) {
+  const std::vector<LaserScan> scans = Scans(3);
+  v1::PushScanRequest good;
+  ToProto(scans[0], good.mutable_scan());
+  v1::PushScanResponse response;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->PushScan(&context, good, &response).ok());
+    EXPECT_TRUE(response.inserted());
+    EXPECT_EQ(response.durable_seq(), 0u);
+  }
+  pipeline_->WaitIdle();
+  const MapStatistics before = map_->Statistics();
+  auto expect_code = [&](const v1::PushScanRequest& request, grpc::StatusCode code) {
+    grpc::ClientContext context;
+    v1::PushScanResponse ignored;
+    const grpc::Status status = stub_->PushScan(&context, request, &ignored);
+    EXPECT_EQ(status.error_code(), code) << status.error_message();
+    EXPECT_FALSE(status.error_message().empty());
+  };
+  v1::PushScanRequest nan_pose = good;
+  nan_pose.mutable_scan()->mutable_pose()->set_x(std::nan(""));
+  nan_pose.mutable_scan()->set_seq(1);
+  expect_code(nan_pose, grpc::StatusCode::INVALID_ARGUMENT);
+  v1::PushScanRequest empty = good;
+  empty.mutable_scan()->clear_ranges();
+  empty.mutable_scan()->set_seq(2);
+  expect_code(empty, grpc::StatusCode::INVALID_ARGUMENT);
+  v1::PushScanRequest negative_range = good;
+  negative_range.mutable_scan()->set_range_min(-1.0f);
+  expect_code(negative_range, grpc::StatusCode::INVALID_ARGUMENT);
+  // A re-send: acknowledged, not inserted again.
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->PushScan(&context, good, &response).ok());
+    EXPECT_FALSE(response.inserted());
+  }
+  // A grid past the limit and a NaN query point.
+  v1::QueryGridRequest huge;
+  huge.mutable_grid()->set_resolution(0.01);
+  huge.mutable_grid()->set_width(100000);
+  huge.mutable_grid()->set_height(100000);
+  grpc::ClientContext grid_context;
+  auto reader = stub_->QueryGrid(&grid_context, huge);
+  v1::GridChunk chunk;
+  EXPECT_FALSE(reader->Read(&chunk));
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  v1::QueryPointsRequest nan_point;
+  nan_point.add_points()->set_x(std::nan(""));
+  v1::QueryPointsResponse answer;
+  grpc::ClientContext query_context;
+  EXPECT_EQ(stub_->QueryPoints(&query_context, nan_point, &answer).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  // Unknown hyperparameter names.
+  v1::SetHyperparametersRequest set;
+  (*set.mutable_hyperparameters()->mutable_gp())["nonsense"] = 1.0;
+  v1::Hyperparameters after;
+  grpc::ClientContext set_context;
+  EXPECT_EQ(stub_->SetHyperparameters(&set_context, set, &after).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+
+  pipeline_->WaitIdle();
+  const MapStatistics now = map_->Statistics();
+  EXPECT_EQ(now.scans, before.scans);
+  EXPECT_EQ(now.observations, before.observations);
+  EXPECT_EQ(store_->CountScans(), 1);
+  // Still serving.
+  v1::Stats stats;
+  grpc::ClientContext stats_context;
+  ASSERT_TRUE(stub_->GetStats(&stats_context, {}, &stats).ok());
+  EXPECT_EQ(stats.scans(), 1u);
+  EXPECT_EQ(stats.scans_duplicate(), 1u);
+}
+
+TEST_F(MapServiceTest, HyperparametersBoundsAndSubmaps) {
+  v1::Hyperparameters h;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->GetHyperparameters(&context, {}, &h).ok());
+  }
+  EXPECT_EQ(h.gp_size(), 5);  // two Matern 3 (sf2, ell each) and the noise
+  EXPECT_NEAR(h.alpha(), 566.604, 1e-9);
+  v1::SetHyperparametersRequest set;
+  *set.mutable_hyperparameters() = h;
+  set.mutable_hyperparameters()->set_alpha(3.0);
+  v1::Hyperparameters after;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->SetHyperparameters(&context, set, &after).ok());
+  }
+  EXPECT_EQ(after.alpha(), 3.0);
+  EXPECT_EQ(map_->hyperparameters().calibration.alpha, 3.0);
+  v1::GetBoundsResponse bounds;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->GetBounds(&context, {}, &bounds).ok());
+  }
+  EXPECT_TRUE(bounds.empty());
+  v1::PushScanRequest request;
+  ToProto(Scans(1)[0], request.mutable_scan());
+  v1::PushScanResponse response;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->PushScan(&context, request, &response).ok());
+  }
+  pipeline_->WaitIdle();
+  v1::ListSubmapsResponse submaps;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->GetBounds(&context, {}, &bounds).ok());
+  }
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->ListSubmaps(&context, {}, &submaps).ok());
+  }
+  EXPECT_FALSE(bounds.empty());
+  EXPECT_LT(bounds.min_x(), bounds.max_x());
+  EXPECT_EQ(submaps.submaps_size(), map_->Statistics().submaps);
+  EXPECT_GT(submaps.submaps_size(), 0);
+}
+
+}  // namespace
+}  // namespace gpmap::server
