@@ -14,6 +14,7 @@
 
 #include "conversions.h"
 #include "gpmap/simulator.h"
+#include "temporary_directory.h"
 
 namespace gpmap::server {
 namespace {
@@ -34,21 +35,12 @@ std::vector<v1::LaserScan> WireScans(const std::string& source, int poses, std::
 class IngestPipelineTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    directory_ = std::filesystem::temp_directory_path() /
-                 ("gpmap_ingest_test_" + std::to_string(::getpid()) + "_" +
-                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::create_directories(directory_);
-    auto store = ScanStore::Open((directory_ / "scans.sqlite").string());
+    auto store = ScanStore::Open(directory_.File("scans.sqlite"));
     ASSERT_TRUE(store.ok()) << store.status();
     store_ = std::move(*store);
     map_ = std::move(*OccupancyMap::Create({}));
   }
-  void TearDown() override {
-    store_.reset();
-    std::filesystem::remove_all(directory_);
-  }
-
-  std::filesystem::path directory_;
+  testing::TemporaryDirectory directory_{"gpmap_ingest_test"};
   std::unique_ptr<ScanStore> store_;
   std::unique_ptr<OccupancyMap> map_;
 };

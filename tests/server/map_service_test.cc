@@ -13,6 +13,7 @@
 
 #include "conversions.h"
 #include "gpmap/simulator.h"
+#include "temporary_directory.h"
 
 namespace gpmap::server {
 namespace {
@@ -32,11 +33,7 @@ std::vector<LaserScan> Scans(int poses) {
 class MapServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    directory_ = std::filesystem::temp_directory_path() /
-                 ("gpmap_map_service_test_" + std::to_string(::getpid()) + "_" +
-                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::create_directories(directory_);
-    store_ = std::move(*ScanStore::Open((directory_ / "scans.sqlite").string()));
+    store_ = std::move(*ScanStore::Open(directory_.File("scans.sqlite")));
     map_ = std::move(*OccupancyMap::Create({}));
     pipeline_ = std::make_unique<IngestPipeline>(store_.get(), map_.get());
     service_ = std::make_unique<MapService>(map_.get(), store_.get(), pipeline_.get(),
@@ -54,10 +51,9 @@ class MapServiceTest : public ::testing::Test {
   void TearDown() override {
     server_->Shutdown();
     pipeline_->Drain();
-    std::filesystem::remove_all(directory_);
   }
 
-  std::filesystem::path directory_;
+  testing::TemporaryDirectory directory_{"gpmap_map_service_test"};
   std::unique_ptr<ScanStore> store_;
   std::unique_ptr<OccupancyMap> map_;
   std::unique_ptr<IngestPipeline> pipeline_;

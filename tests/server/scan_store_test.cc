@@ -11,6 +11,8 @@
 
 #include <gtest/gtest.h>
 
+#include "temporary_directory.h"
+
 namespace gpmap::server {
 namespace {
 
@@ -27,17 +29,9 @@ gpmap::v1::LaserScan Scan(const std::string& source, std::uint64_t seq) {
 
 class ScanStoreTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    directory_ = std::filesystem::temp_directory_path() /
-                 ("gpmap_scan_store_test_" + std::to_string(::getpid()) + "_" +
-                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::create_directories(directory_);
-    path_ = (directory_ / "scans.sqlite").string();
-  }
-  void TearDown() override { std::filesystem::remove_all(directory_); }
-
-  std::filesystem::path directory_;
-  std::string path_;
+  testing::TemporaryDirectory directory_{"gpmap_scan_store_test"};
+  const std::filesystem::path& directory() const { return directory_.path(); }
+  std::string path_ = directory_.File("scans.sqlite");
 };
 
 TEST_F(ScanStoreTest, AppendsAreIdempotentBySourceAndSeq) {
@@ -116,7 +110,7 @@ TEST_F(ScanStoreTest, MetadataAndDeletion) {
 }
 
 TEST_F(ScanStoreTest, OpenFailuresNameThePath) {
-  auto store = ScanStore::Open((directory_ / "missing" / "scans.sqlite").string());
+  auto store = ScanStore::Open((directory() / "missing" / "scans.sqlite").string());
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kInternal);
   EXPECT_NE(store.status().message().find("missing/scans.sqlite"), std::string::npos)

@@ -17,6 +17,7 @@
 #include "gpmap/kernel_spec.h"
 #include "gpmap/observation_csv.h"
 #include "gpmap/probabilistic_least_squares.h"
+#include "temporary_directory.h"
 #include "tools/run_tool.h"
 
 namespace gpmap {
@@ -29,10 +30,6 @@ Result RunTool(const std::string& arguments) { return testing::RunTool(GPMAP_GP_
 class GpmapGpTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    directory_ = std::filesystem::temp_directory_path() /
-                 ("gpmap_gp_test_" + std::to_string(::getpid()) + "_" +
-                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::create_directories(directory_);
     std::mt19937 random(3);
     std::uniform_real_distribution<double> coordinate(-3, 3);
     std::ofstream train(Path("train.csv")), labels(Path("labels.csv")), test(Path("test.csv"));
@@ -47,8 +44,7 @@ class GpmapGpTest : public ::testing::Test {
     for (int i = 0; i < 12; ++i) test << "point," << coordinate(random) << "," << coordinate(random) << "\n";
     test << "segment,0,0,1,0\n";
   }
-  void TearDown() override { std::filesystem::remove_all(directory_); }
-  std::string Path(const std::string& name) const { return (directory_ / name).string(); }
+  std::string Path(const std::string& name) const { return directory_.File(name); }
   std::vector<std::vector<double>> ReadRows(const std::string& name) const {
     std::ifstream in(Path(name));
     std::vector<std::vector<double>> rows;
@@ -62,7 +58,7 @@ class GpmapGpTest : public ::testing::Test {
     }
     return rows;
   }
-  std::filesystem::path directory_;
+  testing::TemporaryDirectory directory_{"gpmap_gp_test"};
 };
 
 TEST_F(GpmapGpTest, RegressMatchesTheLibrary) {
