@@ -689,16 +689,19 @@ absl::Status OccupancyMap::ApplyHyperparameters(const MapHyperparameters& hyperp
     return status;
   }
   model->calibration = hyperparameters.calibration;
-  // Refactorise copies outside the submaps' locks, then swap them in.
+  // Refit each submap's observations under the new model outside the submaps' locks (only the
+  // observations are copied; the old factor is not needed), then swap them in.
   const std::vector<std::shared_ptr<Tile>> tiles = AllTiles();
   std::vector<std::unique_ptr<Submap>> refactored(tiles.size());
   std::vector<absl::Status> statuses(tiles.size());
   tbb::parallel_for(0, static_cast<int>(tiles.size()), [&](int t) {
+    Observations observations(2);
     {
       std::shared_lock lock(tiles[t]->mutex);
-      refactored[t] = std::make_unique<Submap>(tiles[t]->submap);
+      observations = tiles[t]->submap.gp().observations();
     }
-    statuses[t] = refactored[t]->SetHyperparameters(hyperparameters.gp);
+    refactored[t] = std::make_unique<Submap>(*model->prototype, options_.submap);
+    statuses[t] = refactored[t]->Load(observations);
   });
   for (const absl::Status& status : statuses) {
     if (!status.ok()) return status;

@@ -87,10 +87,6 @@ absl::Status Submap::Offer(const Observations& candidates, OfferSummary* summary
   return absl::OkStatus();
 }
 
-absl::Status Submap::SetHyperparameters(const Eigen::VectorXd& hyperparameters) {
-  return gp_.SetHyperparameters(hyperparameters);
-}
-
 absl::Status Submap::Load(const Observations& observations) { return gp_.Fit(observations); }
 
 }  // namespace gpmap

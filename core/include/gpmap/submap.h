@@ -53,8 +53,6 @@ class Submap {
   absl::Status Offer(const Observations& candidates, OfferSummary* summary,
                      int* first_refused = nullptr);
 
-  // Replaces the model's hyperparameters and refactorises. On error the submap is unchanged.
-  absl::Status SetHyperparameters(const Eigen::VectorXd& hyperparameters);
   // Replaces all observations (snapshot loading); factorises from scratch.
   absl::Status Load(const Observations& observations);
 
