@@ -28,6 +28,7 @@ add_library(gpmap_core
   src/submap.cc
   src/occupancy_map.cc
   src/map_snapshot.cc
+  src/durable_file.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

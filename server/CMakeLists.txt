@@ -1,5 +1,5 @@
-# gpmapd's parts. So far: the durable scan store (SQLite, WAL), the wire conversions and the
-# ingest pipeline.
+# gpmapd and its parts: the durable scan store (SQLite, WAL), the wire conversions, the ingest
+# pipeline, the map instance (snapshots, recovery, training), the gRPC service, metrics.
 find_package(SQLite3 REQUIRED)
 
 add_library(gpmap_scan_store scan_store.cc)
@@ -20,7 +20,13 @@ add_library(gpmap_ingest ingest_pipeline.cc)
 add_library(gpmap::ingest ALIAS gpmap_ingest)
 target_link_libraries(gpmap_ingest PUBLIC gpmap::scan_store gpmap::conversions Threads::Threads)
 
-# The gpmap.v1.MapService implementation over the map, the store and the pipeline.
+# The daemon's state: map + store + pipeline + snapshots + background training.
+find_package(spdlog REQUIRED)
+add_library(gpmap_map_instance map_instance.cc training_job.cc)
+add_library(gpmap::map_instance ALIAS gpmap_map_instance)
+target_link_libraries(gpmap_map_instance PUBLIC gpmap::ingest PRIVATE spdlog::spdlog)
+
+# The gpmap.v1.MapService implementation over a MapInstance.
 add_library(gpmap_map_service map_service.cc)
 add_library(gpmap::map_service ALIAS gpmap_map_service)
-target_link_libraries(gpmap_map_service PUBLIC gpmap::ingest gpmap::proto)
+target_link_libraries(gpmap_map_service PUBLIC gpmap::map_instance gpmap::proto)

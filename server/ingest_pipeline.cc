@@ -26,7 +26,9 @@ absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done) {
   if (!converted.ok()) return converted.status();
   {
     std::lock_guard lock(mutex_);
-    if (draining_) return absl::UnavailableError("the server is draining; no new scans");
+    if (draining_ || !accepting_) {
+      return absl::UnavailableError("the server is draining; no new scans");
+    }
     if (static_cast<int>(queue_.size()) >= options_.queue_capacity) {
       return absl::ResourceExhaustedError("ingest queue is full (" +
                                           std::to_string(options_.queue_capacity) +
@@ -36,6 +38,17 @@ absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done) {
   }
   wake_.notify_one();
   return absl::OkStatus();
+}
+
+void IngestPipeline::Pause() {
+  std::unique_lock lock(mutex_);
+  paused_ = true;
+  idle_.wait(lock, [&] { return !busy_; });
+}
+
+void IngestPipeline::StopAccepting() {
+  std::lock_guard lock(mutex_);
+  accepting_ = false;
 }
 
 void IngestPipeline::Resume() {
@@ -110,12 +123,13 @@ void IngestPipeline::Run() {
     counters_.map_failures += delta.map_failures;
     counters_.store_failures += delta.store_failures;
     busy_ = false;
-    if (queue_.empty()) idle_.notify_all();
+    idle_.notify_all();
   }
 }
 
-absl::StatusOr<std::int64_t> IngestPipeline::Recover(ScanStore& store, OccupancyMap& map,
-                                                     std::int64_t after_row) {
+absl::StatusOr<std::int64_t> IngestPipeline::Recover(
+    ScanStore& store, OccupancyMap& map, std::int64_t after_row,
+    const std::function<void(std::int64_t row)>& replayed) {
   std::int64_t last = after_row;
   absl::Status status =
       store.ForEachAfter(after_row, [&](std::int64_t row, const v1::LaserScan& wire) {
@@ -124,6 +138,7 @@ absl::StatusOr<std::int64_t> IngestPipeline::Recover(ScanStore& store, Occupancy
         // A stored scan was validated before it was committed; one that no longer converts
         // (or that the map cannot insert) is skipped, not fatal: the rest of the map matters.
         if (scan.ok()) map.Insert(*scan).IgnoreError();
+        if (replayed) replayed(row);
         return absl::OkStatus();
       });
   if (!status.ok()) return status;

@@ -5,7 +5,8 @@
 //
 // Flow control: Submit() never blocks and never lets the queue grow past queue_capacity; a full
 // queue answers kResourceExhausted (the service maps it to RESOURCE_EXHAUSTED, and a stream
-// slows down by waiting for its acks). After Drain() begins, Submit() answers kUnavailable.
+// slows down by waiting for its acks). After StopAccepting() or Drain(), Submit() answers
+// kUnavailable.
 //
 // Ownership: borrows the store and the map, which must outlive it. Thread-safety: Submit(),
 // Resume(), Drain() and depth() may be called from any thread; `done` callbacks run on the
@@ -60,20 +61,29 @@ class IngestPipeline {
   // convert (see conversions.h), kResourceExhausted if the queue is full, kUnavailable once
   // draining.
   absl::Status Submit(v1::LaserScan scan, Done done);
+  // Pause() returns once the batch in flight (if any) is committed and inserted; the worker
+  // then holds until Resume(). Queued scans stay queued; Submit() keeps accepting. While
+  // paused, every committed scan is in the map, so the store's last row describes the map.
+  void Pause();
   void Resume();
   // Blocks until everything submitted so far is committed and inserted into the map (the map
   // lags the acknowledgements by the insertion of the current batch). Not while paused.
   void WaitIdle();
+  // From now on Submit() answers kUnavailable; what is queued is still committed.
+  void StopAccepting();
   // Stops accepting, commits and inserts everything queued, and joins the worker.
   void Drain();
 
   int depth() const;
+  int capacity() const { return options_.queue_capacity; }
   IngestCounters counters() const;
 
   // Inserts every stored scan after `after_row` into the map, in commit order; returns the last
-  // row replayed (after_row if none). Errors: the store's.
-  static absl::StatusOr<std::int64_t> Recover(ScanStore& store, OccupancyMap& map,
-                                              std::int64_t after_row);
+  // row replayed (after_row if none); `replayed(row)` is called after each scan. Errors: the
+  // store's.
+  static absl::StatusOr<std::int64_t> Recover(
+      ScanStore& store, OccupancyMap& map, std::int64_t after_row,
+      const std::function<void(std::int64_t row)>& replayed = nullptr);
 
  private:
   struct Item {
@@ -92,6 +102,7 @@ class IngestPipeline {
   bool busy_ = false;  // the worker holds a batch
   std::deque<Item> queue_;
   bool paused_;
+  bool accepting_ = true;
   bool draining_ = false;
   IngestCounters counters_;
   std::thread worker_;

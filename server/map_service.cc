@@ -12,9 +12,37 @@
 
 namespace gpmap::server {
 
-MapService::MapService(OccupancyMap* map, ScanStore* store, IngestPipeline* pipeline,
-                       MapServiceOptions options)
-    : map_(map), store_(store), pipeline_(pipeline), options_(options) {}
+namespace {
+
+const grpc::Status kStarting(grpc::StatusCode::UNAVAILABLE,
+                             "gpmapd is starting (recovering its map); retry shortly");
+
+void WriteTrainingStatus(const TrainingRun& run, v1::TrainingStatus* out) {
+  out->set_training_id(run.id);
+  switch (run.state) {
+    case TrainingState::kRunning: out->set_state(v1::TRAINING_STATE_RUNNING); break;
+    case TrainingState::kSucceeded: out->set_state(v1::TRAINING_STATE_SUCCEEDED); break;
+    case TrainingState::kFailed: out->set_state(v1::TRAINING_STATE_FAILED); break;
+  }
+  out->set_stage(run.stage);
+  out->set_progress(run.progress);
+  out->set_error(run.error);
+  ToProto(run.before, run.parameter_names, out->mutable_before());
+  if (run.state == TrainingState::kSucceeded) ToProto(run.after, run.parameter_names, out->mutable_after());
+  for (const std::string& name : run.at_bounds) out->add_at_bounds(name);
+  out->set_seconds(run.seconds);
+}
+
+}  // namespace
+
+// Resolves the instance or answers UNAVAILABLE while the daemon starts.
+#define GPMAP_INSTANCE_OR_UNAVAILABLE(name)      \
+  MapInstance* const name = instance_.load();    \
+  if (name == nullptr) return kStarting
+
+MapService::MapService(MapServiceOptions options) : options_(options) {}
+
+void MapService::Attach(MapInstance* instance) { instance_.store(instance); }
 
 absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
                                                 const v1::LaserScan& scan,
@@ -22,7 +50,7 @@ absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::duration<double>(options_.queue_wait_seconds);
   for (;;) {
-    absl::Status status = pipeline_->Submit(scan, done);
+    absl::Status status = instance_.load()->pipeline().Submit(scan, done);
     if (status.code() != absl::StatusCode::kResourceExhausted) return status;
     if (context->IsCancelled()) return absl::CancelledError("the call was cancelled");
     if (std::chrono::steady_clock::now() >= deadline) return status;
@@ -32,6 +60,7 @@ absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
 
 grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushScanRequest* request,
                                   v1::PushScanResponse* response) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   auto promise = std::make_shared<std::promise<std::pair<absl::Status, bool>>>();
   std::future<std::pair<absl::Status, bool>> committed = promise->get_future();
   absl::Status submitted = SubmitWithBackpressure(
@@ -41,7 +70,7 @@ grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushSc
   const auto [status, inserted] = committed.get();
   if (!status.ok()) return ToGrpcStatus(status);
   response->set_inserted(inserted);
-  auto durable = store_->DurableSeq(request->scan().source_id());
+  auto durable = instance->store().DurableSeq(request->scan().source_id());
   if (durable.ok() && durable->has_value()) response->set_durable_seq(**durable);
   return grpc::Status::OK;
 }
@@ -49,6 +78,7 @@ grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushSc
 grpc::Status MapService::PushScans(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   // Commits are reported by the pipeline's worker; acks are written from this thread.
   struct Progress {
     std::mutex mutex;
@@ -134,6 +164,7 @@ grpc::Status MapService::PushScans(
 
 grpc::Status MapService::QueryPoints(grpc::ServerContext*, const v1::QueryPointsRequest* request,
                                      v1::QueryPointsResponse* response) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   if (request->points_size() > options_.max_query_points) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "at most " + std::to_string(options_.max_query_points) +
@@ -143,7 +174,7 @@ grpc::Status MapService::QueryPoints(grpc::ServerContext*, const v1::QueryPoints
   for (int i = 0; i < request->points_size(); ++i) {
     points.col(i) << request->points(i).x(), request->points(i).y();
   }
-  absl::StatusOr<OccupancyQueryResult> result = map_->Query(points);
+  absl::StatusOr<OccupancyQueryResult> result = instance->map().Query(points);
   if (!result.ok()) return ToGrpcStatus(result.status());
   ToProto(*result, response);
   return grpc::Status::OK;
@@ -151,6 +182,7 @@ grpc::Status MapService::QueryPoints(grpc::ServerContext*, const v1::QueryPoints
 
 grpc::Status MapService::QueryGrid(grpc::ServerContext* context, const v1::QueryGridRequest* request,
                                    grpc::ServerWriter<v1::GridChunk>* writer) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_grid_cells);
   if (!grid.ok()) return ToGrpcStatus(grid.status());
   const int rows_per_chunk = std::max(1, options_.grid_chunk_cells / grid->width);
@@ -159,7 +191,7 @@ grpc::Status MapService::QueryGrid(grpc::ServerContext* context, const v1::Query
     GridSpec part = *grid;
     part.min_y = grid->min_y + row * grid->resolution;
     part.height = std::min(rows_per_chunk, grid->height - row);
-    absl::StatusOr<OccupancyQueryResult> result = map_->QueryGrid(part);
+    absl::StatusOr<OccupancyQueryResult> result = instance->map().QueryGrid(part);
     if (!result.ok()) return ToGrpcStatus(result.status());
     v1::GridChunk chunk;
     *chunk.mutable_grid() = request->grid();
@@ -180,7 +212,8 @@ grpc::Status MapService::QueryGrid(grpc::ServerContext* context, const v1::Query
 
 grpc::Status MapService::GetBounds(grpc::ServerContext*, const v1::GetBoundsRequest*,
                                    v1::GetBoundsResponse* response) {
-  const MapBounds bounds = map_->Bounds();
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  const MapBounds bounds = instance->map().Bounds();
   response->set_empty(bounds.empty);
   response->set_min_x(bounds.min_x);
   response->set_min_y(bounds.min_y);
@@ -191,7 +224,8 @@ grpc::Status MapService::GetBounds(grpc::ServerContext*, const v1::GetBoundsRequ
 
 grpc::Status MapService::ListSubmaps(grpc::ServerContext*, const v1::ListSubmapsRequest*,
                                      v1::ListSubmapsResponse* response) {
-  for (const SubmapInfo& info : map_->Submaps()) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  for (const SubmapInfo& info : instance->map().Submaps()) {
     v1::SubmapInfo* out = response->add_submaps();
     out->set_level(static_cast<std::uint32_t>(info.level));
     out->set_tile_x(info.tile_x);
@@ -207,38 +241,113 @@ grpc::Status MapService::ListSubmaps(grpc::ServerContext*, const v1::ListSubmaps
 
 grpc::Status MapService::GetHyperparameters(grpc::ServerContext*, const v1::GetHyperparametersRequest*,
                                             v1::Hyperparameters* response) {
-  ToProto(map_->hyperparameters(), map_->HyperparameterNames(), response);
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  ToProto(instance->map().hyperparameters(), instance->map().HyperparameterNames(), response);
   return grpc::Status::OK;
 }
 
 grpc::Status MapService::SetHyperparameters(grpc::ServerContext*,
                                             const v1::SetHyperparametersRequest* request,
                                             v1::Hyperparameters* response) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  OccupancyMap& map = instance->map();
   absl::StatusOr<MapHyperparameters> hyperparameters =
-      FromProto(request->hyperparameters(), map_->HyperparameterNames());
+      FromProto(request->hyperparameters(), map.HyperparameterNames());
   if (!hyperparameters.ok()) return ToGrpcStatus(hyperparameters.status());
-  if (absl::Status status = map_->SetHyperparameters(*hyperparameters); !status.ok()) {
+  if (absl::Status status = instance->SetHyperparameters(*hyperparameters); !status.ok()) {
     return ToGrpcStatus(status);
   }
-  ToProto(map_->hyperparameters(), map_->HyperparameterNames(), response);
+  ToProto(map.hyperparameters(), map.HyperparameterNames(), response);
+  return grpc::Status::OK;
+}
+
+grpc::Status MapService::StartTraining(grpc::ServerContext*, const v1::StartTrainingRequest* request,
+                                       v1::StartTrainingResponse* response) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  TrainingOptions options = instance->options().training;
+  if (request->sample_size() > 0) options.sample_size = static_cast<int>(request->sample_size());
+  if (!request->optimizer().empty() &&
+      !ParseOptimizerAlgorithm(request->optimizer(), &options.optimizer.algorithm)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "unknown optimizer \"" + request->optimizer() +
+                            "\"; expected lbfgs, slsqp, neldermead, direct, crs, mlsl or sa");
+  }
+  if (request->has_learn_kernel()) options.learn_kernel = request->learn_kernel();
+  if (request->has_learn_calibration()) options.learn_calibration = request->learn_calibration();
+  if (request->has_learn_noise()) options.learn_noise = request->learn_noise();
+  if (request->max_evaluations() > 0) {
+    options.optimizer.max_evaluations = static_cast<int>(request->max_evaluations());
+  }
+  absl::StatusOr<TrainingRun> run = instance->StartTraining(std::move(options));
+  if (!run.ok()) return ToGrpcStatus(run.status());
+  WriteTrainingStatus(*run, response->mutable_status());
+  return grpc::Status::OK;
+}
+
+grpc::Status MapService::GetTraining(grpc::ServerContext* context, const v1::GetTrainingRequest* request,
+                                     v1::TrainingStatus* response) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  if (!(request->wait_seconds() >= 0.0) || request->wait_seconds() > 3600.0) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "wait_seconds must be in [0, 3600]");
+  }
+  // Never wait past the caller's deadline: answer the status a little before it.
+  double wait = request->wait_seconds();
+  const auto deadline = context->deadline();
+  if (deadline != std::chrono::system_clock::time_point::max()) {
+    const double left =
+        std::chrono::duration<double>(deadline - std::chrono::system_clock::now()).count() - 0.2;
+    wait = std::max(0.0, std::min(wait, left));
+  }
+  absl::StatusOr<TrainingRun> run = instance->training().Get(request->training_id(), wait);
+  if (!run.ok()) return ToGrpcStatus(run.status());
+  WriteTrainingStatus(*run, response);
   return grpc::Status::OK;
 }
 
 grpc::Status MapService::GetStats(grpc::ServerContext*, const v1::GetStatsRequest*,
                                   v1::Stats* response) {
-  const MapStatistics stats = map_->Statistics();
-  const IngestCounters counters = pipeline_->counters();
-  response->set_scans(static_cast<std::uint64_t>(stats.scans));
-  response->set_scans_duplicate(static_cast<std::uint64_t>(counters.duplicates));
-  response->set_beams_used(static_cast<std::uint64_t>(stats.beams_used));
-  response->set_invalid_readings(static_cast<std::uint64_t>(stats.invalid_readings));
-  response->set_no_return_readings(static_cast<std::uint64_t>(stats.no_return_readings));
-  response->set_candidates(static_cast<std::uint64_t>(stats.candidates));
-  response->set_observations(static_cast<std::uint64_t>(stats.observations));
-  response->set_refused_full(static_cast<std::uint64_t>(stats.refused_full));
-  response->set_submaps(static_cast<std::uint32_t>(stats.submaps));
-  response->set_ingest_queue_depth(static_cast<std::uint32_t>(pipeline_->depth()));
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  const InstanceStatistics stats = instance->Statistics();
+  response->set_scans(static_cast<std::uint64_t>(stats.map.scans));
+  response->set_scans_duplicate(static_cast<std::uint64_t>(stats.ingest.duplicates));
+  response->set_beams_used(static_cast<std::uint64_t>(stats.map.beams_used));
+  response->set_invalid_readings(static_cast<std::uint64_t>(stats.map.invalid_readings));
+  response->set_no_return_readings(static_cast<std::uint64_t>(stats.map.no_return_readings));
+  response->set_candidates(static_cast<std::uint64_t>(stats.map.candidates));
+  response->set_observations(static_cast<std::uint64_t>(stats.map.observations));
+  response->set_refused_full(static_cast<std::uint64_t>(stats.map.refused_full));
+  response->set_submaps(static_cast<std::uint32_t>(stats.map.submaps));
+  response->set_ingest_queue_depth(static_cast<std::uint32_t>(stats.queue_depth));
+  response->set_ingest_queue_capacity(static_cast<std::uint32_t>(stats.queue_capacity));
+  response->set_ingest_beams_per_second(stats.beams_per_second);
+  response->set_resident_memory_bytes(stats.resident_memory_bytes);
+  response->set_trainings(stats.trainings_started);
+  response->set_trainings_succeeded(stats.trainings_succeeded);
+  response->set_last_snapshot_unix_seconds(stats.last_snapshot_unix_seconds);
+  response->set_snapshots(stats.snapshots_written);
+  response->set_recovered_scans(static_cast<std::uint64_t>(stats.recovered_scans));
   return grpc::Status::OK;
+}
+
+grpc::Status MapService::Snapshot(grpc::ServerContext*, const v1::SnapshotRequest*,
+                                  v1::SnapshotResponse* response) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  absl::StatusOr<SnapshotInfo> snapshot = instance->Snapshot();
+  if (!snapshot.ok()) return ToGrpcStatus(snapshot.status());
+  response->set_path(snapshot->path);
+  response->set_bytes(snapshot->bytes);
+  response->set_seconds(snapshot->seconds);
+  return grpc::Status::OK;
+}
+
+grpc::Status MapService::Reset(grpc::ServerContext*, const v1::ResetRequest* request,
+                               v1::ResetResponse*) {
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  if (!request->confirm()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "reset drops every observation and stored scan; set confirm to do it");
+  }
+  return ToGrpcStatus(instance->Reset());
 }
 
 }  // namespace gpmap::server

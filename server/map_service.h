@@ -1,23 +1,22 @@
-// MapService: the gpmap.v1.MapService gRPC service (proto/gpmap/v1) over an OccupancyMap, its
-// ScanStore and its IngestPipeline. Scans go through the pipeline (acknowledged once
-// committed); queries go straight to the map, concurrently with ingestion.
+// MapService: the gpmap.v1.MapService gRPC service (proto/gpmap/v1) over a MapInstance. Scans
+// go through the instance's pipeline (acknowledged once committed); queries go straight to the
+// map, concurrently with ingestion and training; training runs in the background.
 //
-// Implemented so far: PushScans, PushScan, QueryPoints, QueryGrid, GetBounds, ListSubmaps,
-// GetHyperparameters, SetHyperparameters, GetStats. StartTraining, GetTraining, Snapshot and
-// Reset answer UNIMPLEMENTED until the daemon's background jobs exist.
+// The service is registered before the daemon has recovered its map: until Attach(), every
+// call answers UNAVAILABLE ("starting"), as DESIGN.md §6 asks.
 //
-// Ownership: borrows the map, store and pipeline, which must outlive the server that serves
-// this service. Thread-safety: gRPC calls the methods from its thread pool; everything they
-// touch is thread-safe.
+// Ownership: borrows the instance, which must outlive the server that serves this service.
+// Thread-safety: gRPC calls the methods from its thread pool; everything they touch is
+// thread-safe; Attach() may be called from any thread, once.
 #ifndef GPMAP_SERVER_MAP_SERVICE_H_
 #define GPMAP_SERVER_MAP_SERVICE_H_
 
 #include <cstdint>
 
-#include "gpmap/occupancy_map.h"
+#include <atomic>
+
 #include "gpmap/v1/map_service.grpc.pb.h"
-#include "ingest_pipeline.h"
-#include "scan_store.h"
+#include "map_instance.h"
 
 namespace gpmap::server {
 
@@ -32,8 +31,8 @@ struct MapServiceOptions {
 
 class MapService final : public v1::MapService::Service {
  public:
-  MapService(OccupancyMap* map, ScanStore* store, IngestPipeline* pipeline,
-             MapServiceOptions options = {});
+  explicit MapService(MapServiceOptions options = {});
+  void Attach(MapInstance* instance);
 
   grpc::Status PushScans(grpc::ServerContext* context,
                          grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) override;
@@ -53,18 +52,24 @@ class MapService final : public v1::MapService::Service {
   grpc::Status SetHyperparameters(grpc::ServerContext* context,
                                   const v1::SetHyperparametersRequest* request,
                                   v1::Hyperparameters* response) override;
+  grpc::Status StartTraining(grpc::ServerContext* context, const v1::StartTrainingRequest* request,
+                             v1::StartTrainingResponse* response) override;
+  grpc::Status GetTraining(grpc::ServerContext* context, const v1::GetTrainingRequest* request,
+                           v1::TrainingStatus* response) override;
   grpc::Status GetStats(grpc::ServerContext* context, const v1::GetStatsRequest* request,
                         v1::Stats* response) override;
+  grpc::Status Snapshot(grpc::ServerContext* context, const v1::SnapshotRequest* request,
+                        v1::SnapshotResponse* response) override;
+  grpc::Status Reset(grpc::ServerContext* context, const v1::ResetRequest* request,
+                     v1::ResetResponse* response) override;
 
  private:
   // Submits, waiting for queue room up to queue_wait_seconds (or the call's cancellation).
   absl::Status SubmitWithBackpressure(grpc::ServerContext* context, const v1::LaserScan& scan,
                                       IngestPipeline::Done done);
 
-  OccupancyMap* map_;
-  ScanStore* store_;
-  IngestPipeline* pipeline_;
   const MapServiceOptions options_;
+  std::atomic<MapInstance*> instance_{nullptr};
 };
 
 }  // namespace gpmap::server

@@ -34,6 +34,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include "gpmap/durable_file.h"
 #include "gpmap/occupancy_map.h"
 #include "occupancy_map_internal.h"
 
@@ -182,10 +183,6 @@ std::uint32_t Checksum(std::string_view bytes) {
   return static_cast<std::uint32_t>(crc);
 }
 
-absl::Status SystemError(const std::string& what, const std::string& path) {
-  return absl::InternalError(what + " " + path + ": " + std::strerror(errno));
-}
-
 }  // namespace
 
 std::string OccupancyMap::SerializeSnapshot() const {
@@ -332,46 +329,13 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
 }
 
 absl::Status OccupancyMap::SaveSnapshot(const std::string& path) const {
-  const std::string bytes = SerializeSnapshot();
-  const std::string temporary = path + ".tmp";
-  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return SystemError("cannot create", temporary);
-  size_t written = 0;
-  while (written < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      absl::Status status = SystemError("cannot write", temporary);
-      ::close(fd);
-      return status;
-    }
-    written += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0) {
-    absl::Status status = SystemError("cannot fsync", temporary);
-    ::close(fd);
-    return status;
-  }
-  if (::close(fd) != 0) return SystemError("cannot close", temporary);
-  if (::rename(temporary.c_str(), path.c_str()) != 0) return SystemError("cannot rename to", path);
-  // Make the rename durable: fsync the directory.
-  const size_t slash = path.find_last_of('/');
-  const std::string directory = slash == std::string::npos ? "." : path.substr(0, slash + 1);
-  const int dir = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dir >= 0) {
-    ::fsync(dir);
-    ::close(dir);
-  }
-  return absl::OkStatus();
+  return WriteFileDurably(path, SerializeSnapshot());
 }
 
 absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::LoadSnapshot(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError("cannot open snapshot " + path + ": " + std::strerror(errno));
-  std::ostringstream buffer;
-  buffer << in.rdbuf();
-  if (in.bad()) return absl::InternalError("cannot read snapshot " + path);
-  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = DeserializeSnapshot(buffer.str());
+  absl::StatusOr<std::string> bytes = ReadWholeFile(path);
+  if (!bytes.ok()) return bytes.status();
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = DeserializeSnapshot(*bytes);
   if (!map.ok()) {
     return absl::Status(map.status().code(), path + ": " + std::string(map.status().message()));
   }

@@ -725,6 +725,37 @@ absl::Status OccupancyMap::SetHyperparameters(const MapHyperparameters& hyperpar
 namespace {
 
 // Sum of the negative log marginal likelihoods of several GPs sharing hyperparameters.
+// Wraps an objective for Train(): reports progress per evaluation and, once cancelled, answers
+// a flat cost so that any optimiser stops at its next convergence test.
+class TrainingObjective : public Objective {
+ public:
+  TrainingObjective(Objective* inner, const TrainingOptions* options, std::string_view stage)
+      : inner_(inner), options_(options), stage_(stage) {}
+  int dimension() const override { return inner_->dimension(); }
+  double Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd* gradient) override {
+    if (cancelled_ || (options_->cancelled && options_->cancelled())) {
+      cancelled_ = true;
+      if (gradient) gradient->setZero(dimension());
+      return 0.0;
+    }
+    const double cost = inner_->Evaluate(x, gradient);
+    ++evaluations_;
+    if (options_->progress) {
+      options_->progress(stage_, std::min(1.0, static_cast<double>(evaluations_) /
+                                                   options_->optimizer.max_evaluations));
+    }
+    return cost;
+  }
+  bool cancelled() const { return cancelled_; }
+
+ private:
+  Objective* inner_;
+  const TrainingOptions* options_;
+  std::string_view stage_;
+  int evaluations_ = 0;
+  bool cancelled_ = false;
+};
+
 class SummedMarginalLikelihood : public Objective {
  public:
   explicit SummedMarginalLikelihood(std::vector<GaussianProcess>* gps) : gps_(gps) {}
@@ -756,6 +787,8 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
   auto report = [&](std::string_view stage, double fraction) {
     if (options.progress) options.progress(stage, fraction);
   };
+  const absl::Status cancelled = absl::CancelledError("training was cancelled");
+  auto is_cancelled = [&] { return options.cancelled && options.cancelled(); };
   const auto started = std::chrono::steady_clock::now();
   TrainingSummary summary;
   summary.before = hyperparameters();
@@ -815,9 +848,11 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
         "observations (insert scans first)");
   }
   report("sampled", 1.0);
+  if (is_cancelled()) return cancelled;
   MapHyperparameters learned = summary.before;
   if (options.learn_kernel) {
-    SummedMarginalLikelihood objective(&gps);
+    SummedMarginalLikelihood likelihood(&gps);
+    TrainingObjective objective(&likelihood, &options, "kernel");
     OptimizerOptions optimizer = options.optimizer;
     const Eigen::VectorXd start = learned.gp;
     optimizer.lower_bounds = start.array() - options.log_range;
@@ -828,6 +863,7 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
     optimizer.upper_bounds[noise] = options.learn_noise ? std::log(1.0) : start[noise];
     Eigen::VectorXd clamped = start.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds);
     summary.kernel = Minimize(objective, clamped, optimizer);
+    if (objective.cancelled()) return cancelled;
     if (!summary.kernel.success && summary.kernel.x.size() != start.size()) {
       return absl::InternalError("kernel learning failed: " + summary.kernel.termination);
     }
@@ -839,7 +875,7 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
   }
   if (options.learn_calibration) {
     // LOO-CV (eq 2.39) summed over the sampled local GPs, with the learned kernel.
-    FunctionObjective objective(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
+    FunctionObjective leave_one_out(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
       const ProbitCalibration calibration{x[0], x[1]};
       double total = 0.0;
       if (gradient) gradient->setZero(2);
@@ -857,13 +893,16 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
     // From the neutral alpha = 1, beta = 0 (not from the current values) and alpha at most
     // max_alpha: the LOO objective has a basin at very large alpha (the thesis's 566.6 lies in
     // it) that scores alike on the training data but not on new scans (tests/bench/README.md).
+    TrainingObjective objective(&leave_one_out, &options, "calibration");
     summary.calibration = Minimize(objective, Eigen::Vector2d(1.0, 0.0), optimizer);
+    if (objective.cancelled()) return cancelled;
     if (summary.calibration.x.size() == 2) {
       learned.calibration = {summary.calibration.x[0], summary.calibration.x[1]};
     }
     report("calibration", 1.0);
   }
   summary.learning_seconds = Seconds(started);
+  if (is_cancelled()) return cancelled;
   const auto refactor_started = std::chrono::steady_clock::now();
   {
     std::lock_guard writer(writer_mutex_);

@@ -387,6 +387,31 @@ TEST(OccupancyMapTest, TrainingImprovesItsObjectivesAndTheMap) {
   EXPECT_LT(nll_after, 0.9 * nll_before);
 }
 
+// Cancelling mid-kernel stops the optimiser within a few evaluations, answers kCancelled
+// and leaves the hyperparameters as they were.
+TEST(OccupancyMapTest, CancelledTrainingLeavesTheMapAsItWas) {
+  const SimulatedWorld world = SimulatedWorld::ThesisRoom();
+  SimulatedLaser laser;
+  laser.beams = 60;
+  auto map = MakeMap(OccupancyMapOptions{});
+  for (const LaserScan& scan : SimulateScans(world, ThesisTrajectory(30), laser, 3)) {
+    ASSERT_TRUE(map->Insert(scan).ok());
+  }
+  const MapHyperparameters before = map->hyperparameters();
+  TrainingOptions training;
+  int kernel_evaluations = 0;
+  bool cancel = false;
+  training.progress = [&](std::string_view stage, double fraction) {
+    if (stage == "kernel" && fraction < 1.0) cancel = ++kernel_evaluations >= 3;
+  };
+  training.cancelled = [&] { return cancel; };
+  auto summary = map->Train(training);
+  EXPECT_EQ(summary.status().code(), absl::StatusCode::kCancelled);
+  EXPECT_EQ(kernel_evaluations, 3);
+  EXPECT_EQ(map->hyperparameters().gp, before.gp);
+  EXPECT_EQ(map->hyperparameters().calibration.alpha, before.calibration.alpha);
+}
+
 TEST(OccupancyMapTest, QueriesRunWhileScansAreInserted) {
   const SimulatedWorld world = SimulatedWorld::ThesisRoom();
   SimulatedLaser laser;

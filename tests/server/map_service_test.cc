@@ -33,11 +33,16 @@ std::vector<LaserScan> Scans(int poses) {
 class MapServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    store_ = std::move(*ScanStore::Open(directory_.File("scans.sqlite")));
-    map_ = std::move(*OccupancyMap::Create({}));
-    pipeline_ = std::make_unique<IngestPipeline>(store_.get(), map_.get());
-    service_ = std::make_unique<MapService>(map_.get(), store_.get(), pipeline_.get(),
-                                            MapServiceOptions{.grid_chunk_cells = 1000});
+    MapInstanceOptions options;
+    options.data_directory = directory_.File("data");
+    options.snapshot_interval_seconds = 0.0;
+    options.snapshot_every_scans = 0;
+    instance_ = std::move(*MapInstance::Open(options));
+    store_ = &instance_->store();
+    map_ = &instance_->map();
+    pipeline_ = &instance_->pipeline();
+    service_ = std::make_unique<MapService>(MapServiceOptions{.grid_chunk_cells = 1000});
+    service_->Attach(instance_.get());
     grpc::ServerBuilder builder;
     int port = 0;
     builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
@@ -50,13 +55,14 @@ class MapServiceTest : public ::testing::Test {
   }
   void TearDown() override {
     server_->Shutdown();
-    pipeline_->Drain();
+    instance_->Shutdown();
   }
 
   testing::TemporaryDirectory directory_{"gpmap_map_service_test"};
-  std::unique_ptr<ScanStore> store_;
-  std::unique_ptr<OccupancyMap> map_;
-  std::unique_ptr<IngestPipeline> pipeline_;
+  std::unique_ptr<MapInstance> instance_;
+  ScanStore* store_;
+  OccupancyMap* map_;
+  IngestPipeline* pipeline_;
   std::unique_ptr<MapService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<v1::MapService::Stub> stub_;
@@ -267,6 +273,168 @@ TEST_F(MapServiceTest, HyperparametersBoundsAndSubmaps) {
   EXPECT_LT(bounds.min_x(), bounds.max_x());
   EXPECT_EQ(submaps.submaps_size(), map_->Statistics().submaps);
   EXPECT_GT(submaps.submaps_size(), 0);
+}
+
+// Helpers for the tests below: unary calls with a fresh context.
+template <typename Request, typename Response, typename Method>
+grpc::Status Call(v1::MapService::Stub* stub, Method method, const Request& request,
+                  Response* response) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+  return (stub->*method)(&context, request, response);
+}
+
+void PushAll(v1::MapService::Stub* stub, const std::vector<LaserScan>& scans) {
+  for (const LaserScan& scan : scans) {
+    v1::PushScanRequest request;
+    ToProto(scan, request.mutable_scan());
+    v1::PushScanResponse response;
+    ASSERT_TRUE(Call(stub, &v1::MapService::Stub::PushScan, request, &response).ok());
+  }
+}
+
+Eigen::Matrix2Xd ProbePoints() {
+  Eigen::Matrix2Xd points(2, 60);
+  for (int i = 0; i < 60; ++i) points.col(i) << 0.3 + 0.15 * i, 0.4 + 0.12 * i;
+  return points;
+}
+
+TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) {
+  v1::TrainingStatus status;
+  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::GetTraining, v1::GetTrainingRequest{}, &status)
+                .error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  v1::StartTrainingRequest bad;
+  bad.set_optimizer("gradient-ascent");
+  v1::StartTrainingResponse started;
+  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::StartTraining, bad, &started).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  // On an empty map the run starts and fails with a reason.
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::StartTraining, v1::StartTrainingRequest{}, &started).ok());
+  v1::GetTrainingRequest wait;
+  wait.set_wait_seconds(60);
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetTraining, wait, &status).ok());
+  EXPECT_EQ(status.state(), v1::TRAINING_STATE_FAILED);
+  EXPECT_NE(status.error().find("nothing to train on"), std::string::npos) << status.error();
+
+  PushAll(stub_.get(), Scans(40));
+  pipeline_->WaitIdle();
+  v1::StartTrainingRequest request;
+  request.set_max_evaluations(40);
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::StartTraining, request, &started).ok());
+  EXPECT_EQ(started.status().training_id(), 2u);
+  EXPECT_EQ(started.status().state(), v1::TRAINING_STATE_RUNNING);
+  wait.set_training_id(2);
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetTraining, wait, &status).ok());
+  ASSERT_EQ(status.state(), v1::TRAINING_STATE_SUCCEEDED) << status.error();
+  EXPECT_EQ(status.stage(), "refactor");
+  EXPECT_NE(status.after().alpha(), status.before().alpha());
+  EXPECT_EQ(map_->hyperparameters().calibration.alpha, status.after().alpha());
+  v1::Stats stats;
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats).ok());
+  EXPECT_EQ(stats.trainings(), 2u);
+  EXPECT_EQ(stats.trainings_succeeded(), 1u);
+  EXPECT_GE(stats.snapshots(), 1u);  // every hyperparameter change is snapshotted
+  auto answer = map_->Query(ProbePoints());
+  ASSERT_TRUE(answer.ok());
+
+  // A new instance on the same directory has the trained map.
+  server_->Shutdown();
+  instance_->Shutdown();
+  MapInstanceOptions options;
+  options.data_directory = directory_.File("data");
+  auto reopened = MapInstance::Open(options);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  EXPECT_EQ((*reopened)->map().hyperparameters().gp, map_->hyperparameters().gp);
+  EXPECT_EQ((*reopened)->map().hyperparameters().calibration.alpha, status.after().alpha());
+  auto again = (*reopened)->map().Query(ProbePoints());
+  ASSERT_TRUE(again.ok());
+  for (int i = 0; i < 60; ++i) EXPECT_NEAR(again->probability[i], answer->probability[i], 1e-9) << i;
+}
+
+// A snapshot, more scans, then a crash that loses the final snapshot: the reopened instance
+// loads the older snapshot, replays the scans after its row and answers as before.
+TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
+  const std::vector<LaserScan> scans = Scans(40);
+  PushAll(stub_.get(), std::vector<LaserScan>(scans.begin(), scans.begin() + 25));
+  v1::SnapshotResponse snapshot;
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::Snapshot, v1::SnapshotRequest{}, &snapshot).ok());
+  EXPECT_TRUE(std::filesystem::exists(snapshot.path()));
+  EXPECT_EQ(std::filesystem::file_size(snapshot.path()), snapshot.bytes());
+  EXPECT_EQ(std::filesystem::path(snapshot.path()).filename(), SnapshotFileName(25));
+  PushAll(stub_.get(), std::vector<LaserScan>(scans.begin() + 25, scans.end()));
+  pipeline_->WaitIdle();
+  auto before = map_->Query(ProbePoints());
+  ASSERT_TRUE(before.ok());
+  const MapStatistics statistics = map_->Statistics();
+  server_->Shutdown();
+  instance_->Shutdown();  // writes map-...40.gpmap
+  const std::string final_snapshot = directory_.File("data/snapshots/" + SnapshotFileName(40));
+  ASSERT_TRUE(std::filesystem::exists(final_snapshot));
+  std::filesystem::remove(final_snapshot);  // as if killed before it
+
+  MapInstanceOptions options;
+  options.data_directory = directory_.File("data");
+  std::int64_t last_progress = 0;
+  auto reopened = MapInstance::Open(options, [&](std::int64_t done, std::int64_t total) {
+    last_progress = done;
+    EXPECT_EQ(total, 15);
+  });
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  EXPECT_EQ(last_progress, 15);
+  EXPECT_EQ((*reopened)->Statistics().recovered_scans, 15);
+  EXPECT_EQ((*reopened)->map().Statistics().scans, statistics.scans);
+  EXPECT_EQ((*reopened)->map().Statistics().observations, statistics.observations);
+  auto after = (*reopened)->map().Query(ProbePoints());
+  ASSERT_TRUE(after.ok());
+  for (int i = 0; i < 60; ++i) {
+    EXPECT_NEAR(after->probability[i], before->probability[i], 1e-9) << i;
+    EXPECT_NEAR(after->variance[i], before->variance[i], 1e-9) << i;
+  }
+}
+
+TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {
+  PushAll(stub_.get(), Scans(10));
+  pipeline_->WaitIdle();
+  ASSERT_TRUE(instance_->Snapshot().ok());
+  v1::ResetResponse reset;
+  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::Reset, v1::ResetRequest{}, &reset).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(map_->Statistics().scans, 10);
+  v1::ResetRequest confirmed;
+  confirmed.set_confirm(true);
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::Reset, confirmed, &reset).ok());
+  EXPECT_EQ(map_->Statistics().scans, 0);
+  EXPECT_EQ(map_->Statistics().observations, 0);
+  EXPECT_EQ(store_->CountScans(), 0);
+  // The same scans again are new scans now.
+  PushAll(stub_.get(), Scans(3));
+  pipeline_->WaitIdle();
+  EXPECT_EQ(map_->Statistics().scans, 3);
+  server_->Shutdown();
+  instance_->Shutdown();
+  MapInstanceOptions options;
+  options.data_directory = directory_.File("data");
+  auto reopened = MapInstance::Open(options);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  EXPECT_EQ((*reopened)->map().Statistics().scans, 3);
+}
+
+TEST(MapServiceStartingTest, AnswersUnavailableUntilAttached) {
+  MapService service;
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  auto server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  auto stub = v1::MapService::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  v1::Stats stats;
+  const grpc::Status status = Call(stub.get(), &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_NE(status.error_message().find("starting"), std::string::npos);
+  server->Shutdown();
 }
 
 }  // namespace

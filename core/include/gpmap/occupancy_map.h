@@ -199,8 +199,13 @@ struct TrainingOptions {
   double log_range = 4.0;
   OptimizerOptions optimizer;  // bounds are set from log_range; algorithm etc. from here
   std::uint64_t seed = 1;
-  // Called with a stage name and its fraction done, from the training thread.
+  // Called with a stage name and its fraction done, from the training thread: "sampled",
+  // "kernel" and "calibration" (fraction = objective evaluations / max_evaluations while
+  // running, 1 at the end), "refactor".
   std::function<void(std::string_view stage, double fraction)> progress;
+  // Polled between objective evaluations; once it returns true, the optimisers are steered to
+  // stop (a flat objective) and Train() returns kCancelled without changing the map.
+  std::function<bool()> cancelled;
 
   absl::Status Validate() const;
 };
@@ -254,7 +259,8 @@ class OccupancyMap {
   absl::Status SetHyperparameters(const MapHyperparameters& hyperparameters);
   // Learns hyperparameters from a sample of the stored observations, then sets them. Inserts
   // may continue while it learns. Errors: kInvalidArgument for bad options, kFailedPrecondition
-  // if the map holds no observations.
+  // if the map holds no observations, kCancelled if options.cancelled said so (the map keeps
+  // its hyperparameters).
   absl::StatusOr<TrainingSummary> Train(const TrainingOptions& options);
 
   // Drops every observation and sensor model state; keeps the options and hyperparameters.

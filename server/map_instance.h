@@ -1,0 +1,156 @@
+// MapInstance: the state gpmapd serves — one OccupancyMap, the ScanStore beneath it, the
+// IngestPipeline that feeds it, its snapshots in the data directory and the background
+// TrainingJob — with the operations that must keep them consistent: snapshots, reset,
+// hyperparameter changes, recovery at start and shutdown.
+//
+// Data directory:
+//   scans.sqlite (-wal, -shm)    every acknowledged scan (ScanStore)
+//   snapshots/map-<row>.gpmap    map snapshots; <row> (20 digits) is the last store row whose
+//                                scan the snapshot contains
+//
+// Recovery (Open): the newest snapshot that loads (a damaged one is skipped with a warning; the
+// map options then come from the snapshot, not from `options.map`), then the hyperparameters
+// saved in the store's metadata if they differ from the snapshot's (a change the crash
+// interrupted), then every scan after the snapshot's row, in commit order. A snapshot is taken
+// while the pipeline is paused, so the map holds exactly the scans up to its row; the recovered
+// map is the map before the crash up to factorisation round-off.
+//
+// What triggers a snapshot: Snapshot(), every snapshot_interval_seconds or snapshot_every_scans
+// (whichever comes first, only if scans arrived), after every hyperparameter change (trained
+// or set), after Reset(), and at Shutdown(). Writing is durable (gpmap/durable_file.h); the
+// newest snapshots_kept files are kept.
+//
+// Ownership: owns everything above. Thread-safety: every method may be called from any thread;
+// Snapshot, Reset and SetHyperparameters are serialised among themselves. Queries go straight
+// to map(), which is safe during all of them.
+#ifndef GPMAP_SERVER_MAP_INSTANCE_H_
+#define GPMAP_SERVER_MAP_INSTANCE_H_
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <utility>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "gpmap/occupancy_map.h"
+#include "ingest_pipeline.h"
+#include "scan_store.h"
+#include "training_job.h"
+
+namespace gpmap::server {
+
+struct MapInstanceOptions {
+  std::string data_directory;  // created if missing
+  OccupancyMapOptions map;     // for a data directory without a snapshot
+  IngestPipelineOptions ingest;
+  double snapshot_interval_seconds = 300.0;  // 0: no periodic snapshots by time
+  std::int64_t snapshot_every_scans = 5000;  // 0: none by count
+  int snapshots_kept = 2;                    // >= 1
+  // Defaults of StartTraining() for fields a request leaves unset.
+  TrainingOptions training;
+
+  absl::Status Validate() const;
+};
+
+struct SnapshotInfo {
+  std::string path;
+  std::int64_t row = 0;  // the last store row the snapshot contains
+  std::uint64_t bytes = 0;
+  double seconds = 0.0;  // pause + serialise + write
+};
+
+struct InstanceStatistics {
+  MapStatistics map;
+  IngestCounters ingest;
+  int queue_depth = 0;
+  int queue_capacity = 0;
+  double beams_per_second = 0.0;  // over the last minute
+  std::uint64_t resident_memory_bytes = 0;
+  std::uint64_t trainings_started = 0;
+  std::uint64_t trainings_succeeded = 0;
+  std::uint64_t snapshots_written = 0;
+  double snapshot_seconds_total = 0.0;
+  double last_snapshot_unix_seconds = 0.0;  // 0: none written by this process
+  std::int64_t recovered_scans = 0;         // replayed from the store at start
+};
+
+class MapInstance {
+ public:
+  // Opens the data directory and recovers (see above); `progress(done, total)` is called
+  // during the replay of stored scans. Errors: kInvalidArgument for invalid options,
+  // kInternal if the directory or the store cannot be opened, the store's errors.
+  static absl::StatusOr<std::unique_ptr<MapInstance>> Open(
+      MapInstanceOptions options,
+      const std::function<void(std::int64_t done, std::int64_t total)>& progress = nullptr);
+  ~MapInstance();  // Shutdown()
+  MapInstance(const MapInstance&) = delete;
+  MapInstance& operator=(const MapInstance&) = delete;
+
+  OccupancyMap& map() { return *map_; }
+  ScanStore& store() { return *store_; }
+  IngestPipeline& pipeline() { return *pipeline_; }
+  TrainingJob& training() { return *training_; }
+  const MapInstanceOptions& options() const { return options_; }
+
+  // Errors: kInternal if the file cannot be written (the previous snapshots stay).
+  absl::StatusOr<SnapshotInfo> Snapshot();
+  // Drops every observation and stored scan; hyperparameters stay. Scans still queued when it
+  // runs are committed after it. Errors: kFailedPrecondition while a training runs; the
+  // store's and the snapshot's errors.
+  absl::Status Reset();
+  // Sets, saves in the store and snapshots. Errors: as OccupancyMap::SetHyperparameters.
+  absl::Status SetHyperparameters(const MapHyperparameters& hyperparameters);
+  // Starts a background training; see TrainingJob::Start().
+  absl::StatusOr<TrainingRun> StartTraining(TrainingOptions options);
+
+  InstanceStatistics Statistics() const;
+
+  // Stops periodic snapshots, cancels a training, drains the pipeline (everything queued is
+  // committed and inserted) and writes a last snapshot if scans arrived since the previous one.
+  // Idempotent.
+  void Shutdown();
+
+ private:
+  MapInstance(MapInstanceOptions options, std::unique_ptr<ScanStore> store,
+              std::unique_ptr<OccupancyMap> map, std::int64_t snapshot_row,
+              std::int64_t recovered_scans);
+  absl::StatusOr<SnapshotInfo> SnapshotLocked();
+  absl::Status SaveHyperparameters();
+  void AfterTraining(const TrainingRun& run);
+  void Housekeeping();
+
+  const MapInstanceOptions options_;
+  std::unique_ptr<ScanStore> store_;
+  std::unique_ptr<OccupancyMap> map_;
+  std::unique_ptr<IngestPipeline> pipeline_;
+  std::unique_ptr<TrainingJob> training_;
+
+  std::mutex admin_mutex_;  // Snapshot, Reset, SetHyperparameters, Shutdown
+  mutable std::mutex state_mutex_;
+  std::int64_t snapshot_row_ = 0;  // the newest snapshot's row
+  std::chrono::steady_clock::time_point snapshot_time_;
+  std::uint64_t snapshots_written_ = 0;
+  double snapshot_seconds_total_ = 0.0;
+  double last_snapshot_unix_seconds_ = 0.0;
+  const std::int64_t recovered_scans_;
+  std::deque<std::pair<std::chrono::steady_clock::time_point, std::int64_t>> beam_samples_;
+
+  std::condition_variable stop_housekeeping_;
+  bool stopping_ = false;  // under state_mutex_
+  bool shut_down_ = false;  // under admin_mutex_
+  std::thread housekeeping_;
+};
+
+// The snapshot file of a row, and the row of a snapshot file name (-1 if it is not one).
+std::string SnapshotFileName(std::int64_t row);
+std::int64_t SnapshotRow(const std::string& file_name);
+
+}  // namespace gpmap::server
+
+#endif  // GPMAP_SERVER_MAP_INSTANCE_H_
