@@ -57,6 +57,7 @@ find_package(ZLIB REQUIRED)
 add_subdirectory(core)
 add_subdirectory(proto)
 add_subdirectory(server)
+add_subdirectory(client)
 add_subdirectory(tools)
 
 if(GPMAP_BUILD_TESTS)

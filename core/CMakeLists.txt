@@ -40,4 +40,4 @@ target_link_libraries(gpmap_core
 find_package(yaml-cpp REQUIRED)
 add_library(gpmap_config src/map_config.cc)
 add_library(gpmap::config ALIAS gpmap_config)
-target_link_libraries(gpmap_config PUBLIC gpmap::core PRIVATE yaml-cpp)
+target_link_libraries(gpmap_config PUBLIC gpmap::core yaml-cpp)

@@ -30,3 +30,28 @@ target_link_libraries(gpmap_map_instance PUBLIC gpmap::ingest PRIVATE spdlog::sp
 add_library(gpmap_map_service map_service.cc)
 add_library(gpmap::map_service ALIAS gpmap_map_service)
 target_link_libraries(gpmap_map_service PUBLIC gpmap::map_instance gpmap::proto)
+
+# Prometheus metrics and the gRPC call interceptor.
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)
+add_library(gpmap_metrics metrics.cc)
+add_library(gpmap::metrics ALIAS gpmap_metrics)
+target_link_libraries(gpmap_metrics PUBLIC gpmap::map_instance gRPC::grpc++
+                      PRIVATE prometheus-cpp::core prometheus-cpp::pull)
+
+# The daemon's YAML config (server:, training:, map:).
+add_library(gpmap_daemon_config daemon_config.cc)
+add_library(gpmap::daemon_config ALIAS gpmap_daemon_config)
+target_link_libraries(gpmap_daemon_config PUBLIC gpmap::map_service gpmap::config PRIVATE spdlog::spdlog)
+
+# gpmapd itself. sd_notify when libsystemd is there (Debian: libsystemd-dev).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SYSTEMD IMPORTED_TARGET libsystemd)
+add_executable(gpmapd gpmapd.cc)
+target_link_libraries(gpmapd PRIVATE gpmap::daemon_config gpmap::metrics spdlog::spdlog CLI11::CLI11
+                      gRPC::grpc++_reflection)
+if(SYSTEMD_FOUND)
+  target_compile_definitions(gpmapd PRIVATE GPMAP_HAVE_SYSTEMD)
+  target_link_libraries(gpmapd PRIVATE PkgConfig::SYSTEMD)
+endif()

@@ -21,7 +21,7 @@ IngestPipeline::IngestPipeline(ScanStore* store, OccupancyMap* map, IngestPipeli
 
 IngestPipeline::~IngestPipeline() { Drain(); }
 
-absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done) {
+absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done, std::uint64_t* ticket) {
   absl::StatusOr<LaserScan> converted = FromProto(scan);
   if (!converted.ok()) return converted.status();
   {
@@ -34,7 +34,8 @@ absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done) {
                                           std::to_string(options_.queue_capacity) +
                                           " scans); retry after the next ack");
     }
-    queue_.push_back({std::move(scan), std::move(*converted), std::move(done)});
+    if (ticket != nullptr) *ticket = next_ticket_;
+    queue_.push_back({next_ticket_++, std::move(scan), std::move(*converted), std::move(done)});
   }
   wake_.notify_one();
   return absl::OkStatus();
@@ -67,6 +68,11 @@ void IngestPipeline::Drain() {
   }
   wake_.notify_one();
   if (worker_.joinable()) worker_.join();
+}
+
+void IngestPipeline::WaitInserted(std::uint64_t ticket) {
+  std::unique_lock lock(mutex_);
+  idle_.wait(lock, [&] { return inserted_ticket_ >= ticket; });
 }
 
 void IngestPipeline::WaitIdle() {
@@ -123,6 +129,7 @@ void IngestPipeline::Run() {
     counters_.map_failures += delta.map_failures;
     counters_.store_failures += delta.store_failures;
     busy_ = false;
+    inserted_ticket_ = batch.back().ticket;
     idle_.notify_all();
   }
 }

@@ -57,10 +57,13 @@ class IngestPipeline {
   IngestPipeline(const IngestPipeline&) = delete;
   IngestPipeline& operator=(const IngestPipeline&) = delete;
 
-  // Queues the scan. Errors, with `done` not called: kInvalidArgument if the scan does not
-  // convert (see conversions.h), kResourceExhausted if the queue is full, kUnavailable once
-  // draining.
-  absl::Status Submit(v1::LaserScan scan, Done done);
+  // Queues the scan; *ticket (if given) numbers it for WaitInserted(). Errors, with `done` not
+  // called: kInvalidArgument if the scan does not convert (see conversions.h),
+  // kResourceExhausted if the queue is full, kUnavailable once draining.
+  absl::Status Submit(v1::LaserScan scan, Done done, std::uint64_t* ticket = nullptr);
+  // Blocks until the scan with this ticket (and every one before it) has been offered to the
+  // map, so that a query sees it. Not while paused.
+  void WaitInserted(std::uint64_t ticket);
   // Pause() returns once the batch in flight (if any) is committed and inserted; the worker
   // then holds until Resume(). Queued scans stay queued; Submit() keeps accepting. While
   // paused, every committed scan is in the map, so the store's last row describes the map.
@@ -87,6 +90,7 @@ class IngestPipeline {
 
  private:
   struct Item {
+    std::uint64_t ticket;
     v1::LaserScan wire;
     LaserScan scan;
     Done done;
@@ -100,6 +104,8 @@ class IngestPipeline {
   std::condition_variable wake_;
   std::condition_variable idle_;
   bool busy_ = false;  // the worker holds a batch
+  std::uint64_t next_ticket_ = 1;
+  std::uint64_t inserted_ticket_ = 0;  // every scan up to it is in the map (or failed)
   std::deque<Item> queue_;
   bool paused_;
   bool accepting_ = true;

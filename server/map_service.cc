@@ -46,11 +46,11 @@ void MapService::Attach(MapInstance* instance) { instance_.store(instance); }
 
 absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
                                                 const v1::LaserScan& scan,
-                                                IngestPipeline::Done done) {
+                                                IngestPipeline::Done done, std::uint64_t* ticket) {
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::duration<double>(options_.queue_wait_seconds);
   for (;;) {
-    absl::Status status = instance_.load()->pipeline().Submit(scan, done);
+    absl::Status status = instance_.load()->pipeline().Submit(scan, done, ticket);
     if (status.code() != absl::StatusCode::kResourceExhausted) return status;
     if (context->IsCancelled()) return absl::CancelledError("the call was cancelled");
     if (std::chrono::steady_clock::now() >= deadline) return status;
@@ -63,12 +63,15 @@ grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushSc
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   auto promise = std::make_shared<std::promise<std::pair<absl::Status, bool>>>();
   std::future<std::pair<absl::Status, bool>> committed = promise->get_future();
+  std::uint64_t ticket = 0;
   absl::Status submitted = SubmitWithBackpressure(
       context, request->scan(),
-      [promise](const absl::Status& status, bool inserted) { promise->set_value({status, inserted}); });
+      [promise](const absl::Status& status, bool inserted) { promise->set_value({status, inserted}); },
+      &ticket);
   if (!submitted.ok()) return ToGrpcStatus(submitted);
   const auto [status, inserted] = committed.get();
   if (!status.ok()) return ToGrpcStatus(status);
+  instance->pipeline().WaitInserted(ticket);  // read-your-writes: a query now sees the scan
   response->set_inserted(inserted);
   auto durable = instance->store().DurableSeq(request->scan().source_id());
   if (durable.ok() && durable->has_value()) response->set_durable_seq(**durable);
@@ -79,7 +82,9 @@ grpc::Status MapService::PushScans(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) {
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
-  // Commits are reported by the pipeline's worker; acks are written from this thread.
+  // This thread reads scans and submits them; the pipeline's worker reports commits; an ack
+  // thread writes an ack whenever commits advanced (acks coalesce while a write is in flight),
+  // so acks flow even while the client waits for them before sending more.
   struct Progress {
     std::mutex mutex;
     std::condition_variable changed;
@@ -90,25 +95,62 @@ grpc::Status MapService::PushScans(
     absl::Status error;
   };
   auto progress = std::make_shared<Progress>();
-  std::uint64_t acked_accepted = 0, acked_duplicates = 0;
-  auto write_ack = [&](bool force) {
-    v1::PushScansAck ack;
+  std::uint64_t acked = 0;  // accepted + duplicates in the last ack written
+  bool stop_acks = false;
+  // Builds the ack under the lock; false if there is nothing new (unless forced).
+  auto make_ack = [&](bool force, v1::PushScansAck* ack) {
+    if (!progress->has_durable) return false;
+    const std::uint64_t total = progress->accepted + progress->duplicates;
+    if (!force && total == acked) return false;
+    ack->set_source_id(progress->source_id);
+    ack->set_durable_seq(progress->durable_seq);
+    ack->set_accepted(progress->accepted);
+    ack->set_duplicates(progress->duplicates);
+    acked = total;
+    return true;
+  };
+  std::thread acker([&] {
+    std::unique_lock lock(progress->mutex);
+    for (;;) {
+      progress->changed.wait(lock, [&] {
+        return stop_acks || progress->accepted + progress->duplicates != acked;
+      });
+      if (stop_acks) return;
+      v1::PushScansAck ack;
+      if (!make_ack(false, &ack)) continue;
+      lock.unlock();
+      const bool written = stream->Write(ack);
+      lock.lock();
+      if (!written) return;  // the client went away; Read() will tell the reading side
+    }
+  });
+  // Stops the ack thread, then writes the final ack from this thread.
+  auto finish = [&](const absl::Status& status, std::uint64_t insert_ticket) {
+    {
+      std::unique_lock lock(progress->mutex);
+      progress->changed.wait(lock, [&] { return progress->outstanding == 0; });
+    }
+    if (insert_ticket > 0) instance->pipeline().WaitInserted(insert_ticket);
     {
       std::lock_guard lock(progress->mutex);
-      if (!force && progress->accepted + progress->duplicates == acked_accepted + acked_duplicates) {
-        return true;
-      }
-      if (!progress->has_durable) return true;
-      ack.set_source_id(progress->source_id);
-      ack.set_durable_seq(progress->durable_seq);
-      ack.set_accepted(progress->accepted);
-      ack.set_duplicates(progress->duplicates);
-      acked_accepted = progress->accepted;
-      acked_duplicates = progress->duplicates;
+      stop_acks = true;
     }
-    return stream->Write(ack);
+    progress->changed.notify_all();
+    acker.join();
+    v1::PushScansAck ack;
+    bool have_ack;
+    absl::Status result = status;
+    {
+      std::lock_guard lock(progress->mutex);
+      have_ack = make_ack(true, &ack);
+      if (result.ok()) result = progress->error;
+    }
+    if (have_ack) stream->Write(ack);
+    return ToGrpcStatus(result);
   };
+
   v1::PushScansRequest request;
+  std::uint64_t last_ticket = 0;
   while (stream->Read(&request)) {
     {
       std::lock_guard lock(progress->mutex);
@@ -118,7 +160,8 @@ grpc::Status MapService::PushScans(
     const std::string source = request.scan().source_id();
     const std::uint64_t seq = request.scan().seq();
     absl::Status submitted = SubmitWithBackpressure(
-        context, request.scan(), [progress, source, seq](const absl::Status& status, bool inserted) {
+        context, request.scan(),
+        [progress, source, seq](const absl::Status& status, bool inserted) {
           std::lock_guard lock(progress->mutex);
           --progress->outstanding;
           if (!status.ok()) {
@@ -136,30 +179,19 @@ grpc::Status MapService::PushScans(
             progress->has_durable = true;
           }
           progress->changed.notify_all();
-        });
+        },
+        &last_ticket);
     if (!submitted.ok()) {
-      std::unique_lock lock(progress->mutex);
-      --progress->outstanding;
-      progress->changed.wait(lock, [&] { return progress->outstanding == 0; });
-      lock.unlock();
-      write_ack(false);
-      return ToGrpcStatus(submitted);
-    }
-    if (!write_ack(false)) break;  // the client went away
-  }
-  // The client half-closed: wait for every scan of the stream to be committed, then ack.
-  {
-    std::unique_lock lock(progress->mutex);
-    progress->changed.wait(lock, [&] { return progress->outstanding == 0; });
-    if (!progress->error.ok()) {
-      const absl::Status error = progress->error;
-      lock.unlock();
-      write_ack(true);
-      return ToGrpcStatus(error);
+      {
+        std::lock_guard lock(progress->mutex);
+        --progress->outstanding;
+      }
+      return finish(submitted, 0);
     }
   }
-  write_ack(true);
-  return grpc::Status::OK;
+  // The client half-closed (or went away): every scan of the stream committed and in the map
+  // (so that the caller's next query sees them), then the last ack.
+  return finish(absl::OkStatus(), last_ticket);
 }
 
 grpc::Status MapService::QueryPoints(grpc::ServerContext*, const v1::QueryPointsRequest* request,

@@ -21,7 +21,8 @@
 namespace gpmap::server {
 
 struct MapServiceOptions {
-  int max_query_points = 1'000'000;       // per QueryPoints call
+  // Per QueryPoints call; 100,000 points keep request and answer under gRPC's 4 MiB default.
+  int max_query_points = 100'000;
   std::int64_t max_grid_cells = 50'000'000;  // per QueryGrid call
   int grid_chunk_cells = 65'536;          // cells per GridChunk (~1 MiB with every field)
   // How long a PushScan or a PushScans stream waits for room in a full ingest queue before it
@@ -66,7 +67,7 @@ class MapService final : public v1::MapService::Service {
  private:
   // Submits, waiting for queue room up to queue_wait_seconds (or the call's cancellation).
   absl::Status SubmitWithBackpressure(grpc::ServerContext* context, const v1::LaserScan& scan,
-                                      IngestPipeline::Done done);
+                                      IngestPipeline::Done done, std::uint64_t* ticket);
 
   const MapServiceOptions options_;
   std::atomic<MapInstance*> instance_{nullptr};

@@ -1,4 +1,4 @@
-# Command-line tools over libgpmap_core.
+# Command-line tools: over libgpmap_core in-process, and gpmapctl over libgpmap_client.
 add_executable(gpmap-gp gpmap_gp.cc)
 target_link_libraries(gpmap-gp PRIVATE gpmap::core CLI11::CLI11)
 
@@ -10,3 +10,6 @@ target_link_libraries(gpmap-sim PRIVATE gpmap::core CLI11::CLI11)
 
 add_executable(gpmap-replay gpmap_replay.cc)
 target_link_libraries(gpmap-replay PRIVATE gpmap::core gpmap::config CLI11::CLI11)
+
+add_executable(gpmapctl gpmapctl.cc)
+target_link_libraries(gpmapctl PRIVATE gpmap::client gpmap::conversions CLI11::CLI11)

@@ -23,6 +23,7 @@
 #include "gpmap/map_config.h"
 #include "gpmap/map_server_format.h"
 #include "gpmap/occupancy_map.h"
+#include "progress_bar.h"
 
 namespace {
 
@@ -35,31 +36,6 @@ double PeakRssMegabytes() {
   getrusage(RUSAGE_SELF, &usage);
   return usage.ru_maxrss / 1024.0;  // Linux reports KiB
 }
-
-// A one-line progress bar on stderr, redrawn at most ten times a second.
-class ProgressBar {
- public:
-  ProgressBar(std::string label, long total) : label_(std::move(label)), total_(total),
-                                               enabled_(isatty(STDERR_FILENO) != 0) {}
-  void Update(long done, const std::string& detail) {
-    if (!enabled_) return;
-    const double now = Now();
-    if (done < total_ && now - last_ < 0.1) return;
-    last_ = now;
-    const int width = 30;
-    const int filled = total_ > 0 ? static_cast<int>(width * done / total_) : width;
-    std::fprintf(stderr, "\r%s [%s%s] %ld/%ld %s\033[K", label_.c_str(),
-                 std::string(filled, '#').c_str(), std::string(width - filled, '.').c_str(), done,
-                 total_, detail.c_str());
-    if (done >= total_) std::fprintf(stderr, "\n");
-  }
-
- private:
-  std::string label_;
-  long total_;
-  bool enabled_;
-  double last_ = 0.0;
-};
 
 int Fail(const std::string& message) {
   std::cerr << "gpmap-replay: " << message << "\n";
@@ -137,7 +113,7 @@ int main(int argc, char** argv) {
     std::cerr << "gpmap-replay: --train-after " << train_after << " is beyond the " << total
               << " scans replayed; not training\n";
   }
-  ProgressBar bar("replay", total);
+  gpmap::tools::ProgressBar bar("replay", total);
   double ingest_seconds = 0.0, train_seconds = 0.0;
   long beams = 0;
   std::vector<double> tenth_rates;

@@ -6,63 +6,9 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include "gpmap/yaml_section.h"
+
 namespace gpmap {
-namespace {
-
-// Reads the keys of one YAML mapping, remembering which ones were used.
-class Section {
- public:
-  Section(const YAML::Node& node, std::string path) : node_(node), path_(std::move(path)) {}
-
-  template <class T>
-  absl::Status Read(const char* key, T* value) {
-    used_.insert(key);
-    const YAML::Node child = node_[key];
-    if (!child) return absl::OkStatus();
-    try {
-      *value = child.as<T>();
-    } catch (const YAML::Exception&) {
-      return absl::InvalidArgumentError(path_ + key + ": expected " + TypeName<T>() +
-                                        " at line " + std::to_string(child.Mark().line + 1));
-    }
-    return absl::OkStatus();
-  }
-
-  YAML::Node Child(const char* key) {
-    used_.insert(key);
-    return node_[key];
-  }
-
-  absl::Status CheckUnknown() const {
-    for (const auto& entry : node_) {
-      const std::string key = entry.first.as<std::string>();
-      if (!used_.count(key)) {
-        return absl::InvalidArgumentError("unknown key " + path_ + key + " at line " +
-                                          std::to_string(entry.first.Mark().line + 1));
-      }
-    }
-    return absl::OkStatus();
-  }
-
- private:
-  template <class T>
-  static const char* TypeName() {
-    if constexpr (std::is_same_v<T, std::string>) return "a string";
-    else if constexpr (std::is_integral_v<T>) return "an integer";
-    else return "a number";
-  }
-
-  YAML::Node node_;
-  std::string path_;
-  std::set<std::string> used_;
-};
-
-#define GPMAP_RETURN_IF_ERROR(expr)          \
-  do {                                       \
-    if (absl::Status s = (expr); !s.ok()) return s; \
-  } while (false)
-
-}  // namespace
 
 absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
                                                    const OccupancyMapOptions& base) {
@@ -78,7 +24,7 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
   const YAML::Node node = root["map"];
   if (!node) return options;
   if (!node.IsMap()) return absl::InvalidArgumentError("map: must be a mapping");
-  Section map(node, "map.");
+  YamlSection map(node, "map.");
   std::string free_space = FreeSpaceModelName(options.free_space);
   std::string fusion = FusionKindName(options.fusion);
   GPMAP_RETURN_IF_ERROR(map.Read("kernel", &options.kernel));
@@ -105,7 +51,7 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
   }
   if (const YAML::Node sensor_node = map.Child("sensor")) {
     if (!sensor_node.IsMap()) return absl::InvalidArgumentError("map.sensor: must be a mapping");
-    Section sensor(sensor_node, "map.sensor.");
+    YamlSection sensor(sensor_node, "map.sensor.");
     GPMAP_RETURN_IF_ERROR(sensor.Read("free_end_margin", &options.sensor.free_end_margin));
     GPMAP_RETURN_IF_ERROR(sensor.Read("usable_range", &options.sensor.usable_range));
     GPMAP_RETURN_IF_ERROR(sensor.Read("beam_stride", &options.sensor.beam_stride));

@@ -1,0 +1,414 @@
+#include "gpmap_client.h"
+
+#include <algorithm>
+#include <chrono>
+#include <random>
+
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace gpmap::client {
+namespace {
+
+absl::Status ToAbsl(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+bool Retryable(grpc::StatusCode code) {
+  return code == grpc::StatusCode::UNAVAILABLE || code == grpc::StatusCode::RESOURCE_EXHAUSTED;
+}
+
+std::chrono::system_clock::time_point DeadlineIn(double seconds) {
+  return std::chrono::system_clock::now() +
+         std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::duration<double>(seconds));
+}
+
+// Exponential backoff with jitter in [delay/2, delay].
+double Jittered(double delay) {
+  thread_local std::mt19937_64 random(std::random_device{}());
+  return std::uniform_real_distribution<double>(0.5 * delay, delay)(random);
+}
+
+void SleepSeconds(double seconds) {
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+}
+
+}  // namespace
+
+MapClient::MapClient(const std::string& address, ClientOptions options)
+    : MapClient(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()), options) {}
+
+MapClient::MapClient(std::shared_ptr<grpc::Channel> channel, ClientOptions options)
+    : options_(options), channel_(std::move(channel)), stub_(v1::MapService::NewStub(channel_)) {}
+
+MapClient::~MapClient() = default;
+
+template <typename Call>
+absl::Status MapClient::WithRetries(bool idempotent, double deadline_seconds, Call call) {
+  double backoff = options_.initial_backoff_seconds;
+  const int attempts = idempotent ? std::max(1, options_.max_attempts) : 1;
+  grpc::Status status;
+  for (int attempt = 1; attempt <= attempts; ++attempt) {
+    grpc::ClientContext context;
+    context.set_deadline(DeadlineIn(deadline_seconds));
+    status = call(&context);
+    if (status.ok() || !Retryable(status.error_code()) || attempt == attempts) break;
+    SleepSeconds(Jittered(backoff));
+    backoff = std::min(2.0 * backoff, options_.max_backoff_seconds);
+  }
+  return ToAbsl(status);
+}
+
+absl::StatusOr<bool> MapClient::Health(const std::string& service) {
+  auto health = grpc::health::v1::Health::NewStub(channel_);
+  grpc::health::v1::HealthCheckRequest request;
+  request.set_service(service);
+  grpc::health::v1::HealthCheckResponse response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    return health->Check(context, request, &response);
+  });
+  if (!status.ok()) return status;
+  return response.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+}
+
+absl::StatusOr<v1::PushScanResponse> MapClient::PushScan(const v1::LaserScan& scan) {
+  v1::PushScanRequest request;
+  *request.mutable_scan() = scan;
+  v1::PushScanResponse response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    return stub_->PushScan(context, request, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<v1::QueryPointsResponse> MapClient::QueryPoints(const v1::QueryPointsRequest& request) {
+  v1::QueryPointsResponse response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    response.Clear();
+    return stub_->QueryPoints(context, request, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
+  Grid grid;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    grid = Grid{};
+    grid.spec = request.grid();
+    const size_t cells = static_cast<size_t>(request.grid().width()) * request.grid().height();
+    grid.probability.reserve(cells);
+    auto reader = stub_->QueryGrid(context, request);
+    v1::GridChunk chunk;
+    std::uint32_t next_row = 0;
+    while (reader->Read(&chunk)) {
+      if (chunk.first_row() != next_row) {
+        context->TryCancel();
+        reader->Finish();
+        return grpc::Status(grpc::StatusCode::DATA_LOSS, "grid chunks out of order");
+      }
+      next_row += chunk.rows();
+      grid.probability.insert(grid.probability.end(), chunk.probability().begin(), chunk.probability().end());
+      grid.mean.insert(grid.mean.end(), chunk.mean().begin(), chunk.mean().end());
+      grid.variance.insert(grid.variance.end(), chunk.variance().begin(), chunk.variance().end());
+      for (int c : chunk.classes()) grid.classes.push_back(static_cast<v1::OccupancyClass>(c));
+    }
+    grpc::Status finished = reader->Finish();
+    if (finished.ok() && grid.probability.size() != cells) {
+      return grpc::Status(grpc::StatusCode::DATA_LOSS, "grid stream ended early");
+    }
+    return finished;
+  });
+  if (!status.ok()) return status;
+  return grid;
+}
+
+absl::StatusOr<v1::GetBoundsResponse> MapClient::GetBounds() {
+  v1::GetBoundsResponse response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    return stub_->GetBounds(context, v1::GetBoundsRequest{}, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<v1::ListSubmapsResponse> MapClient::ListSubmaps() {
+  v1::ListSubmapsResponse response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    response.Clear();
+    return stub_->ListSubmaps(context, v1::ListSubmapsRequest{}, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<v1::TrainingStatus> MapClient::StartTraining(const v1::StartTrainingRequest& request) {
+  v1::StartTrainingResponse response;
+  absl::Status status = WithRetries(false, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    return stub_->StartTraining(context, request, &response);
+  });
+  if (!status.ok()) return status;
+  return response.status();
+}
+
+absl::StatusOr<v1::TrainingStatus> MapClient::GetTraining(std::uint64_t training_id, double wait_seconds) {
+  v1::GetTrainingRequest request;
+  request.set_training_id(training_id);
+  request.set_wait_seconds(wait_seconds);
+  v1::TrainingStatus response;
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds + wait_seconds, [&](grpc::ClientContext* context) {
+        response.Clear();
+        return stub_->GetTraining(context, request, &response);
+      });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<v1::TrainingStatus> MapClient::WaitForTraining(
+    std::uint64_t training_id, double timeout_seconds,
+    const std::function<void(const v1::TrainingStatus&)>& progress) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
+  for (;;) {
+    const double left = std::chrono::duration<double>(deadline - std::chrono::steady_clock::now()).count();
+    absl::StatusOr<v1::TrainingStatus> status = GetTraining(training_id, std::clamp(left, 0.0, 1.0));
+    if (!status.ok()) return status;
+    if (progress) progress(*status);
+    if (status->state() != v1::TRAINING_STATE_RUNNING) return status;
+    if (left <= 0.0) {
+      return absl::DeadlineExceededError("training " + std::to_string(training_id) +
+                                         " still running after " + std::to_string(timeout_seconds) + " s");
+    }
+  }
+}
+
+absl::StatusOr<v1::Hyperparameters> MapClient::GetHyperparameters() {
+  v1::Hyperparameters response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    response.Clear();
+    return stub_->GetHyperparameters(context, v1::GetHyperparametersRequest{}, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<v1::Hyperparameters> MapClient::SetHyperparameters(const v1::Hyperparameters& hyperparameters) {
+  v1::SetHyperparametersRequest request;
+  *request.mutable_hyperparameters() = hyperparameters;
+  v1::Hyperparameters response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    response.Clear();
+    return stub_->SetHyperparameters(context, request, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<v1::Stats> MapClient::GetStats() {
+  v1::Stats response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    return stub_->GetStats(context, v1::GetStatsRequest{}, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::StatusOr<v1::SnapshotResponse> MapClient::Snapshot() {
+  v1::SnapshotResponse response;
+  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    return stub_->Snapshot(context, v1::SnapshotRequest{}, &response);
+  });
+  if (!status.ok()) return status;
+  return response;
+}
+
+absl::Status MapClient::Reset() {
+  v1::ResetRequest request;
+  request.set_confirm(true);
+  v1::ResetResponse response;
+  return WithRetries(false, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+    return stub_->Reset(context, request, &response);
+  });
+}
+
+std::unique_ptr<ScanStreamWriter> MapClient::OpenScanStream(ScanStreamOptions options) {
+  return std::unique_ptr<ScanStreamWriter>(new ScanStreamWriter(stub_.get(), options));
+}
+
+// ---------------------------------------------------------------------------------------------
+// ScanStreamWriter
+
+ScanStreamWriter::ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options)
+    : stub_(stub), options_(options) {
+  thread_ = std::thread([this] { Run(); });
+}
+
+ScanStreamWriter::~ScanStreamWriter() {
+  {
+    std::lock_guard lock(mutex_);
+    abandon_ = true;
+    finishing_ = true;
+    if (context_ != nullptr) context_->TryCancel();
+  }
+  changed_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+absl::Status ScanStreamWriter::Write(v1::LaserScan scan) {
+  std::unique_lock lock(mutex_);
+  if (!error_.ok()) return error_;
+  if (finishing_) return absl::FailedPreconditionError("the stream is finishing");
+  if (written_ == 0) {
+    source_id_ = scan.source_id();
+  } else if (scan.source_id() != source_id_) {
+    return absl::InvalidArgumentError("a scan stream carries one source_id (\"" + source_id_ +
+                                      "\"), got \"" + scan.source_id() + "\"");
+  }
+  if (last_seq_.has_value() && scan.seq() <= *last_seq_) {
+    return absl::InvalidArgumentError("seq must increase within a stream: " + std::to_string(scan.seq()) +
+                                      " after " + std::to_string(*last_seq_));
+  }
+  changed_.wait(lock, [&] {
+    return !error_.ok() || static_cast<int>(pending_.size()) < options_.max_unacknowledged;
+  });
+  if (!error_.ok()) return error_;
+  last_seq_ = scan.seq();
+  pending_.push_back(std::move(scan));
+  ++written_;
+  changed_.notify_all();
+  return absl::OkStatus();
+}
+
+absl::Status ScanStreamWriter::Finish() {
+  std::unique_lock lock(mutex_);
+  finishing_ = true;
+  changed_.notify_all();
+  changed_.wait(lock, [&] { return done_; });
+  return error_;
+}
+
+std::uint64_t ScanStreamWriter::written() const {
+  std::lock_guard lock(mutex_);
+  return written_;
+}
+std::uint64_t ScanStreamWriter::acknowledged() const {
+  std::lock_guard lock(mutex_);
+  return acknowledged_;
+}
+std::optional<std::uint64_t> ScanStreamWriter::durable_seq() const {
+  std::lock_guard lock(mutex_);
+  return durable_seq_;
+}
+std::uint64_t ScanStreamWriter::duplicates() const {
+  std::lock_guard lock(mutex_);
+  return duplicates_;
+}
+int ScanStreamWriter::reconnects() const {
+  std::lock_guard lock(mutex_);
+  return reconnects_;
+}
+
+grpc::Status ScanStreamWriter::RunStream() {
+  grpc::ClientContext context;
+  {
+    std::lock_guard lock(mutex_);
+    if (abandon_) return grpc::Status(grpc::StatusCode::CANCELLED, "abandoned");
+    context_ = &context;
+    sent_ = 0;  // resend everything not acknowledged
+    stream_duplicates_ = 0;
+  }
+  auto stream = stub_->PushScans(&context);
+  bool stream_ended = false;
+  // Acks: drop the acknowledged scans from the front of pending_.
+  std::thread reader([&] {
+    v1::PushScansAck ack;
+    while (stream->Read(&ack)) {
+      std::lock_guard lock(mutex_);
+      while (!pending_.empty() && pending_.front().seq() <= ack.durable_seq()) {
+        pending_.pop_front();
+        if (sent_ > 0) --sent_;
+        ++acknowledged_;
+      }
+      durable_seq_ = ack.durable_seq();
+      duplicates_ += ack.duplicates() - stream_duplicates_;
+      stream_duplicates_ = ack.duplicates();
+      changed_.notify_all();
+    }
+    std::lock_guard lock(mutex_);
+    stream_ended = true;
+    changed_.notify_all();
+  });
+  bool writes_done = false;
+  for (;;) {
+    v1::PushScansRequest request;
+    {
+      std::unique_lock lock(mutex_);
+      changed_.wait(lock, [&] {
+        return stream_ended || abandon_ || sent_ < pending_.size() || (finishing_ && !writes_done);
+      });
+      if (stream_ended || abandon_) break;
+      if (sent_ < pending_.size()) {
+        *request.mutable_scan() = pending_[sent_++];
+      } else {
+        writes_done = true;  // finishing and everything sent
+      }
+    }
+    if (writes_done) {
+      stream->WritesDone();
+      break;
+    }
+    if (!stream->Write(request)) break;  // the stream broke; Finish() tells why
+  }
+  reader.join();
+  grpc::Status status = stream->Finish();
+  std::lock_guard lock(mutex_);
+  context_ = nullptr;
+  return status;
+}
+
+void ScanStreamWriter::Run() {
+  double backoff = options_.initial_backoff_seconds;
+  auto last_progress = std::chrono::steady_clock::now();
+  std::uint64_t acknowledged_before = 0;
+  for (;;) {
+    {
+      // Open a stream only when there is something to send or to finish.
+      std::unique_lock lock(mutex_);
+      changed_.wait(lock, [&] { return abandon_ || finishing_ || !pending_.empty(); });
+      if (abandon_ || (finishing_ && pending_.empty())) break;
+      acknowledged_before = acknowledged_;
+    }
+    const grpc::Status status = RunStream();
+    std::unique_lock lock(mutex_);
+    if (abandon_) break;
+    if (acknowledged_ > acknowledged_before) {
+      last_progress = std::chrono::steady_clock::now();
+      backoff = options_.initial_backoff_seconds;
+    }
+    if (status.ok() && (finishing_ && pending_.empty())) break;
+    if (!status.ok() && !Retryable(status.error_code()) &&
+        status.error_code() != grpc::StatusCode::CANCELLED &&
+        status.error_code() != grpc::StatusCode::DEADLINE_EXCEEDED) {
+      error_ = ToAbsl(status);
+      break;
+    }
+    if (std::chrono::steady_clock::now() - last_progress > std::chrono::duration<double>(options_.give_up_seconds)) {
+      error_ = absl::UnavailableError("no acknowledgement for " + std::to_string(options_.give_up_seconds) +
+                                      " s; last error: " + status.error_message());
+      break;
+    }
+    if (!status.ok()) {
+      ++reconnects_;
+      const double pause = Jittered(backoff);
+      backoff = std::min(2.0 * backoff, options_.max_backoff_seconds);
+      changed_.wait_for(lock, std::chrono::duration<double>(pause), [&] { return abandon_; });
+      if (abandon_) break;
+    }
+  }
+  std::lock_guard lock(mutex_);
+  done_ = true;
+  changed_.notify_all();
+}
+
+}  // namespace gpmap::client

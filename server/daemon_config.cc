@@ -1,0 +1,175 @@
+#include "daemon_config.h"
+
+#include <spdlog/common.h>
+
+#include "gpmap/durable_file.h"
+#include "gpmap/map_config.h"
+#include "gpmap/yaml_section.h"
+
+namespace gpmap::server {
+
+DaemonConfig::DaemonConfig() { instance.data_directory = "gpmap-data"; }
+
+absl::Status DaemonConfig::Validate() const {
+  if (listen.empty()) return absl::InvalidArgumentError("server.listen must be host:port");
+  if (spdlog::level::from_str(log_level) == spdlog::level::off && log_level != "off") {
+    return absl::InvalidArgumentError("server.log_level: expected trace, debug, info, warn, error, "
+                                      "critical or off, got " + log_level);
+  }
+  if (!(shutdown_grace_seconds >= 0.0)) {
+    return absl::InvalidArgumentError("server.shutdown_grace_seconds must be >= 0");
+  }
+  if (service.max_query_points < 1) return absl::InvalidArgumentError("server.max_query_points must be >= 1");
+  if (service.max_grid_cells < 1) return absl::InvalidArgumentError("server.max_grid_cells must be >= 1");
+  if (service.grid_chunk_cells < 1) return absl::InvalidArgumentError("server.grid_chunk_cells must be >= 1");
+  if (!(service.queue_wait_seconds >= 0.0)) {
+    return absl::InvalidArgumentError("server.queue_wait_seconds must be >= 0");
+  }
+  return instance.Validate();
+}
+
+absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const DaemonConfig& base) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(std::string(yaml));
+  } catch (const YAML::Exception& error) {
+    return absl::InvalidArgumentError(std::string("malformed YAML: ") + error.what());
+  }
+  DaemonConfig config = base;
+  if (root && !root.IsNull()) {
+    if (!root.IsMap()) return absl::InvalidArgumentError("config must be a YAML mapping");
+    YamlSection top(root, "");
+    top.Child("map");  // parsed below
+    if (const YAML::Node node = top.Child("server")) {
+      if (!node.IsMap()) return absl::InvalidArgumentError("server: must be a mapping");
+      YamlSection server(node, "server.");
+      GPMAP_RETURN_IF_ERROR(server.Read("listen", &config.listen));
+      GPMAP_RETURN_IF_ERROR(server.Read("data_dir", &config.instance.data_directory));
+      GPMAP_RETURN_IF_ERROR(server.Read("metrics_listen", &config.metrics_listen));
+      GPMAP_RETURN_IF_ERROR(server.Read("log_level", &config.log_level));
+      GPMAP_RETURN_IF_ERROR(server.Read("shutdown_grace_seconds", &config.shutdown_grace_seconds));
+      GPMAP_RETURN_IF_ERROR(server.Read("max_query_points", &config.service.max_query_points));
+      GPMAP_RETURN_IF_ERROR(server.Read("max_grid_cells", &config.service.max_grid_cells));
+      GPMAP_RETURN_IF_ERROR(server.Read("grid_chunk_cells", &config.service.grid_chunk_cells));
+      GPMAP_RETURN_IF_ERROR(server.Read("queue_wait_seconds", &config.service.queue_wait_seconds));
+      GPMAP_RETURN_IF_ERROR(server.Read("ingest_queue_capacity", &config.instance.ingest.queue_capacity));
+      GPMAP_RETURN_IF_ERROR(server.Read("ingest_max_batch", &config.instance.ingest.max_batch));
+      GPMAP_RETURN_IF_ERROR(server.Read("snapshot_interval_seconds", &config.instance.snapshot_interval_seconds));
+      GPMAP_RETURN_IF_ERROR(server.Read("snapshot_every_scans", &config.instance.snapshot_every_scans));
+      GPMAP_RETURN_IF_ERROR(server.Read("snapshots_kept", &config.instance.snapshots_kept));
+      GPMAP_RETURN_IF_ERROR(server.CheckUnknown());
+    }
+    if (const YAML::Node node = top.Child("training")) {
+      if (!node.IsMap()) return absl::InvalidArgumentError("training: must be a mapping");
+      YamlSection training(node, "training.");
+      TrainingOptions& options = config.instance.training;
+      std::string optimizer = OptimizerAlgorithmName(options.optimizer.algorithm);
+      GPMAP_RETURN_IF_ERROR(training.Read("sample_size", &options.sample_size));
+      GPMAP_RETURN_IF_ERROR(training.Read("max_per_submap", &options.max_per_submap));
+      GPMAP_RETURN_IF_ERROR(training.Read("optimizer", &optimizer));
+      GPMAP_RETURN_IF_ERROR(training.Read("max_evaluations", &options.optimizer.max_evaluations));
+      GPMAP_RETURN_IF_ERROR(training.Read("learn_kernel", &options.learn_kernel));
+      GPMAP_RETURN_IF_ERROR(training.Read("learn_calibration", &options.learn_calibration));
+      GPMAP_RETURN_IF_ERROR(training.Read("learn_noise", &options.learn_noise));
+      GPMAP_RETURN_IF_ERROR(training.Read("max_alpha", &options.max_alpha));
+      GPMAP_RETURN_IF_ERROR(training.Read("min_noise_variance", &options.min_noise_variance));
+      GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
+      GPMAP_RETURN_IF_ERROR(training.CheckUnknown());
+      if (!ParseOptimizerAlgorithm(optimizer, &options.optimizer.algorithm)) {
+        return absl::InvalidArgumentError("training.optimizer: expected lbfgs, slsqp, neldermead, "
+                                          "direct, crs, mlsl or sa, got " + optimizer);
+      }
+    }
+    GPMAP_RETURN_IF_ERROR(top.CheckUnknown());
+    absl::StatusOr<OccupancyMapOptions> map = ParseMapConfig(yaml, config.instance.map);
+    if (!map.ok()) return map.status();
+    config.instance.map = *map;
+  }
+  if (absl::Status status = config.Validate(); !status.ok()) return status;
+  return config;
+}
+
+absl::StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path, const DaemonConfig& base) {
+  absl::StatusOr<std::string> text = ReadWholeFile(path);
+  if (!text.ok()) return absl::NotFoundError("cannot read config " + path);
+  absl::StatusOr<DaemonConfig> config = ParseDaemonConfig(*text, base);
+  if (!config.ok()) return absl::InvalidArgumentError(path + ": " + std::string(config.status().message()));
+  return config;
+}
+
+namespace {
+
+// Appends "text" and, if any, "# comment" aligned at one column.
+void Line(std::string* out, const std::string& text, const std::string& comment = "") {
+  *out += text;
+  if (!comment.empty()) {
+    *out += std::string(text.size() < 36 ? 36 - text.size() : 1, ' ') + "# " + comment;
+  }
+  *out += "\n";
+}
+
+}  // namespace
+
+std::string DaemonConfigReference() {
+  const DaemonConfig d;
+  const OccupancyMapOptions& m = d.instance.map;
+  const TrainingOptions& t = d.instance.training;
+  auto number = [](double value) {
+    std::string text = std::to_string(value);
+    text.erase(text.find_last_not_of('0') + 1);
+    if (!text.empty() && text.back() == '.') text.pop_back();
+    return text;
+  };
+  std::string out;
+  Line(&out, "server:");
+  Line(&out, "  listen: " + d.listen, "gRPC host:port; port 0 picks a free one");
+  Line(&out, "  data_dir: " + d.instance.data_directory, "scans.sqlite + snapshots/ (created if missing)");
+  Line(&out, "  metrics_listen: " + d.metrics_listen, "Prometheus /metrics host:port; \"\" for none");
+  Line(&out, "  log_level: " + d.log_level, "trace debug info warn error critical off");
+  Line(&out, "  shutdown_grace_seconds: " + number(d.shutdown_grace_seconds), "SIGTERM: in-flight calls get this long");
+  Line(&out, "  max_query_points: " + std::to_string(d.service.max_query_points), "per QueryPoints call");
+  Line(&out, "  max_grid_cells: " + std::to_string(d.service.max_grid_cells), "per QueryGrid call");
+  Line(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells), "cells per streamed grid chunk");
+  Line(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds), "wait for queue room, then RESOURCE_EXHAUSTED");
+  Line(&out, "  ingest_queue_capacity: " + std::to_string(d.instance.ingest.queue_capacity), "scans queued before commit, at most");
+  Line(&out, "  ingest_max_batch: " + std::to_string(d.instance.ingest.max_batch), "scans per store transaction");
+  Line(&out, "  snapshot_interval_seconds: " + number(d.instance.snapshot_interval_seconds), "0: not by time");
+  Line(&out, "  snapshot_every_scans: " + std::to_string(d.instance.snapshot_every_scans), "0: not by count");
+  Line(&out, "  snapshots_kept: " + std::to_string(d.instance.snapshots_kept));
+  Line(&out, "training:", "defaults for StartTraining / gpmapctl train");
+  Line(&out, "  sample_size: " + std::to_string(t.sample_size));
+  Line(&out, "  max_per_submap: " + std::to_string(t.max_per_submap));
+  Line(&out, "  optimizer: " + OptimizerAlgorithmName(t.optimizer.algorithm), "lbfgs slsqp neldermead direct crs mlsl sa");
+  Line(&out, "  max_evaluations: " + std::to_string(t.optimizer.max_evaluations));
+  Line(&out, "  learn_kernel: true", "summed marginal likelihood (eq 2.52)");
+  Line(&out, "  learn_calibration: true", "alpha, beta by LOO-CV (eq 2.39)");
+  Line(&out, "  learn_noise: true");
+  Line(&out, "  max_alpha: " + number(t.max_alpha));
+  Line(&out, "  min_noise_variance: " + number(t.min_noise_variance));
+  Line(&out, "  log_range: " + number(t.log_range), "kernel parameters stay within +-log_range of their start");
+  Line(&out, "map:", "used for a new map; a recovered map keeps its snapshot's options");
+  Line(&out, "  kernel: \"" + m.kernel + "\"");
+  Line(&out, "  noise_variance: " + number(m.noise_variance));
+  Line(&out, "  alpha: " + number(m.calibration.alpha));
+  Line(&out, "  beta: " + number(m.calibration.beta));
+  Line(&out, "  tile_size: " + number(m.tile_size));
+  Line(&out, "  max_split_depth: " + std::to_string(m.max_split_depth));
+  Line(&out, "  committee_margin: " + number(m.committee_margin));
+  Line(&out, "  free_space: " + std::string(FreeSpaceModelName(m.free_space)), "or segments");
+  Line(&out, "  free_point_spacing: " + number(m.free_point_spacing));
+  Line(&out, "  max_segment_length: " + number(m.max_segment_length));
+  Line(&out, "  kl_threshold: " + number(m.submap.kl_threshold));
+  Line(&out, "  max_observations: " + std::to_string(m.submap.max_observations));
+  Line(&out, "  fusion: " + std::string(FusionKindName(m.fusion)), "slim robust full");
+  Line(&out, "  occupied_threshold: " + number(m.occupied_threshold));
+  Line(&out, "  free_threshold: " + number(m.free_threshold));
+  Line(&out, "  training_reservoir_scans: " + std::to_string(m.training_reservoir_scans));
+  Line(&out, "  sensor:");
+  Line(&out, "    free_end_margin: " + number(m.sensor.free_end_margin));
+  Line(&out, "    usable_range: " + number(m.sensor.usable_range), "0 drops no-return readings");
+  Line(&out, "    beam_stride: " + std::to_string(m.sensor.beam_stride));
+  Line(&out, "    min_travel: " + number(m.sensor.min_travel));
+  return out;
+}
+
+}  // namespace gpmap::server

@@ -1,0 +1,226 @@
+// gpmapd: the gpmap map service. Serves gpmap.v1.MapService (proto/gpmap/v1), grpc.health.v1
+// and server reflection on --listen, Prometheus metrics on --metrics-listen, and keeps its
+// scans and snapshots in --data-dir. See server/README.md.
+//
+//   start:    listen first (health NOT_SERVING, map calls UNAVAILABLE), recover the map from the
+//             data directory, then SERVING and sd_notify READY=1
+//   SIGTERM:  NOT_SERVING, STOPPING=1, refuse new scans, cancel training, let in-flight calls
+//   SIGINT    finish (shutdown_grace_seconds), commit what is queued, write a last snapshot,
+//             exit 0
+//
+// Exit codes: 0 after a clean shutdown, 1 if it cannot start (address in use, data directory
+// unusable), 2 for a bad command line or config.
+#include <signal.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#ifdef GPMAP_HAVE_SYSTEMD
+#include <systemd/sd-daemon.h>
+#endif
+
+#include "daemon_config.h"
+#include "gpmap/durable_file.h"
+#include "map_instance.h"
+#include "map_service.h"
+#include "metrics.h"
+
+namespace gpmap::server {
+namespace {
+
+void Notify(const std::string& state) {
+#ifdef GPMAP_HAVE_SYSTEMD
+  sd_notify(0, state.c_str());
+#else
+  (void)state;
+#endif
+}
+
+// Blocks the signals gpmapd handles in every thread (call before any thread starts); one
+// thread then takes them with sigwait.
+sigset_t BlockShutdownSignals() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+  return signals;
+}
+
+int Run(int argc, char** argv) {
+  const sigset_t signals = BlockShutdownSignals();
+
+  CLI::App app{"gpmapd: the gpmap occupancy map service (Gaussian-process maps over gRPC)"};
+  std::string config_path, listen, data_dir, metrics_listen, log_level, port_file, metrics_port_file;
+  app.add_option("--config", config_path, "YAML config file (settings below)")->check(CLI::ExistingFile);
+  app.add_option("--listen", listen, "gRPC host:port, overrides server.listen; port 0 picks one");
+  app.add_option("--data-dir", data_dir, "data directory, overrides server.data_dir");
+  app.add_option("--metrics-listen", metrics_listen,
+                 "Prometheus host:port, overrides server.metrics_listen; \"none\" disables");
+  app.add_option("--log-level", log_level, "overrides server.log_level");
+  app.add_option("--port-file", port_file, "write the bound gRPC port to this file once listening");
+  app.add_option("--metrics-port-file", metrics_port_file, "write the bound metrics port to this file");
+  app.footer("Settings (YAML, every key optional; shown with the defaults):\n\n" + DaemonConfigReference());
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    return app.exit(error) == 0 ? 0 : 2;
+  }
+
+  DaemonConfig config;
+  if (!config_path.empty()) {
+    absl::StatusOr<DaemonConfig> loaded = LoadDaemonConfig(config_path);
+    if (!loaded.ok()) {
+      std::fprintf(stderr, "gpmapd: %s\n", std::string(loaded.status().message()).c_str());
+      return 2;
+    }
+    config = *loaded;
+  }
+  if (!listen.empty()) config.listen = listen;
+  if (!data_dir.empty()) config.instance.data_directory = data_dir;
+  if (!metrics_listen.empty()) config.metrics_listen = metrics_listen == "none" ? "" : metrics_listen;
+  if (!log_level.empty()) config.log_level = log_level;
+  if (absl::Status status = config.Validate(); !status.ok()) {
+    std::fprintf(stderr, "gpmapd: %s\n", std::string(status.message()).c_str());
+    return 2;
+  }
+  auto logger = spdlog::stderr_color_mt("gpmapd");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(spdlog::level::from_str(config.log_level));
+  spdlog::flush_on(spdlog::level::info);
+
+  std::atomic<MapInstance*> ready_instance{nullptr};
+  ServerMetrics metrics([&]() -> std::optional<InstanceStatistics> {
+    MapInstance* instance = ready_instance.load();
+    if (instance == nullptr) return std::nullopt;
+    return instance->Statistics();
+  });
+  if (!config.metrics_listen.empty()) {
+    if (absl::Status status = metrics.Expose(config.metrics_listen); !status.ok()) {
+      spdlog::critical("{}", std::string(status.message()));
+      return 1;
+    }
+    spdlog::info("metrics on http://{}/metrics (port {})", config.metrics_listen, metrics.port());
+    if (!metrics_port_file.empty()) {
+      WriteFileDurably(metrics_port_file, std::to_string(metrics.port()) + "\n").IgnoreError();
+    }
+  }
+
+  MapService service(config.service);
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(metrics.InterceptorFactory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || port == 0) {
+    spdlog::critical("cannot listen on {} (address in use or invalid?)", config.listen);
+    return 1;
+  }
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  const std::string service_name = v1::MapService::service_full_name();
+  health->SetServingStatus(false);
+  health->SetServingStatus(service_name, false);
+  spdlog::info("listening on {} (port {}); recovering the map from {}", config.listen, port,
+               config.instance.data_directory);
+  if (!port_file.empty()) {
+    if (absl::Status status = WriteFileDurably(port_file, std::to_string(port) + "\n"); !status.ok()) {
+      spdlog::critical("{}", std::string(status.message()));
+      return 1;
+    }
+  }
+
+  // The signal thread: the first SIGTERM/SIGINT asks for shutdown.
+  std::atomic<bool> stop{false};
+  std::mutex stop_mutex;
+  std::condition_variable stop_requested;
+  std::thread signal_thread([&] {
+    for (;;) {
+      int received = 0;
+      if (sigwait(&signals, &received) != 0) continue;
+      if (received == SIGHUP) {
+        spdlog::info("SIGHUP ignored (restart gpmapd to change its config)");
+        continue;
+      }
+      spdlog::info("received {}; shutting down", received == SIGTERM ? "SIGTERM" : "SIGINT");
+      {
+        std::lock_guard lock(stop_mutex);
+        stop = true;
+      }
+      stop_requested.notify_all();
+      return;
+    }
+  });
+
+  Notify("STATUS=recovering the map");
+  auto last_report = std::chrono::steady_clock::now();
+  absl::StatusOr<std::unique_ptr<MapInstance>> opened =
+      MapInstance::Open(config.instance, [&](std::int64_t done, std::int64_t total) {
+        const auto now = std::chrono::steady_clock::now();
+        if (now - last_report > std::chrono::seconds(2) || done == total) {
+          last_report = now;
+          spdlog::info("recovery: replayed {} of {} scans", done, total);
+          Notify("STATUS=recovery: replayed " + std::to_string(done) + " of " + std::to_string(total) + " scans");
+        }
+      });
+  if (!opened.ok()) {
+    spdlog::critical("cannot open the data directory: {}", std::string(opened.status().message()));
+    server->Shutdown();
+    kill(getpid(), SIGTERM);  // release the signal thread
+    signal_thread.join();
+    return 1;
+  }
+  std::unique_ptr<MapInstance> instance = std::move(*opened);
+  service.Attach(instance.get());
+  ready_instance = instance.get();
+  health->SetServingStatus(true);
+  health->SetServingStatus(service_name, true);
+  const MapStatistics statistics = instance->map().Statistics();
+  spdlog::info("serving: {} scans, {} observations in {} submaps", statistics.scans,
+               statistics.observations, statistics.submaps);
+  Notify("READY=1\nSTATUS=serving on port " + std::to_string(port));
+
+  {
+    std::unique_lock lock(stop_mutex);
+    stop_requested.wait(lock, [&] { return stop.load(); });
+  }
+  Notify("STOPPING=1\nSTATUS=draining");
+  health->SetServingStatus(false);
+  health->SetServingStatus(service_name, false);
+  instance->pipeline().StopAccepting();
+  instance->training().Cancel();
+  const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(
+      std::chrono::duration<double>(config.shutdown_grace_seconds));
+  server->Shutdown(std::chrono::system_clock::now() + grace);
+  server->Wait();
+  instance->Shutdown();
+  ready_instance = nullptr;
+  const IngestCounters counters = instance->pipeline().counters();
+  spdlog::info("stopped cleanly: {} scans committed by this process, {} duplicates", counters.committed,
+               counters.duplicates);
+  signal_thread.join();
+  return 0;
+}
+
+}  // namespace
+}  // namespace gpmap::server
+
+int main(int argc, char** argv) { return gpmap::server::Run(argc, argv); }

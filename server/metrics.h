@@ -1,0 +1,69 @@
+// ServerMetrics: gpmapd's Prometheus metrics, served as text on http://ADDRESS/metrics.
+//
+//   gpmap_grpc_server_handled_total{grpc_method,grpc_code}    calls finished, by status code
+//   gpmap_grpc_server_handling_seconds{grpc_method}           histogram of call durations
+//   gpmap_scans_ingested_total, gpmap_beams_ingested_total, gpmap_observations_kept, ...
+//     read from the MapInstance at each scrape (see metrics.cc for the full list)
+//
+// gRPC calls are recorded by a server interceptor (InterceptorFactory()), so every method —
+// MapService's, health and reflection — is counted without code in the handlers.
+//
+// Ownership: owns its registry and HTTP exposer; the statistics callback must stay valid for
+// the object's life. Thread-safety: everything may be called from any thread.
+#ifndef GPMAP_SERVER_METRICS_H_
+#define GPMAP_SERVER_METRICS_H_
+
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include <grpcpp/support/server_interceptor.h>
+
+#include "absl/status/status.h"
+#include "map_instance.h"
+
+namespace prometheus {
+class Exposer;
+class Registry;
+class Counter;
+class Histogram;
+template <typename T>
+class Family;
+}  // namespace prometheus
+
+namespace gpmap::server {
+
+class ServerMetrics {
+ public:
+  // `statistics` is called at each scrape; nullopt while the map is not yet recovered.
+  explicit ServerMetrics(std::function<std::optional<InstanceStatistics>()> statistics);
+  ~ServerMetrics();
+  ServerMetrics(const ServerMetrics&) = delete;
+  ServerMetrics& operator=(const ServerMetrics&) = delete;
+
+  // Serves /metrics on host:port (port 0 picks one). Errors: kUnavailable if it cannot bind.
+  absl::Status Expose(const std::string& address);
+  // The bound port, or 0 if not exposed.
+  int port() const;
+
+  std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface> InterceptorFactory();
+  // Records one finished call; `method` is gRPC's full name, "/package.Service/Method".
+  void RecordCall(const std::string& method, grpc::StatusCode code, double seconds);
+
+  // The text exposition format, as /metrics answers it.
+  std::string Render() const;
+
+ private:
+  class StatisticsCollector;
+
+  std::shared_ptr<prometheus::Registry> registry_;
+  std::shared_ptr<StatisticsCollector> collector_;
+  prometheus::Family<prometheus::Counter>* handled_;
+  prometheus::Family<prometheus::Histogram>* handling_seconds_;
+  std::unique_ptr<prometheus::Exposer> exposer_;
+};
+
+}  // namespace gpmap::server
+
+#endif  // GPMAP_SERVER_METRICS_H_

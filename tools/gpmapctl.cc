@@ -1,0 +1,393 @@
+// gpmapctl: the operator's command line for gpmapd, over libgpmap_client.
+//
+//   gpmapctl [--server HOST:PORT] [--timeout S] COMMAND ...
+//     health                      SERVING or NOT_SERVING
+//     push --log FILE [--source-id ID] [--rate HZ] [--max-scans N]
+//     train [--wait] [--sample-size N] [--optimizer NAME] [--max-evaluations N]
+//     query --points FILE --out FILE       lines "x y" in, "p mean var" out
+//     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
+//     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
+//
+// Exit codes: 0 success; 1 the server answered with an error (or is not serving); 2 bad
+// command line or input file; 3 the server cannot be reached. Errors go to stderr as
+// "gpmapctl: COMMAND: CODE: message"; results go to stdout.
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "conversions.h"
+#include "gpmap/carmen_log.h"
+#include "gpmap/image.h"
+#include "gpmap/map_server_format.h"
+#include "gpmap/occupancy_map.h"
+#include "gpmap_client.h"
+#include "progress_bar.h"
+
+namespace {
+
+using gpmap::client::MapClient;
+
+constexpr int kServerError = 1;
+constexpr int kUsage = 2;
+constexpr int kUnreachable = 3;
+
+const char* CodeName(absl::StatusCode code) {
+  switch (code) {
+    case absl::StatusCode::kInvalidArgument: return "INVALID_ARGUMENT";
+    case absl::StatusCode::kFailedPrecondition: return "FAILED_PRECONDITION";
+    case absl::StatusCode::kResourceExhausted: return "RESOURCE_EXHAUSTED";
+    case absl::StatusCode::kUnavailable: return "UNAVAILABLE";
+    case absl::StatusCode::kDeadlineExceeded: return "DEADLINE_EXCEEDED";
+    case absl::StatusCode::kNotFound: return "NOT_FOUND";
+    case absl::StatusCode::kInternal: return "INTERNAL";
+    case absl::StatusCode::kDataLoss: return "DATA_LOSS";
+    case absl::StatusCode::kCancelled: return "CANCELLED";
+    case absl::StatusCode::kUnimplemented: return "UNIMPLEMENTED";
+    default: return "ERROR";
+  }
+}
+
+int Fail(const std::string& command, const absl::Status& status) {
+  std::cerr << "gpmapctl: " << command << ": " << CodeName(status.code()) << ": " << status.message() << "\n";
+  const bool unreachable = status.code() == absl::StatusCode::kUnavailable ||
+                           status.code() == absl::StatusCode::kDeadlineExceeded;
+  return unreachable ? kUnreachable : kServerError;
+}
+
+int Usage(const std::string& command, const std::string& message) {
+  std::cerr << "gpmapctl: " << command << ": " << message << "\n";
+  return kUsage;
+}
+
+void PrintHyperparameters(const gpmap::v1::Hyperparameters& h) {
+  std::map<std::string, double> sorted(h.gp().begin(), h.gp().end());
+  for (const auto& [name, value] : sorted) std::printf("%s %.17g\n", name.c_str(), value);
+  std::printf("alpha %.17g\nbeta %.17g\n", h.alpha(), h.beta());
+}
+
+int Push(MapClient& client, const std::string& log, const std::string& source_id, double rate, long max_scans) {
+  gpmap::CarmenReadOptions read;
+  read.source_id = source_id;
+  absl::StatusOr<std::vector<gpmap::LaserScan>> scans = gpmap::ReadCarmenLog(log, read);
+  if (!scans.ok()) return Usage("push", std::string(scans.status().message()));
+  const long total = max_scans > 0 ? std::min<long>(max_scans, scans->size()) : scans->size();
+  auto stream = client.OpenScanStream();
+  gpmap::tools::ProgressBar bar("push", total);
+  const auto start = std::chrono::steady_clock::now();
+  for (long s = 0; s < total; ++s) {
+    if (rate > 0.0) {
+      std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                std::chrono::duration<double>(s / rate)));
+    }
+    gpmap::v1::LaserScan wire;
+    gpmap::server::ToProto((*scans)[s], &wire);
+    if (absl::Status status = stream->Write(std::move(wire)); !status.ok()) return Fail("push", status);
+    bar.Update(s + 1, std::to_string(stream->acknowledged()) + " acknowledged");
+  }
+  const absl::Status finished = stream->Finish();
+  if (!finished.ok()) return Fail("push", finished);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("pushed %ld scans in %.1f s (%.0f scans/s): %llu acknowledged, %llu already stored, durable seq %llu, %d reconnects\n",
+              total, seconds, total / std::max(seconds, 1e-9),
+              static_cast<unsigned long long>(stream->acknowledged()),
+              static_cast<unsigned long long>(stream->duplicates()),
+              static_cast<unsigned long long>(stream->durable_seq().value_or(0)), stream->reconnects());
+  return 0;
+}
+
+int Train(MapClient& client, bool wait, int sample_size, const std::string& optimizer, int max_evaluations,
+          double timeout) {
+  gpmap::v1::StartTrainingRequest request;
+  request.set_sample_size(static_cast<std::uint32_t>(sample_size));
+  request.set_optimizer(optimizer);
+  request.set_max_evaluations(static_cast<std::uint32_t>(max_evaluations));
+  absl::StatusOr<gpmap::v1::TrainingStatus> started = client.StartTraining(request);
+  if (!started.ok()) return Fail("train", started.status());
+  std::printf("training %llu started\n", static_cast<unsigned long long>(started->training_id()));
+  if (!wait) return 0;
+  gpmap::tools::ProgressBar bar("train", 100);
+  absl::StatusOr<gpmap::v1::TrainingStatus> status =
+      client.WaitForTraining(started->training_id(), timeout, [&](const gpmap::v1::TrainingStatus& s) {
+        bar.Update(s.state() == gpmap::v1::TRAINING_STATE_RUNNING ? static_cast<long>(99 * s.progress()) : 100,
+                   s.stage());
+      });
+  if (!status.ok()) return Fail("train", status.status());
+  if (status->state() != gpmap::v1::TRAINING_STATE_SUCCEEDED) {
+    return Fail("train", absl::FailedPreconditionError("training failed: " + status->error()));
+  }
+  std::printf("training %llu succeeded in %.1f s\n", static_cast<unsigned long long>(status->training_id()),
+              status->seconds());
+  PrintHyperparameters(status->after());
+  for (const std::string& name : status->at_bounds()) {
+    std::fprintf(stderr, "gpmapctl: train: note: %s ended on a bound of the optimiser\n", name.c_str());
+  }
+  return 0;
+}
+
+int Query(MapClient& client, const std::string& points_path, const std::string& out_path,
+          int max_points) {
+  std::ifstream in(points_path);
+  if (!in) return Usage("query", "cannot open " + points_path);
+  std::vector<std::pair<double, double>> points;
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    double x, y;
+    if (!(fields >> x >> y)) {
+      return Usage("query", points_path + ":" + std::to_string(number) + ": expected 'x y'");
+    }
+    points.emplace_back(x, y);
+  }
+  std::ofstream out(out_path);
+  if (!out) return Usage("query", "cannot write " + out_path);
+  char buffer[96];
+  for (size_t first = 0; first < points.size(); first += max_points) {
+    gpmap::v1::QueryPointsRequest request;
+    const size_t last = std::min(points.size(), first + max_points);
+    for (size_t i = first; i < last; ++i) {
+      gpmap::v1::Point2D* point = request.add_points();
+      point->set_x(points[i].first);
+      point->set_y(points[i].second);
+    }
+    absl::StatusOr<gpmap::v1::QueryPointsResponse> answer = client.QueryPoints(request);
+    if (!answer.ok()) return Fail("query", answer.status());
+    for (int i = 0; i < answer->probability_size(); ++i) {
+      std::snprintf(buffer, sizeof buffer, "%.9g %.9g %.9g\n", answer->probability(i), answer->mean(i),
+                    answer->variance(i));
+      out << buffer;
+    }
+  }
+  if (!out) return Usage("query", "cannot write " + out_path);
+  std::fprintf(stderr, "queried %zu points\n", points.size());
+  return 0;
+}
+
+int Grid(MapClient& client, const std::string& bbox, double resolution, const std::string& out_path,
+         const std::string& variance_path, double occupied_threshold, double free_threshold) {
+  double x0, y0, x1, y1;
+  if (!bbox.empty()) {
+    char c1, c2, c3;
+    std::istringstream fields(bbox);
+    if (!(fields >> x0 >> c1 >> y0 >> c2 >> x1 >> c3 >> y1) || c1 != ',' || c2 != ',' || c3 != ',' ||
+        !(x1 > x0) || !(y1 > y0)) {
+      return Usage("grid", "--bbox must be X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0, got " + bbox);
+    }
+  } else {
+    absl::StatusOr<gpmap::v1::GetBoundsResponse> bounds = client.GetBounds();
+    if (!bounds.ok()) return Fail("grid", bounds.status());
+    if (bounds->empty()) return Fail("grid", absl::FailedPreconditionError("the map is empty; give --bbox"));
+    x0 = bounds->min_x();
+    y0 = bounds->min_y();
+    x1 = bounds->max_x();
+    y1 = bounds->max_y();
+  }
+  const bool pgm = out_path.size() > 4 && out_path.substr(out_path.size() - 4) == ".pgm";
+  const bool png = out_path.size() > 4 && out_path.substr(out_path.size() - 4) == ".png";
+  if (!pgm && !png) return Usage("grid", "--out must end in .png or .pgm");
+  const gpmap::GridSpec spec = gpmap::GridSpec::Covering(x0, y0, x1, y1, resolution);
+  gpmap::v1::QueryGridRequest request;
+  request.mutable_grid()->set_min_x(spec.min_x);
+  request.mutable_grid()->set_min_y(spec.min_y);
+  request.mutable_grid()->set_resolution(spec.resolution);
+  request.mutable_grid()->set_width(static_cast<std::uint32_t>(spec.width));
+  request.mutable_grid()->set_height(static_cast<std::uint32_t>(spec.height));
+  request.set_with_variance(!variance_path.empty());
+  absl::StatusOr<gpmap::client::Grid> grid = client.QueryGrid(request);
+  if (!grid.ok()) return Fail("grid", grid.status());
+  Eigen::MatrixXd probability(spec.width, spec.height), variance;
+  for (int y = 0; y < spec.height; ++y) {
+    for (int x = 0; x < spec.width; ++x) probability(x, y) = grid->probability[static_cast<size_t>(y) * spec.width + x];
+  }
+  absl::Status written;
+  if (png) {
+    written = gpmap::WritePng(out_path, gpmap::ClassifiedImage(probability, occupied_threshold, 1.0 - free_threshold));
+  } else {
+    gpmap::MapServerMetadata metadata;
+    metadata.resolution = spec.resolution;
+    metadata.origin_x = spec.min_x;
+    metadata.origin_y = spec.min_y;
+    metadata.occupied_threshold = occupied_threshold;
+    metadata.free_threshold = free_threshold;
+    const std::string yaml = out_path.substr(0, out_path.size() - 4) + ".yaml";
+    written = gpmap::WriteMapServerFiles(probability, metadata, out_path, yaml);
+  }
+  if (!written.ok()) return Usage("grid", std::string(written.message()));
+  if (!variance_path.empty()) {
+    variance.resize(spec.width, spec.height);
+    for (int y = 0; y < spec.height; ++y) {
+      for (int x = 0; x < spec.width; ++x) variance(x, y) = grid->variance[static_cast<size_t>(y) * spec.width + x];
+    }
+    written = gpmap::WritePng(variance_path, gpmap::VarianceImage(variance, variance.maxCoeff()));
+    if (!written.ok()) return Usage("grid", std::string(written.message()));
+  }
+  std::printf("wrote %s (%d x %d cells at %g m, origin %.3f %.3f)\n", out_path.c_str(), spec.width, spec.height,
+              spec.resolution, spec.min_x, spec.min_y);
+  return 0;
+}
+
+int Stats(MapClient& client) {
+  absl::StatusOr<gpmap::v1::Stats> stats = client.GetStats();
+  if (!stats.ok()) return Fail("stats", stats.status());
+  const gpmap::v1::Stats& s = *stats;
+  std::printf(
+      "scans %llu\nscans_duplicate %llu\nbeams_used %llu\ninvalid_readings %llu\nno_return_readings %llu\n"
+      "candidates %llu\nobservations %llu\nrefused_full %llu\nsubmaps %u\ningest_queue_depth %u\n"
+      "ingest_queue_capacity %u\ningest_beams_per_second %.1f\nresident_memory_bytes %llu\ntrainings %llu\n"
+      "trainings_succeeded %llu\nsnapshots %llu\nlast_snapshot_unix_seconds %.3f\nrecovered_scans %llu\n",
+      (unsigned long long)s.scans(), (unsigned long long)s.scans_duplicate(), (unsigned long long)s.beams_used(),
+      (unsigned long long)s.invalid_readings(), (unsigned long long)s.no_return_readings(),
+      (unsigned long long)s.candidates(), (unsigned long long)s.observations(),
+      (unsigned long long)s.refused_full(), s.submaps(), s.ingest_queue_depth(), s.ingest_queue_capacity(),
+      s.ingest_beams_per_second(), (unsigned long long)s.resident_memory_bytes(),
+      (unsigned long long)s.trainings(), (unsigned long long)s.trainings_succeeded(),
+      (unsigned long long)s.snapshots(), s.last_snapshot_unix_seconds(), (unsigned long long)s.recovered_scans());
+  return 0;
+}
+
+int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments) {
+  const std::string action = arguments.empty() ? "get" : arguments[0];
+  absl::StatusOr<gpmap::v1::Hyperparameters> current = client.GetHyperparameters();
+  if (action == "get") {
+    if (arguments.size() > 1) return Usage("hyperparameters", "get takes no arguments");
+    if (!current.ok()) return Fail("hyperparameters", current.status());
+    PrintHyperparameters(*current);
+    return 0;
+  }
+  if (action != "set") return Usage("hyperparameters", "expected get or set, got " + action);
+  if (arguments.size() < 2) return Usage("hyperparameters", "set needs NAME=VALUE arguments");
+  if (!current.ok()) return Fail("hyperparameters", current.status());
+  gpmap::v1::Hyperparameters wanted = *current;
+  for (size_t i = 1; i < arguments.size(); ++i) {
+    const size_t equals = arguments[i].find('=');
+    char* end = nullptr;
+    const std::string name = arguments[i].substr(0, equals);
+    const std::string text = equals == std::string::npos ? "" : arguments[i].substr(equals + 1);
+    const double value = std::strtod(text.c_str(), &end);
+    if (equals == std::string::npos || text.empty() || *end != '\0') {
+      return Usage("hyperparameters", "expected NAME=VALUE, got " + arguments[i]);
+    }
+    if (name == "alpha") {
+      wanted.set_alpha(value);
+    } else if (name == "beta") {
+      wanted.set_beta(value);
+    } else if (wanted.gp().count(name)) {
+      (*wanted.mutable_gp())[name] = value;
+    } else {
+      std::string known = "alpha, beta";
+      for (const auto& [key, unused] : wanted.gp()) known += ", " + key;
+      return Usage("hyperparameters", "unknown hyperparameter " + name + " (the map has " + known + ")");
+    }
+  }
+  absl::StatusOr<gpmap::v1::Hyperparameters> set = client.SetHyperparameters(wanted);
+  if (!set.ok()) return Fail("hyperparameters", set.status());
+  PrintHyperparameters(*set);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"gpmapctl: talk to a gpmapd map server"};
+  app.require_subcommand(1);
+  std::string server = std::getenv("GPMAP_SERVER") ? std::getenv("GPMAP_SERVER") : "127.0.0.1:50051";
+  double timeout = 30.0;
+  app.add_option("--server", server, "gpmapd's host:port (default $GPMAP_SERVER or 127.0.0.1:50051)");
+  app.add_option("--timeout", timeout, "seconds per call attempt")->check(CLI::PositiveNumber);
+  app.footer("Exit codes: 0 success, 1 server error or not serving, 2 usage or input file, 3 server unreachable.");
+
+  auto* health = app.add_subcommand("health", "print SERVING or NOT_SERVING (exit 1 if not serving)");
+  std::string log, source_id = "robot";
+  double rate = 0.0;
+  long max_scans = 0;
+  auto* push = app.add_subcommand("push", "stream a CARMEN log's scans (resends after reconnects)");
+  push->add_option("--log", log, "CARMEN log (.log or .log.gz)")->required()->check(CLI::ExistingFile);
+  push->add_option("--source-id", source_id, "the robot's source_id (default robot)");
+  push->add_option("--rate", rate, "scans per second; 0 = as fast as the server takes them")->check(CLI::NonNegativeNumber);
+  push->add_option("--max-scans", max_scans, "push only the first N scans")->check(CLI::NonNegativeNumber);
+  bool wait = false;
+  int sample_size = 0, max_evaluations = 0;
+  std::string optimizer;
+  double train_timeout = 3600.0;
+  auto* train = app.add_subcommand("train", "start hyperparameter training");
+  train->add_flag("--wait", wait, "wait for it and print the learned hyperparameters");
+  train->add_option("--sample-size", sample_size, "observations sampled (default: the server's)");
+  train->add_option("--optimizer", optimizer, "lbfgs slsqp neldermead direct crs mlsl sa");
+  train->add_option("--max-evaluations", max_evaluations, "objective evaluations per optimisation");
+  train->add_option("--wait-timeout", train_timeout, "give up waiting after this many seconds");
+  std::string points_path, out_path;
+  int max_points = 50000;
+  auto* query = app.add_subcommand("query", "occupancy at points: lines 'x y' in, 'p mean var' out");
+  query->add_option("--points", points_path, "input file")->required();
+  query->add_option("--out", out_path, "output file")->required();
+  query->add_option("--batch", max_points, "points per request")->check(CLI::PositiveNumber);
+  std::string bbox, grid_out, variance_out;
+  double resolution = 0.1, occupied_threshold = 0.7, free_threshold = 0.3;
+  auto* grid = app.add_subcommand("grid", "write the map over a box as PNG (classes) or PGM + map_server YAML");
+  grid->add_option("--bbox", bbox, "X0,Y0,X1,Y1 in metres (default: the map's bounds)");
+  grid->add_option("--resolution", resolution, "metres per cell")->check(CLI::PositiveNumber);
+  grid->add_option("--out", grid_out, "FILE.png or FILE.pgm (FILE.yaml is written beside a PGM)")->required();
+  grid->add_option("--variance-out", variance_out, "also a PNG of the latent variance");
+  grid->add_option("--occupied-threshold", occupied_threshold, "p at or above: occupied (picture, YAML)");
+  grid->add_option("--free-threshold", free_threshold, "p at or below: free (picture, YAML)");
+  auto* stats = app.add_subcommand("stats", "counters, queue depth, memory");
+  auto* snapshot = app.add_subcommand("snapshot", "write a snapshot of the map now");
+  bool yes = false;
+  auto* reset = app.add_subcommand("reset", "drop every observation and stored scan");
+  reset->add_flag("--yes", yes, "confirm");
+  std::vector<std::string> hyper_arguments;
+  auto* hyper = app.add_subcommand("hyperparameters", "get, or set NAME=VALUE ...");
+  hyper->add_option("arguments", hyper_arguments, "get | set NAME=VALUE ...");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    return app.exit(error) == 0 ? 0 : kUsage;
+  }
+
+  gpmap::client::ClientOptions options;
+  options.deadline_seconds = timeout;
+  MapClient client(server, options);
+  if (health->parsed()) {
+    absl::StatusOr<bool> serving = client.Health();
+    if (!serving.ok()) return Fail("health", serving.status());
+    std::printf("%s\n", *serving ? "SERVING" : "NOT_SERVING");
+    return *serving ? 0 : kServerError;
+  }
+  if (push->parsed()) return Push(client, log, source_id, rate, max_scans);
+  if (train->parsed()) return Train(client, wait, sample_size, optimizer, max_evaluations, train_timeout);
+  if (query->parsed()) return Query(client, points_path, out_path, max_points);
+  if (grid->parsed()) {
+    return Grid(client, bbox, resolution, grid_out, variance_out, occupied_threshold, free_threshold);
+  }
+  if (stats->parsed()) return Stats(client);
+  if (snapshot->parsed()) {
+    absl::StatusOr<gpmap::v1::SnapshotResponse> written = client.Snapshot();
+    if (!written.ok()) return Fail("snapshot", written.status());
+    std::printf("%s %llu bytes %.3f s\n", written->path().c_str(),
+                static_cast<unsigned long long>(written->bytes()), written->seconds());
+    return 0;
+  }
+  if (reset->parsed()) {
+    if (!yes) return Usage("reset", "this drops every observation and stored scan; add --yes");
+    absl::Status status = client.Reset();
+    if (!status.ok()) return Fail("reset", status);
+    std::printf("reset\n");
+    return 0;
+  }
+  if (hyper->parsed()) return Hyperparameters(client, hyper_arguments);
+  return kUsage;
+}
