@@ -98,7 +98,7 @@ absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
     grid = Grid{};
     grid.spec = request.grid();
     const size_t cells = static_cast<size_t>(request.grid().width()) * request.grid().height();
-    grid.probability.reserve(cells);
+    grid.probability.reserve(std::min<size_t>(cells, size_t{1} << 24));  // the server checks the size
     auto reader = stub_->QueryGrid(context, request);
     v1::GridChunk chunk;
     std::uint32_t next_row = 0;

@@ -15,22 +15,30 @@ protobuf_generate(TARGET gpmap_proto LANGUAGE grpc
 # Generated code is not ours to warn about.
 target_compile_options(gpmap_proto PRIVATE -w)
 
-# The standard grpc.health.v1 messages and stubs (Debian: grpc-proto), for clients' health
-# checks; gpmapd itself serves health with gRPC's built-in service. protoc runs directly:
-# protobuf_generate places outputs relative to the source tree, and this file lies outside it.
-set(GPMAP_GRPC_PROTO_DIR /usr/share/grpc-proto CACHE PATH "Where grpc-proto installs grpc/health/v1/health.proto")
-set(health_out ${CMAKE_CURRENT_BINARY_DIR}/grpc/health/v1)
-add_custom_command(
-  OUTPUT ${health_out}/health.pb.cc ${health_out}/health.pb.h
-         ${health_out}/health.grpc.pb.cc ${health_out}/health.grpc.pb.h
-  COMMAND protobuf::protoc
-  ARGS --cpp_out=${CMAKE_CURRENT_BINARY_DIR} --grpc_out=${CMAKE_CURRENT_BINARY_DIR}
-       --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
-       -I ${GPMAP_GRPC_PROTO_DIR} grpc/health/v1/health.proto
-  DEPENDS ${GPMAP_GRPC_PROTO_DIR}/grpc/health/v1/health.proto
-  COMMENT "Generating the grpc.health.v1 stubs")
-add_library(gpmap_health_proto ${health_out}/health.pb.cc ${health_out}/health.grpc.pb.cc)
+# Standard gRPC protos from Debian's grpc-proto, compiled for our clients and tests (gpmapd
+# serves health and reflection with gRPC's own implementations). protoc runs directly:
+# protobuf_generate places outputs relative to the source tree, and these files lie outside it.
+set(GPMAP_GRPC_PROTO_DIR /usr/share/grpc-proto CACHE PATH "Where grpc-proto installs grpc/*/*.proto")
+function(gpmap_grpc_proto_library target relative_path)
+  string(REGEX REPLACE "\\.proto$" "" stem ${CMAKE_CURRENT_BINARY_DIR}/${relative_path})
+  add_custom_command(
+    OUTPUT ${stem}.pb.cc ${stem}.pb.h ${stem}.grpc.pb.cc ${stem}.grpc.pb.h
+    COMMAND protobuf::protoc
+    ARGS --cpp_out=${CMAKE_CURRENT_BINARY_DIR} --grpc_out=${CMAKE_CURRENT_BINARY_DIR}
+         --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
+         -I ${GPMAP_GRPC_PROTO_DIR} ${relative_path}
+    DEPENDS ${GPMAP_GRPC_PROTO_DIR}/${relative_path}
+    COMMENT "Generating the stubs of ${relative_path}")
+  add_library(${target} ${stem}.pb.cc ${stem}.grpc.pb.cc)
+  target_link_libraries(${target} PUBLIC protobuf::libprotobuf gRPC::grpc++)
+  target_include_directories(${target} PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+  target_compile_options(${target} PRIVATE -w)
+endfunction()
+
+# grpc.health.v1, for clients' health checks.
+gpmap_grpc_proto_library(gpmap_health_proto grpc/health/v1/health.proto)
 add_library(gpmap::health_proto ALIAS gpmap_health_proto)
-target_link_libraries(gpmap_health_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-target_include_directories(gpmap_health_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
-target_compile_options(gpmap_health_proto PRIVATE -w)
+# grpc.reflection.v1alpha, for the tests that check gpmapd's reflection. Not for linking into a
+# binary that also links grpc++_reflection (which carries its own copy).
+gpmap_grpc_proto_library(gpmap_reflection_proto grpc/reflection/v1alpha/reflection.proto)
+add_library(gpmap::reflection_proto ALIAS gpmap_reflection_proto)

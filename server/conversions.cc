@@ -12,6 +12,11 @@ grpc::Status ToGrpcStatus(const absl::Status& status) {
 
 absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan) {
   if (scan.source_id().empty()) return absl::InvalidArgumentError("scan has no source_id");
+  if (scan.ranges_size() > kMaxRangesPerScan) {
+    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) + " has " +
+                                      std::to_string(scan.ranges_size()) + " ranges; at most " +
+                                      std::to_string(kMaxRangesPerScan));
+  }
   LaserScan out;
   out.source_id = scan.source_id();
   out.seq = scan.seq();

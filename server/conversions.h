@@ -20,8 +20,12 @@ namespace gpmap::server {
 // The same code and message (absl and gRPC share the canonical codes).
 grpc::Status ToGrpcStatus(const absl::Status& status);
 
+// Beams per scan, at most (2D lidars have a few thousand).
+inline constexpr int kMaxRangesPerScan = 100'000;
+
 // Errors: kInvalidArgument from LaserScan::Validate() (non-finite pose or angles, empty scan,
-// bad range limits), or for a missing source_id.
+// bad range limits, negative readings), for a missing source_id or more than
+// kMaxRangesPerScan ranges.
 absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan);
 void ToProto(const LaserScan& scan, v1::LaserScan* out);
 

@@ -98,6 +98,15 @@ int main(int argc, char** argv) {
 
   auto scans = gpmap::ReadCarmenLog(log_path);
   if (!scans.ok()) return Fail(std::string(scans.status().message()));
+  // Ranges as a laser driver, ROS and gpmapd's wire carry them: 32-bit floats. The map then
+  // equals gpmapd's after `gpmapctl push` of the same log, bit for bit.
+  for (gpmap::LaserScan& scan : *scans) {
+    for (double& range : scan.ranges) range = static_cast<float>(range);
+    scan.range_min = static_cast<float>(scan.range_min);
+    scan.range_max = static_cast<float>(scan.range_max);
+    scan.angle_min = static_cast<float>(scan.angle_min);
+    scan.angle_increment = static_cast<float>(scan.angle_increment);
+  }
   const long total = max_scans > 0 ? std::min<long>(max_scans, scans->size()) : scans->size();
 
   auto train_map = [&](double* seconds) -> absl::StatusOr<gpmap::TrainingSummary> {

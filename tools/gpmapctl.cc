@@ -362,7 +362,9 @@ int main(int argc, char** argv) {
   options.deadline_seconds = timeout;
   MapClient client(server, options);
   if (health->parsed()) {
-    absl::StatusOr<bool> serving = client.Health();
+    // One attempt: a health check answers now, not after retries.
+    MapClient once(server, {.deadline_seconds = timeout, .max_attempts = 1});
+    absl::StatusOr<bool> serving = once.Health();
     if (!serving.ok()) return Fail("health", serving.status());
     std::printf("%s\n", *serving ? "SERVING" : "NOT_SERVING");
     return *serving ? 0 : kServerError;

@@ -1,6 +1,7 @@
 #include "gpmap/laser_scan.h"
 
 #include <cmath>
+#include <string>
 
 namespace gpmap {
 
@@ -16,6 +17,14 @@ absl::Status LaserScan::Validate() const {
     return absl::InvalidArgumentError("range_min must be finite and >= 0");
   }
   if (!(range_max > range_min)) return absl::InvalidArgumentError("range_max must exceed range_min");
+  for (size_t i = 0; i < ranges.size(); ++i) {
+    // NaN and infinities are "no reading" (ROS's convention) and are skipped; a negative
+    // distance is a broken driver.
+    if (ranges[i] < 0.0) {
+      return absl::InvalidArgumentError("range " + std::to_string(i) + " is negative (" +
+                                        std::to_string(ranges[i]) + ")");
+    }
+  }
   return absl::OkStatus();
 }
 

@@ -32,8 +32,8 @@ struct LaserScan {
   std::uint64_t seq = 0;
 
   // kInvalidArgument for a non-finite pose or angles, an empty scan, range_min < 0,
-  // range_max <= range_min, or a zero angle increment. Individual readings are not checked
-  // here: NaN, infinite and out-of-range readings are skipped and counted by the sensor model.
+  // range_max <= range_min, a zero angle increment, or a negative reading. NaN, infinite and
+  // out-of-range readings are valid: the sensor model skips and counts them.
   absl::Status Validate() const;
 };
 

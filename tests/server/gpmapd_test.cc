@@ -1,0 +1,486 @@
+// gpmapd end to end, as a real process on 127.0.0.1 (port 0), driven through gpmapctl and
+// libgpmap_client: a real log pushed with gpmapctl answers as gpmap-replay does; bad input of
+// every kind gets its code and leaves the map alone; kill -9 mid-stream loses no acknowledged
+// scan and the resending stream doubles none; the restarted map answers as before; concurrent
+// pushers, queriers and a training run; SIGTERM while streaming; health, metrics, reflection.
+#include <signal.h>
+
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "conversions.h"
+#include "daemon_process.h"
+#include "gpmap/simulator.h"
+#include "gpmap_client.h"
+#include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
+#include "temporary_directory.h"
+#include "tools/run_tool.h"
+
+namespace gpmap {
+namespace {
+
+using client::MapClient;
+using testing::DaemonProcess;
+using testing::RunTool;
+
+const std::string kIntelLog = std::string(GPMAP_SHARED_DATA_DIR) + "/intel.gfs.log.gz";
+
+std::vector<v1::LaserScan> SimulatedScans(const std::string& source, int poses, std::uint64_t seed) {
+  SimulatedLaser laser;
+  laser.beams = 180;
+  std::vector<LaserScan> scans = SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed);
+  std::vector<v1::LaserScan> wire(scans.size());
+  for (size_t i = 0; i < scans.size(); ++i) {
+    scans[i].source_id = source;
+    scans[i].seq = i;
+    server::ToProto(scans[i], &wire[i]);
+  }
+  return wire;
+}
+
+v1::QueryGridRequest RoomGrid() {
+  v1::QueryGridRequest request;
+  request.mutable_grid()->set_min_x(-0.5);
+  request.mutable_grid()->set_min_y(-0.5);
+  request.mutable_grid()->set_resolution(0.1);
+  request.mutable_grid()->set_width(120);
+  request.mutable_grid()->set_height(120);
+  request.set_with_variance(true);
+  return request;
+}
+
+std::vector<double> ReadColumns(const std::string& path, int column) {
+  std::ifstream in(path);
+  std::vector<double> values;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream fields(line);
+    double v[3];
+    if (fields >> v[0] >> v[1] >> v[2]) values.push_back(v[column]);
+  }
+  return values;
+}
+
+class GpmapdTest : public ::testing::Test {
+ protected:
+  void WriteConfig(const std::string& text) {
+    std::ofstream(directory_.File("gpmapd.yaml")) << text;
+  }
+  std::unique_ptr<DaemonProcess> StartDaemon(int port = 0, bool with_config = false) {
+    std::vector<std::string> extra;
+    if (with_config) extra = {"--config", directory_.File("gpmapd.yaml")};
+    auto daemon = std::make_unique<DaemonProcess>(directory_.path(), extra);
+    std::string error;
+    EXPECT_TRUE(daemon->Start(port, &error)) << error;
+    return daemon;
+  }
+  // Waits until gpmapd reports SERVING.
+  static void WaitServing(MapClient& client) {
+    for (int i = 0; i < 600; ++i) {
+      absl::StatusOr<bool> serving = client.Health();
+      if (serving.ok() && *serving) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    FAIL() << "gpmapd never became SERVING";
+  }
+
+  testing::TemporaryDirectory directory_{"gpmapd_test"};
+};
+
+TEST_F(GpmapdTest, PushedLogAnswersAsGpmapReplay) {
+  if (!std::filesystem::exists(kIntelLog)) GTEST_SKIP() << kIntelLog << " not found";
+  auto daemon = StartDaemon();
+  const std::string server = "--server " + daemon->address() + " ";
+  auto push = RunTool(GPMAPCTL_BINARY, server + "push --log " + kIntelLog + " --max-scans 300");
+  ASSERT_EQ(push.exit_code, 0) << push.output;
+  EXPECT_NE(push.output.find("pushed 300 scans"), std::string::npos) << push.output;
+  EXPECT_NE(push.output.find("300 acknowledged"), std::string::npos) << push.output;
+  // Points along the robot's path and off it.
+  const std::string points = directory_.File("points.txt");
+  {
+    std::ofstream out(points);
+    for (int i = 0; i < 400; ++i) out << -12.0 + 0.061 * i << " " << -5.0 + 0.037 * i << "\n";
+  }
+  auto query = RunTool(GPMAPCTL_BINARY, server + "query --points " + points + " --out " + directory_.File("daemon.txt"));
+  ASSERT_EQ(query.exit_code, 0) << query.output;
+  auto replay = RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog + " --max-scans 300 --query-points " + points +
+                                                 " --out " + directory_.File("replay.txt"));
+  ASSERT_EQ(replay.exit_code, 0) << replay.output;
+  const std::vector<double> daemon_p = ReadColumns(directory_.File("daemon.txt"), 0);
+  const std::vector<double> replay_p = ReadColumns(directory_.File("replay.txt"), 0);
+  ASSERT_EQ(daemon_p.size(), 400u);
+  ASSERT_EQ(replay_p.size(), 400u);
+  // Both round ranges and angles to float, as the wire does, and insert in the same order:
+  // the same map, up to the 9 digits printed.
+  // Both round ranges and angles to float as the wire does and insert in the same order, yet
+  // the maps are not bit-identical: vectorised sums over buffers that sit at other addresses
+  // in the two processes round differently in the last bit, and active sampling's threshold
+  // can then keep one observation more or less (measured: 43,765 vs 43,766 kept, |dp| <= 4e-6).
+  for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-4) << i;
+
+  auto png = RunTool(GPMAPCTL_BINARY, server + "grid --resolution 0.1 --out " + directory_.File("map.png"));
+  ASSERT_EQ(png.exit_code, 0) << png.output;
+  EXPECT_GT(std::filesystem::file_size(directory_.File("map.png")), 1000u);
+  auto pgm = RunTool(GPMAPCTL_BINARY, server + "grid --bbox -5,-5,5,5 --resolution 0.1 --out " + directory_.File("map.pgm"));
+  ASSERT_EQ(pgm.exit_code, 0) << pgm.output;
+  EXPECT_NE(pgm.output.find("100 x 100 cells"), std::string::npos) << pgm.output;
+  std::ifstream yaml(directory_.File("map.yaml"));
+  std::stringstream yaml_text;
+  yaml_text << yaml.rdbuf();
+  EXPECT_NE(yaml_text.str().find("image: map.pgm"), std::string::npos) << yaml_text.str();
+  auto stats = RunTool(GPMAPCTL_BINARY, server + "stats");
+  ASSERT_EQ(stats.exit_code, 0);
+  EXPECT_NE(stats.output.find("scans 300\n"), std::string::npos) << stats.output;
+  const size_t at = stats.output.find("\nobservations ");
+  ASSERT_NE(at, std::string::npos);
+  const double kept_by_daemon = std::stod(stats.output.substr(at + 14));
+  const size_t json_at = replay.output.find("\"observations_kept\":");
+  ASSERT_NE(json_at, std::string::npos);
+  const double kept_by_replay = std::stod(replay.output.substr(json_at + 20));
+  EXPECT_NEAR(kept_by_daemon, kept_by_replay, 1e-3 * kept_by_replay);
+}
+
+TEST_F(GpmapdTest, BadInputGetsItsCodeAndLeavesTheMapUnchanged) {
+  auto daemon = StartDaemon();
+  MapClient client(daemon->address(), {.deadline_seconds = 10, .max_attempts = 1});
+  const std::vector<v1::LaserScan> scans = SimulatedScans("robot", 5, 1);
+  ASSERT_TRUE(client.PushScan(scans[0]).ok());
+  const absl::StatusOr<v1::Stats> before = client.GetStats();
+  ASSERT_TRUE(before.ok());
+  auto expect_invalid = [&](v1::LaserScan scan, const std::string& words) {
+    absl::StatusOr<v1::PushScanResponse> pushed = client.PushScan(scan);
+    EXPECT_EQ(pushed.status().code(), absl::StatusCode::kInvalidArgument) << words;
+    EXPECT_NE(pushed.status().message().find(words), std::string::npos) << pushed.status().message();
+  };
+  v1::LaserScan scan = scans[1];
+  scan.mutable_pose()->set_theta(std::nan(""));
+  expect_invalid(scan, "pose must be finite");
+  scan = scans[1];
+  scan.clear_ranges();
+  expect_invalid(scan, "no ranges");
+  scan = scans[1];
+  scan.set_ranges(7, -0.5f);
+  expect_invalid(scan, "range 7 is negative");
+  scan = scans[1];
+  scan.set_angle_increment(0.0f);
+  expect_invalid(scan, "angle_increment");
+  scan = scans[1];
+  scan.set_range_max(0.0f);
+  expect_invalid(scan, "range_max");
+  scan = scans[1];
+  scan.clear_source_id();
+  expect_invalid(scan, "source_id");
+  scan = scans[1];
+  for (int i = 0; i < 100'001; ++i) scan.add_ranges(1.0f);
+  expect_invalid(scan, "at most 100000");
+  // A stream with a bad scan in the middle: the scans before it are kept, the call fails.
+  {
+    auto stream = client.OpenScanStream({.give_up_seconds = 5});
+    ASSERT_TRUE(stream->Write(scans[1]).ok());
+    v1::LaserScan bad = scans[2];
+    bad.mutable_pose()->set_x(INFINITY);
+    ASSERT_TRUE(stream->Write(bad).ok());
+    const absl::Status finished = stream->Finish();
+    EXPECT_EQ(finished.code(), absl::StatusCode::kInvalidArgument) << finished;
+    EXPECT_EQ(stream->acknowledged(), 1u);
+  }
+  // Queries: a grid past the cell limit, NaN points, too many points.
+  v1::QueryGridRequest huge = RoomGrid();
+  huge.mutable_grid()->set_resolution(0.001);
+  huge.mutable_grid()->set_width(100'000);
+  huge.mutable_grid()->set_height(100'000);
+  EXPECT_EQ(client.QueryGrid(huge).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::QueryGridRequest zero = RoomGrid();
+  zero.mutable_grid()->set_resolution(0.0);
+  EXPECT_EQ(client.QueryGrid(zero).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::QueryPointsRequest nan_point;
+  nan_point.add_points()->set_x(std::nan(""));
+  EXPECT_EQ(client.QueryPoints(nan_point).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::QueryPointsRequest many;
+  for (int i = 0; i < 100'001; ++i) many.add_points();
+  EXPECT_EQ(client.QueryPoints(many).status().code(), absl::StatusCode::kInvalidArgument);
+  // Hyperparameters, training and reset.
+  v1::Hyperparameters unknown;
+  (*unknown.mutable_gp())["nonsense"] = 1.0;
+  EXPECT_EQ(client.SetHyperparameters(unknown).status().code(), absl::StatusCode::kInvalidArgument);
+  absl::StatusOr<v1::Hyperparameters> current = client.GetHyperparameters();
+  ASSERT_TRUE(current.ok());
+  v1::Hyperparameters negative_alpha = *current;
+  negative_alpha.set_alpha(-1.0);
+  EXPECT_EQ(client.SetHyperparameters(negative_alpha).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::StartTrainingRequest bad_optimizer;
+  bad_optimizer.set_optimizer("newton");
+  EXPECT_EQ(client.StartTraining(bad_optimizer).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client.GetTraining(42).status().code(), absl::StatusCode::kNotFound);
+  v1::ResetRequest unconfirmed;
+  v1::ResetResponse reset;
+  grpc::ClientContext context;
+  EXPECT_EQ(client.stub().Reset(&context, unconfirmed, &reset).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  auto usage = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " reset");
+  EXPECT_EQ(usage.exit_code, 2) << usage.output;
+  auto missing = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " query --points /nonexistent --out x");
+  EXPECT_EQ(missing.exit_code, 2) << missing.output;
+
+  // The map is as it was (plus the one good scan of the stream), and the daemon still serves.
+  const absl::StatusOr<v1::Stats> after = client.GetStats();
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->scans(), before->scans() + 1);
+  EXPECT_EQ(client.GetHyperparameters()->alpha(), current->alpha());
+  ASSERT_TRUE(client.PushScan(scans[3]).ok());
+  EXPECT_EQ(client.GetStats()->scans(), before->scans() + 2);
+}
+
+// kill -9 while a robot streams; gpmapd restarts on the same port; the stream reconnects and
+// resends what was not acknowledged. Every acknowledged scan survived (otherwise the map would
+// miss it: the stream does not send it again) and none is doubled.
+TEST_F(GpmapdTest, KillNineMidStreamLosesNoAcknowledgedScanAndDoublesNone) {
+  WriteConfig("server:\n  snapshot_interval_seconds: 0\n  snapshot_every_scans: 0\n");
+  auto daemon = StartDaemon(0, true);
+  const int port = daemon->port();
+  MapClient client(daemon->address());
+  const std::vector<v1::LaserScan> scans = SimulatedScans("robot", 700, 2);
+  auto stream = client.OpenScanStream({.max_unacknowledged = 64, .give_up_seconds = 60});
+  std::atomic<bool> killed{false};
+  std::uint64_t acknowledged_at_kill = 0;
+  std::unique_ptr<DaemonProcess> restarted;
+  bool probed_while_replaying = false;
+  std::thread killer([&] {
+    while (stream->acknowledged() < 300) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    daemon->KillNow();
+    acknowledged_at_kill = stream->acknowledged();
+    killed = true;
+    // Restart on the same port: NOT_SERVING and UNAVAILABLE while the store replays.
+    restarted = StartDaemon(port, true);
+    MapClient probe(restarted->address(), {.max_attempts = 1});
+    absl::StatusOr<bool> serving = probe.Health();
+    if (serving.ok() && !*serving) {
+      probed_while_replaying = true;
+      EXPECT_EQ(probe.GetStats().status().code(), absl::StatusCode::kUnavailable);
+    }
+  });
+  absl::Status written;
+  for (const v1::LaserScan& scan : scans) {
+    if (written = stream->Write(scan); !written.ok()) break;
+  }
+  killer.join();
+  ASSERT_TRUE(written.ok()) << written;
+  ASSERT_TRUE(killed);
+  EXPECT_GE(acknowledged_at_kill, 300u);
+  EXPECT_LT(acknowledged_at_kill, scans.size());
+  ASSERT_NE(restarted, nullptr);
+  if (!probed_while_replaying) std::printf("note: the replay ended before the first health check\n");
+  MapClient probe(restarted->address());
+  WaitServing(probe);
+  ASSERT_TRUE(stream->Finish().ok());
+  EXPECT_GE(stream->reconnects(), 1);
+  EXPECT_EQ(stream->acknowledged(), scans.size());
+  const absl::StatusOr<v1::Stats> stats = probe.GetStats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->scans(), scans.size());
+  EXPECT_GE(stats->recovered_scans(), acknowledged_at_kill);
+  // Everything resent once more: all recognised.
+  auto again = probe.OpenScanStream();
+  for (const v1::LaserScan& scan : scans) ASSERT_TRUE(again->Write(scan).ok());
+  ASSERT_TRUE(again->Finish().ok());
+  EXPECT_EQ(again->duplicates(), scans.size());
+  EXPECT_EQ(probe.GetStats()->scans(), scans.size());
+  EXPECT_NE(restarted->Log().find("replaying"), std::string::npos);
+}
+
+TEST_F(GpmapdTest, RestartedAfterKillNineAnswersAsBefore) {
+  WriteConfig("server:\n  snapshot_every_scans: 100\n");
+  auto daemon = StartDaemon(0, true);
+  MapClient client(daemon->address());
+  const std::vector<v1::LaserScan> scans = SimulatedScans("robot", 250, 3);
+  auto stream = client.OpenScanStream();
+  for (const v1::LaserScan& scan : scans) ASSERT_TRUE(stream->Write(scan).ok());
+  ASSERT_TRUE(stream->Finish().ok());
+  // Let the periodic snapshot (every 100 scans, checked each second) happen, so that recovery
+  // is a snapshot plus a replay.
+  for (int i = 0; i < 100 && client.GetStats()->snapshots() == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  const absl::StatusOr<client::Grid> before = client.QueryGrid(RoomGrid());
+  ASSERT_TRUE(before.ok());
+  const std::uint64_t snapshots = client.GetStats()->snapshots();
+  daemon->KillNow();
+  auto restarted = StartDaemon(0, true);
+  MapClient again(restarted->address());
+  WaitServing(again);
+  const absl::StatusOr<client::Grid> after = again.QueryGrid(RoomGrid());
+  ASSERT_TRUE(after.ok());
+  ASSERT_EQ(after->probability.size(), before->probability.size());
+  double largest = 0.0;
+  for (size_t i = 0; i < before->probability.size(); ++i) {
+    largest = std::max(largest, static_cast<double>(std::abs(after->probability[i] - before->probability[i])));
+    largest = std::max(largest, static_cast<double>(std::abs(after->variance[i] - before->variance[i])));
+  }
+  EXPECT_LT(largest, 1e-6);
+  EXPECT_EQ(again.GetStats()->scans(), scans.size());
+  if (snapshots > 0) EXPECT_NE(restarted->Log().find("loaded snapshot"), std::string::npos);
+}
+
+TEST_F(GpmapdTest, ConcurrentPushersQueriersAndTraining) {
+  auto daemon = StartDaemon();
+  MapClient client(daemon->address());
+  std::atomic<int> failures{0};
+  std::atomic<bool> pushing{true};
+  std::vector<std::thread> pushers;
+  for (int robot = 0; robot < 3; ++robot) {
+    pushers.emplace_back([&, robot] {
+      const std::vector<v1::LaserScan> scans = SimulatedScans("robot" + std::to_string(robot), 150, 10 + robot);
+      auto stream = client.OpenScanStream({.max_unacknowledged = 32});
+      for (const v1::LaserScan& scan : scans) {
+        if (!stream->Write(scan).ok()) ++failures;
+      }
+      if (!stream->Finish().ok()) ++failures;
+    });
+  }
+  std::atomic<int> queries{0};
+  auto query_loop = [&] {
+    v1::QueryPointsRequest request;
+    for (int i = 0; i < 500; ++i) {
+      v1::Point2D* point = request.add_points();
+      point->set_x(0.02 * i);
+      point->set_y(0.015 * i);
+    }
+    while (pushing) {
+      if (!client.QueryPoints(request).ok()) ++failures;
+      if (!client.QueryGrid(RoomGrid()).ok()) ++failures;
+      queries += 2;
+    }
+  };
+  std::thread querier1(query_loop), querier2(query_loop);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  v1::StartTrainingRequest training;
+  training.set_max_evaluations(30);
+  absl::StatusOr<v1::TrainingStatus> started = client.StartTraining(training);
+  for (std::thread& pusher : pushers) pusher.join();
+  ASSERT_TRUE(started.ok()) << started.status();
+  absl::StatusOr<v1::TrainingStatus> trained = client.WaitForTraining(started->training_id(), 300);
+  pushing = false;
+  querier1.join();
+  querier2.join();
+  EXPECT_EQ(failures, 0);
+  EXPECT_GT(queries, 4);
+  ASSERT_TRUE(trained.ok());
+  EXPECT_EQ(trained->state(), v1::TRAINING_STATE_SUCCEEDED) << trained->error();
+  EXPECT_EQ(client.GetStats()->scans(), 450u);
+  // Memory settles once ingestion ends: more queries do not grow it.
+  auto rss = [&] { return client.GetStats()->resident_memory_bytes(); };
+  for (int i = 0; i < 20; ++i) ASSERT_TRUE(client.QueryGrid(RoomGrid()).ok());
+  const std::uint64_t settled = rss();
+  for (int i = 0; i < 100; ++i) ASSERT_TRUE(client.QueryGrid(RoomGrid()).ok());
+  EXPECT_LT(rss(), settled + settled / 10 + (16u << 20));
+}
+
+// SIGTERM while a robot streams: gpmapd drains and exits 0; everything acknowledged is in the
+// final snapshot; the stream resends the rest to the next gpmapd.
+TEST_F(GpmapdTest, SigtermWhileStreamingExitsCleanlyAndKeepsEverythingAcknowledged) {
+  auto daemon = StartDaemon();
+  const int port = daemon->port();
+  MapClient client(daemon->address());
+  const std::vector<v1::LaserScan> scans = SimulatedScans("robot", 500, 4);
+  auto stream = client.OpenScanStream({.max_unacknowledged = 64, .give_up_seconds = 60});
+  int exit_code = -2;
+  std::uint64_t acknowledged_at_exit = 0;
+  std::string first_log;
+  std::unique_ptr<DaemonProcess> restarted;
+  std::thread stopper([&] {
+    while (stream->acknowledged() < 200) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    daemon->Signal(SIGTERM);
+    exit_code = daemon->Wait(60);
+    acknowledged_at_exit = stream->acknowledged();
+    first_log = daemon->Log();
+    restarted = StartDaemon(port);
+  });
+  absl::Status written;
+  for (const v1::LaserScan& scan : scans) {
+    if (written = stream->Write(scan); !written.ok()) break;
+  }
+  stopper.join();
+  ASSERT_TRUE(written.ok()) << written;
+  EXPECT_EQ(exit_code, 0) << first_log;
+  EXPECT_NE(first_log.find("stopped cleanly"), std::string::npos) << first_log;
+  EXPECT_LT(acknowledged_at_exit, scans.size());
+  ASSERT_NE(restarted, nullptr);
+  // The final snapshot holds every acknowledged scan: nothing needed replaying.
+  MapClient again(restarted->address());
+  WaitServing(again);
+  const absl::StatusOr<v1::Stats> recovered = again.GetStats();
+  ASSERT_TRUE(recovered.ok());
+  EXPECT_GE(recovered->scans(), acknowledged_at_exit);
+  EXPECT_EQ(recovered->recovered_scans(), 0u);
+  ASSERT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(again.GetStats()->scans(), scans.size());
+}
+
+TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
+  auto daemon = StartDaemon();
+  const std::string server = "--server " + daemon->address() + " ";
+  auto health = RunTool(GPMAPCTL_BINARY, server + "health");
+  EXPECT_EQ(health.exit_code, 0) << health.output;
+  EXPECT_EQ(health.output, "SERVING\n");
+  MapClient client(daemon->address());
+  ASSERT_TRUE(client.Health("gpmap.v1.MapService").ok());
+  EXPECT_TRUE(*client.Health("gpmap.v1.MapService"));
+  ASSERT_TRUE(client.GetStats().ok());
+  v1::QueryPointsRequest nan_point;
+  nan_point.add_points()->set_x(std::nan(""));
+  EXPECT_FALSE(client.QueryPoints(nan_point).ok());
+  const std::string metrics = testing::HttpGet(daemon->metrics_port(), "/metrics");
+  EXPECT_NE(metrics.find("gpmap_grpc_server_handled_total{grpc_code=\"OK\",grpc_method=\"gpmap.v1.MapService/GetStats\"} 1"),
+            std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("grpc_code=\"INVALID_ARGUMENT\",grpc_method=\"gpmap.v1.MapService/QueryPoints\"} 1"),
+            std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_grpc_server_handling_seconds_count{grpc_method=\"gpmap.v1.MapService/GetStats\"} 1"),
+            std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_ready 1"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_ingest_queue_capacity 1024"), std::string::npos);
+  // Reflection lists the services.
+  auto channel = grpc::CreateChannel(daemon->address(), grpc::InsecureChannelCredentials());
+  auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel);
+  grpc::ClientContext context;
+  auto exchange = reflection->ServerReflectionInfo(&context);
+  grpc::reflection::v1alpha::ServerReflectionRequest request;
+  request.set_list_services("");
+  ASSERT_TRUE(exchange->Write(request));
+  exchange->WritesDone();
+  grpc::reflection::v1alpha::ServerReflectionResponse response;
+  ASSERT_TRUE(exchange->Read(&response));
+  std::vector<std::string> services;
+  for (const auto& service : response.list_services_response().service()) services.push_back(service.name());
+  EXPECT_NE(std::find(services.begin(), services.end(), "gpmap.v1.MapService"), services.end());
+  EXPECT_NE(std::find(services.begin(), services.end(), "grpc.health.v1.Health"), services.end());
+  while (exchange->Read(&response)) {
+  }
+  EXPECT_TRUE(exchange->Finish().ok());
+  // Snapshot and hyperparameters through gpmapctl.
+  auto snapshot = RunTool(GPMAPCTL_BINARY, server + "snapshot");
+  EXPECT_EQ(snapshot.exit_code, 0) << snapshot.output;
+  EXPECT_NE(snapshot.output.find("snapshots/map-"), std::string::npos) << snapshot.output;
+  auto set = RunTool(GPMAPCTL_BINARY, server + "hyperparameters set alpha=4.5 beta=-0.25");
+  EXPECT_EQ(set.exit_code, 0) << set.output;
+  auto get = RunTool(GPMAPCTL_BINARY, server + "hyperparameters get");
+  EXPECT_NE(get.output.find("alpha 4.5\nbeta -0.25\n"), std::string::npos) << get.output;
+  auto wrong = RunTool(GPMAPCTL_BINARY, server + "hyperparameters set gamma=1");
+  EXPECT_EQ(wrong.exit_code, 2) << wrong.output;
+  // An empty map cannot train: the run fails and gpmapctl says so with exit code 1.
+  auto train = RunTool(GPMAPCTL_BINARY, server + "train --wait");
+  EXPECT_EQ(train.exit_code, 1) << train.output;
+  EXPECT_NE(train.output.find("nothing to train on"), std::string::npos) << train.output;
+  // SIGTERM: health is reported NOT_SERVING by then unreachable; exit code 3 for no server.
+  daemon->Signal(SIGTERM);
+  EXPECT_EQ(daemon->Wait(30), 0);
+  auto gone = RunTool(GPMAPCTL_BINARY, server + "--timeout 1 health");
+  EXPECT_EQ(gone.exit_code, 3) << gone.output;
+}
+
+}  // namespace
+}  // namespace gpmap
