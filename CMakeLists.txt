@@ -70,3 +70,5 @@ if(GPMAP_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(tests/bench)
 endif()
+
+install(FILES README.md deploy/gpmapd.yaml deploy/gpmapd.service DESTINATION share/doc/gpmap COMPONENT runtime)

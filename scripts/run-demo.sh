@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# The main job, until the daemon exists: installs dependencies, builds everything, and replays
-# a laser log through the mapping engine in-process with gpmap-replay (as gpmapd will): every
-# beam of the Intel Research Lab log from ../shared/data when it is there, otherwise a log of
-# the simulator's room written by gpmap-sim. The map learns its hyperparameters after 200 scans
-# and goes on; the pictures go to out/: the classified map (occupied red, free blue, unknown
-# green), the latent variance, and a map_server PGM + YAML. Also runs the thesis's small
-# simulated experiment (gpmap-demo) into the same folder.
+# The main job: installs dependencies, builds everything, starts gpmapd on its embedded default
+# store (SQLite in out/gpmap-data), streams a laser log into it with gpmapctl, trains its
+# hyperparameters, and writes map pictures to out/:
+#   - the log: every beam of the Intel Research Lab log from ../shared/data when it is there,
+#     otherwise a log of the simulator's room written by gpmap-sim;
+#   - the first 200 scans are pushed, the map learns its hyperparameters (train --wait), then the
+#     whole log is pushed (the first 200 are recognised as already stored, not inserted twice);
+#   - out/map.png (occupied red, free blue, unknown green), out/variance.png, out/map.pgm +
+#     out/map.yaml for ROS map_server; gpmapd then stops with SIGTERM and writes its snapshot.
+# Also runs the thesis's small simulated experiment (gpmap-demo) into the same folder.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-dependencies.sh
@@ -17,8 +20,27 @@ if [[ ! -f "$log" ]]; then
   log=out/simulated_room.log
   ./build/bin/gpmap-sim --log "$log" --truth out/simulated_truth.pgm --poses 200 --beams 181
 fi
-./build/bin/gpmap-replay --log "$log" --train-after 200 --resolution 0.05 \
-    --grid-png out/map.png --variance-png out/variance.png --grid-pgm out/map.pgm \
-    --save-snapshot out/map.gpmap
+
+rm -rf out/gpmap-data out/gpmapd.port
+./build/bin/gpmapd --data-dir out/gpmap-data --listen 127.0.0.1:0 --metrics-listen none \
+    --port-file out/gpmapd.port 2> out/gpmapd.log &
+gpmapd_pid=$!
+trap 'kill "$gpmapd_pid" 2>/dev/null || true' EXIT
+for _ in $(seq 1 100); do [[ -s out/gpmapd.port ]] && break; sleep 0.1; done
+server="127.0.0.1:$(cat out/gpmapd.port)"
+ctl() { ./build/bin/gpmapctl --server "$server" "$@"; }
+until ctl health > /dev/null 2>&1; do sleep 0.2; done
+
+ctl push --log "$log" --max-scans 200
+ctl train --wait
+ctl push --log "$log"
+ctl grid --resolution 0.05 --out out/map.png --variance-out out/variance.png
+ctl grid --resolution 0.05 --out out/map.pgm
+ctl stats > out/stats.txt
+
+kill -TERM "$gpmapd_pid"
+wait "$gpmapd_pid"
+trap - EXIT
 ./build/bin/gpmap-demo --out-dir out > out/demo_summary.json
-echo "map of $log written to $(pwd)/out/map.png (variance: out/variance.png, map_server: out/map.pgm + out/map.yaml, snapshot: out/map.gpmap)"
+echo "map of $log written to $(pwd)/out/map.png (variance: out/variance.png, map_server: out/map.pgm + out/map.yaml;"
+echo "gpmapd's store and snapshot: out/gpmap-data, its log: out/gpmapd.log, counters: out/stats.txt)"

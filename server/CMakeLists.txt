@@ -55,3 +55,5 @@ if(SYSTEMD_FOUND)
   target_compile_definitions(gpmapd PRIVATE GPMAP_HAVE_SYSTEMD)
   target_link_libraries(gpmapd PRIVATE PkgConfig::SYSTEMD)
 endif()
+
+install(TARGETS gpmapd RUNTIME DESTINATION bin COMPONENT runtime)

@@ -13,3 +13,5 @@ target_link_libraries(gpmap-replay PRIVATE gpmap::core gpmap::config CLI11::CLI1
 
 add_executable(gpmapctl gpmapctl.cc)
 target_link_libraries(gpmapctl PRIVATE gpmap::client gpmap::conversions CLI11::CLI11)
+
+install(TARGETS gpmapctl gpmap-replay gpmap-sim gpmap-gp RUNTIME DESTINATION bin COMPONENT runtime)

@@ -25,3 +25,8 @@ if(GPMAP_BUILD_TESTS)
   target_link_libraries(evaluation_test PRIVATE gpmap_evaluation GTest::gtest_main)
   gtest_discover_tests(evaluation_test DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
 endif()
+
+# The service path: network vs in-process ingestion, query latency under ingestion.
+add_executable(server_benchmark server_benchmark.cc)
+target_link_libraries(server_benchmark PRIVATE gpmap::map_service gpmap::client)
+target_compile_definitions(server_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")

@@ -77,7 +77,15 @@ TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
   ASSERT_TRUE(scans.ok());
   auto map = gpmap::OccupancyMap::Create({});
   ASSERT_TRUE(map.ok());
-  for (const auto& scan : *scans) ASSERT_TRUE((*map)->Insert(scan).ok());
+  // gpmap-replay rounds ranges and angles to float, as gpmapd's wire does.
+  for (gpmap::LaserScan scan : *scans) {
+    for (double& range : scan.ranges) range = static_cast<float>(range);
+    scan.range_min = static_cast<float>(scan.range_min);
+    scan.range_max = static_cast<float>(scan.range_max);
+    scan.angle_min = static_cast<float>(scan.angle_min);
+    scan.angle_increment = static_cast<float>(scan.angle_increment);
+    ASSERT_TRUE((*map)->Insert(scan).ok());
+  }
   ASSERT_TRUE((*map)->Train({}).ok());
   Eigen::Matrix2Xd xy(2, 51);
   for (int i = 0; i < 50; ++i) xy.col(i) << 0.5 + 0.18 * i, 1.0 + 0.15 * i;
