@@ -23,6 +23,7 @@
 #include "gpmap/map_config.h"
 #include "gpmap/map_server_format.h"
 #include "gpmap/occupancy_map.h"
+#include "points_file.h"
 #include "progress_bar.h"
 
 namespace {
@@ -160,20 +161,9 @@ int main(int argc, char** argv) {
   double query_seconds = 0.0;
   long queried = 0;
   if (!query_path.empty()) {
-    std::ifstream in(query_path);
-    if (!in) return Fail("cannot open " + query_path);
-    std::vector<double> xy;
-    std::string line;
-    int number = 0;
-    while (std::getline(in, line)) {
-      ++number;
-      if (line.empty() || line[0] == '#') continue;
-      std::istringstream fields(line);
-      double x, y;
-      if (!(fields >> x >> y)) return Fail(query_path + ":" + std::to_string(number) + ": expected 'x y [label]'");
-      xy.push_back(x);
-      xy.push_back(y);
-    }
+    absl::StatusOr<std::vector<double>> read = gpmap::tools::ReadPointsFile(query_path);
+    if (!read.ok()) return Fail(std::string(read.status().message()));
+    const std::vector<double>& xy = *read;
     const Eigen::Map<const Eigen::Matrix2Xd> points(xy.data(), 2, xy.size() / 2);
     const double start = Now();
     auto result = map.Query(points);

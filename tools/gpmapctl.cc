@@ -33,6 +33,7 @@
 #include "gpmap/map_server_format.h"
 #include "gpmap/occupancy_map.h"
 #include "gpmap_client.h"
+#include "points_file.h"
 #include "progress_bar.h"
 
 namespace {
@@ -138,21 +139,10 @@ int Train(MapClient& client, bool wait, int sample_size, const std::string& opti
 
 int Query(MapClient& client, const std::string& points_path, const std::string& out_path,
           int max_points) {
-  std::ifstream in(points_path);
-  if (!in) return Usage("query", "cannot open " + points_path);
+  absl::StatusOr<std::vector<double>> read = gpmap::tools::ReadPointsFile(points_path);
+  if (!read.ok()) return Usage("query", std::string(read.status().message()));
   std::vector<std::pair<double, double>> points;
-  std::string line;
-  int number = 0;
-  while (std::getline(in, line)) {
-    ++number;
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream fields(line);
-    double x, y;
-    if (!(fields >> x >> y)) {
-      return Usage("query", points_path + ":" + std::to_string(number) + ": expected 'x y'");
-    }
-    points.emplace_back(x, y);
-  }
+  for (size_t i = 0; i + 1 < read->size(); i += 2) points.emplace_back((*read)[i], (*read)[i + 1]);
   std::ofstream out(out_path);
   if (!out) return Usage("query", "cannot write " + out_path);
   char buffer[96];

@@ -57,6 +57,15 @@ class MapServiceTest : public ::testing::Test {
     server_->Shutdown();
     instance_->Shutdown();
   }
+  // Stops this instance and opens a new one on the same data directory.
+  absl::StatusOr<std::unique_ptr<MapInstance>> Reopen(
+      const std::function<void(std::int64_t, std::int64_t)>& progress = nullptr) {
+    server_->Shutdown();
+    instance_->Shutdown();
+    MapInstanceOptions options;
+    options.data_directory = directory_.File("data");
+    return MapInstance::Open(options, progress);
+  }
 
   testing::TemporaryDirectory directory_{"gpmap_map_service_test"};
   std::unique_ptr<MapInstance> instance_;
@@ -339,11 +348,7 @@ TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) 
   ASSERT_TRUE(answer.ok());
 
   // A new instance on the same directory has the trained map.
-  server_->Shutdown();
-  instance_->Shutdown();
-  MapInstanceOptions options;
-  options.data_directory = directory_.File("data");
-  auto reopened = MapInstance::Open(options);
+  auto reopened = Reopen();
   ASSERT_TRUE(reopened.ok()) << reopened.status();
   EXPECT_EQ((*reopened)->map().hyperparameters().gp, map_->hyperparameters().gp);
   EXPECT_EQ((*reopened)->map().hyperparameters().calibration.alpha, status.after().alpha());
@@ -411,11 +416,7 @@ TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {
   PushAll(stub_.get(), Scans(3));
   pipeline_->WaitIdle();
   EXPECT_EQ(map_->Statistics().scans, 3);
-  server_->Shutdown();
-  instance_->Shutdown();
-  MapInstanceOptions options;
-  options.data_directory = directory_.File("data");
-  auto reopened = MapInstance::Open(options);
+  auto reopened = Reopen();
   ASSERT_TRUE(reopened.ok()) << reopened.status();
   EXPECT_EQ((*reopened)->map().Statistics().scans, 3);
 }
