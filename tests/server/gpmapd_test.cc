@@ -4,8 +4,11 @@
 // scan and the resending stream doubles none; the restarted map answers as before; concurrent
 // pushers, queriers and a training run; SIGTERM while streaming; health, metrics, reflection.
 #include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 
 #include <atomic>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -323,7 +326,9 @@ TEST_F(GpmapdTest, RestartedAfterKillNineAnswersAsBefore) {
   }
   EXPECT_LT(largest, 1e-6);
   EXPECT_EQ(again.GetStats()->scans(), scans.size());
-  if (snapshots > 0) EXPECT_NE(restarted->Log().find("loaded snapshot"), std::string::npos);
+  if (snapshots > 0) {
+    EXPECT_NE(restarted->Log().find("loaded snapshot"), std::string::npos);
+  }
 }
 
 TEST_F(GpmapdTest, ConcurrentPushersQueriersAndTraining) {
@@ -480,6 +485,43 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_EQ(daemon->Wait(30), 0);
   auto gone = RunTool(GPMAPCTL_BINARY, server + "--timeout 1 health");
   EXPECT_EQ(gone.exit_code, 3) << gone.output;
+}
+
+// Under systemd (Type=notify) gpmapd says READY=1 once its map is recovered and STOPPING=1 on
+// SIGTERM, on the datagram socket named by NOTIFY_SOCKET.
+TEST_F(GpmapdTest, NotifiesSystemdWhenReadyAndWhenStopping) {
+  const std::string socket_path = directory_.File("notify.sock");
+  const int notify = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  ASSERT_GE(notify, 0);
+  sockaddr_un address{};
+  address.sun_family = AF_UNIX;
+  ASSERT_LT(socket_path.size(), sizeof address.sun_path);
+  std::strcpy(address.sun_path, socket_path.c_str());
+  ASSERT_EQ(::bind(notify, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
+  timeval timeout{10, 0};
+  ::setsockopt(notify, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  ::setenv("NOTIFY_SOCKET", socket_path.c_str(), 1);
+  auto daemon = StartDaemon();
+  ::unsetenv("NOTIFY_SOCKET");
+  // Collects datagrams until one contains `wanted` (or the 10 s timeout).
+  auto receive_until = [&](const std::string& wanted) {
+    std::string all;
+    char buffer[512];
+    for (;;) {
+      const ssize_t n = ::recv(notify, buffer, sizeof buffer, 0);
+      if (n <= 0) return all;
+      all.append(buffer, static_cast<size_t>(n)).append("\n");
+      if (all.find(wanted) != std::string::npos) return all;
+    }
+  };
+  const std::string ready = receive_until("READY=1");
+  EXPECT_NE(ready.find("STATUS=recovering the map"), std::string::npos) << ready;
+  EXPECT_NE(ready.find("READY=1"), std::string::npos) << ready;
+  daemon->Signal(SIGTERM);
+  const std::string stopping = receive_until("STOPPING=1");
+  EXPECT_NE(stopping.find("STOPPING=1"), std::string::npos) << stopping;
+  EXPECT_EQ(daemon->Wait(30), 0);
+  ::close(notify);
 }
 
 }  // namespace
