@@ -35,8 +35,23 @@ void SleepSeconds(double seconds) {
 
 }  // namespace
 
+namespace {
+
+// gRPC's own reconnect backoff (1 s, growing to 120 s) would outlast our retries after a
+// restart; keep it in step with them.
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const ClientOptions& options) {
+  grpc::ChannelArguments arguments;
+  const int initial = static_cast<int>(1000 * options.initial_backoff_seconds);
+  arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, std::max(initial, 20));
+  arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS,
+                   std::max(static_cast<int>(1000 * options.max_backoff_seconds), 100));
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
+}
+
+}  // namespace
+
 MapClient::MapClient(const std::string& address, ClientOptions options)
-    : MapClient(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()), options) {}
+    : MapClient(MakeChannel(address, options), options) {}
 
 MapClient::MapClient(std::shared_ptr<grpc::Channel> channel, ClientOptions options)
     : options_(options), channel_(std::move(channel)), stub_(v1::MapService::NewStub(channel_)) {}

@@ -487,6 +487,28 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_EQ(gone.exit_code, 3) << gone.output;
 }
 
+// Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.
+TEST_F(GpmapdTest, ClientRetriesIdempotentCallsUntilTheServerIsBack) {
+  auto daemon = StartDaemon();
+  const int port = daemon->port();
+  daemon->KillNow();
+  MapClient client("127.0.0.1:" + std::to_string(port),
+                   {.deadline_seconds = 2, .max_attempts = 10, .initial_backoff_seconds = 0.1});
+  const auto started = std::chrono::steady_clock::now();
+  EXPECT_EQ(client.StartTraining({}).status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_LT(std::chrono::steady_clock::now() - started, std::chrono::milliseconds(1500));
+  std::unique_ptr<DaemonProcess> restarted;
+  std::thread restart([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    restarted = StartDaemon(port);
+  });
+  const absl::StatusOr<v1::PushScanResponse> pushed = client.PushScan(SimulatedScans("robot", 1, 5)[0]);
+  restart.join();
+  ASSERT_TRUE(pushed.ok()) << pushed.status();
+  EXPECT_TRUE(pushed->inserted());
+  EXPECT_EQ(client.GetStats()->scans(), 1u);
+}
+
 // Under systemd (Type=notify) gpmapd says READY=1 once its map is recovered and STOPPING=1 on
 // SIGTERM, on the datagram socket named by NOTIFY_SOCKET.
 TEST_F(GpmapdTest, NotifiesSystemdWhenReadyAndWhenStopping) {
