@@ -29,6 +29,7 @@ add_library(gpmap_core
   src/occupancy_map.cc
   src/map_snapshot.cc
   src/durable_file.cc
+  src/multiclass.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

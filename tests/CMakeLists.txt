@@ -59,3 +59,4 @@ target_compile_definitions(gpmapd_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpma
 add_dependencies(gpmapd_test gpmapd gpmapctl gpmap-replay)
 gpmap_test(daemon_config_test server/daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE gpmap::daemon_config)
+gpmap_test(multiclass_test core/multiclass_test.cc)

@@ -1,0 +1,211 @@
+#include "gpmap/multiclass.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+#include <tbb/parallel_for.h>
+
+namespace gpmap {
+
+MulticlassGaussianProcess::MulticlassGaussianProcess(std::unique_ptr<Kernel> prototype, int num_classes)
+    : prototype_(std::move(prototype)), num_classes_(num_classes) {
+  class_parameters_ = prototype_->GetParameters().replicate(1, num_classes_);
+  RebuildPairKernels();
+}
+
+absl::StatusOr<MulticlassGaussianProcess> MulticlassGaussianProcess::Create(const Kernel& prototype,
+                                                                            int num_classes) {
+  if (num_classes < 2) return absl::InvalidArgumentError("a multi-class GP needs at least 2 classes");
+  return MulticlassGaussianProcess(prototype.Clone(), num_classes);
+}
+
+MulticlassGaussianProcess::MulticlassGaussianProcess(const MulticlassGaussianProcess& other)
+    : prototype_(other.prototype_->Clone()),
+      num_classes_(other.num_classes_),
+      class_parameters_(other.class_parameters_),
+      inputs_(other.inputs_),
+      labels_(other.labels_),
+      covariance_(other.covariance_),
+      factor_(other.factor_),
+      alpha_(other.alpha_),
+      targets_(other.targets_),
+      fitted_(other.fitted_) {
+  RebuildPairKernels();
+}
+
+MulticlassGaussianProcess& MulticlassGaussianProcess::operator=(const MulticlassGaussianProcess& other) {
+  if (this != &other) *this = MulticlassGaussianProcess(other);
+  return *this;
+}
+
+void MulticlassGaussianProcess::RebuildPairKernels() {
+  pair_kernels_.clear();
+  pair_kernels_.resize(static_cast<size_t>(num_classes_) * num_classes_);
+  for (int a = 0; a < num_classes_; ++a) {
+    for (int b = 0; b < num_classes_; ++b) {
+      auto kernel = prototype_->Clone();
+      kernel->SetParameters(0.5 * (class_parameters_.col(a) + class_parameters_.col(b)));  // eq 2.73
+      pair_kernels_[a * num_classes_ + b] = std::move(kernel);
+    }
+  }
+}
+
+Eigen::VectorXd MulticlassGaussianProcess::hyperparameters() const {
+  return Eigen::Map<const Eigen::VectorXd>(class_parameters_.data(), class_parameters_.size());
+}
+
+std::vector<std::string> MulticlassGaussianProcess::HyperparameterNames() const {
+  std::vector<std::string> names;
+  const std::vector<std::string> kernel_names = prototype_->ParameterNames();
+  for (int c = 0; c < num_classes_; ++c) {
+    for (const std::string& name : kernel_names) names.push_back("class" + std::to_string(c) + "." + name);
+  }
+  return names;
+}
+
+absl::Status MulticlassGaussianProcess::SetHyperparameters(const Eigen::VectorXd& hyperparameters) {
+  if (hyperparameters.size() != num_hyperparameters()) {
+    return absl::InvalidArgumentError("expected " + std::to_string(num_hyperparameters()) +
+                                      " hyperparameters, got " + std::to_string(hyperparameters.size()));
+  }
+  if (!hyperparameters.allFinite()) return absl::InvalidArgumentError("hyperparameters must be finite");
+  class_parameters_ = Eigen::Map<const Eigen::MatrixXd>(hyperparameters.data(), parameters_per_class(), num_classes_);
+  RebuildPairKernels();
+  return fitted_ ? Refit() : absl::OkStatus();
+}
+
+absl::Status MulticlassGaussianProcess::Fit(const Eigen::MatrixXd& inputs, const std::vector<int>& labels) {
+  if (inputs.rows() != dimension()) {
+    return absl::InvalidArgumentError("inputs have " + std::to_string(inputs.rows()) + " rows; the kernel's dimension is " +
+                                      std::to_string(dimension()));
+  }
+  if (inputs.cols() != static_cast<Eigen::Index>(labels.size())) {
+    return absl::InvalidArgumentError("one label per input column is needed");
+  }
+  if (labels.empty()) return absl::InvalidArgumentError("no data");
+  if (!inputs.allFinite()) return absl::InvalidArgumentError("inputs must be finite");
+  for (int label : labels) {
+    if (label < 0 || label >= num_classes_) {
+      return absl::InvalidArgumentError("label " + std::to_string(label) + " outside [0, " +
+                                        std::to_string(num_classes_) + ")");
+    }
+  }
+  // Eq 2.68-2.69: grouped by class, stable inside a class.
+  std::vector<int> order(labels.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return labels[a] < labels[b]; });
+  inputs_.resize(inputs.rows(), inputs.cols());
+  labels_.resize(labels.size());
+  for (size_t i = 0; i < order.size(); ++i) {
+    inputs_.col(static_cast<Eigen::Index>(i)) = inputs.col(order[i]);
+    labels_[i] = labels[order[i]];
+  }
+  // Eq 2.70-2.71.
+  const int n = static_cast<int>(labels_.size());
+  targets_.setConstant(n, num_classes_, -1.0);
+  for (int i = 0; i < n; ++i) targets_(i, labels_[i]) = 1.0;
+  fitted_ = true;
+  absl::Status status = Refit();
+  if (!status.ok()) fitted_ = false;
+  return status;
+}
+
+absl::Status MulticlassGaussianProcess::Refit() {
+  const int n = num_observations();
+  Eigen::MatrixXd k_cf(n, n);
+  tbb::parallel_for(0, n, [&](int j) {
+    for (int i = 0; i < n; ++i) {
+      k_cf(i, j) = PairKernel(labels_[i], labels_[j]).Evaluate(inputs_.col(i).data(), inputs_.col(j).data());
+    }
+  });
+  // Eq 2.75-2.76: the off-diagonal column sums (in absolute value) join the diagonal.
+  covariance_ = k_cf;
+  for (int j = 0; j < n; ++j) {
+    covariance_(j, j) += k_cf.col(j).cwiseAbs().sum() - std::abs(k_cf(j, j));
+  }
+  factor_.compute(covariance_);
+  if (factor_.info() != Eigen::Success) {
+    return absl::FailedPreconditionError("the multi-class covariance is not positive definite");
+  }
+  alpha_ = factor_.solve(targets_);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<MulticlassPrediction> MulticlassGaussianProcess::Predict(const Eigen::MatrixXd& points) const {
+  if (!fitted_) return absl::FailedPreconditionError("Fit() first");
+  if (points.rows() != dimension()) return absl::InvalidArgumentError("points of the wrong dimension");
+  const int n = num_observations();
+  const int m = static_cast<int>(points.cols());
+  MulticlassPrediction out;
+  out.latent.resize(num_classes_, m);
+  tbb::parallel_for(0, m, [&](int q) {
+    Eigen::VectorXd cross(n);
+    for (int c = 0; c < num_classes_; ++c) {
+      // The test point takes class c's parameters for the latent function of class c.
+      for (int i = 0; i < n; ++i) {
+        cross[i] = PairKernel(c, labels_[i]).Evaluate(points.col(q).data(), inputs_.col(i).data());
+      }
+      out.latent(c, q) = cross.dot(alpha_.col(c));  // eq 2.77
+    }
+  });
+  // Eq 2.78, shifted by the column maximum for stability.
+  out.probability = out.latent;
+  out.label.resize(m);
+  for (int q = 0; q < m; ++q) {
+    Eigen::Index best = 0;
+    const double top = out.latent.col(q).maxCoeff(&best);
+    out.probability.col(q) = (out.latent.col(q).array() - top).exp();
+    out.probability.col(q) /= out.probability.col(q).sum();
+    out.label[q] = static_cast<int>(best);
+  }
+  return out;
+}
+
+absl::StatusOr<double> MulticlassGaussianProcess::LogMarginalLikelihood(Eigen::VectorXd* gradient) const {
+  if (!fitted_) return absl::FailedPreconditionError("Fit() first");
+  const int n = num_observations();
+  const int classes = num_classes_;
+  const Eigen::VectorXd quadratic = (targets_.array() * alpha_.array()).colwise().sum().transpose();  // f^cT K^-1 f^c
+  const double log_determinant = 2.0 * factor_.matrixLLT().diagonal().array().log().sum();
+  double value = -0.5 * classes * log_determinant - 0.5 * n * classes * (std::log(2.0 * M_PI) + 1.0);
+  for (int c = 0; c < classes; ++c) value -= 0.5 * n * std::log(quadratic[c] / n);
+  if (gradient == nullptr) return value;
+
+  // dL = sum_ij W_ij dK_ij with W = N/2 sum_c alpha_c alpha_c^T / (f^cT alpha_c) - C/2 K^-1.
+  Eigen::MatrixXd weights = -0.5 * classes * factor_.solve(Eigen::MatrixXd::Identity(n, n));
+  for (int c = 0; c < classes; ++c) {
+    weights.noalias() += (0.5 * n / quadratic[c]) * alpha_.col(c) * alpha_.col(c).transpose();
+  }
+  const int p = parameters_per_class();
+  // K_ij (i != j) moves W_ij and, through eps_j = sum_i |K_cf(i, j)|, the diagonal W_jj.
+  std::vector<Eigen::MatrixXd> partial(static_cast<size_t>(n), Eigen::MatrixXd::Zero(p, classes));
+  tbb::parallel_for(0, n, [&](int j) {
+    Eigen::VectorXd g(p);
+    Eigen::MatrixXd& out = partial[j];
+    const int b = labels_[j];
+    for (int i = 0; i < n; ++i) {
+      const int a = labels_[i];
+      const double k = PairKernel(a, b).EvaluateWithGradient(inputs_.col(i).data(), inputs_.col(j).data(), g.data());
+      const double w = i == j ? weights(j, j) : weights(i, j) + (k >= 0.0 ? 1.0 : -1.0) * weights(j, j);
+      // theta_pair = (theta_a + theta_b) / 2.
+      out.col(a) += 0.5 * w * g;
+      out.col(b) += 0.5 * w * g;
+    }
+  });
+  Eigen::MatrixXd total = Eigen::MatrixXd::Zero(p, classes);
+  for (const Eigen::MatrixXd& piece : partial) total += piece;  // in order: deterministic
+  *gradient = Eigen::Map<const Eigen::VectorXd>(total.data(), total.size());
+  return value;
+}
+
+double MulticlassLikelihoodObjective::Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
+  if (!gp_->SetHyperparameters(x).ok()) return std::numeric_limits<double>::quiet_NaN();
+  absl::StatusOr<double> value = gp_->LogMarginalLikelihood(gradient);
+  if (!value.ok()) return std::numeric_limits<double>::quiet_NaN();
+  if (gradient) *gradient = -*gradient;
+  return -*value;
+}
+
+}  // namespace gpmap
