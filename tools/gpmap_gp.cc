@@ -2,8 +2,10 @@
 //
 //   gpmap-gp regress  --kernel SPEC --noise S2 --train FILE --test FILE --out FILE [options]
 //   gpmap-gp classify --kernel SPEC --noise S2 --train FILE --test FILE --out FILE [options]
+//   gpmap-gp multiclass --kernel SPEC --train FILE --test FILE --out FILE [--optimize lml]
 //
-// Writes one CSV row per test row ("mean,variance" for regress; "mean,variance,p" for classify)
+// Writes one CSV row per test row ("mean,variance" for regress; "mean,variance,p" for classify;
+// "label,p_0,...,p_{C-1}" for multiclass, whose training targets are integer classes 0..C-1)
 // and prints a one-line JSON summary. Exit codes: 0 success, 2 bad command line or input,
 // 1 numerical failure (factorisation or optimisation).
 #include <cmath>
@@ -20,6 +22,7 @@
 #include "gpmap/kernel_spec.h"
 #include "gpmap/laplace_classifier.h"
 #include "gpmap/learning.h"
+#include "gpmap/multiclass.h"
 #include "gpmap/observation_csv.h"
 #include "gpmap/probabilistic_least_squares.h"
 
@@ -71,10 +74,8 @@ std::string JsonNumber(double value) {
   return out.str();
 }
 
-std::string HyperparametersJson(const gpmap::GaussianProcess& gp) {
+std::string ParametersJson(const std::vector<std::string>& names, const Eigen::VectorXd& values) {
   std::ostringstream out;
-  const auto names = gp.kernel().ParameterNames();
-  const Eigen::VectorXd values = gp.kernel().GetParameters();
   out << "{";
   for (size_t i = 0; i < names.size(); ++i) {
     // Report natural values: log-space parameters are exponentiated (L off-diagonals are not).
@@ -88,6 +89,10 @@ std::string HyperparametersJson(const gpmap::GaussianProcess& gp) {
   }
   out << "}";
   return out.str();
+}
+
+std::string HyperparametersJson(const gpmap::GaussianProcess& gp) {
+  return ParametersJson(gp.kernel().ParameterNames(), gp.kernel().GetParameters());
 }
 
 std::string SummaryJson(const gpmap::OptimizerSummary& summary,
@@ -149,6 +154,79 @@ bool WriteRows(const std::string& path, const gpmap::Prediction& prediction,
 int Fail(int code, const std::string& message) {
   std::cerr << "gpmap-gp: " << message << "\n";
   return code;
+}
+
+// Reid's multi-class GP (thesis 2.7.1): one kernel structure, its parameters learned per class.
+int RunMulticlass(const Settings& settings) {
+  auto train = gpmap::ReadObservationsCsvFile(settings.train, true);
+  if (!train.ok()) return Fail(kExitBadInput, std::string(train.status().message()));
+  if (train->empty()) return Fail(kExitBadInput, settings.train + ": no training rows");
+  const int dimension = train->dimension();
+  auto test = gpmap::ReadObservationsCsvFile(settings.test, false, dimension);
+  if (!test.ok()) return Fail(kExitBadInput, std::string(test.status().message()));
+  auto kernel = gpmap::ParseKernelSpec(settings.kernel, dimension);
+  if (!kernel.ok()) return Fail(kExitBadInput, std::string(kernel.status().message()));
+  auto points_of = [](const gpmap::Observations& observations, const std::string& name,
+                      Eigen::MatrixXd* points) -> std::string {
+    points->resize(observations.dimension(), observations.size());
+    for (int i = 0; i < observations.size(); ++i) {
+      if (observations.is_segment(i)) return name + ": multiclass takes point rows only (row " + std::to_string(i + 1) + ")";
+      points->col(i) = Eigen::Map<const Eigen::VectorXd>(observations.start(i), observations.dimension());
+    }
+    return "";
+  };
+  Eigen::MatrixXd train_points, test_points;
+  if (std::string error = points_of(*train, settings.train, &train_points); !error.empty()) return Fail(kExitBadInput, error);
+  if (std::string error = points_of(*test, settings.test, &test_points); !error.empty()) return Fail(kExitBadInput, error);
+  std::vector<int> labels(train->size());
+  int classes = 0;
+  for (int i = 0; i < train->size(); ++i) {
+    const double target = train->target(i);
+    if (!(target >= 0) || target != std::floor(target) || target > 1000) {
+      return Fail(kExitBadInput, settings.train + ": multiclass needs integer classes 0, 1, ... (row " +
+                                     std::to_string(i + 1) + " has " + std::to_string(target) + ")");
+    }
+    labels[i] = static_cast<int>(target);
+    classes = std::max(classes, labels[i] + 1);
+  }
+  if (classes < 2) return Fail(kExitBadInput, settings.train + ": multiclass needs at least two classes");
+  auto gp = gpmap::MulticlassGaussianProcess::Create(**kernel, classes);
+  if (!gp.ok()) return Fail(kExitBadInput, std::string(gp.status().message()));
+  if (absl::Status status = gp->Fit(train_points, labels); !status.ok()) {
+    return Fail(kExitFailure, std::string(status.message()));
+  }
+  std::ostringstream json;
+  json << "{\"command\":\"multiclass\",\"dimension\":" << dimension << ",\"train\":" << train->size()
+       << ",\"test\":" << test->size() << ",\"classes\":" << classes;
+  if (settings.optimize == "lml") {
+    std::string error;
+    gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(settings, gp->hyperparameters(), 0, &error);
+    if (!error.empty()) return Fail(kExitBadInput, error);
+    gpmap::MulticlassLikelihoodObjective objective(&*gp);
+    const gpmap::OptimizerSummary summary = gpmap::Minimize(objective, gp->hyperparameters(), optimizer);
+    if (summary.x.size() != gp->num_hyperparameters() || !gp->SetHyperparameters(summary.x).ok()) {
+      return Fail(kExitFailure, "optimisation failed: " + summary.termination);
+    }
+    json << ",\"optimizer\":" << SummaryJson(summary, gp->HyperparameterNames());
+  } else if (settings.optimize != "none") {
+    return Fail(kExitBadInput, "multiclass: --optimize must be none or lml (eq 2.80)");
+  }
+  auto likelihood = gp->LogMarginalLikelihood();
+  auto prediction = gp->Predict(test_points);
+  if (!likelihood.ok() || !prediction.ok()) return Fail(kExitFailure, "prediction failed");
+  std::ofstream out(settings.out);
+  if (!out) return Fail(kExitBadInput, "cannot write " + settings.out);
+  out << std::setprecision(12);
+  for (int q = 0; q < test->size(); ++q) {
+    out << prediction->label[q];
+    for (int c = 0; c < classes; ++c) out << "," << prediction->probability(c, q);
+    out << "\n";
+  }
+  if (!out) return Fail(kExitBadInput, "cannot write " + settings.out);
+  json << ",\"log_marginal_likelihood\":" << JsonNumber(*likelihood)
+       << ",\"hyperparameters\":" << ParametersJson(gp->HyperparameterNames(), gp->hyperparameters()) << "}";
+  std::cout << json.str() << std::endl;
+  return 0;
 }
 
 int Run(const std::string& command, const Settings& settings) {
@@ -367,6 +445,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   classify->add_option("--beta", settings.beta, "plsc: probit shift (start value when optimising)")
       ->capture_default_str();
+  CLI::App* multiclass = app.add_subcommand(
+      "multiclass", "Reid's multi-class GP (thesis 2.7.1), integer classes: writes label,p_0,...,p_{C-1}");
+  add_common(multiclass);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -375,5 +456,6 @@ int main(int argc, char** argv) {
     app.exit(e);
     return kExitBadInput;
   }
+  if (multiclass->parsed()) return RunMulticlass(settings);
   return Run(regress->parsed() ? "regress" : "classify", settings);
 }

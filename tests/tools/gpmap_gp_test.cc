@@ -17,6 +17,7 @@
 #include "gpmap/kernel_spec.h"
 #include "gpmap/observation_csv.h"
 #include "gpmap/probabilistic_least_squares.h"
+#include "gpmap/multiclass.h"
 #include "temporary_directory.h"
 #include "tools/run_tool.h"
 
@@ -128,6 +129,84 @@ TEST_F(GpmapGpTest, ClassifyWritesProbitProbabilities) {
     EXPECT_GE(row[2], 0.0);
     EXPECT_LE(row[2], 1.0);
   }
+}
+
+// Three classes (a disc, a corner, the rest) in the tool's CSV with an integer class column:
+// the rows are "label,p_0,p_1,p_2" and equal the library's prediction; held-out accuracy.
+TEST_F(GpmapGpTest, MulticlassWritesLabelsAndClassProbabilities) {
+  auto truth = [](double x, double y) { return std::hypot(x + 1, y + 1) < 1.2 ? 1 : (x > 1 && y > 1 ? 2 : 0); };
+  std::mt19937 random(4);
+  std::uniform_real_distribution<double> coordinate(-3, 3);
+  std::vector<int> test_labels;
+  {
+    std::ofstream train(Path("classes.csv")), test(Path("class_test.csv"));
+    for (int i = 0; i < 250; ++i) {
+      const double x = coordinate(random), y = coordinate(random);
+      train << "point," << x << "," << y << "," << truth(x, y) << "\n";
+    }
+    for (int i = 0; i < 300; ++i) {
+      const double x = coordinate(random), y = coordinate(random);
+      test << "point," << x << "," << y << "\n";
+      test_labels.push_back(truth(x, y));
+    }
+  }
+  const Result result = RunTool("multiclass --kernel 'se(ell=0.7,sf2=1)' --optimize lml --train " + Path("classes.csv") +
+                                " --test " + Path("class_test.csv") + " --out " + Path("classes_out.csv"));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_NE(result.output.find("\"classes\":3"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("\"class2.ell\""), std::string::npos) << result.output;
+  const auto rows = ReadRows("classes_out.csv");
+  ASSERT_EQ(rows.size(), test_labels.size());
+  int right = 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    ASSERT_EQ(rows[i].size(), 4u);
+    EXPECT_NEAR(rows[i][1] + rows[i][2] + rows[i][3], 1.0, 1e-9);
+    const int best = static_cast<int>(std::max_element(rows[i].begin() + 1, rows[i].end()) - rows[i].begin() - 1);
+    EXPECT_EQ(static_cast<int>(rows[i][0]), best);
+    right += best == test_labels[i] ? 1 : 0;
+  }
+  EXPECT_GT(right, 0.9 * rows.size());  // measured: 0.95
+  // Without optimisation the rows equal the library's prediction at the given kernel.
+  ASSERT_EQ(RunTool("multiclass --kernel 'se(ell=0.7,sf2=1)' --train " + Path("classes.csv") + " --test " +
+                    Path("class_test.csv") + " --out " + Path("fixed.csv"))
+                .exit_code,
+            0);
+  auto train = ReadObservationsCsvFile(Path("classes.csv"), true);
+  Eigen::MatrixXd points(2, train->size());
+  std::vector<int> labels;
+  for (int i = 0; i < train->size(); ++i) {
+    points.col(i) << train->start(i)[0], train->start(i)[1];
+    labels.push_back(static_cast<int>(train->target(i)));
+  }
+  auto gp = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 0.7, 1.0), 3);
+  ASSERT_TRUE(gp->Fit(points, labels).ok());
+  auto test = ReadObservationsCsvFile(Path("class_test.csv"), false, 2);
+  Eigen::MatrixXd queries(2, test->size());
+  for (int i = 0; i < test->size(); ++i) queries.col(i) << test->start(i)[0], test->start(i)[1];
+  auto expected = gp->Predict(queries);
+  const auto fixed = ReadRows("fixed.csv");
+  for (int i = 0; i < test->size(); ++i) {
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(fixed[i][1 + c], expected->probability(c, i), 1e-9);
+  }
+  // Fractional classes, a single class, segments: exit code 2 with a message.
+  {
+    std::ofstream bad(Path("fraction.csv"));
+    bad << "point,0,0,0\npoint,1,1,1.5\n";
+    std::ofstream one(Path("one.csv"));
+    one << "point,0,0,0\npoint,1,1,0\n";
+  }
+  const Result fraction = RunTool("multiclass --train " + Path("fraction.csv") + " --test " + Path("class_test.csv") +
+                                  " --out " + Path("x.csv"));
+  EXPECT_EQ(fraction.exit_code, 2);
+  EXPECT_NE(fraction.output.find("integer classes"), std::string::npos) << fraction.output;
+  const Result single = RunTool("multiclass --train " + Path("one.csv") + " --test " + Path("class_test.csv") +
+                                " --out " + Path("x.csv"));
+  EXPECT_EQ(single.exit_code, 2);
+  EXPECT_NE(single.output.find("at least two classes"), std::string::npos) << single.output;
+  const Result segments = RunTool("multiclass --train " + Path("classes.csv") + " --test " + Path("test.csv") +
+                                  " --out " + Path("x.csv"));
+  EXPECT_EQ(segments.exit_code, 2);
+  EXPECT_NE(segments.output.find("point rows only"), std::string::npos) << segments.output;
 }
 
 TEST_F(GpmapGpTest, BadInputGetsAClearMessageAndExitCodeTwo) {
