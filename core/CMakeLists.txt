@@ -30,6 +30,7 @@ add_library(gpmap_core
   src/map_snapshot.cc
   src/durable_file.cc
   src/multiclass.cc
+  src/non_stationary_kernel.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
