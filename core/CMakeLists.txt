@@ -31,6 +31,7 @@ add_library(gpmap_core
   src/durable_file.cc
   src/multiclass.cc
   src/non_stationary_kernel.cc
+  src/class_layer.cc
 )
 add_library(gpmap::core ALIAS gpmap_core)
 target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -27,6 +27,10 @@ absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan) {
   out.range_min = scan.range_min();
   out.range_max = scan.range_max();
   out.ranges.assign(scan.ranges().begin(), scan.ranges().end());
+  out.beam_classes.reserve(scan.beam_classes_size());
+  for (std::uint32_t c : scan.beam_classes()) {
+    out.beam_classes.push_back(c > 1'000'000 ? -1 : static_cast<int>(c));  // -1 fails Validate()
+  }
   if (absl::Status status = out.Validate(); !status.ok()) {
     return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) +
                                       ": " + std::string(status.message()));
@@ -48,6 +52,7 @@ void ToProto(const LaserScan& scan, v1::LaserScan* out) {
   out->set_range_max(static_cast<float>(scan.range_max));
   out->mutable_ranges()->Reserve(static_cast<int>(scan.ranges.size()));
   for (double range : scan.ranges) out->add_ranges(static_cast<float>(range));
+  for (int c : scan.beam_classes) out->add_beam_classes(static_cast<std::uint32_t>(c));
 }
 
 v1::OccupancyClass ToProto(OccupancyClass value) {

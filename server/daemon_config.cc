@@ -164,6 +164,12 @@ std::string DaemonConfigReference() {
   Line(&out, "  occupied_threshold: " + number(m.occupied_threshold));
   Line(&out, "  free_threshold: " + number(m.free_threshold));
   Line(&out, "  training_reservoir_scans: " + std::to_string(m.training_reservoir_scans));
+  Line(&out, "  classes:", "what occupies a point, from labelled beams");
+  Line(&out, "    num_classes: " + std::to_string(m.classes.num_classes), "0: off; 2..255 (scans' beam_classes 1..N)");
+  Line(&out, "    kernel: \"" + m.classes.kernel + "\"");
+  Line(&out, "    min_spacing: " + number(m.classes.min_spacing));
+  Line(&out, "    margin: " + number(m.classes.margin));
+  Line(&out, "    max_points_per_tile: " + std::to_string(m.classes.max_points_per_tile));
   Line(&out, "  sensor:");
   Line(&out, "    free_end_margin: " + number(m.sensor.free_end_margin));
   Line(&out, "    usable_range: " + number(m.sensor.usable_range), "0 drops no-return readings");

@@ -24,6 +24,11 @@ IngestPipeline::~IngestPipeline() { Drain(); }
 absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done, std::uint64_t* ticket) {
   absl::StatusOr<LaserScan> converted = FromProto(scan);
   if (!converted.ok()) return converted.status();
+  // What the map would refuse is refused now, before it is stored and acknowledged.
+  if (absl::Status status = map_->CheckScan(*converted); !status.ok()) {
+    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) + ": " +
+                                      std::string(status.message()));
+  }
   {
     std::lock_guard lock(mutex_);
     if (draining_ || !accepting_) {

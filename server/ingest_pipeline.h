@@ -58,7 +58,8 @@ class IngestPipeline {
   IngestPipeline& operator=(const IngestPipeline&) = delete;
 
   // Queues the scan; *ticket (if given) numbers it for WaitInserted(). Errors, with `done` not
-  // called: kInvalidArgument if the scan does not convert (see conversions.h),
+  // called: kInvalidArgument if the scan does not convert (see conversions.h) or the map would
+  // refuse it (OccupancyMap::CheckScan),
   // kResourceExhausted if the queue is full, kUnavailable once draining.
   absl::Status Submit(v1::LaserScan scan, Done done, std::uint64_t* ticket = nullptr);
   // Blocks until the scan with this ticket (and every one before it) has been offered to the

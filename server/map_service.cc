@@ -209,6 +209,15 @@ grpc::Status MapService::QueryPoints(grpc::ServerContext*, const v1::QueryPoints
   absl::StatusOr<OccupancyQueryResult> result = instance->map().Query(points);
   if (!result.ok()) return ToGrpcStatus(result.status());
   ToProto(*result, response);
+  if (request->with_class_probabilities()) {
+    absl::StatusOr<Eigen::MatrixXd> classes = instance->map().ClassProbabilities(points);
+    if (!classes.ok()) return ToGrpcStatus(classes.status());
+    response->set_num_classes(static_cast<std::uint32_t>(classes->rows()));
+    response->mutable_class_probabilities()->Reserve(static_cast<int>(classes->size()));
+    for (Eigen::Index i = 0; i < classes->size(); ++i) {
+      response->add_class_probabilities(static_cast<float>(classes->data()[i]));  // column-major: point after point
+    }
+  }
   return grpc::Status::OK;
 }
 
@@ -348,6 +357,7 @@ grpc::Status MapService::GetStats(grpc::ServerContext*, const v1::GetStatsReques
   response->set_candidates(static_cast<std::uint64_t>(stats.map.candidates));
   response->set_observations(static_cast<std::uint64_t>(stats.map.observations));
   response->set_refused_full(static_cast<std::uint64_t>(stats.map.refused_full));
+  response->set_labelled_hits(static_cast<std::uint64_t>(stats.map.labelled_hits));
   response->set_submaps(static_cast<std::uint32_t>(stats.map.submaps));
   response->set_ingest_queue_depth(static_cast<std::uint32_t>(stats.queue_depth));
   response->set_ingest_queue_capacity(static_cast<std::uint32_t>(stats.queue_capacity));

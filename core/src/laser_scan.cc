@@ -25,6 +25,13 @@ absl::Status LaserScan::Validate() const {
                                         std::to_string(ranges[i]) + ")");
     }
   }
+  if (!beam_classes.empty() && beam_classes.size() != ranges.size()) {
+    return absl::InvalidArgumentError("beam_classes has " + std::to_string(beam_classes.size()) +
+                                      " entries for " + std::to_string(ranges.size()) + " ranges");
+  }
+  for (int c : beam_classes) {
+    if (c < 0) return absl::InvalidArgumentError("beam classes must be >= 0 (0: no label)");
+  }
   return absl::OkStatus();
 }
 

@@ -58,6 +58,16 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
     GPMAP_RETURN_IF_ERROR(sensor.Read("min_travel", &options.sensor.min_travel));
     GPMAP_RETURN_IF_ERROR(sensor.CheckUnknown());
   }
+  if (const YAML::Node classes_node = map.Child("classes")) {
+    if (!classes_node.IsMap()) return absl::InvalidArgumentError("map.classes: must be a mapping");
+    YamlSection classes(classes_node, "map.classes.");
+    GPMAP_RETURN_IF_ERROR(classes.Read("num_classes", &options.classes.num_classes));
+    GPMAP_RETURN_IF_ERROR(classes.Read("kernel", &options.classes.kernel));
+    GPMAP_RETURN_IF_ERROR(classes.Read("min_spacing", &options.classes.min_spacing));
+    GPMAP_RETURN_IF_ERROR(classes.Read("margin", &options.classes.margin));
+    GPMAP_RETURN_IF_ERROR(classes.Read("max_points_per_tile", &options.classes.max_points_per_tile));
+    GPMAP_RETURN_IF_ERROR(classes.CheckUnknown());
+  }
   GPMAP_RETURN_IF_ERROR(map.CheckUnknown());
   if (absl::Status status = options.Validate(); !status.ok()) {
     return absl::InvalidArgumentError("map: " + std::string(status.message()));

@@ -1,7 +1,8 @@
 // The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
 //
 //   "GPMAPSNP"            8 bytes
-//   version               u32 (kVersion; readers refuse others with kUnimplemented)
+//   version               u32 (kVersion; version 1, without classes, is read too; others are
+//                         refused with kUnimplemented)
 //   payload size          u64
 //   payload               options, hyperparameters, counters, submaps (below)
 //   checksum              u32 CRC-32 (zlib) of the payload
@@ -14,6 +15,10 @@
 //   submaps     u32 count, then per quadtree cell in key order: i32 level, i32 x, i32 y, u8 split
 //               (1: replaced by its children, holds no observations), observations
 //   reservoir   i64 scans seen, u64 generator state, u32 count, then count observation lists
+//   classes     (version 2) when options.classes.num_classes > 0: ClassLayer::Serialize()
+//
+// options (version 2) end with the class layer's: i32 num_classes, string kernel, f64
+// min_spacing, f64 margin, i32 max_points_per_tile.
 //
 // observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
 // variance (-1 = the model's).
@@ -44,7 +49,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
 
 constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = 2;
 
 class Writer {
  public:
@@ -82,6 +87,9 @@ class Reader {
     return true;
   }
   bool done() const { return position_ == in_.size(); }
+  std::string_view rest() const { return in_.substr(position_); }
+  size_t remaining() const { return in_.size() - position_; }
+  void Skip(size_t bytes) { position_ += bytes; }
 
  private:
   std::string_view in_;
@@ -114,6 +122,11 @@ void PutOptions(const OccupancyMapOptions& o, Writer* w) {
   w->Put<std::int32_t>(o.quadrature.max_order);
   w->Put<std::uint8_t>(o.quadrature.use_closed_forms ? 1 : 0);
   w->Put<std::int32_t>(o.training_reservoir_scans);
+  w->Put<std::int32_t>(o.classes.num_classes);
+  w->PutString(o.classes.kernel);
+  w->Put(o.classes.min_spacing);
+  w->Put(o.classes.margin);
+  w->Put<std::int32_t>(o.classes.max_points_per_tile);
 }
 
 void PutObservations(const Observations& o, Writer* w) {
@@ -145,7 +158,7 @@ bool GetObservations(Reader* r, Observations* o) {
   return true;
 }
 
-bool GetOptions(Reader* r, OccupancyMapOptions* o) {
+bool GetOptions(Reader* r, std::uint32_t version, OccupancyMapOptions* o) {
   std::int32_t stride, max_observations, max_full, min_order, max_order, depth;
   std::uint8_t free_space, fusion, closed;
   const bool ok =
@@ -168,6 +181,15 @@ bool GetOptions(Reader* r, OccupancyMapOptions* o) {
   o->quadrature.min_order = min_order;
   o->quadrature.max_order = max_order;
   o->quadrature.use_closed_forms = closed != 0;
+  if (version >= 2) {
+    std::int32_t classes, max_points;
+    if (!r->Get(&classes) || !r->GetString(&o->classes.kernel) || !r->Get(&o->classes.min_spacing) ||
+        !r->Get(&o->classes.margin) || !r->Get(&max_points)) {
+      return false;
+    }
+    o->classes.num_classes = classes;
+    o->classes.max_points_per_tile = max_points;
+  }
   return true;
 }
 
@@ -219,6 +241,7 @@ std::string OccupancyMap::SerializeSnapshot() const {
     payload.Put<std::uint32_t>(static_cast<std::uint32_t>(reservoir_.size()));
     for (const Observations& scan : reservoir_) PutObservations(scan, &payload);
   }
+  if (class_layer_ != nullptr) class_layer_->Serialize(&payload.bytes());
   Writer out;
   out.bytes().append(kMagic, sizeof(kMagic));
   out.Put(kVersion);
@@ -237,9 +260,9 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   std::uint32_t version;
   std::uint64_t size;
   header.Get(&version);
-  if (version != kVersion) {
+  if (version != kVersion && version != 1) {
     return absl::UnimplementedError("snapshot version " + std::to_string(version) +
-                                    " is not supported (this build reads version " +
+                                    " is not supported (this build reads versions 1 to " +
                                     std::to_string(kVersion) + ")");
   }
   header.Get(&size);
@@ -254,7 +277,7 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
 
   Reader r(payload);
   OccupancyMapOptions options;
-  if (!GetOptions(&r, &options)) return absl::DataLossError("snapshot options are malformed");
+  if (!GetOptions(&r, version, &options)) return absl::DataLossError("snapshot options are malformed");
   absl::StatusOr<std::unique_ptr<OccupancyMap>> map = Create(options);
   if (!map.ok()) return map.status();
   std::uint32_t count;
@@ -309,6 +332,11 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
       return absl::DataLossError("snapshot training reservoir is truncated");
     }
     m.reservoir_.push_back(std::move(scan));
+  }
+  if (m.class_layer_ != nullptr) {
+    std::string_view rest = r.rest();
+    if (absl::Status status = m.class_layer_->Deserialize(&rest); !status.ok()) return status;
+    r.Skip(r.remaining() - rest.size());
   }
   if (!r.done()) return absl::DataLossError("snapshot has unread bytes");
   std::vector<std::shared_ptr<Tile>> built(contents.size());

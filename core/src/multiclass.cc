@@ -114,11 +114,17 @@ absl::Status MulticlassGaussianProcess::Fit(const Eigen::MatrixXd& inputs, const
 
 absl::Status MulticlassGaussianProcess::Refit() {
   const int n = num_observations();
-  Eigen::MatrixXd k_cf(n, n);
-  tbb::parallel_for(0, n, [&](int j) {
-    for (int i = 0; i < n; ++i) {
-      k_cf(i, j) = PairKernel(labels_[i], labels_[j]).Evaluate(inputs_.col(i).data(), inputs_.col(j).data());
-    }
+  // The data are sorted by class: K_cf is C x C blocks, each one kernel's vectorised block.
+  std::vector<int> first(num_classes_ + 1, 0);
+  for (int label : labels_) ++first[label + 1];
+  for (int c = 0; c < num_classes_; ++c) first[c + 1] += first[c];
+  Eigen::MatrixXd k_cf = Eigen::MatrixXd::Zero(n, n);
+  tbb::parallel_for(0, num_classes_ * num_classes_, [&](int pair) {
+    const int a = pair / num_classes_, b = pair % num_classes_;
+    const int rows = first[a + 1] - first[a], columns = first[b + 1] - first[b];
+    if (rows == 0 || columns == 0) return;
+    PairKernel(a, b).AddBlock(inputs_.middleCols(first[a], rows), inputs_.middleCols(first[b], columns),
+                              k_cf.block(first[a], first[b], rows, columns));
   });
   // Eq 2.75-2.76: the off-diagonal column sums (in absolute value) join the diagonal.
   covariance_ = k_cf;

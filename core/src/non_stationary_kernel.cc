@@ -135,6 +135,24 @@ double NonStationaryKernel::EvaluateWithGradient(const double* a, const double* 
   return k;
 }
 
+void NonStationaryKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                   const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                   Eigen::Ref<Eigen::MatrixXd> out) const {
+  Eigen::VectorXd la(a.cols()), lb(b.cols());  // ell^2 per column
+  for (Eigen::Index i = 0; i < a.cols(); ++i) la[i] = std::exp(2.0 * LogLength(a.col(i).data(), nullptr));
+  for (Eigen::Index j = 0; j < b.cols(); ++j) lb[j] = std::exp(2.0 * LogLength(b.col(j).data(), nullptr));
+  const double half_d = 0.5 * dimension();
+  double unused;
+  for (Eigen::Index j = 0; j < b.cols(); ++j) {
+    for (Eigen::Index i = 0; i < a.cols(); ++i) {
+      const double s = la[i] + lb[j];
+      const double r2 = (a.col(i) - b.col(j)).squaredNorm();
+      out(i, j) += sf2_ * std::pow(2.0 * std::sqrt(la[i] * lb[j]) / s, half_d) *
+                   base_->EvaluateProfile(2.0 * r2 / s, &unused);
+    }
+  }
+}
+
 double NonStationaryKernel::CharacteristicLength() const { return std::exp(lambda_.minCoeff()); }
 
 double NonStationaryKernel::NegligibleDistance() const {

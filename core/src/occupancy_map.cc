@@ -27,6 +27,7 @@ bool Finite(double v) { return std::isfinite(v); }
 
 absl::Status OccupancyMapOptions::Validate() const {
   if (absl::Status status = sensor.Validate(); !status.ok()) return status;
+  if (absl::Status status = classes.Validate(); !status.ok()) return status;
   if (absl::Status status = submap.Validate(); !status.ok()) return status;
   if (!(noise_variance > 0.0) || !Finite(noise_variance)) {
     return absl::InvalidArgumentError("noise_variance must be positive and finite");
@@ -140,7 +141,15 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::Create(OccupancyMapO
   gp_options.noise_variance = options.noise_variance;
   gp_options.quadrature = options.quadrature;
   auto prototype = std::make_unique<GaussianProcess>(std::move(*kernel), gp_options);
-  return std::unique_ptr<OccupancyMap>(new OccupancyMap(std::move(options), std::move(prototype)));
+  std::unique_ptr<ClassLayer> class_layer;
+  if (options.classes.num_classes > 0) {
+    absl::StatusOr<std::unique_ptr<ClassLayer>> layer = ClassLayer::Create(options.classes, options.tile_size);
+    if (!layer.ok()) return layer.status();
+    class_layer = std::move(*layer);
+  }
+  auto map = std::unique_ptr<OccupancyMap>(new OccupancyMap(std::move(options), std::move(prototype)));
+  map->class_layer_ = std::move(class_layer);
+  return map;
 }
 
 double OccupancyMap::SideAt(int level) const { return std::ldexp(options_.tile_size, -level); }
@@ -383,7 +392,32 @@ void OccupancyMap::AddToReservoir(const Observations& scan_observations) {
   if (slot < static_cast<std::uint64_t>(capacity)) reservoir_[slot] = scan_observations;
 }
 
+absl::Status OccupancyMap::CheckScan(const LaserScan& scan) const {
+  if (absl::Status status = scan.Validate(); !status.ok()) return status;
+  for (int c : scan.beam_classes) {
+    if (c == 0) continue;
+    if (class_layer_ == nullptr) {
+      return absl::InvalidArgumentError("the scan has beam classes but this map has none "
+                                        "(map.classes.num_classes is 0)");
+    }
+    if (c > options_.classes.num_classes) {
+      return absl::InvalidArgumentError("beam class " + std::to_string(c) + " above the map's " +
+                                        std::to_string(options_.classes.num_classes) + " classes");
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Eigen::MatrixXd> OccupancyMap::ClassProbabilities(
+    const Eigen::Ref<const Eigen::Matrix2Xd>& points) const {
+  if (class_layer_ == nullptr) {
+    return absl::FailedPreconditionError("this map has no classes (map.classes.num_classes is 0)");
+  }
+  return class_layer_->Query(points);
+}
+
 absl::StatusOr<InsertSummary> OccupancyMap::Insert(const LaserScan& scan) {
+  if (absl::Status status = CheckScan(scan); !status.ok()) return status;
   std::lock_guard writer(writer_mutex_);
   auto it = sensor_models_.try_emplace(scan.source_id, options_.sensor).first;
   absl::StatusOr<ScanObservations> converted = it->second.Convert(scan);
@@ -404,6 +438,21 @@ absl::StatusOr<InsertSummary> OccupancyMap::Insert(const LaserScan& scan) {
   absl::StatusOr<OfferSummary> offers = Offer(MakeCandidates(converted->observations));
   if (!offers.ok()) return offers.status();
   summary.offers = *offers;
+  if (class_layer_ != nullptr && !scan.beam_classes.empty()) {
+    // Labelled hits: valid returns of labelled beams, where the beam ended.
+    std::vector<double> xy;
+    std::vector<int> labels;
+    for (size_t i = 0; i < scan.ranges.size(); ++i) {
+      const double r = scan.ranges[i];
+      if (scan.beam_classes[i] == 0 || !Finite(r) || r < scan.range_min || r >= scan.range_max) continue;
+      const double angle = scan.pose.theta + scan.angle_min + static_cast<double>(i) * scan.angle_increment;
+      xy.push_back(scan.pose.x + r * std::cos(angle));
+      xy.push_back(scan.pose.y + r * std::sin(angle));
+      labels.push_back(scan.beam_classes[i] - 1);
+    }
+    const Eigen::Map<const Eigen::Matrix2Xd> points(xy.data(), 2, static_cast<Eigen::Index>(labels.size()));
+    if (absl::Status status = class_layer_->Add(points, labels); !status.ok()) return status;
+  }
   return summary;
 }
 
@@ -653,6 +702,7 @@ MapStatistics OccupancyMap::Statistics() const {
     stats.observations += tile->submap.size();
     ++stats.submaps;
   }
+  if (class_layer_ != nullptr) stats.labelled_hits = class_layer_->num_points();
   return stats;
 }
 
@@ -927,6 +977,7 @@ void OccupancyMap::Reset() {
     reservoir_seen_ = 0;
   }
   scans_ = scans_gated_ = beams_used_ = invalid_ = no_return_ = candidates_ = refused_full_ = 0;
+  if (class_layer_ != nullptr) class_layer_->Reset();
 }
 
 }  // namespace gpmap

@@ -7,6 +7,8 @@
 #include <benchmark/benchmark.h>
 
 #include "gpmap/gaussian_process.h"
+#include "gpmap/multiclass.h"
+#include "gpmap/non_stationary_kernel.h"
 #include "gpmap/observation_covariance.h"
 
 namespace gpmap {
@@ -207,6 +209,88 @@ void BM_LogMarginalLikelihoodAndGradient(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(gp.LogMarginalLikelihood(&gradient));
 }
 BENCHMARK(BM_LogMarginalLikelihoodAndGradient)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+
+// Section 2.6-2.7 models against the stationary binary GP at the same n (points only, one
+// Matern 3): fit (assemble + factorise), then the marginal likelihood with its gradient.
+std::unique_ptr<Kernel> MakeNonStationary(int support_points) {
+  Eigen::MatrixXd support(2, support_points);
+  std::mt19937 random(3);
+  std::uniform_real_distribution<double> coordinate(0, 30);
+  for (int k = 0; k < support_points; ++k) support.col(k) << coordinate(random), coordinate(random);
+  LengthScaleProcess process;
+  process.support = support;
+  process.log_lengths = Eigen::VectorXd::Zero(support_points);
+  process.kernel = MakeSquaredExponential(2, 5.0, 1.0);
+  auto base = MakeMatern3(2, 1.0, 1.0);
+  return std::move(*NonStationaryKernel::Create(static_cast<const StationaryKernel&>(*base), std::move(process)));
+}
+
+void BM_FitStationaryMatern3(benchmark::State& state) {
+  const Observations points = RandomPoints(static_cast<int>(state.range(0)), 11);
+  for (auto _ : state) {
+    GaussianProcess gp(MakeMatern3(2, 1.0, 1.0));
+    if (!gp.Fit(points).ok()) state.SkipWithError("fit failed");
+  }
+}
+BENCHMARK(BM_FitStationaryMatern3)->Arg(500)->Arg(1000)->Unit(benchmark::kMillisecond);
+
+void BM_FitNonStationaryMatern3(benchmark::State& state) {
+  const Observations points = RandomPoints(static_cast<int>(state.range(0)), 11);
+  for (auto _ : state) {
+    GaussianProcess gp(MakeNonStationary(static_cast<int>(state.range(1))));
+    if (!gp.Fit(points).ok()) state.SkipWithError("fit failed");
+  }
+}
+BENCHMARK(BM_FitNonStationaryMatern3)->Args({500, 25})->Args({1000, 25})->Unit(benchmark::kMillisecond);
+
+void BM_GradientStationaryMatern3(benchmark::State& state) {
+  GaussianProcess gp(MakeMatern3(2, 1.0, 1.0));
+  if (!gp.Fit(RandomPoints(static_cast<int>(state.range(0)), 11)).ok()) state.SkipWithError("fit failed");
+  Eigen::VectorXd gradient;
+  for (auto _ : state) benchmark::DoNotOptimize(gp.LogMarginalLikelihood(&gradient));
+}
+BENCHMARK(BM_GradientStationaryMatern3)->Arg(500)->Arg(1000)->Unit(benchmark::kMillisecond);
+
+void BM_GradientNonStationaryMatern3(benchmark::State& state) {
+  GaussianProcess gp(MakeNonStationary(static_cast<int>(state.range(1))));
+  if (!gp.Fit(RandomPoints(static_cast<int>(state.range(0)), 11)).ok()) state.SkipWithError("fit failed");
+  Eigen::VectorXd gradient;
+  for (auto _ : state) benchmark::DoNotOptimize(gp.LogMarginalLikelihood(&gradient));
+}
+BENCHMARK(BM_GradientNonStationaryMatern3)->Args({500, 25})->Args({1000, 25})->Unit(benchmark::kMillisecond);
+
+// Three classes at n points against the binary GP at the same n.
+void BM_FitMulticlass3(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const Observations points = RandomPoints(n, 12);
+  Eigen::MatrixXd inputs(2, n);
+  std::vector<int> labels(n);
+  for (int i = 0; i < n; ++i) {
+    inputs.col(i) << points.start(i)[0], points.start(i)[1];
+    labels[i] = i % 3;
+  }
+  for (auto _ : state) {
+    auto gp = MulticlassGaussianProcess::Create(*MakeMatern3(2, 1.0, 1.0), 3);
+    if (!gp->Fit(inputs, labels).ok()) state.SkipWithError("fit failed");
+  }
+}
+BENCHMARK(BM_FitMulticlass3)->Arg(500)->Arg(1000)->Unit(benchmark::kMillisecond);
+
+void BM_GradientMulticlass3(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const Observations points = RandomPoints(n, 12);
+  Eigen::MatrixXd inputs(2, n);
+  std::vector<int> labels(n);
+  for (int i = 0; i < n; ++i) {
+    inputs.col(i) << points.start(i)[0], points.start(i)[1];
+    labels[i] = i % 3;
+  }
+  auto gp = MulticlassGaussianProcess::Create(*MakeMatern3(2, 1.0, 1.0), 3);
+  if (!gp->Fit(inputs, labels).ok()) state.SkipWithError("fit failed");
+  Eigen::VectorXd gradient;
+  for (auto _ : state) benchmark::DoNotOptimize(gp->LogMarginalLikelihood(&gradient));
+}
+BENCHMARK(BM_GradientMulticlass3)->Arg(500)->Arg(1000)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace gpmap

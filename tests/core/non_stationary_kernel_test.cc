@@ -64,6 +64,9 @@ TEST(NonStationaryKernelTest, MatricesArePositiveSemiDefiniteAndGradientsMatchFi
       for (int j = 0; j < 40; ++j) k(i, j) = kernel->Evaluate(points.col(i).data(), points.col(j).data());
     }
     EXPECT_LT((k - k.transpose()).cwiseAbs().maxCoeff(), 1e-14);
+    Eigen::MatrixXd block = Eigen::MatrixXd::Zero(40, 40);
+    kernel->AddBlock(points, points, block);
+    EXPECT_LT((block - k).cwiseAbs().maxCoeff(), 1e-13);  // the vectorised path, same values
     EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(k).eigenvalues().minCoeff(), -1e-10);
     const Eigen::VectorXd x0 = kernel->GetParameters();
     std::vector<double> gradient(kernel->num_parameters());

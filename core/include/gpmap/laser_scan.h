@@ -28,11 +28,14 @@ struct LaserScan {
   double range_min = 0.0;       // metres; shorter readings are invalid
   double range_max = 0.0;       // metres; readings at or beyond it are "no return"
   std::vector<double> ranges;   // metres
+  // Empty, or one class per beam: 0 = no label, 1..C what the beam hit (wall, person, ...).
+  std::vector<int> beam_classes;
   std::string source_id;
   std::uint64_t seq = 0;
 
   // kInvalidArgument for a non-finite pose or angles, an empty scan, range_min < 0,
-  // range_max <= range_min, a zero angle increment, or a negative reading. NaN, infinite and
+  // range_max <= range_min, a zero angle increment, a negative reading, or beam_classes
+  // neither empty nor one per beam, or negative. NaN, infinite and
   // out-of-range readings are valid: the sensor model skips and counts them.
   absl::Status Validate() const;
 };

@@ -20,6 +20,12 @@
 //     occupied_threshold: 0.7
 //     free_threshold: 0.3
 //     training_reservoir_scans: 200
+//     classes:                # what occupies a point, from labelled beams (class_layer.h)
+//       num_classes: 0          # 0: off; 2..255
+//       kernel: "matern3(ell=0.5,sf2=1)"
+//       min_spacing: 0.1
+//       margin: 0.5
+//       max_points_per_tile: 200
 //     sensor:
 //       free_end_margin: 0.1
 //       usable_range: 0.0       # 0 drops no-return readings

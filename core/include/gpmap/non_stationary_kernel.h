@@ -65,6 +65,9 @@ class NonStationaryKernel : public Kernel {
   std::vector<std::string> ParameterNames() const override;
   double Evaluate(const double* a, const double* b) const override;
   double EvaluateWithGradient(const double* a, const double* b, double* gradient) const override;
+  // Local length scales once per column, not once per entry: O(n m) GP_l work for n columns.
+  void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a, const Eigen::Ref<const Eigen::MatrixXd>& b,
+                Eigen::Ref<Eigen::MatrixXd> out) const override;
   double CharacteristicLength() const override;
   double NegligibleDistance() const override;
   std::unique_ptr<Kernel> Clone() const override;

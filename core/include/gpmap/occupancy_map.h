@@ -53,6 +53,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "gpmap/class_layer.h"
 #include "gpmap/committee.h"
 #include "gpmap/gaussian_process.h"
 #include "gpmap/laser_scan.h"
@@ -100,6 +101,9 @@ struct OccupancyMapOptions {
   // this many inserted scans, before active sampling filtered them; 0 makes it sample the kept
   // observations of the submaps instead.
   int training_reservoir_scans = 200;
+  // What occupies a point, from beams with a class label (LaserScan::beam_classes): off unless
+  // classes.num_classes >= 2. See class_layer.h.
+  ClassLayerOptions classes;
 
   absl::Status Validate() const;
 };
@@ -135,6 +139,7 @@ struct MapStatistics {
   std::int64_t refused_full = 0;
   std::int64_t observations = 0;  // kept, over all submaps
   int submaps = 0;
+  std::int64_t labelled_hits = 0;  // kept by the class layer
 };
 
 struct OccupancyQueryResult {
@@ -231,9 +236,16 @@ class OccupancyMap {
   OccupancyMap& operator=(const OccupancyMap&) = delete;
 
   // Converts the scan with the sensor model of its source_id and offers the observations to
-  // the submaps. Errors: kInvalidArgument from LaserScan::Validate() (the map is unchanged);
-  // kFailedPrecondition if a factorisation failed (what was kept before stays).
+  // the submaps; labelled hits go to the class layer. Errors: CheckScan()'s (the map is
+  // unchanged); kFailedPrecondition if a factorisation failed (what was kept before stays).
   absl::StatusOr<InsertSummary> Insert(const LaserScan& scan);
+  // What Insert() would refuse: LaserScan::Validate(), beam classes above
+  // classes.num_classes, or any beam class on a map without classes (kInvalidArgument).
+  absl::Status CheckScan(const LaserScan& scan) const;
+  // P(class c | occupied) at each point, num_classes x m (NaN columns where no labelled hit is
+  // near). Errors: kFailedPrecondition for a map without classes; ClassLayer::Query()'s.
+  absl::StatusOr<Eigen::MatrixXd> ClassProbabilities(const Eigen::Ref<const Eigen::Matrix2Xd>& points) const;
+  int num_classes() const { return options_.classes.num_classes; }
   // Offers map-frame observations directly (2D; free beams as segments from the sensor).
   absl::StatusOr<OfferSummary> InsertObservations(const Observations& observations);
 
@@ -327,6 +339,7 @@ class OccupancyMap {
 
   std::atomic<std::int64_t> scans_{0}, scans_gated_{0}, beams_used_{0}, invalid_{0},
       no_return_{0}, candidates_{0}, refused_full_{0};
+  std::unique_ptr<ClassLayer> class_layer_;  // null without classes; thread-safe itself
 };
 
 }  // namespace gpmap
