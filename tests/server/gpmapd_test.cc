@@ -487,6 +487,47 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_EQ(gone.exit_code, 3) << gone.output;
 }
 
+// A map with classes (map.classes in the config): labelled beams streamed in, class
+// probabilities out, with the number of classes; unknown classes refused.
+TEST_F(GpmapdTest, LabelledScansGiveClassProbabilities) {
+  WriteConfig("map:\n  classes:\n    num_classes: 2\n");
+  auto daemon = StartDaemon(0, true);
+  MapClient client(daemon->address());
+  std::vector<v1::LaserScan> scans = SimulatedScans("robot", 30, 6);
+  for (v1::LaserScan& scan : scans) {
+    for (int i = 0; i < scan.ranges_size(); ++i) {
+      const double angle = scan.pose().theta() + scan.angle_min() + i * scan.angle_increment();
+      const bool hit = std::isfinite(scan.ranges(i)) && scan.ranges(i) < scan.range_max();
+      const double x = scan.pose().x() + scan.ranges(i) * std::cos(angle);
+      scan.add_beam_classes(hit ? (x < 5.0 ? 1 : 2) : 0);
+    }
+  }
+  auto stream = client.OpenScanStream();
+  for (const v1::LaserScan& scan : scans) ASSERT_TRUE(stream->Write(scan).ok());
+  ASSERT_TRUE(stream->Finish().ok());
+  EXPECT_GT(client.GetStats()->labelled_hits(), 100u);
+  v1::QueryPointsRequest request;
+  request.set_with_class_probabilities(true);
+  for (double x : {0.3, 9.7}) {  // beside the left wall and the right wall
+    v1::Point2D* point = request.add_points();
+    point->set_x(x);
+    point->set_y(5.0);
+  }
+  absl::StatusOr<v1::QueryPointsResponse> answer = client.QueryPoints(request);
+  ASSERT_TRUE(answer.ok()) << answer.status();
+  ASSERT_EQ(answer->num_classes(), 2u);
+  ASSERT_EQ(answer->class_probabilities_size(), 4);
+  // Softmax over latent values in about [-1, 1] (targets +-1, eq 2.71): 2 classes reach at most
+  // e / (e + 1/e) = 0.88. Measured: 0.70 for both.
+  EXPECT_GT(answer->class_probabilities(0), 0.6);  // point 0, class 1
+  EXPECT_GT(answer->class_probabilities(3), 0.6);  // point 1, class 2
+  EXPECT_NEAR(answer->class_probabilities(0) + answer->class_probabilities(1), 1.0, 1e-6);
+  v1::LaserScan unknown = scans[0];
+  unknown.set_seq(1000);
+  unknown.set_beam_classes(0, 3);
+  EXPECT_EQ(client.PushScan(unknown).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 // Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.
 TEST_F(GpmapdTest, ClientRetriesIdempotentCallsUntilTheServerIsBack) {
   auto daemon = StartDaemon();

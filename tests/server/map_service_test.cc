@@ -216,6 +216,17 @@ TEST_F(MapServiceTest, BadInputIsRefusedByCodeAndLeavesTheMapUnchanged) {
   grpc::ClientContext query_context;
   EXPECT_EQ(stub_->QueryPoints(&query_context, nan_point, &answer).error_code(),
             grpc::StatusCode::INVALID_ARGUMENT);
+  // Beam classes on a map without classes; class probabilities from it.
+  v1::PushScanRequest labelled = good;
+  labelled.mutable_scan()->set_seq(7);
+  for (int i = 0; i < labelled.scan().ranges_size(); ++i) labelled.mutable_scan()->add_beam_classes(1);
+  expect_code(labelled, grpc::StatusCode::INVALID_ARGUMENT);
+  v1::QueryPointsRequest with_classes;
+  with_classes.add_points()->set_x(1.0);
+  with_classes.set_with_class_probabilities(true);
+  grpc::ClientContext classes_context;
+  EXPECT_EQ(stub_->QueryPoints(&classes_context, with_classes, &answer).error_code(),
+            grpc::StatusCode::FAILED_PRECONDITION);
   // Unknown hyperparameter names.
   v1::SetHyperparametersRequest set;
   (*set.mutable_hyperparameters()->mutable_gp())["nonsense"] = 1.0;
