@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <memory>
 #include <optional>
+#include <shared_mutex>
 #include <string>
 #include <thread>
 
@@ -103,11 +104,13 @@ int Run(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(config.log_level));
   spdlog::flush_on(spdlog::level::info);
 
-  std::atomic<MapInstance*> ready_instance{nullptr};
+  // The instance the metrics read, under a lock so that a scrape never outlives it.
+  std::shared_mutex ready_mutex;
+  MapInstance* ready_instance = nullptr;
   ServerMetrics metrics([&]() -> std::optional<InstanceStatistics> {
-    MapInstance* instance = ready_instance.load();
-    if (instance == nullptr) return std::nullopt;
-    return instance->Statistics();
+    std::shared_lock lock(ready_mutex);
+    if (ready_instance == nullptr) return std::nullopt;
+    return ready_instance->Statistics();
   });
   if (!config.metrics_listen.empty()) {
     if (absl::Status status = metrics.Expose(config.metrics_listen); !status.ok()) {
@@ -190,7 +193,10 @@ int Run(int argc, char** argv) {
   }
   std::unique_ptr<MapInstance> instance = std::move(*opened);
   service.Attach(instance.get());
-  ready_instance = instance.get();
+  {
+    std::unique_lock lock(ready_mutex);
+    ready_instance = instance.get();
+  }
   health->SetServingStatus(true);
   health->SetServingStatus(service_name, true);
   const MapStatistics statistics = instance->map().Statistics();
@@ -212,7 +218,10 @@ int Run(int argc, char** argv) {
   server->Shutdown(std::chrono::system_clock::now() + grace);
   server->Wait();
   instance->Shutdown();
-  ready_instance = nullptr;
+  {
+    std::unique_lock lock(ready_mutex);
+    ready_instance = nullptr;
+  }
   const IngestCounters counters = instance->pipeline().counters();
   spdlog::info("stopped cleanly: {} scans committed by this process, {} duplicates", counters.committed,
                counters.duplicates);
