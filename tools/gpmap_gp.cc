@@ -156,16 +156,35 @@ int Fail(int code, const std::string& message) {
   return code;
 }
 
+// The training and test CSV files and the kernel, as every command reads them.
+struct Inputs {
+  gpmap::Observations train{1}, test{1};
+  std::unique_ptr<gpmap::Kernel> kernel;
+};
+
+// The error message, or "" on success.
+std::string LoadInputs(const Settings& settings, Inputs* inputs) {
+  auto train = gpmap::ReadObservationsCsvFile(settings.train, true);
+  if (!train.ok()) return std::string(train.status().message());
+  if (train->empty()) return settings.train + ": no training rows";
+  auto test = gpmap::ReadObservationsCsvFile(settings.test, false, train->dimension());
+  if (!test.ok()) return std::string(test.status().message());
+  auto kernel = gpmap::ParseKernelSpec(settings.kernel, train->dimension());
+  if (!kernel.ok()) return std::string(kernel.status().message());
+  inputs->train = std::move(*train);
+  inputs->test = std::move(*test);
+  inputs->kernel = std::move(*kernel);
+  return "";
+}
+
 // Reid's multi-class GP (thesis 2.7.1): one kernel structure, its parameters learned per class.
 int RunMulticlass(const Settings& settings) {
-  auto train = gpmap::ReadObservationsCsvFile(settings.train, true);
-  if (!train.ok()) return Fail(kExitBadInput, std::string(train.status().message()));
-  if (train->empty()) return Fail(kExitBadInput, settings.train + ": no training rows");
-  const int dimension = train->dimension();
-  auto test = gpmap::ReadObservationsCsvFile(settings.test, false, dimension);
-  if (!test.ok()) return Fail(kExitBadInput, std::string(test.status().message()));
-  auto kernel = gpmap::ParseKernelSpec(settings.kernel, dimension);
-  if (!kernel.ok()) return Fail(kExitBadInput, std::string(kernel.status().message()));
+  Inputs inputs;
+  if (std::string error = LoadInputs(settings, &inputs); !error.empty()) return Fail(kExitBadInput, error);
+  const int dimension = inputs.train.dimension();
+  const gpmap::Observations* train = &inputs.train;
+  const gpmap::Observations* test = &inputs.test;
+  std::unique_ptr<gpmap::Kernel>* kernel = &inputs.kernel;
   auto points_of = [](const gpmap::Observations& observations, const std::string& name,
                       Eigen::MatrixXd* points) -> std::string {
     points->resize(observations.dimension(), observations.size());
@@ -230,14 +249,12 @@ int RunMulticlass(const Settings& settings) {
 }
 
 int Run(const std::string& command, const Settings& settings) {
-  auto train = gpmap::ReadObservationsCsvFile(settings.train, true);
-  if (!train.ok()) return Fail(kExitBadInput, std::string(train.status().message()));
-  if (train->empty()) return Fail(kExitBadInput, settings.train + ": no training rows");
-  const int dimension = train->dimension();
-  auto test = gpmap::ReadObservationsCsvFile(settings.test, false, dimension);
-  if (!test.ok()) return Fail(kExitBadInput, std::string(test.status().message()));
-  auto kernel = gpmap::ParseKernelSpec(settings.kernel, dimension);
-  if (!kernel.ok()) return Fail(kExitBadInput, std::string(kernel.status().message()));
+  Inputs inputs;
+  if (std::string error = LoadInputs(settings, &inputs); !error.empty()) return Fail(kExitBadInput, error);
+  const int dimension = inputs.train.dimension();
+  const gpmap::Observations* train = &inputs.train;
+  const gpmap::Observations* test = &inputs.test;
+  std::unique_ptr<gpmap::Kernel>* kernel = &inputs.kernel;
   if (!(settings.noise >= 0) || !std::isfinite(settings.noise)) {
     return Fail(kExitBadInput, "--noise must be a finite variance >= 0");
   }

@@ -260,15 +260,21 @@ void BM_GradientNonStationaryMatern3(benchmark::State& state) {
 BENCHMARK(BM_GradientNonStationaryMatern3)->Args({500, 25})->Args({1000, 25})->Unit(benchmark::kMillisecond);
 
 // Three classes at n points against the binary GP at the same n.
+void ThreeClassPoints(int n, Eigen::MatrixXd* inputs, std::vector<int>* labels) {
+  const Observations points = RandomPoints(n, 12);
+  inputs->resize(2, n);
+  labels->resize(n);
+  for (int i = 0; i < n; ++i) {
+    inputs->col(i) << points.start(i)[0], points.start(i)[1];
+    (*labels)[i] = i % 3;
+  }
+}
+
 void BM_FitMulticlass3(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
-  const Observations points = RandomPoints(n, 12);
-  Eigen::MatrixXd inputs(2, n);
-  std::vector<int> labels(n);
-  for (int i = 0; i < n; ++i) {
-    inputs.col(i) << points.start(i)[0], points.start(i)[1];
-    labels[i] = i % 3;
-  }
+  Eigen::MatrixXd inputs;
+  std::vector<int> labels;
+  ThreeClassPoints(n, &inputs, &labels);
   for (auto _ : state) {
     auto gp = MulticlassGaussianProcess::Create(*MakeMatern3(2, 1.0, 1.0), 3);
     if (!gp->Fit(inputs, labels).ok()) state.SkipWithError("fit failed");
@@ -278,13 +284,9 @@ BENCHMARK(BM_FitMulticlass3)->Arg(500)->Arg(1000)->Unit(benchmark::kMillisecond)
 
 void BM_GradientMulticlass3(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
-  const Observations points = RandomPoints(n, 12);
-  Eigen::MatrixXd inputs(2, n);
-  std::vector<int> labels(n);
-  for (int i = 0; i < n; ++i) {
-    inputs.col(i) << points.start(i)[0], points.start(i)[1];
-    labels[i] = i % 3;
-  }
+  Eigen::MatrixXd inputs;
+  std::vector<int> labels;
+  ThreeClassPoints(n, &inputs, &labels);
   auto gp = MulticlassGaussianProcess::Create(*MakeMatern3(2, 1.0, 1.0), 3);
   if (!gp->Fit(inputs, labels).ok()) state.SkipWithError("fit failed");
   Eigen::VectorXd gradient;

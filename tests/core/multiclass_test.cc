@@ -56,6 +56,16 @@ MulticlassGaussianProcess ThreeClassGp(const std::vector<double>& ells) {
   return std::move(*gp);
 }
 
+// L-BFGS on eq 2.80, every parameter within [0.05, 20].
+OptimizerSummary LearnByEq280(MulticlassGaussianProcess* gp) {
+  MulticlassLikelihoodObjective objective(gp);
+  OptimizerOptions options;
+  options.max_evaluations = 150;
+  options.lower_bounds = Eigen::VectorXd::Constant(gp->num_hyperparameters(), std::log(0.05));
+  options.upper_bounds = Eigen::VectorXd::Constant(gp->num_hyperparameters(), std::log(20.0));
+  return Minimize(objective, gp->hyperparameters(), options);
+}
+
 TEST(MulticlassTest, CovarianceIsEq273PlusTheDiagonalDominanceCorrection) {
   MulticlassGaussianProcess gp = ThreeClassGp({0.5, 1.0, 2.0});
   EXPECT_EQ(gp.HyperparameterNames()[3], "class1.ell");
@@ -123,12 +133,7 @@ TEST(MulticlassTest, ThreeClassesLearnTheirOwnLengthScales) {
   ASSERT_TRUE(gp.Fit(train.points, train.labels).ok());
   const double accuracy_before = Accuracy(gp, test);
   const double objective_before = *gp.LogMarginalLikelihood();
-  MulticlassLikelihoodObjective objective(&gp);
-  OptimizerOptions options;
-  options.max_evaluations = 150;
-  options.lower_bounds = Eigen::VectorXd::Constant(6, std::log(0.05));
-  options.upper_bounds = Eigen::VectorXd::Constant(6, std::log(20.0));
-  const OptimizerSummary summary = Minimize(objective, gp.hyperparameters(), options);
+  const OptimizerSummary summary = LearnByEq280(&gp);
   ASSERT_TRUE(gp.SetHyperparameters(summary.x).ok());
   const double accuracy_after = Accuracy(gp, test);
   const double objective_after = *gp.LogMarginalLikelihood();
@@ -183,12 +188,7 @@ TEST(MulticlassTest, RingsAndCirclesOfSection512) {
   MulticlassGaussianProcess learned = ThreeClassGp({1.0, 1.0, 1.0});
   ASSERT_TRUE(learned.Fit(train.points, train.labels).ok());
   const double objective_before = *learned.LogMarginalLikelihood();
-  MulticlassLikelihoodObjective objective(&learned);
-  OptimizerOptions options;
-  options.max_evaluations = 150;
-  options.lower_bounds = Eigen::VectorXd::Constant(6, std::log(0.05));
-  options.upper_bounds = Eigen::VectorXd::Constant(6, std::log(20.0));
-  const OptimizerSummary summary = Minimize(objective, learned.hyperparameters(), options);
+  const OptimizerSummary summary = LearnByEq280(&learned);
   ASSERT_TRUE(learned.SetHyperparameters(summary.x).ok());
   EXPECT_GT(*learned.LogMarginalLikelihood(), objective_before);
   const auto by_likelihood = evaluate(learned, "eq 2.80");
