@@ -4,7 +4,7 @@
 //     health                      SERVING or NOT_SERVING
 //     push --log FILE [--source-id ID] [--rate HZ] [--max-scans N]
 //     train [--wait] [--sample-size N] [--optimizer NAME] [--max-evaluations N]
-//     query --points FILE --out FILE       lines "x y" in, "p mean var" out
+//     query --points FILE --out FILE [--classes]   lines "x y" in, "p mean var [c1 .. cN]" out
 //     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
 //     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
 //
@@ -138,7 +138,7 @@ int Train(MapClient& client, bool wait, int sample_size, const std::string& opti
 }
 
 int Query(MapClient& client, const std::string& points_path, const std::string& out_path,
-          int max_points) {
+          int max_points, bool with_classes) {
   absl::StatusOr<std::vector<double>> read = gpmap::tools::ReadPointsFile(points_path);
   if (!read.ok()) return Usage("query", std::string(read.status().message()));
   std::vector<std::pair<double, double>> points;
@@ -148,6 +148,7 @@ int Query(MapClient& client, const std::string& points_path, const std::string& 
   char buffer[96];
   for (size_t first = 0; first < points.size(); first += max_points) {
     gpmap::v1::QueryPointsRequest request;
+    request.set_with_class_probabilities(with_classes);
     const size_t last = std::min(points.size(), first + max_points);
     for (size_t i = first; i < last; ++i) {
       gpmap::v1::Point2D* point = request.add_points();
@@ -156,10 +157,16 @@ int Query(MapClient& client, const std::string& points_path, const std::string& 
     }
     absl::StatusOr<gpmap::v1::QueryPointsResponse> answer = client.QueryPoints(request);
     if (!answer.ok()) return Fail("query", answer.status());
+    const int classes = static_cast<int>(answer->num_classes());
     for (int i = 0; i < answer->probability_size(); ++i) {
-      std::snprintf(buffer, sizeof buffer, "%.9g %.9g %.9g\n", answer->probability(i), answer->mean(i),
+      std::snprintf(buffer, sizeof buffer, "%.9g %.9g %.9g", answer->probability(i), answer->mean(i),
                     answer->variance(i));
       out << buffer;
+      for (int c = 0; with_classes && c < classes; ++c) {
+        std::snprintf(buffer, sizeof buffer, " %.6g", answer->class_probabilities(i * classes + c));
+        out << buffer;
+      }
+      out << "\n";
     }
   }
   if (!out) return Usage("query", "cannot write " + out_path);
@@ -325,6 +332,9 @@ int main(int argc, char** argv) {
   query->add_option("--points", points_path, "input file")->required();
   query->add_option("--out", out_path, "output file")->required();
   query->add_option("--batch", max_points, "points per request")->check(CLI::PositiveNumber);
+  bool with_classes = false;
+  query->add_flag("--classes", with_classes,
+                  "also P(class c | occupied) for c = 1..N after 'p mean var' (maps with map.classes)");
   std::string bbox, grid_out, variance_out;
   double resolution = 0.1, occupied_threshold = 0.7, free_threshold = 0.3;
   auto* grid = app.add_subcommand("grid", "write the map over a box as PNG (classes) or PGM + map_server YAML");
@@ -361,7 +371,7 @@ int main(int argc, char** argv) {
   }
   if (push->parsed()) return Push(client, log, source_id, rate, max_scans);
   if (train->parsed()) return Train(client, wait, sample_size, optimizer, max_evaluations, train_timeout);
-  if (query->parsed()) return Query(client, points_path, out_path, max_points);
+  if (query->parsed()) return Query(client, points_path, out_path, max_points, with_classes);
   if (grid->parsed()) {
     return Grid(client, bbox, resolution, grid_out, variance_out, occupied_threshold, free_threshold);
   }

@@ -522,6 +522,19 @@ TEST_F(GpmapdTest, LabelledScansGiveClassProbabilities) {
   EXPECT_GT(answer->class_probabilities(0), 0.6);  // point 0, class 1
   EXPECT_GT(answer->class_probabilities(3), 0.6);  // point 1, class 2
   EXPECT_NEAR(answer->class_probabilities(0) + answer->class_probabilities(1), 1.0, 1e-6);
+  // gpmapctl query --classes appends them to each line.
+  {
+    std::ofstream points(directory_.File("class_points.txt"));
+    points << "0.3 5.0\n9.7 5.0\n";
+  }
+  auto query = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " query --classes --points " +
+                                            directory_.File("class_points.txt") + " --out " + directory_.File("classes.txt"));
+  ASSERT_EQ(query.exit_code, 0) << query.output;
+  std::ifstream lines(directory_.File("classes.txt"));
+  double p, mean, variance, class1, class2;
+  ASSERT_TRUE(lines >> p >> mean >> variance >> class1 >> class2);
+  EXPECT_NEAR(class1, answer->class_probabilities(0), 1e-5);
+  EXPECT_NEAR(class2, answer->class_probabilities(1), 1e-5);
   v1::LaserScan unknown = scans[0];
   unknown.set_seq(1000);
   unknown.set_beam_classes(0, 3);
