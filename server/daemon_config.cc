@@ -71,6 +71,8 @@ absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const Daem
       GPMAP_RETURN_IF_ERROR(training.Read("learn_kernel", &options.learn_kernel));
       GPMAP_RETURN_IF_ERROR(training.Read("learn_calibration", &options.learn_calibration));
       GPMAP_RETURN_IF_ERROR(training.Read("learn_noise", &options.learn_noise));
+      GPMAP_RETURN_IF_ERROR(training.Read("learn_classes", &options.learn_classes));
+      GPMAP_RETURN_IF_ERROR(training.Read("class_sample", &options.class_sample));
       GPMAP_RETURN_IF_ERROR(training.Read("max_alpha", &options.max_alpha));
       GPMAP_RETURN_IF_ERROR(training.Read("min_noise_variance", &options.min_noise_variance));
       GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
@@ -144,6 +146,8 @@ std::string DaemonConfigReference() {
   Line(&out, "  learn_kernel: true", "summed marginal likelihood (eq 2.52)");
   Line(&out, "  learn_calibration: true", "alpha, beta by LOO-CV (eq 2.39)");
   Line(&out, "  learn_noise: true");
+  Line(&out, "  learn_classes: true", "with map.classes: the class kernel by eq 2.80");
+  Line(&out, "  class_sample: " + std::to_string(t.class_sample));
   Line(&out, "  max_alpha: " + number(t.max_alpha));
   Line(&out, "  min_noise_variance: " + number(t.min_noise_variance));
   Line(&out, "  log_range: " + number(t.log_range), "kernel parameters stay within +-log_range of their start");

@@ -316,6 +316,7 @@ grpc::Status MapService::StartTraining(grpc::ServerContext*, const v1::StartTrai
   if (request->has_learn_kernel()) options.learn_kernel = request->learn_kernel();
   if (request->has_learn_calibration()) options.learn_calibration = request->learn_calibration();
   if (request->has_learn_noise()) options.learn_noise = request->learn_noise();
+  if (request->has_learn_classes()) options.learn_classes = request->learn_classes();
   if (request->max_evaluations() > 0) {
     options.optimizer.max_evaluations = static_cast<int>(request->max_evaluations());
   }

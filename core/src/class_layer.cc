@@ -2,7 +2,10 @@
 
 #include <cmath>
 #include <cstring>
+#include <algorithm>
 #include <limits>
+#include <numeric>
+#include <random>
 
 #include "gpmap/kernel_spec.h"
 
@@ -153,6 +156,37 @@ absl::Status ClassLayer::SetHyperparameters(const Eigen::VectorXd& hyperparamete
 Eigen::VectorXd ClassLayer::hyperparameters() const {
   std::lock_guard lock(mutex_);
   return prototype_.hyperparameters();
+}
+
+absl::StatusOr<MulticlassGaussianProcess> ClassLayer::SampleForLearning(int size, std::uint64_t seed) const {
+  std::vector<Eigen::Vector2d> points;
+  std::vector<int> labels;
+  MulticlassGaussianProcess gp = [&] {
+    std::lock_guard lock(mutex_);
+    for (const auto& [key, tile] : tiles_) {
+      points.insert(points.end(), tile.points.begin(), tile.points.end());
+      labels.insert(labels.end(), tile.labels.begin(), tile.labels.end());
+    }
+    return prototype_;
+  }();
+  std::vector<int> order(points.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937_64 random(seed);
+  std::shuffle(order.begin(), order.end(), random);
+  order.resize(std::min<size_t>(order.size(), static_cast<size_t>(std::max(size, 0))));
+  std::vector<int> sampled_labels;
+  Eigen::Matrix2Xd inputs(2, order.size());
+  for (size_t k = 0; k < order.size(); ++k) {
+    inputs.col(static_cast<Eigen::Index>(k)) = points[order[k]];
+    sampled_labels.push_back(labels[order[k]]);
+  }
+  const bool two_classes = std::any_of(sampled_labels.begin(), sampled_labels.end(),
+                                       [&](int label) { return label != sampled_labels.front(); });
+  if (sampled_labels.size() < 2 || !two_classes) {
+    return absl::FailedPreconditionError("fewer than two classes among the labelled hits");
+  }
+  if (absl::Status status = gp.Fit(inputs, sampled_labels); !status.ok()) return status;
+  return gp;
 }
 
 void ClassLayer::Reset() {

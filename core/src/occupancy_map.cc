@@ -113,9 +113,10 @@ absl::Status TrainingOptions::Validate() const {
   if (!(log_range > 0.0) || !Finite(log_range)) {
     return absl::InvalidArgumentError("log_range must be positive and finite");
   }
-  if (!learn_kernel && !learn_calibration) {
-    return absl::InvalidArgumentError("nothing to learn: enable learn_kernel or learn_calibration");
+  if (!learn_kernel && !learn_calibration && !learn_classes) {
+    return absl::InvalidArgumentError("nothing to learn: enable learn_kernel, learn_calibration or learn_classes");
   }
+  if (class_sample < 2) return absl::InvalidArgumentError("class_sample must be >= 2");
   return absl::OkStatus();
 }
 
@@ -950,6 +951,28 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
       learned.calibration = {summary.calibration.x[0], summary.calibration.x[1]};
     }
     report("calibration", 1.0);
+  }
+  if (options.learn_classes && class_layer_ != nullptr) {
+    // Eq 2.80 on a sample of the labelled hits; the layer's cached GPs are refitted lazily.
+    absl::StatusOr<MulticlassGaussianProcess> sample =
+        class_layer_->SampleForLearning(options.class_sample, options.seed);
+    if (sample.ok()) {
+      summary.sampled_labelled_hits = sample->num_observations();
+      MulticlassLikelihoodObjective likelihood(&*sample);
+      TrainingObjective objective(&likelihood, &options, "classes");
+      OptimizerOptions optimizer = options.optimizer;
+      const Eigen::VectorXd start = sample->hyperparameters();
+      optimizer.lower_bounds = start.array() - options.log_range;
+      optimizer.upper_bounds = start.array() + options.log_range;
+      summary.classes = Minimize(objective, start, optimizer);
+      if (objective.cancelled()) return cancelled;
+      if (summary.classes.x.size() == start.size()) {
+        if (absl::Status status = class_layer_->SetHyperparameters(summary.classes.x); !status.ok()) return status;
+      }
+      report("classes", 1.0);
+    } else if (sample.status().code() != absl::StatusCode::kFailedPrecondition) {
+      return sample.status();
+    }
   }
   summary.learning_seconds = Seconds(started);
   if (is_cancelled()) return cancelled;

@@ -124,6 +124,24 @@ TEST(ClassLayerTest, TheMapClassifiesHeldOutHitsOfLabelledScans) {
   }
   EXPECT_GT(known, 0.9 * truth.size());
   EXPECT_GT(right, 0.95 * known);
+  // Learning the class kernel by eq 2.80 (only that): a better objective, still right.
+  TrainingOptions training;
+  training.learn_kernel = false;
+  training.learn_calibration = false;
+  auto trained = map->Train(training);
+  ASSERT_TRUE(trained.ok()) << trained.status();
+  EXPECT_GT(trained->sampled_labelled_hits, 100);
+  EXPECT_LT(trained->classes.final_cost, trained->classes.initial_cost);
+  p = map->ClassProbabilities(points);
+  ASSERT_TRUE(p.ok());
+  right = 0;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    if (std::isnan((*p)(0, i))) continue;
+    Eigen::Index best;
+    p->col(i).maxCoeff(&best);
+    right += best == truth[i] ? 1 : 0;
+  }
+  EXPECT_GT(right, 0.95 * known);
   // The same map from its snapshot answers the same; Reset forgets the classes.
   auto restored = OccupancyMap::DeserializeSnapshot(map->SerializeSnapshot());
   ASSERT_TRUE(restored.ok()) << restored.status();

@@ -66,6 +66,10 @@ class ClassLayer {
   // Errors: kInvalidArgument for a wrong size or non-finite values.
   absl::Status SetHyperparameters(const Eigen::VectorXd& hyperparameters);
   Eigen::VectorXd hyperparameters() const;
+  // A multi-class GP at the current hyperparameters fitted to a uniform random sample of at
+  // most `size` kept hits, for learning them (eq 2.80). Errors: kFailedPrecondition with fewer
+  // than two hits or only one class among them; the fit's errors.
+  absl::StatusOr<MulticlassGaussianProcess> SampleForLearning(int size, std::uint64_t seed) const;
   void Reset();
 
   // Appends the kept hits and hyperparameters; Deserialize reads them back (same options).

@@ -197,6 +197,11 @@ struct TrainingOptions {
   // what active sampling keeps: learned values (0.01-0.06 on the shared datasets) need a
   // threshold below the thesis's 2 (see SubmapOptions::kl_threshold).
   bool learn_noise = true;
+  // With a class layer (OccupancyMapOptions::classes): its per-class kernel parameters by
+  // eq 2.80 on a uniform sample of at most class_sample labelled hits, each parameter within
+  // +-log_range of its start.
+  bool learn_classes = true;
+  int class_sample = 600;
   // Every log-space kernel hyperparameter stays within +-log_range of its start; a learned
   // noise variance within [min_noise_variance, 1]. The floor keeps active sampling selective: a
   // tiny noise makes every observation look informative, and the map keeps everything.
@@ -221,6 +226,8 @@ struct TrainingSummary {
   std::vector<std::string> parameter_names;  // of the GP hyperparameters
   OptimizerSummary kernel;       // empty unless learn_kernel
   OptimizerSummary calibration;  // empty unless learn_calibration
+  OptimizerSummary classes;      // empty unless learn_classes ran (a class layer with hits)
+  int sampled_labelled_hits = 0;
   int sampled_observations = 0;
   int sampled_submaps = 0;
   double learning_seconds = 0.0;
