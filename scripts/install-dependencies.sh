@@ -5,6 +5,7 @@ packages=(
   build-essential cmake pkg-config
   libeigen3-dev libtbb-dev libnlopt-cxx-dev libabsl-dev libcli11-dev libpng-dev zlib1g-dev libyaml-cpp-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto libsqlite3-dev
+  libspdlog-dev prometheus-cpp-dev libsystemd-dev
   libgtest-dev libgmock-dev libbenchmark-dev liboctomap-dev
 )
 sudo=""
