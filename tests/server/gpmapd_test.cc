@@ -75,12 +75,18 @@ class GpmapdTest : public ::testing::Test {
   void WriteConfig(const std::string& text) {
     std::ofstream(directory_.File("gpmapd.yaml")) << text;
   }
-  std::unique_ptr<DaemonProcess> StartDaemon(int port = 0, bool with_config = false) {
+  // Starts gpmapd and, unless told not to, waits until it is SERVING (it writes its port file
+  // before it has recovered its map, and answers UNAVAILABLE until then).
+  std::unique_ptr<DaemonProcess> StartDaemon(int port = 0, bool with_config = false, bool wait_serving = true) {
     std::vector<std::string> extra;
     if (with_config) extra = {"--config", directory_.File("gpmapd.yaml")};
     auto daemon = std::make_unique<DaemonProcess>(directory_.path(), extra);
     std::string error;
     EXPECT_TRUE(daemon->Start(port, &error)) << error;
+    if (wait_serving && daemon->port() > 0) {
+      MapClient probe(daemon->address(), {.deadline_seconds = 5, .max_attempts = 1});
+      WaitServing(probe);
+    }
     return daemon;
   }
   // Waits until gpmapd reports SERVING.
@@ -259,7 +265,7 @@ TEST_F(GpmapdTest, KillNineMidStreamLosesNoAcknowledgedScanAndDoublesNone) {
     acknowledged_at_kill = stream->acknowledged();
     killed = true;
     // Restart on the same port: NOT_SERVING and UNAVAILABLE while the store replays.
-    restarted = StartDaemon(port, true);
+    restarted = StartDaemon(port, true, /*wait_serving=*/false);
     MapClient probe(restarted->address(), {.max_attempts = 1});
     absl::StatusOr<bool> serving = probe.Health();
     if (serving.ok() && !*serving) {
