@@ -28,10 +28,11 @@ MulticlassGaussianProcess::MulticlassGaussianProcess(const MulticlassGaussianPro
       inputs_(other.inputs_),
       labels_(other.labels_),
       covariance_(other.covariance_),
-      factor_(other.factor_),
       alpha_(other.alpha_),
       targets_(other.targets_),
       fitted_(other.fitted_) {
+  // An Eigen::LLT that never computed holds an uninitialised status: copy only a real factor.
+  if (fitted_) factor_ = other.factor_;
   RebuildPairKernels();
 }
 
