@@ -73,6 +73,7 @@ absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const Daem
       GPMAP_RETURN_IF_ERROR(training.Read("learn_noise", &options.learn_noise));
       GPMAP_RETURN_IF_ERROR(training.Read("learn_classes", &options.learn_classes));
       GPMAP_RETURN_IF_ERROR(training.Read("class_sample", &options.class_sample));
+      GPMAP_RETURN_IF_ERROR(training.Read("learn_length_scales", &options.learn_length_scales));
       GPMAP_RETURN_IF_ERROR(training.Read("max_alpha", &options.max_alpha));
       GPMAP_RETURN_IF_ERROR(training.Read("min_noise_variance", &options.min_noise_variance));
       GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
@@ -148,6 +149,7 @@ std::string DaemonConfigReference() {
   Line(&out, "  learn_noise: true");
   Line(&out, "  learn_classes: true", "with map.classes: the class kernel by eq 2.80");
   Line(&out, "  class_sample: " + std::to_string(t.class_sample));
+  Line(&out, "  learn_length_scales: true", "with map.non_stationary: each tile's field by eq 2.67");
   Line(&out, "  max_alpha: " + number(t.max_alpha));
   Line(&out, "  min_noise_variance: " + number(t.min_noise_variance));
   Line(&out, "  log_range: " + number(t.log_range), "kernel parameters stay within +-log_range of their start");
@@ -174,6 +176,18 @@ std::string DaemonConfigReference() {
   Line(&out, "    min_spacing: " + number(m.classes.min_spacing));
   Line(&out, "    margin: " + number(m.classes.margin));
   Line(&out, "    max_points_per_tile: " + std::to_string(m.classes.max_points_per_tile));
+  const NonStationaryMapOptions& n = m.non_stationary;
+  Line(&out, "  non_stationary:", "local length scales per tile, learned by training");
+  Line(&out, std::string("    enabled: ") + (n.enabled ? "true" : "false"),
+       "needs a single isotropic kernel and free_space points");
+  Line(&out, "    support_per_side: " + std::to_string(n.support_per_side), "support points per tile: its square");
+  Line(&out, "    prior_variance: " + number(n.prior_variance), "of the log-length offsets");
+  Line(&out, "    correlation_length: " + number(n.correlation_length), "metres, of the length process");
+  Line(&out, "    process_noise: " + number(n.process_noise));
+  Line(&out, "    max_log_offset: " + number(n.max_log_offset));
+  Line(&out, "    min_observations: " + std::to_string(n.min_observations));
+  Line(&out, "    max_observations: " + std::to_string(n.max_observations), "sampled per tile for learning");
+  Line(&out, "    max_evaluations: " + std::to_string(n.max_evaluations), "per tile");
   Line(&out, "  sensor:");
   Line(&out, "    free_end_margin: " + number(m.sensor.free_end_margin));
   Line(&out, "    usable_range: " + number(m.sensor.usable_range), "0 drops no-return readings");

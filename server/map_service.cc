@@ -31,6 +31,7 @@ void WriteTrainingStatus(const TrainingRun& run, v1::TrainingStatus* out) {
   if (run.state == TrainingState::kSucceeded) ToProto(run.after, run.parameter_names, out->mutable_after());
   for (const std::string& name : run.at_bounds) out->add_at_bounds(name);
   out->set_seconds(run.seconds);
+  out->set_length_scale_tiles(static_cast<std::uint32_t>(run.length_scale_tiles));
 }
 
 }  // namespace
@@ -317,6 +318,7 @@ grpc::Status MapService::StartTraining(grpc::ServerContext*, const v1::StartTrai
   if (request->has_learn_calibration()) options.learn_calibration = request->learn_calibration();
   if (request->has_learn_noise()) options.learn_noise = request->learn_noise();
   if (request->has_learn_classes()) options.learn_classes = request->learn_classes();
+  if (request->has_learn_length_scales()) options.learn_length_scales = request->learn_length_scales();
   if (request->max_evaluations() > 0) {
     options.optimizer.max_evaluations = static_cast<int>(request->max_evaluations());
   }

@@ -67,6 +67,7 @@ void TrainingJob::Run(TrainingOptions options, std::uint64_t id) {
     run->seconds = SecondsSince(started);
     if (summary.ok()) {
       run->after = summary->after;
+      run->length_scale_tiles = summary->length_scale_tiles;
       for (int index : summary->kernel.at_bounds) {
         if (index < static_cast<int>(summary->parameter_names.size())) {
           run->at_bounds.push_back(summary->parameter_names[index]);

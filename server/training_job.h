@@ -39,6 +39,7 @@ struct TrainingRun {
   std::vector<std::string> parameter_names;  // of the GP hyperparameters
   std::vector<std::string> at_bounds;        // names of parameters that ended on a bound
   double seconds = 0.0;                      // so far, or in all
+  int length_scale_tiles = 0;                // tiles whose length-scale field was learned
 };
 
 class TrainingJob {

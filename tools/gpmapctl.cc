@@ -131,6 +131,9 @@ int Train(MapClient& client, bool wait, int sample_size, const std::string& opti
   std::printf("training %llu succeeded in %.1f s\n", static_cast<unsigned long long>(status->training_id()),
               status->seconds());
   PrintHyperparameters(status->after());
+  if (status->length_scale_tiles() > 0) {
+    std::printf("local length scales learned in %u tiles\n", status->length_scale_tiles());
+  }
   for (const std::string& name : status->at_bounds()) {
     std::fprintf(stderr, "gpmapctl: train: note: %s ended on a bound of the optimiser\n", name.c_str());
   }

@@ -68,6 +68,21 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
     GPMAP_RETURN_IF_ERROR(classes.Read("max_points_per_tile", &options.classes.max_points_per_tile));
     GPMAP_RETURN_IF_ERROR(classes.CheckUnknown());
   }
+  if (const YAML::Node node = map.Child("non_stationary")) {
+    if (!node.IsMap()) return absl::InvalidArgumentError("map.non_stationary: must be a mapping");
+    YamlSection section(node, "map.non_stationary.");
+    NonStationaryMapOptions& n = options.non_stationary;
+    GPMAP_RETURN_IF_ERROR(section.Read("enabled", &n.enabled));
+    GPMAP_RETURN_IF_ERROR(section.Read("support_per_side", &n.support_per_side));
+    GPMAP_RETURN_IF_ERROR(section.Read("prior_variance", &n.prior_variance));
+    GPMAP_RETURN_IF_ERROR(section.Read("correlation_length", &n.correlation_length));
+    GPMAP_RETURN_IF_ERROR(section.Read("process_noise", &n.process_noise));
+    GPMAP_RETURN_IF_ERROR(section.Read("max_log_offset", &n.max_log_offset));
+    GPMAP_RETURN_IF_ERROR(section.Read("min_observations", &n.min_observations));
+    GPMAP_RETURN_IF_ERROR(section.Read("max_observations", &n.max_observations));
+    GPMAP_RETURN_IF_ERROR(section.Read("max_evaluations", &n.max_evaluations));
+    GPMAP_RETURN_IF_ERROR(section.CheckUnknown());
+  }
   GPMAP_RETURN_IF_ERROR(map.CheckUnknown());
   if (absl::Status status = options.Validate(); !status.ok()) {
     return absl::InvalidArgumentError("map: " + std::string(status.message()));

@@ -1,8 +1,9 @@
 // The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
 //
 //   "GPMAPSNP"            8 bytes
-//   version               u32 (kVersion; version 1, without classes, is read too; others are
-//                         refused with kUnimplemented)
+//   version               u32 (kVersion = 3; versions 1 (without classes) and 2 (without
+//                         length-scale fields) are read too; others are refused with
+//                         kUnimplemented)
 //   payload size          u64
 //   payload               options, hyperparameters, counters, submaps (below)
 //   checksum              u32 CRC-32 (zlib) of the payload
@@ -11,6 +12,8 @@
 //   options     the fields of OccupancyMapOptions in declaration order (strings as u32 length +
 //               bytes, enums and bools as u8, ints as i32)
 //   model       u32 count + f64 GP hyperparameters; f64 alpha, f64 beta
+//   fields      (version 3) u32 count, then per level-0 tile in key order: i32 x, i32 y, u32 m,
+//               m x f64 log-length offsets (local_length_scales.h)
 //   counters    7 x i64: scans, gated, beams used, invalid, no return, candidates, refused full
 //   submaps     u32 count, then per quadtree cell in key order: i32 level, i32 x, i32 y, u8 split
 //               (1: replaced by its children, holds no observations), observations
@@ -18,7 +21,10 @@
 //   classes     (version 2) when options.classes.num_classes > 0: ClassLayer::Serialize()
 //
 // options (version 2) end with the class layer's: i32 num_classes, string kernel, f64
-// min_spacing, f64 margin, i32 max_points_per_tile.
+// min_spacing, f64 margin, i32 max_points_per_tile; (version 3) then non_stationary's: u8
+// enabled, i32 support_per_side, f64 prior_variance, f64 correlation_length, f64
+// process_noise, f64 max_log_offset, i32 min_observations, i32 max_observations, i32
+// max_evaluations.
 //
 // observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
 // variance (-1 = the model's).
@@ -49,7 +55,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
 
 constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
-constexpr std::uint32_t kVersion = 2;
+constexpr std::uint32_t kVersion = 3;
 
 class Writer {
  public:
@@ -127,6 +133,16 @@ void PutOptions(const OccupancyMapOptions& o, Writer* w) {
   w->Put(o.classes.min_spacing);
   w->Put(o.classes.margin);
   w->Put<std::int32_t>(o.classes.max_points_per_tile);
+  const NonStationaryMapOptions& n = o.non_stationary;
+  w->Put<std::uint8_t>(n.enabled ? 1 : 0);
+  w->Put<std::int32_t>(n.support_per_side);
+  w->Put(n.prior_variance);
+  w->Put(n.correlation_length);
+  w->Put(n.process_noise);
+  w->Put(n.max_log_offset);
+  w->Put<std::int32_t>(n.min_observations);
+  w->Put<std::int32_t>(n.max_observations);
+  w->Put<std::int32_t>(n.max_evaluations);
 }
 
 void PutObservations(const Observations& o, Writer* w) {
@@ -190,6 +206,21 @@ bool GetOptions(Reader* r, std::uint32_t version, OccupancyMapOptions* o) {
     o->classes.num_classes = classes;
     o->classes.max_points_per_tile = max_points;
   }
+  if (version >= 3) {
+    NonStationaryMapOptions& n = o->non_stationary;
+    std::uint8_t enabled;
+    std::int32_t per_side, min_observations, max_observations, max_evaluations;
+    if (!r->Get(&enabled) || !r->Get(&per_side) || !r->Get(&n.prior_variance) || !r->Get(&n.correlation_length) ||
+        !r->Get(&n.process_noise) || !r->Get(&n.max_log_offset) || !r->Get(&min_observations) ||
+        !r->Get(&max_observations) || !r->Get(&max_evaluations)) {
+      return false;
+    }
+    n.enabled = enabled != 0;
+    n.support_per_side = per_side;
+    n.min_observations = min_observations;
+    n.max_observations = max_observations;
+    n.max_evaluations = max_evaluations;
+  }
   return true;
 }
 
@@ -210,11 +241,19 @@ std::uint32_t Checksum(std::string_view bytes) {
 std::string OccupancyMap::SerializeSnapshot() const {
   Writer payload;
   PutOptions(options_, &payload);
-  const MapHyperparameters h = hyperparameters();
-  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(h.gp.size()));
-  for (double v : h.gp) payload.Put(v);
-  payload.Put(h.calibration.alpha);
-  payload.Put(h.calibration.beta);
+  const std::shared_ptr<const Model> model = CurrentModel();
+  const Eigen::VectorXd gp = model->prototype->GetHyperparameters();
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(gp.size()));
+  for (double v : gp) payload.Put(v);
+  payload.Put(model->calibration.alpha);
+  payload.Put(model->calibration.beta);
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(model->fields.size()));
+  for (const auto& [tile, field] : model->fields) {
+    payload.Put<std::int32_t>(tile.first);
+    payload.Put<std::int32_t>(tile.second);
+    payload.Put<std::uint32_t>(static_cast<std::uint32_t>(field.log_offsets.size()));
+    for (double v : field.log_offsets) payload.Put(v);
+  }
   for (std::int64_t v : {scans_.load(), scans_gated_.load(), beams_used_.load(), invalid_.load(),
                          no_return_.load(), candidates_.load(), refused_full_.load()}) {
     payload.Put(v);
@@ -260,7 +299,7 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   std::uint32_t version;
   std::uint64_t size;
   header.Get(&version);
-  if (version != kVersion && version != 1) {
+  if (version < 1 || version > kVersion) {
     return absl::UnimplementedError("snapshot version " + std::to_string(version) +
                                     " is not supported (this build reads versions 1 to " +
                                     std::to_string(kVersion) + ")");
@@ -291,7 +330,28 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
     return absl::DataLossError("snapshot model is truncated");
   }
   OccupancyMap& m = **map;
-  if (absl::Status status = m.ApplyHyperparameters(h); !status.ok()) return status;
+  LengthScaleOffsets fields;
+  if (version >= 3) {
+    std::uint32_t field_count;
+    if (!r.Get(&field_count)) return absl::DataLossError("snapshot length-scale fields are truncated");
+    const std::uint32_t per_tile =
+        static_cast<std::uint32_t>(options.non_stationary.support_per_side * options.non_stationary.support_per_side);
+    if (field_count > 0 && !options.non_stationary.enabled) {
+      return absl::DataLossError("snapshot has length-scale fields but its map is stationary");
+    }
+    for (std::uint32_t f = 0; f < field_count; ++f) {
+      std::int32_t x, y;
+      std::uint32_t size;
+      if (!r.Get(&x) || !r.Get(&y) || !r.Get(&size)) return absl::DataLossError("snapshot length-scale field is truncated");
+      if (size != per_tile) return absl::DataLossError("snapshot length-scale field has the wrong size");
+      Eigen::VectorXd offsets(size);
+      for (std::uint32_t k = 0; k < size; ++k) {
+        if (!r.Get(&offsets[k])) return absl::DataLossError("snapshot length-scale field is truncated");
+      }
+      fields.emplace(std::pair<int, int>{x, y}, std::move(offsets));
+    }
+  }
+  if (absl::Status status = m.ApplyHyperparameters(h, &fields); !status.ok()) return status;
   std::int64_t counters[7];
   for (std::int64_t& c : counters) {
     if (!r.Get(&c)) return absl::DataLossError("snapshot counters are truncated");
@@ -343,7 +403,7 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   std::vector<absl::Status> statuses(contents.size());
   const std::shared_ptr<const Model> model = m.CurrentModel();
   tbb::parallel_for(0, static_cast<int>(contents.size()), [&](int t) {
-    Submap submap(*model->prototype, options.submap);
+    Submap submap(model->PrototypeFor(contents[t].first), options.submap);
     statuses[t] = submap.Load(contents[t].second);
     built[t] = std::make_shared<Tile>(contents[t].first, std::move(submap));
     built[t]->split = split[t];

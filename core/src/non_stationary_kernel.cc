@@ -138,19 +138,23 @@ double NonStationaryKernel::EvaluateWithGradient(const double* a, const double* 
 void NonStationaryKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                                    const Eigen::Ref<const Eigen::MatrixXd>& b,
                                    Eigen::Ref<Eigen::MatrixXd> out) const {
-  Eigen::VectorXd la(a.cols()), lb(b.cols());  // ell^2 per column
-  for (Eigen::Index i = 0; i < a.cols(); ++i) la[i] = std::exp(2.0 * LogLength(a.col(i).data(), nullptr));
-  for (Eigen::Index j = 0; j < b.cols(); ++j) lb[j] = std::exp(2.0 * LogLength(b.col(j).data(), nullptr));
-  const double half_d = 0.5 * dimension();
-  double unused;
-  for (Eigen::Index j = 0; j < b.cols(); ++j) {
-    for (Eigen::Index i = 0; i < a.cols(); ++i) {
-      const double s = la[i] + lb[j];
-      const double r2 = (a.col(i) - b.col(j)).squaredNorm();
-      out(i, j) += sf2_ * std::pow(2.0 * std::sqrt(la[i] * lb[j]) / s, half_d) *
-                   base_->EvaluateProfile(2.0 * r2 / s, &unused);
-    }
+  const Eigen::Index rows = a.cols(), cols = b.cols();
+  if (rows == 0 || cols == 0) return;
+  Eigen::ArrayXd la(rows), lb(cols);  // ell^2 per column
+  for (Eigen::Index i = 0; i < rows; ++i) la[i] = std::exp(2.0 * LogLength(a.col(i).data(), nullptr));
+  for (Eigen::Index j = 0; j < cols; ++j) lb[j] = std::exp(2.0 * LogLength(b.col(j).data(), nullptr));
+  // Whole-block arrays, so that the profile is evaluated vectorised as the stationary kernel's:
+  // s = ell_a^2 + ell_b^2, Q = 2 r^2 / s, prefactor (2 ell_a ell_b / s)^(d/2).
+  Eigen::ArrayXXd sum(rows, cols), squared(rows, cols);
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    sum.col(j) = la + lb[j];
+    squared.col(j) = (a.colwise() - b.col(j)).colwise().squaredNorm().transpose().array();
   }
+  Eigen::ArrayXXd prefactor = 2.0 * (la.matrix() * lb.matrix().transpose()).array().sqrt() / sum;
+  if (dimension() != 2) prefactor = prefactor.pow(0.5 * dimension());
+  Eigen::MatrixXd profile = Eigen::MatrixXd::Zero(rows, cols);
+  base_->AddProfile(2.0 * squared / sum, profile);  // base sf2 * g(Q)
+  out.array() += (sf2_ / base_->sf2()) * prefactor * profile.array();
 }
 
 double NonStationaryKernel::CharacteristicLength() const { return std::exp(lambda_.minCoeff()); }

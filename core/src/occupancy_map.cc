@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <optional>
 #include <random>
 
 #include <tbb/parallel_for.h>
@@ -22,6 +23,24 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 }
 
 bool Finite(double v) { return std::isfinite(v); }
+
+// Both labels, the rarer at least 5 %: where the occupancy does not change, a constant explains
+// the data and the marginal likelihood has nothing to learn from.
+bool HoldsBothLabels(const Observations& observations) {
+  int positives = 0;
+  for (int i = 0; i < observations.size(); ++i) positives += observations.target(i) > 0.0 ? 1 : 0;
+  return std::min(positives, observations.size() - positives) >= 0.05 * observations.size();
+}
+
+// `count` of the observations drawn without replacement, kept in their order.
+Observations RandomSubset(const Observations& observations, int count, std::mt19937_64& random) {
+  std::vector<int> indices(observations.size());
+  std::iota(indices.begin(), indices.end(), 0);
+  std::shuffle(indices.begin(), indices.end(), random);
+  indices.resize(std::min(count, observations.size()));
+  std::sort(indices.begin(), indices.end());
+  return observations.Subset(indices);
+}
 
 }  // namespace
 
@@ -58,6 +77,17 @@ absl::Status OccupancyMapOptions::Validate() const {
   }
   if (!(free_threshold >= 0.0 && free_threshold < occupied_threshold && occupied_threshold <= 1.0)) {
     return absl::InvalidArgumentError("thresholds must satisfy 0 <= free < occupied <= 1");
+  }
+  if (non_stationary.enabled) {
+    if (absl::Status status = non_stationary.Validate(); !status.ok()) return status;
+    if (free_space != FreeSpaceModel::kPoints) {
+      return absl::InvalidArgumentError("non_stationary needs free_space: points (the integral kernels "
+                                        "of line observations are stationary only)");
+    }
+    if (fusion == FusionKind::kFull) {
+      return absl::InvalidArgumentError("non_stationary needs slim or robust fusion (the full BCM "
+                                        "assumes one prior for all submaps)");
+    }
   }
   return absl::OkStatus();
 }
@@ -113,8 +143,9 @@ absl::Status TrainingOptions::Validate() const {
   if (!(log_range > 0.0) || !Finite(log_range)) {
     return absl::InvalidArgumentError("log_range must be positive and finite");
   }
-  if (!learn_kernel && !learn_calibration && !learn_classes) {
-    return absl::InvalidArgumentError("nothing to learn: enable learn_kernel, learn_calibration or learn_classes");
+  if (!learn_kernel && !learn_calibration && !learn_classes && !learn_length_scales) {
+    return absl::InvalidArgumentError(
+        "nothing to learn: enable learn_kernel, learn_calibration, learn_classes or learn_length_scales");
   }
   if (class_sample < 2) return absl::InvalidArgumentError("class_sample must be >= 2");
   return absl::OkStatus();
@@ -137,6 +168,13 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::Create(OccupancyMapO
   absl::StatusOr<std::unique_ptr<Kernel>> kernel = ParseKernelSpec(options.kernel, 2);
   if (!kernel.ok()) {
     return absl::InvalidArgumentError("kernel: " + std::string(kernel.status().message()));
+  }
+  if (options.non_stationary.enabled) {
+    const auto* stationary = dynamic_cast<const StationaryKernel*>(kernel->get());
+    if (stationary == nullptr || stationary->length_scale().kind() != LengthScale::Kind::kIsotropic) {
+      return absl::InvalidArgumentError("non_stationary needs a single isotropic stationary kernel, e.g. "
+                                        "matern3(ell=1.2,sf2=3), not " + options.kernel);
+    }
   }
   GaussianProcessOptions gp_options;
   gp_options.noise_variance = options.noise_variance;
@@ -285,7 +323,7 @@ std::vector<OccupancyMap::Batch> OccupancyMap::GroupByLeaf(const Observations& c
     std::shared_ptr<Tile> owner;
     if (leaf == nullptr) {
       const TileKey key = KeyAt(0, x, y);
-      owner = std::make_shared<Tile>(key, Submap(*model_->prototype, options_.submap));
+      owner = std::make_shared<Tile>(key, Submap(model_->PrototypeFor(key), options_.submap));
       tiles_.emplace(key, owner);
       leaf = owner.get();
     }
@@ -320,17 +358,17 @@ absl::Status OccupancyMap::SplitLeaf(const std::shared_ptr<Tile>& leaf) {
   std::array<std::shared_ptr<Tile>, 4> children;
   std::array<absl::Status, 4> statuses;
   tbb::parallel_for(0, 4, [&](int c) {
-    Submap submap(*model->prototype, options_.submap);
+    const TileKey child{key.level + 1, 2 * key.x + c % 2, 2 * key.y + c / 2};
+    Submap submap(model->PrototypeFor(child), options_.submap);
     statuses[c] = submap.Load(parts[c]);
-    children[c] = std::make_shared<Tile>(
-        TileKey{key.level + 1, 2 * key.x + c % 2, 2 * key.y + c / 2}, std::move(submap));
+    children[c] = std::make_shared<Tile>(child, std::move(submap));
   });
   for (const absl::Status& status : statuses) {
     if (!status.ok()) return status;
   }
   // A marker without observations replaces the leaf in the index; the leaf itself is freed
   // when the last query holding it is done.
-  auto marker = std::make_shared<Tile>(key, Submap(*model->prototype, options_.submap));
+  auto marker = std::make_shared<Tile>(key, Submap(model->PrototypeFor(key), options_.submap));
   marker->split = true;
   std::unique_lock lock(index_mutex_);
   for (std::shared_ptr<Tile>& child : children) tiles_[child->key] = std::move(child);
@@ -649,6 +687,31 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& gri
   return result;
 }
 
+std::vector<TileLengthScales> OccupancyMap::LengthScaleFields() const {
+  std::vector<TileLengthScales> out;
+  for (const auto& [tile, field] : CurrentModel()->fields) out.push_back({tile.first, tile.second, field.log_offsets});
+  return out;
+}
+
+absl::StatusOr<Eigen::VectorXd> OccupancyMap::LocalLengthScales(
+    const Eigen::Ref<const Eigen::Matrix2Xd>& points) const {
+  if (!options_.non_stationary.enabled) {
+    return absl::FailedPreconditionError("this map is stationary (map.non_stationary.enabled is false)");
+  }
+  if (!points.allFinite()) return absl::InvalidArgumentError("points must be finite");
+  std::shared_ptr<const Model> model = CurrentModel();
+  const auto& base = static_cast<const StationaryKernel&>(model->prototype->kernel());
+  Eigen::VectorXd lengths(points.cols());
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    const TileKey key = KeyAt(0, points(0, i), points(1, i));
+    auto it = model->fields.find({key.x, key.y});
+    lengths[i] = it == model->fields.end()
+                     ? base.length_scale().ShortestLength()
+                     : static_cast<const NonStationaryKernel&>(it->second.prototype->kernel()).LocalLength(points.col(i).data());
+  }
+  return lengths;
+}
+
 MapBounds OccupancyMap::Bounds() const {
   MapBounds bounds;
   for (const std::shared_ptr<Tile>& tile : AllTiles()) {
@@ -722,7 +785,8 @@ std::vector<std::string> OccupancyMap::HyperparameterNames() const {
   return names;
 }
 
-absl::Status OccupancyMap::ApplyHyperparameters(const MapHyperparameters& hyperparameters) {
+absl::Status OccupancyMap::ApplyHyperparameters(const MapHyperparameters& hyperparameters,
+                                                const LengthScaleOffsets* fields) {
   // Caller holds writer_mutex_.
   std::shared_ptr<const Model> current = CurrentModel();
   if (hyperparameters.gp.size() != current->prototype->num_hyperparameters()) {
@@ -740,6 +804,20 @@ absl::Status OccupancyMap::ApplyHyperparameters(const MapHyperparameters& hyperp
     return status;
   }
   model->calibration = hyperparameters.calibration;
+  LengthScaleOffsets kept;
+  if (fields == nullptr) {
+    for (const auto& [tile, field] : current->fields) kept.emplace(tile, field.log_offsets);
+    fields = &kept;
+  }
+  for (const auto& [tile, offsets] : *fields) {
+    const double side = options_.tile_size;
+    absl::StatusOr<std::unique_ptr<NonStationaryKernel>> kernel =
+        MakeTileKernel(static_cast<const StationaryKernel&>(model->prototype->kernel()), options_.non_stationary,
+                       tile.first * side, tile.second * side, side, offsets);
+    if (!kernel.ok()) return kernel.status();
+    model->fields.emplace(tile, Model::Field{offsets, std::make_unique<GaussianProcess>(
+                                                          std::move(*kernel), model->prototype->options())});
+  }
   // Refit each submap's observations under the new model outside the submaps' locks (only the
   // observations are copied; the old factor is not needed), then swap them in.
   const std::vector<std::shared_ptr<Tile>> tiles = AllTiles();
@@ -751,7 +829,7 @@ absl::Status OccupancyMap::ApplyHyperparameters(const MapHyperparameters& hyperp
       std::shared_lock lock(tiles[t]->mutex);
       observations = tiles[t]->submap.gp().observations();
     }
-    refactored[t] = std::make_unique<Submap>(*model->prototype, options_.submap);
+    refactored[t] = std::make_unique<Submap>(model->PrototypeFor(tiles[t]->key), options_.submap);
     statuses[t] = refactored[t]->Load(observations);
   });
   for (const absl::Status& status : statuses) {
@@ -833,6 +911,99 @@ class SummedMarginalLikelihood : public Objective {
 
 }  // namespace
 
+std::map<OccupancyMap::TileKey, Observations> OccupancyMap::ReservoirByTile() const {
+  std::vector<Observations> reservoir;
+  {
+    std::lock_guard lock(reservoir_mutex_);
+    reservoir = reservoir_;
+  }
+  std::map<TileKey, Observations> by_tile;
+  for (const Observations& scan : reservoir) {
+    const Observations candidates = MakeCandidates(scan);
+    for (int i = 0; i < candidates.size(); ++i) {
+      const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
+      const double y = 0.5 * (candidates.start(i)[1] + candidates.end(i)[1]);
+      by_tile.try_emplace(KeyAt(0, x, y), 2).first->second.AddFrom(candidates, i);
+    }
+  }
+  return by_tile;
+}
+
+absl::StatusOr<OccupancyMap::LengthScaleOffsets> OccupancyMap::LearnLengthScales(
+    const MapHyperparameters& learned, const TrainingOptions& options, TrainingSummary* summary) const {
+  const NonStationaryMapOptions& field_options = options_.non_stationary;
+  std::shared_ptr<const Model> model = CurrentModel();
+  // The stationary base with the hyperparameters just learned.
+  GaussianProcess base_gp(*model->prototype);
+  if (absl::Status status = base_gp.SetHyperparameters(learned.gp); !status.ok()) return status;
+  const auto& base = static_cast<const StationaryKernel&>(base_gp.kernel());
+  const double base_log_length = std::log(base.length_scale().ShortestLength());
+  // Per level-0 tile, the candidates of the training reservoir (a uniform sample of scans,
+  // before active sampling) or, without a reservoir, the kept observations of its leaves. The
+  // kept ones are what active sampling found informative, concentrated where occupancy changes:
+  // fields learned from them were worse on held-out beams (tests/bench/README.md).
+  std::map<TileKey, Observations> by_tile = ReservoirByTile();
+  if (by_tile.empty()) {
+    for (const std::shared_ptr<Tile>& tile : AllTiles()) {
+      std::shared_lock lock(tile->mutex);
+      const TileKey key{0, tile->key.x >> tile->key.level, tile->key.y >> tile->key.level};
+      by_tile.try_emplace(key, 2).first->second.Append(tile->submap.gp().observations());
+    }
+  }
+  LengthScaleOffsets fields;
+  for (const auto& [key, field] : model->fields) fields.emplace(key, field.log_offsets);
+  struct Job {
+    std::pair<int, int> tile;
+    Observations sample{2};
+    Eigen::VectorXd start;
+    OptimizerSummary result;
+  };
+  std::vector<Job> jobs;
+  std::mt19937_64 random(options.seed + 17);
+  const int m = field_options.support_per_side * field_options.support_per_side;
+  for (auto& [tile, all] : by_tile) {
+    const std::pair<int, int> key{tile.x, tile.y};
+    if (all.size() < field_options.min_observations || !HoldsBothLabels(all)) continue;
+    Job job;
+    job.tile = key;
+    job.sample = RandomSubset(all, field_options.max_observations, random);
+    auto previous = fields.find(key);
+    job.start = previous != fields.end() && previous->second.size() == m ? previous->second : Eigen::VectorXd::Zero(m);
+    jobs.push_back(std::move(job));
+  }
+  // Tiles in parallel, in rounds so that progress and cancellation come from this thread.
+  OptimizerOptions optimizer = options.optimizer;
+  optimizer.max_evaluations = field_options.max_evaluations;
+  optimizer.restarts = 0;
+  optimizer.lower_bounds = Eigen::VectorXd::Constant(m, -field_options.max_log_offset);
+  optimizer.upper_bounds = Eigen::VectorXd::Constant(m, field_options.max_log_offset);
+  const double side = options_.tile_size;
+  const double noise = base_gp.noise_variance();
+  constexpr int kRound = 32;
+  for (size_t begin = 0; begin < jobs.size(); begin += kRound) {
+    if (options.cancelled && options.cancelled()) return absl::CancelledError("training was cancelled");
+    const int end = static_cast<int>(std::min(jobs.size(), begin + kRound));
+    tbb::parallel_for(static_cast<int>(begin), end, [&](int j) {
+      Job& job = jobs[j];
+      TileLengthScaleObjective objective(
+          base, TileLengthScaleProcess(field_options, job.tile.first * side, job.tile.second * side, side,
+                                       base_log_length, {}),
+          job.sample, noise);
+      job.result = Minimize(objective, job.start, optimizer);
+    });
+    if (options.progress) options.progress("length_scales", static_cast<double>(end) / jobs.size());
+  }
+  for (const Job& job : jobs) {
+    if (job.result.x.size() != m || !job.result.x.allFinite() || !(job.result.final_cost <= job.result.initial_cost)) {
+      continue;  // keep the tile's previous field (or none) when its optimisation failed
+    }
+    fields[job.tile] = job.result.x;
+    ++summary->length_scale_tiles;
+    summary->length_scale_improvement += job.result.initial_cost - job.result.final_cost;
+  }
+  return fields;
+}
+
 absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& options) {
   if (absl::Status status = options.Validate(); !status.ok()) return status;
   auto report = [&](std::string_view stage, double fraction) {
@@ -846,52 +1017,31 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
   summary.parameter_names = HyperparameterNames();
   // Local groups of observations: the reservoir's candidates by level-0 tile, or the kept
   // observations of each submap.
-  std::vector<Observations> groups;
-  {
-    std::vector<Observations> reservoir;
-    {
-      std::lock_guard lock(reservoir_mutex_);
-      reservoir = reservoir_;
-    }
-    std::map<TileKey, Observations> by_tile;
-    for (const Observations& scan : reservoir) {
-      const Observations candidates = MakeCandidates(scan);
-      for (int i = 0; i < candidates.size(); ++i) {
-        const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
-        const double y = 0.5 * (candidates.start(i)[1] + candidates.end(i)[1]);
-        by_tile.try_emplace(KeyAt(0, x, y), 2).first->second.AddFrom(candidates, i);
-      }
-    }
-    for (auto& [key, group] : by_tile) groups.push_back(std::move(group));
-  }
+  std::vector<std::pair<TileKey, Observations>> groups;  // with the level-0 tile of each
+  for (auto& [key, group] : ReservoirByTile()) groups.emplace_back(key, std::move(group));
   if (groups.empty()) {
     for (const std::shared_ptr<Tile>& tile : AllTiles()) {
       std::shared_lock lock(tile->mutex);
-      groups.push_back(tile->submap.gp().observations());
+      groups.emplace_back(TileKey{0, tile->key.x >> tile->key.level, tile->key.y >> tile->key.level},
+                          tile->submap.gp().observations());
     }
   }
   std::mt19937_64 random(options.seed);
   std::shuffle(groups.begin(), groups.end(), random);
   std::shared_ptr<const Model> model = CurrentModel();
   std::vector<GaussianProcess> gps;
-  for (const Observations& all : groups) {
+  std::vector<TileKey> gp_tiles;
+  for (const auto& [tile, all] : groups) {
     if (summary.sampled_observations >= options.sample_size) break;
-    if (all.size() < 2) continue;
-    int positives = 0;
-    for (int i = 0; i < all.size(); ++i) positives += all.target(i) > 0.0 ? 1 : 0;
-    if (std::min(positives, all.size() - positives) < 0.05 * all.size()) continue;
-    std::vector<int> indices(all.size());
-    std::iota(indices.begin(), indices.end(), 0);
-    std::shuffle(indices.begin(), indices.end(), random);
-    const int take = std::min({static_cast<int>(indices.size()), options.max_per_submap,
-                               options.sample_size - summary.sampled_observations});
+    if (all.size() < 2 || !HoldsBothLabels(all)) continue;
+    const int take = std::min({all.size(), options.max_per_submap, options.sample_size - summary.sampled_observations});
     if (take < 2) break;
-    indices.resize(take);
-    std::sort(indices.begin(), indices.end());
+    const Observations sample = RandomSubset(all, take, random);
     gps.emplace_back(*model->prototype);
+    gp_tiles.push_back(tile);
     summary.sampled_observations += take;
     ++summary.sampled_submaps;
-    if (absl::Status status = gps.back().Fit(all.Subset(indices)); !status.ok()) return status;
+    if (absl::Status status = gps.back().Fit(sample); !status.ok()) return status;
   }
   if (gps.empty()) {
     return absl::FailedPreconditionError(
@@ -923,6 +1073,28 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
       if (absl::Status status = gp.SetHyperparameters(learned.gp); !status.ok()) return status;
     }
     report("kernel", 1.0);
+  }
+  std::optional<LengthScaleOffsets> fields;
+  if (options.learn_length_scales && options_.non_stationary.enabled) {
+    absl::StatusOr<LengthScaleOffsets> learned_fields = LearnLengthScales(learned, options, &summary);
+    if (!learned_fields.ok()) return learned_fields.status();
+    fields = std::move(*learned_fields);
+    report("length_scales", 1.0);
+    if (is_cancelled()) return cancelled;
+    // The calibration is learned for the kernels the submaps will use: each sampled local GP
+    // takes its tile's field.
+    for (size_t g = 0; g < gps.size(); ++g) {
+      auto field = fields->find({gp_tiles[g].x, gp_tiles[g].y});
+      if (field == fields->end()) continue;
+      absl::StatusOr<std::unique_ptr<NonStationaryKernel>> kernel =
+          MakeTileKernel(static_cast<const StationaryKernel&>(gps[g].kernel()), options_.non_stationary,
+                         gp_tiles[g].x * options_.tile_size, gp_tiles[g].y * options_.tile_size, options_.tile_size,
+                         field->second);
+      if (!kernel.ok()) return kernel.status();
+      GaussianProcess local(std::move(*kernel), gps[g].options());
+      if (absl::Status status = local.Fit(gps[g].observations()); !status.ok()) return status;
+      gps[g] = std::move(local);
+    }
   }
   if (options.learn_calibration) {
     // LOO-CV (eq 2.39) summed over the sampled local GPs, with the learned kernel.
@@ -979,7 +1151,9 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
   const auto refactor_started = std::chrono::steady_clock::now();
   {
     std::lock_guard writer(writer_mutex_);
-    if (absl::Status status = ApplyHyperparameters(learned); !status.ok()) return status;
+    if (absl::Status status = ApplyHyperparameters(learned, fields ? &*fields : nullptr); !status.ok()) {
+      return status;
+    }
   }
   summary.refactor_seconds = Seconds(refactor_started);
   summary.after = hyperparameters();

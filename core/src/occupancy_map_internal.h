@@ -2,7 +2,9 @@
 #ifndef GPMAP_OCCUPANCY_MAP_INTERNAL_H_
 #define GPMAP_OCCUPANCY_MAP_INTERNAL_H_
 
+#include <map>
 #include <memory>
+#include <utility>
 #include <shared_mutex>
 
 #include "gpmap/occupancy_map.h"
@@ -22,6 +24,21 @@ struct OccupancyMap::Tile {
 struct OccupancyMap::Model {
   std::unique_ptr<GaussianProcess> prototype;  // no observations; kernel + noise
   ProbitCalibration calibration;
+  // Non-stationary maps: per level-0 tile with a learned field, its offsets and a prototype
+  // with the tile's NonStationaryKernel (same noise as `prototype`).
+  struct Field {
+    Eigen::VectorXd log_offsets;
+    std::unique_ptr<GaussianProcess> prototype;
+  };
+  std::map<std::pair<int, int>, Field> fields;
+
+  // The prototype of the submaps of quadtree cell `key` (its level-0 tile's field, if any).
+  const GaussianProcess& PrototypeFor(const TileKey& key) const {
+    if (fields.empty()) return *prototype;
+    // Arithmetic shifts floor negative indices too (C++20).
+    auto it = fields.find({key.x >> key.level, key.y >> key.level});
+    return it == fields.end() ? *prototype : *it->second.prototype;
+  }
 };
 
 }  // namespace gpmap

@@ -3,7 +3,7 @@
 // Markdown table: AUC, NLL, ingest beams/s, query points/s, peak RSS.
 //
 //   compare_maps [--data DIR] [--seed N] [--dataset NAME]... [--config FILE]
-//                [--train-after N] [--usable-range R] [--no-octomap] [--no-gpmap]
+//                [--train-after N] [--retrain-at-end] [--usable-range R] [--no-octomap] [--no-gpmap]
 //                [--no-synthetic | --synthetic-only]
 //
 // gpmap: the map of --config (defaults otherwise), fed the training scans in order as the
@@ -11,6 +11,8 @@
 // OccupancyMap::Train (marginal likelihood for the kernel, LOO-CV for alpha and beta, on its
 // reservoir of scans), refactorises and goes on. Ingest beams/s excludes the training time,
 // which the notes give. Test points outside every submap get the prior, as any unobserved place.
+// --retrain-at-end trains once more after the last scan, kernel kept: the calibration and, for a
+// map with map.non_stationary, the length-scale fields of every tile the reservoir covers.
 //
 // OctoMap (liboctomap-dev): the training scans in the z = 0 plane at 0.05 / 0.1 / 0.2 m,
 // unknown = 0.5. --usable-range R > 0 inserts no-return readings as free space up to R for both
@@ -127,7 +129,7 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
                              const std::vector<int>& train,
                              const std::vector<gpmap::evaluation::TestPoint>& points,
                              const std::vector<int>& labels, const gpmap::OccupancyMapOptions& options,
-                             int train_after) {
+                             int train_after, bool retrain_at_end) {
   Row row;
   row.method = "gpmap";
   auto created = gpmap::OccupancyMap::Create(options);
@@ -167,6 +169,22 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
     return status;
   }
   row.beams_per_second = (beams_first + beams_rest) / (seconds_first + seconds_rest);
+  std::string fields;
+  if (retrain_at_end) {
+    // Once more after the last scan with the kernel kept: the calibration and, on a
+    // non-stationary map, the length-scale fields of every tile the reservoir now covers (the
+    // first training only saw the tiles of the first train_after scans).
+    gpmap::TrainingOptions again;
+    again.learn_kernel = again.learn_classes = false;
+    const auto start = std::chrono::steady_clock::now();
+    auto summary = map.Train(again);
+    if (!summary.ok()) return summary.status();
+    char buffer[200];
+    std::snprintf(buffer, sizeof(buffer), "; retrained at the end in %.1f s: alpha=%.3g beta=%.3g, %d length-scale fields",
+                  Since(start), summary->after.calibration.alpha, summary->after.calibration.beta,
+                  summary->length_scale_tiles);
+    fields = buffer;
+  }
   Eigen::Matrix2Xd xy(2, points.size());
   for (size_t i = 0; i < points.size(); ++i) xy.col(i) << points[i].x, points[i].y;
   const auto query_start = std::chrono::steady_clock::now();
@@ -181,7 +199,7 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
   std::snprintf(more, sizeof(more), "; kept %lld of %lld candidates in %d submaps (%lld refused full)",
                 static_cast<long long>(stats.observations), static_cast<long long>(stats.candidates),
                 stats.submaps, static_cast<long long>(stats.refused_full));
-  row.note = trained + more;
+  row.note = trained + more + fields;
   row.peak_mb = PeakRssMegabytes();
   return row;
 }
@@ -243,6 +261,7 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1;
   double usable_range = 0.0;
   int train_after = 200;
+  bool retrain_at_end = false;
   bool no_octomap = false, no_gpmap = false, no_synthetic = false, synthetic_only = false;
   std::vector<std::string> datasets = {"intel.gfs.log.gz", "fr079-complete.gfs.log.gz",
                                        "csail.corrected.log.gz"};
@@ -252,6 +271,8 @@ int main(int argc, char** argv) {
   app.add_option("--config", config, "gpmap YAML config (map: section)");
   app.add_option("--train-after", train_after,
                  "train the map's hyperparameters after this many scans (0: never)")->capture_default_str();
+  app.add_flag("--retrain-at-end", retrain_at_end,
+               "after the last scan, learn the calibration (and non-stationary fields) again");
   app.add_option("--usable-range", usable_range, "free space for no-return readings (0: drop)")
       ->capture_default_str();
   app.add_flag("--no-octomap", no_octomap, "skip OctoMap");
@@ -297,7 +318,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!no_gpmap) {
-      auto row = RunGpmap(*scans, split.train, points, labels, options, train_after);
+      auto row = RunGpmap(*scans, split.train, points, labels, options, train_after, retrain_at_end);
       if (!row.ok()) {
         std::fprintf(stderr, "compare_maps: gpmap on %s: %s\n", name.c_str(),
                      std::string(row.status().message()).c_str());
@@ -332,7 +353,7 @@ int main(int argc, char** argv) {
       }
     }
     if (!no_gpmap) {
-      auto row = RunGpmap(scans, all, points, labels, options, std::min(train_after, 50));
+      auto row = RunGpmap(scans, all, points, labels, options, std::min(train_after, 50), retrain_at_end);
       if (!row.ok()) {
         std::fprintf(stderr, "compare_maps: gpmap on the room: %s\n",
                      std::string(row.status().message()).c_str());

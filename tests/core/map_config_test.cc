@@ -56,6 +56,41 @@ map:
   EXPECT_EQ(options->sensor.min_travel, 0.5);
 }
 
+TEST(MapConfigTest, ReadsTheNonStationarySection) {
+  auto options = ParseMapConfig(R"yaml(
+map:
+  kernel: "matern5(ell=0.6,sf2=2)"
+  non_stationary:
+    enabled: true
+    support_per_side: 4
+    prior_variance: 0.3
+    correlation_length: 0.9
+    process_noise: 0.02
+    max_log_offset: 1.5
+    min_observations: 40
+    max_observations: 150
+    max_evaluations: 30
+)yaml");
+  ASSERT_TRUE(options.ok()) << options.status();
+  const NonStationaryMapOptions& n = options->non_stationary;
+  EXPECT_TRUE(n.enabled);
+  EXPECT_EQ(n.support_per_side, 4);
+  EXPECT_EQ(n.prior_variance, 0.3);
+  EXPECT_EQ(n.correlation_length, 0.9);
+  EXPECT_EQ(n.process_noise, 0.02);
+  EXPECT_EQ(n.max_log_offset, 1.5);
+  EXPECT_EQ(n.min_observations, 40);
+  EXPECT_EQ(n.max_observations, 150);
+  EXPECT_EQ(n.max_evaluations, 30);
+  EXPECT_FALSE(OccupancyMapOptions{}.non_stationary.enabled);
+  auto typo = ParseMapConfig("map:\n  non_stationary:\n    enable: true\n");
+  ASSERT_FALSE(typo.ok());
+  EXPECT_NE(typo.status().message().find("map.non_stationary.enable"), std::string::npos) << typo.status();
+  auto segments = ParseMapConfig("map:\n  free_space: segments\n  non_stationary: {enabled: true}\n");
+  ASSERT_FALSE(segments.ok());
+  EXPECT_NE(segments.status().message().find("free_space: points"), std::string::npos) << segments.status();
+}
+
 TEST(MapConfigTest, AbsentKeysKeepTheDefaults) {
   auto options = ParseMapConfig("map: {tile_size: 3.0}\n");
   ASSERT_TRUE(options.ok());

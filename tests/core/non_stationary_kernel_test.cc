@@ -67,6 +67,21 @@ TEST(NonStationaryKernelTest, MatricesArePositiveSemiDefiniteAndGradientsMatchFi
     Eigen::MatrixXd block = Eigen::MatrixXd::Zero(40, 40);
     kernel->AddBlock(points, points, block);
     EXPECT_LT((block - k).cwiseAbs().maxCoeff(), 1e-13);  // the vectorised path, same values
+    {
+      // A rectangular block, with sf2 moved away from the base kernel's.
+      auto moved = kernel->Clone();
+      Eigen::VectorXd parameters = moved->GetParameters();
+      parameters[0] += 0.4;
+      moved->SetParameters(parameters);
+      const Eigen::MatrixXd other = Eigen::MatrixXd::Random(2, 13) * 3.0;
+      Eigen::MatrixXd rectangle = Eigen::MatrixXd::Constant(40, 13, 1.0);
+      moved->AddBlock(points, other, rectangle);
+      for (int i = 0; i < 40; ++i) {
+        for (int j = 0; j < 13; ++j) {
+          EXPECT_NEAR(rectangle(i, j), 1.0 + moved->Evaluate(points.col(i).data(), other.col(j).data()), 1e-13);
+        }
+      }
+    }
     EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(k).eigenvalues().minCoeff(), -1e-10);
     const Eigen::VectorXd x0 = kernel->GetParameters();
     std::vector<double> gradient(kernel->num_parameters());

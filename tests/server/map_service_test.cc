@@ -32,8 +32,10 @@ std::vector<LaserScan> Scans(int poses) {
 
 class MapServiceTest : public ::testing::Test {
  protected:
-  void SetUp() override {
+  void SetUp() override { Start(OccupancyMapOptions()); }
+  void Start(const OccupancyMapOptions& map_options) {
     MapInstanceOptions options;
+    options.map = map_options;
     options.data_directory = directory_.File("data");
     options.snapshot_interval_seconds = 0.0;
     options.snapshot_every_scans = 0;
@@ -430,6 +432,54 @@ TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {
   auto reopened = Reopen();
   ASSERT_TRUE(reopened.ok()) << reopened.status();
   EXPECT_EQ((*reopened)->map().Statistics().scans, 3);
+}
+
+// A non-stationary map: StartTraining learns the tiles' length-scale fields (the status counts
+// them), and a restart recovers them from the snapshot taken after the training.
+class NonStationaryMapServiceTest : public MapServiceTest {
+ protected:
+  void SetUp() override {
+    OccupancyMapOptions options;
+    options.kernel = "matern3(ell=0.5,sf2=2)";
+    options.non_stationary.enabled = true;
+    Start(options);
+  }
+};
+
+TEST_F(NonStationaryMapServiceTest, TrainingLearnsFieldsThatARestartRecovers) {
+  PushAll(stub_.get(), Scans(40));
+  pipeline_->WaitIdle();
+  v1::StartTrainingRequest request;
+  request.set_learn_kernel(false);
+  request.set_learn_calibration(false);
+  v1::StartTrainingResponse started;
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::StartTraining, request, &started).ok());
+  v1::GetTrainingRequest wait;
+  wait.set_wait_seconds(60);
+  v1::TrainingStatus status;
+  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetTraining, wait, &status).ok());
+  ASSERT_EQ(status.state(), v1::TRAINING_STATE_SUCCEEDED) << status.error();
+  EXPECT_GE(status.length_scale_tiles(), 5u);
+  EXPECT_EQ(map_->LengthScaleFields().size(), status.length_scale_tiles());
+  EXPECT_EQ(status.after().alpha(), status.before().alpha());  // the calibration was not learned
+  auto answer = map_->Query(ProbePoints());
+  ASSERT_TRUE(answer.ok());
+  const std::vector<TileLengthScales> fields = map_->LengthScaleFields();
+
+  // learn_length_scales = false alone leaves nothing to learn.
+  request.set_learn_length_scales(false);
+  request.set_learn_classes(false);
+  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::StartTraining, request, &started).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+
+  auto reopened = Reopen();
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  const std::vector<TileLengthScales> recovered = (*reopened)->map().LengthScaleFields();
+  ASSERT_EQ(recovered.size(), fields.size());
+  for (size_t f = 0; f < fields.size(); ++f) EXPECT_EQ(recovered[f].log_offsets, fields[f].log_offsets);
+  auto again = (*reopened)->map().Query(ProbePoints());
+  ASSERT_TRUE(again.ok());
+  for (int i = 0; i < 60; ++i) EXPECT_NEAR(again->probability[i], answer->probability[i], 1e-9) << i;
 }
 
 TEST(MapServiceStartingTest, AnswersUnavailableUntilAttached) {

@@ -27,6 +27,14 @@
 // noise variance) and the probit calibration (alpha, beta). Defaults are the thesis's table 5.1
 // until Train() or SetHyperparameters() changes them; every submap is then refactorised.
 //
+// Non-stationary maps (options.non_stationary, local_length_scales.h): Train() also learns, for
+// every level-0 tile with enough observations in the training reservoir, a field of local
+// length scales by eq 2.67;
+// that tile's submaps (and its quadtree children) then use the Paciorek-Schervish kernel over
+// the map's stationary kernel. Tiles without a field use the stationary kernel, which is what a
+// zero field is. Needs a single isotropic stationary kernel, point free space and slim or
+// robust fusion (the full BCM assumes one prior shared by all experts).
+//
 // Thread-safety: every method may be called from any thread. Mutations (Insert, Train's final
 // step, SetHyperparameters, Reset) are serialised among themselves. Queries run concurrently
 // with each other and with mutations: each submap has a reader/writer lock held only while one
@@ -57,6 +65,7 @@
 #include "gpmap/committee.h"
 #include "gpmap/gaussian_process.h"
 #include "gpmap/laser_scan.h"
+#include "gpmap/local_length_scales.h"
 #include "gpmap/optimizer.h"
 #include "gpmap/probabilistic_least_squares.h"
 #include "gpmap/sensor_model.h"
@@ -104,6 +113,8 @@ struct OccupancyMapOptions {
   // What occupies a point, from beams with a class label (LaserScan::beam_classes): off unless
   // classes.num_classes >= 2. See class_layer.h.
   ClassLayerOptions classes;
+  // Local length scales per level-0 tile (see the file comment); off by default.
+  NonStationaryMapOptions non_stationary;
 
   absl::Status Validate() const;
 };
@@ -164,6 +175,13 @@ struct GridSpec {
   std::int64_t cells() const { return static_cast<std::int64_t>(width) * height; }
 };
 
+// A level-0 tile's learned length-scale field: log-length offsets from the shared length scale
+// at the support points of TileLengthScaleProcess() (row-major over the tile).
+struct TileLengthScales {
+  int tile_x = 0, tile_y = 0;
+  Eigen::VectorXd log_offsets;
+};
+
 struct MapBounds {
   bool empty = true;
   double min_x = 0.0, min_y = 0.0, max_x = 0.0, max_y = 0.0;  // of the kept observations
@@ -202,6 +220,12 @@ struct TrainingOptions {
   // +-log_range of its start.
   bool learn_classes = true;
   int class_sample = 600;
+  // With options.non_stationary.enabled: after the kernel and before the calibration, the
+  // length-scale field of every level-0 tile by eq 2.67 on a sample of its reservoir
+  // candidates (its kept observations without a reservoir; NonStationaryMapOptions bounds the
+  // work), with sf2 and the noise as just learned, each from the tile's current field. The
+  // calibration is then learned with those fields.
+  bool learn_length_scales = true;
   // Every log-space kernel hyperparameter stays within +-log_range of its start; a learned
   // noise variance within [min_noise_variance, 1]. The floor keeps active sampling selective: a
   // tiny noise makes every observation look informative, and the map keeps everything.
@@ -211,7 +235,7 @@ struct TrainingOptions {
   std::uint64_t seed = 1;
   // Called with a stage name and its fraction done, from the training thread: "sampled",
   // "kernel" and "calibration" (fraction = objective evaluations / max_evaluations while
-  // running, 1 at the end), "refactor".
+  // running, 1 at the end), "length_scales" (fraction of tiles done), "refactor".
   std::function<void(std::string_view stage, double fraction)> progress;
   // Polled between objective evaluations; once it returns true, the optimisers are steered to
   // stop (a flat objective) and Train() returns kCancelled without changing the map.
@@ -228,6 +252,8 @@ struct TrainingSummary {
   OptimizerSummary calibration;  // empty unless learn_calibration
   OptimizerSummary classes;      // empty unless learn_classes ran (a class layer with hits)
   int sampled_labelled_hits = 0;
+  int length_scale_tiles = 0;          // tiles whose field was learned
+  double length_scale_improvement = 0.0;  // eq 2.67 cost decrease, summed over those tiles
   int sampled_observations = 0;
   int sampled_submaps = 0;
   double learning_seconds = 0.0;
@@ -265,6 +291,12 @@ class OccupancyMap {
   // Probit and class of a fused latent estimate.
   double Probability(double mean, double variance) const;
   OccupancyClass Classify(double probability) const;
+
+  // Non-stationary maps: the learned fields, in tile order, and the local length scale (of the
+  // map's stationary kernel where no field is) at each point. Errors: kFailedPrecondition for a
+  // stationary map.
+  std::vector<TileLengthScales> LengthScaleFields() const;
+  absl::StatusOr<Eigen::VectorXd> LocalLengthScales(const Eigen::Ref<const Eigen::Matrix2Xd>& points) const;
 
   MapBounds Bounds() const;
   std::vector<SubmapInfo> Submaps() const;
@@ -329,7 +361,18 @@ class OccupancyMap {
   // The leaves (submaps holding observations), in key order.
   std::vector<std::shared_ptr<Tile>> AllTiles() const;
   std::shared_ptr<const Model> CurrentModel() const;
-  absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters);
+  // Level-0 tile (x, y) -> log-length offsets.
+  using LengthScaleOffsets = std::map<std::pair<int, int>, Eigen::VectorXd>;
+  // Publishes a new model and refactorises every submap with it; `fields` null keeps the
+  // current length-scale fields. Caller holds writer_mutex_.
+  absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters,
+                                    const LengthScaleOffsets* fields = nullptr);
+  // The training reservoir's scans as candidates, grouped by level-0 tile.
+  std::map<TileKey, Observations> ReservoirByTile() const;
+  // Eq 2.67 per level-0 tile (TrainingOptions::learn_length_scales).
+  absl::StatusOr<LengthScaleOffsets> LearnLengthScales(const MapHyperparameters& learned,
+                                                      const TrainingOptions& options,
+                                                      TrainingSummary* summary) const;
 
   const OccupancyMapOptions options_;
   mutable std::mutex writer_mutex_;  // serialises mutations
