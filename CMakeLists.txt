@@ -11,6 +11,10 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+# gpmap's libraries are static. Set as a cache entry first so that catkin's
+# option(BUILD_SHARED_LIBS ON), run by the ROS bridge's find_package calls, cannot turn it on.
+set(BUILD_SHARED_LIBS OFF CACHE BOOL "Build shared libraries (gpmap's are static)" FORCE)
+
 option(GPMAP_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GPMAP_BUILD_BENCHMARKS "Build the Google Benchmark programs in tests/bench" ON)
 option(GPMAP_ASSERTIONS "Keep assert()/eigen_assert checks in optimised builds" ON)

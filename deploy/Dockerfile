@@ -6,9 +6,10 @@ RUN apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-ins
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY scripts/install-dependencies.sh scripts/
-RUN bash scripts/install-dependencies.sh
+# gpmapd does not need ROS: the image leaves the bridge (client/ros) out.
+RUN GPMAP_WITHOUT_ROS=1 bash scripts/install-dependencies.sh
 COPY . .
-RUN cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DGPMAP_NATIVE=OFF -DGPMAP_BUILD_TESTS=OFF -DGPMAP_BUILD_BENCHMARKS=OFF \
+RUN cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DGPMAP_NATIVE=OFF -DGPMAP_BUILD_TESTS=OFF -DGPMAP_BUILD_BENCHMARKS=OFF -DGPMAP_WITH_ROS=OFF \
     && cmake --build build -j"$(nproc)" --target gpmapd gpmapctl \
     && cmake --install build --component runtime --prefix /opt/gpmap
 

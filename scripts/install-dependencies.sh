@@ -8,6 +8,14 @@ packages=(
   libspdlog-dev prometheus-cpp-dev libsystemd-dev
   libgtest-dev libgmock-dev libbenchmark-dev liboctomap-dev
 )
+# The ROS 1 bridge (client/ros) and its tests; GPMAP_WITHOUT_ROS=1 leaves them out (the
+# build then skips the bridge, as it does wherever ROS is missing).
+if [ "${GPMAP_WITHOUT_ROS:-0}" != "1" ]; then
+  packages+=(
+    ros-core catkin libroscpp-dev librosbag-dev python3-rosbag libsensor-msgs-dev libnav-msgs-dev
+    libgeometry-msgs-dev libstd-srvs-dev libtf2-ros-dev libtf2-msgs-dev
+  )
+fi
 sudo=""
 if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
 missing=()

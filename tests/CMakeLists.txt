@@ -64,3 +64,24 @@ gpmap_test(non_stationary_kernel_test core/non_stationary_kernel_test.cc)
 gpmap_test(local_length_scales_test core/local_length_scales_test.cc)
 gpmap_test(non_stationary_map_test core/non_stationary_map_test.cc)
 gpmap_test(class_layer_test core/class_layer_test.cc)
+
+# The ROS bridge (client/ros) against roscore, rosbag play and real gpmapd processes. Built as
+# C++17 like the bridge; where ROS is not installed, one test says so and is skipped.
+if(GPMAP_ROS_FOUND)
+  add_executable(ros_bridge_test ros/ros_bridge_test.cc)
+  set_target_properties(ros_bridge_test PROPERTIES CXX_STANDARD 17)
+  target_link_libraries(ros_bridge_test PRIVATE gpmap::ros gpmap::core GTest::gtest)
+  target_include_directories(ros_bridge_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/server)
+  target_compile_definitions(ros_bridge_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd>"
+                             GPMAPCTL_BINARY="$<TARGET_FILE:gpmapctl>"
+                             GPMAP_REPLAY_BINARY="$<TARGET_FILE:gpmap-replay>"
+                             GPMAP_ROS_BRIDGE_BINARY="$<TARGET_FILE:gpmap_ros_bridge>"
+                             GPMAP_CARMEN_TO_BAG_BINARY="$<TARGET_FILE:gpmap-carmen-to-bag>"
+                             GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+  add_dependencies(ros_bridge_test gpmapd gpmapctl gpmap-replay gpmap_ros_bridge gpmap-carmen-to-bag)
+  gtest_discover_tests(ros_bridge_test DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+else()
+  add_test(NAME RosBridgeTest.SkippedWithoutRos
+           COMMAND sh -c "echo 'skipped: ROS 1 is not installed (ros-core, libroscpp-dev, librosbag-dev, ...); scripts/install-dependencies.sh installs it'; exit 77")
+  set_tests_properties(RosBridgeTest.SkippedWithoutRos PROPERTIES SKIP_RETURN_CODE 77)
+endif()

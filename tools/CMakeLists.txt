@@ -15,3 +15,9 @@ add_executable(gpmapctl gpmapctl.cc)
 target_link_libraries(gpmapctl PRIVATE gpmap::client gpmap::conversions CLI11::CLI11)
 
 install(TARGETS gpmapctl gpmap-replay gpmap-sim gpmap-gp RUNTIME DESTINATION bin COMPONENT runtime)
+
+# gpmapctl push --bag: with the ROS bridge's bag reading when ROS was found (client/ros).
+if(TARGET gpmap::ros)
+  target_link_libraries(gpmapctl PRIVATE gpmap::ros)
+  target_compile_definitions(gpmapctl PRIVATE GPMAP_WITH_ROS_BAGS)
+endif()

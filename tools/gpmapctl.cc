@@ -2,7 +2,8 @@
 //
 //   gpmapctl [--server HOST:PORT] [--timeout S] COMMAND ...
 //     health                      SERVING or NOT_SERVING
-//     push --log FILE [--source-id ID] [--rate HZ] [--max-scans N]
+//     push --log FILE | --bag FILE [--topic T] [--tf | --odom T] [--fixed-frame F]
+//          [--source-id ID] [--rate HZ] [--max-scans N]
 //     train [--wait] [--sample-size N] [--optimizer NAME] [--max-evaluations N]
 //     query --points FILE --out FILE [--classes]   lines "x y" in, "p mean var [c1 .. cN]" out
 //     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
@@ -35,6 +36,9 @@
 #include "gpmap_client.h"
 #include "points_file.h"
 #include "progress_bar.h"
+#ifdef GPMAP_WITH_ROS_BAGS
+#include "bag_scans.h"
+#endif
 
 namespace {
 
@@ -78,10 +82,46 @@ void PrintHyperparameters(const gpmap::v1::Hyperparameters& h) {
   std::printf("alpha %.17g\nbeta %.17g\n", h.alpha(), h.beta());
 }
 
-int Push(MapClient& client, const std::string& log, const std::string& source_id, double rate, long max_scans) {
+// Where push takes its scans from.
+struct PushSource {
+  std::string log;          // a CARMEN log, or
+  std::string bag;          // a rosbag (needs the ROS build)
+  std::string topic = "/scan";
+  std::string odometry_topic;  // empty: poses from /tf
+  std::string fixed_frame = "map";
+  std::string source_id = "robot";
+};
+
+absl::StatusOr<std::vector<gpmap::v1::LaserScan>> LoadScans(const PushSource& source) {
+  std::vector<gpmap::v1::LaserScan> wire;
+  if (!source.bag.empty()) {
+#ifdef GPMAP_WITH_ROS_BAGS
+    gpmap::ros_bridge::BagReadOptions read;
+    read.scan_topic = source.topic;
+    read.odometry_topic = source.odometry_topic;
+    read.fixed_frame = source.fixed_frame;
+    read.source_id = source.source_id;
+    absl::StatusOr<gpmap::ros_bridge::BagScans> bag = gpmap::ros_bridge::ReadBagScans(source.bag, read);
+    if (!bag.ok()) return bag.status();
+    std::fprintf(stderr, "gpmapctl: push: %s: %lld LaserScan messages, %lld without a transform and %lld out of order (dropped)\n",
+                 source.bag.c_str(), static_cast<long long>(bag->laser_messages),
+                 static_cast<long long>(bag->dropped_no_transform), static_cast<long long>(bag->dropped_out_of_order));
+    return std::move(bag->scans);
+#else
+    return absl::UnimplementedError("this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
+#endif
+  }
   gpmap::CarmenReadOptions read;
-  read.source_id = source_id;
-  absl::StatusOr<std::vector<gpmap::LaserScan>> scans = gpmap::ReadCarmenLog(log, read);
+  read.source_id = source.source_id;
+  absl::StatusOr<std::vector<gpmap::LaserScan>> scans = gpmap::ReadCarmenLog(source.log, read);
+  if (!scans.ok()) return scans.status();
+  wire.resize(scans->size());
+  for (size_t s = 0; s < scans->size(); ++s) gpmap::server::ToProto((*scans)[s], &wire[s]);
+  return wire;
+}
+
+int Push(MapClient& client, const PushSource& source, double rate, long max_scans) {
+  absl::StatusOr<std::vector<gpmap::v1::LaserScan>> scans = LoadScans(source);
   if (!scans.ok()) return Usage("push", std::string(scans.status().message()));
   const long total = max_scans > 0 ? std::min<long>(max_scans, scans->size()) : scans->size();
   auto stream = client.OpenScanStream();
@@ -92,9 +132,7 @@ int Push(MapClient& client, const std::string& log, const std::string& source_id
       std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                                 std::chrono::duration<double>(s / rate)));
     }
-    gpmap::v1::LaserScan wire;
-    gpmap::server::ToProto((*scans)[s], &wire);
-    if (absl::Status status = stream->Write(std::move(wire)); !status.ok()) return Fail("push", status);
+    if (absl::Status status = stream->Write(std::move((*scans)[s])); !status.ok()) return Fail("push", status);
     bar.Update(s + 1, std::to_string(stream->acknowledged()) + " acknowledged");
   }
   const absl::Status finished = stream->Finish();
@@ -311,12 +349,20 @@ int main(int argc, char** argv) {
   app.footer("Exit codes: 0 success, 1 server error or not serving, 2 usage or input file, 3 server unreachable.");
 
   auto* health = app.add_subcommand("health", "print SERVING or NOT_SERVING (exit 1 if not serving)");
-  std::string log, source_id = "robot";
+  PushSource source;
   double rate = 0.0;
   long max_scans = 0;
-  auto* push = app.add_subcommand("push", "stream a CARMEN log's scans (resends after reconnects)");
-  push->add_option("--log", log, "CARMEN log (.log or .log.gz)")->required()->check(CLI::ExistingFile);
-  push->add_option("--source-id", source_id, "the robot's source_id (default robot)");
+  bool from_tf = false;
+  auto* push = app.add_subcommand("push", "stream a CARMEN log's or a rosbag's scans (resends after reconnects)");
+  auto* log_option = push->add_option("--log", source.log, "CARMEN log (.log or .log.gz)")->check(CLI::ExistingFile);
+  auto* bag_option = push->add_option("--bag", source.bag, "rosbag with sensor_msgs/LaserScan messages")->check(CLI::ExistingFile);
+  log_option->excludes(bag_option);
+  push->add_option("--topic", source.topic, "--bag: the LaserScan topic (default /scan)")->needs(bag_option);
+  auto* tf_flag = push->add_flag("--tf", from_tf, "--bag: poses from the bag's /tf and /tf_static (the default)")->needs(bag_option);
+  push->add_option("--odom", source.odometry_topic, "--bag: poses from this nav_msgs/Odometry topic instead")
+      ->needs(bag_option)->excludes(tf_flag);
+  push->add_option("--fixed-frame", source.fixed_frame, "--bag: the map frame of the poses (default map)")->needs(bag_option);
+  push->add_option("--source-id", source.source_id, "the robot's source_id (default robot)");
   push->add_option("--rate", rate, "scans per second; 0 = as fast as the server takes them")->check(CLI::NonNegativeNumber);
   push->add_option("--max-scans", max_scans, "push only the first N scans")->check(CLI::NonNegativeNumber);
   bool wait = false;
@@ -372,7 +418,10 @@ int main(int argc, char** argv) {
     std::printf("%s\n", *serving ? "SERVING" : "NOT_SERVING");
     return *serving ? 0 : kServerError;
   }
-  if (push->parsed()) return Push(client, log, source_id, rate, max_scans);
+  if (push->parsed()) {
+    if (source.log.empty() && source.bag.empty()) return Usage("push", "give --log FILE or --bag FILE");
+    return Push(client, source, rate, max_scans);
+  }
   if (train->parsed()) return Train(client, wait, sample_size, optimizer, max_evaluations, train_timeout);
   if (query->parsed()) return Query(client, points_path, out_path, max_points, with_classes);
   if (grid->parsed()) {

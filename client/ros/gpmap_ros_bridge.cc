@@ -1,0 +1,379 @@
+// gpmap_ros_bridge: a ROS 1 node between a robot's laser and gpmapd. It subscribes to
+// sensor_msgs/LaserScan, looks up each scan's sensor pose in the fixed frame through tf2 and
+// streams the scans to gpmapd (libgpmap_client's ScanStreamWriter: reconnects and resends, and
+// (source_id, seq = stamp in ns) lets gpmapd drop what it already has); it publishes the map as
+// nav_msgs/OccupancyGrid (latched) with its variance as a second grid, and offers train,
+// snapshot, reset and status services. Parameters and topics: client/ros/README.md.
+//
+// Threads: the subscriber callback only copies the scan into a bounded queue (full: the scan
+// is dropped and counted), so ROS callbacks never wait for the network; one sender thread does
+// the tf lookups (bounded wait) and writes the stream; one publisher thread queries the grid at
+// publish_rate; services run on the spinner's threads.
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include <nav_msgs/MapMetaData.h>
+#include <nav_msgs/OccupancyGrid.h>
+#include <ros/ros.h>
+#include <sensor_msgs/LaserScan.h>
+#include <std_srvs/Trigger.h>
+#include <tf2/exceptions.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include "gpmap_client.h"
+#include "ros_conversions.h"
+
+namespace gpmap::ros_bridge {
+namespace {
+
+struct BridgeParameters {
+  std::string gpmapd = "127.0.0.1:50051";
+  std::string scan_topic = "scan";
+  std::string frame_id = "map";  // the fixed frame: scans' poses and the published grids
+  std::string source_id;         // default: the node's name
+  double max_range = 0.0;        // > 0: readings at or beyond it count as no return
+  double transform_timeout = 0.2;  // seconds to wait for a scan's transform
+  double tf_cache_time = 60.0;     // seconds of transforms kept (tf2's default is 10)
+  int queue_size = 200;            // scans between the callback and the stream
+  double resolution = 0.05;        // of the published grids, metres
+  double publish_rate = 0.5;       // Hz; 0: publish only when asked (~publish service)
+  int max_grid_cells = 4'000'000;  // a larger map is published at a coarser resolution
+  double unknown_variance_fraction = 0.95;
+  bool publish_variance = true;
+
+  void Read(ros::NodeHandle& node) {
+    node.param("gpmapd", gpmapd, gpmapd);
+    node.param("scan_topic", scan_topic, scan_topic);
+    node.param("frame_id", frame_id, frame_id);
+    node.param("source_id", source_id, ros::this_node::getName());
+    node.param("max_range", max_range, max_range);
+    node.param("transform_timeout", transform_timeout, transform_timeout);
+    node.param("tf_cache_time", tf_cache_time, tf_cache_time);
+    node.param("queue_size", queue_size, queue_size);
+    node.param("resolution", resolution, resolution);
+    node.param("publish_rate", publish_rate, publish_rate);
+    node.param("max_grid_cells", max_grid_cells, max_grid_cells);
+    node.param("unknown_variance_fraction", unknown_variance_fraction, unknown_variance_fraction);
+    node.param("publish_variance", publish_variance, publish_variance);
+    queue_size = std::max(1, queue_size);
+    resolution = resolution > 0.0 ? resolution : 0.05;
+  }
+};
+
+class Bridge {
+ public:
+  Bridge(ros::NodeHandle& node, ros::NodeHandle& private_node, BridgeParameters parameters)
+      : parameters_(std::move(parameters)),
+        client_(parameters_.gpmapd),
+        tf_buffer_(ros::Duration(std::max(1.0, parameters_.tf_cache_time))),
+        listener_(tf_buffer_) {
+    writer_ = OpenStream();
+    map_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map", 1, /*latch=*/true);
+    metadata_publisher_ = node.advertise<nav_msgs::MapMetaData>("map_metadata", 1, /*latch=*/true);
+    if (parameters_.publish_variance) {
+      variance_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map_variance", 1, /*latch=*/true);
+    }
+    subscriber_ = node.subscribe(parameters_.scan_topic, 100, &Bridge::OnScan, this);
+    services_.push_back(private_node.advertiseService("train", &Bridge::Train, this));
+    services_.push_back(private_node.advertiseService("snapshot", &Bridge::Snapshot, this));
+    services_.push_back(private_node.advertiseService("reset", &Bridge::Reset, this));
+    services_.push_back(private_node.advertiseService("publish", &Bridge::PublishNow, this));
+    services_.push_back(private_node.advertiseService("status", &Bridge::Status, this));
+    sender_ = std::thread([this] { SendLoop(); });
+    publisher_ = std::thread([this] { PublishLoop(); });
+  }
+
+  ~Bridge() {
+    {
+      std::lock_guard lock(mutex_);
+      stopping_ = true;
+    }
+    changed_.notify_all();
+    sender_.join();
+    publisher_.join();
+    // A few seconds for what was written to be acknowledged; then the writer abandons the rest
+    // (gpmapd would have them again from the robot's next run only if they are replayed).
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (writer_->acknowledged() < writer_->written() && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (writer_->acknowledged() < writer_->written()) {
+      ROS_WARN("gpmap_ros_bridge: %llu scans not acknowledged at exit",
+               static_cast<unsigned long long>(writer_->written() - writer_->acknowledged()));
+    }
+  }
+
+ private:
+  static constexpr int kStreamWindow = 256;
+
+  std::unique_ptr<client::ScanStreamWriter> OpenStream() {
+    client::ScanStreamOptions options;
+    options.max_unacknowledged = kStreamWindow;
+    options.give_up_seconds = 1e12;  // a robot keeps trying while gpmapd is away
+    return client_.OpenScanStream(options);
+  }
+
+  void OnScan(const sensor_msgs::LaserScan::ConstPtr& scan) {
+    ++received_;
+    {
+      std::lock_guard lock(mutex_);
+      if (static_cast<int>(queue_.size()) >= parameters_.queue_size) {
+        ++dropped_queue_full_;
+        ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: scan queue full (%d); dropping scans", parameters_.queue_size);
+        return;
+      }
+      queue_.push_back(scan);
+    }
+    changed_.notify_all();
+  }
+
+  void SendLoop() {
+    while (true) {
+      sensor_msgs::LaserScan::ConstPtr scan;
+      {
+        std::unique_lock lock(mutex_);
+        changed_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+        if (queue_.empty()) return;  // stopping
+        scan = queue_.front();
+        queue_.pop_front();
+      }
+      if (have_last_stamp_ && scan->header.stamp <= last_stamp_) {
+        ++dropped_out_of_order_;
+        ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: scan stamped %.6f is not after the previous one; dropped",
+                          scan->header.stamp.toSec());
+        continue;
+      }
+      geometry_msgs::TransformStamped pose;
+      try {
+        pose = tf_buffer_.lookupTransform(parameters_.frame_id, scan->header.frame_id, scan->header.stamp,
+                                          ros::Duration(parameters_.transform_timeout));
+      } catch (const tf2::TransformException& error) {
+        ++dropped_no_transform_;
+        ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: no transform %s <- %s at %.6f: %s; dropped",
+                          parameters_.frame_id.c_str(), scan->header.frame_id.c_str(), scan->header.stamp.toSec(),
+                          error.what());
+        continue;
+      }
+      last_stamp_ = scan->header.stamp;
+      have_last_stamp_ = true;
+      v1::LaserScan wire =
+          ScanToProto(*scan, PoseFromTransform(pose.transform), parameters_.source_id, parameters_.max_range);
+      // While the stream's window is full (gpmapd away or slow) wait here, not inside Write(),
+      // so that shutdown is never stuck; meanwhile the queue fills and the callback drops.
+      while (writer_->written() - writer_->acknowledged() >= static_cast<std::uint64_t>(kStreamWindow)) {
+        {
+          std::lock_guard lock(mutex_);
+          if (stopping_) return;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+      if (absl::Status status = writer_->Write(std::move(wire)); !status.ok()) {
+        ++refused_;
+        ROS_ERROR_THROTTLE(5.0, "gpmap_ros_bridge: gpmapd refused a scan: %s", std::string(status.message()).c_str());
+        // A refused scan ends the stream (the server's answer is permanent): open a new one.
+        std::lock_guard lock(writer_mutex_);
+        writer_ = OpenStream();
+        continue;
+      }
+      ++sent_;
+    }
+  }
+
+  void PublishLoop() {
+    auto next = std::chrono::steady_clock::now();
+    while (true) {
+      {
+        std::unique_lock lock(mutex_);
+        if (parameters_.publish_rate > 0.0) {
+          next += std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+              std::chrono::duration<double>(1.0 / parameters_.publish_rate));
+          changed_.wait_until(lock, next, [&] { return stopping_ || publish_requested_; });
+        } else {
+          changed_.wait(lock, [&] { return stopping_ || publish_requested_; });
+        }
+        if (stopping_) return;
+        publish_requested_ = false;
+      }
+      std::string error;
+      if (!Publish(&error)) ROS_WARN_THROTTLE(10.0, "gpmap_ros_bridge: no map published: %s", error.c_str());
+      {
+        std::lock_guard lock(mutex_);
+        ++publish_rounds_;
+      }
+      changed_.notify_all();
+    }
+  }
+
+  // One grid over the map's bounds; false with the reason if there was nothing to publish.
+  bool Publish(std::string* error) {
+    absl::StatusOr<v1::GetBoundsResponse> bounds = client_.GetBounds();
+    if (!bounds.ok()) {
+      *error = std::string(bounds.status().message());
+      return false;
+    }
+    if (bounds->empty()) {
+      *error = "the map is empty";
+      return false;
+    }
+    double resolution = parameters_.resolution;
+    const double width_m = bounds->max_x() - bounds->min_x(), height_m = bounds->max_y() - bounds->min_y();
+    while ((std::ceil(width_m / resolution) + 1) * (std::ceil(height_m / resolution) + 1) > parameters_.max_grid_cells) {
+      resolution *= 2.0;
+    }
+    v1::QueryGridRequest request;
+    v1::GridSpec& spec = *request.mutable_grid();
+    // Cells aligned to multiples of the resolution, so that consecutive grids line up.
+    spec.set_min_x(std::floor(bounds->min_x() / resolution) * resolution);
+    spec.set_min_y(std::floor(bounds->min_y() / resolution) * resolution);
+    spec.set_resolution(resolution);
+    spec.set_width(static_cast<std::uint32_t>(std::ceil((bounds->max_x() - spec.min_x()) / resolution)) + 1);
+    spec.set_height(static_cast<std::uint32_t>(std::ceil((bounds->max_y() - spec.min_y()) / resolution)) + 1);
+    request.set_with_variance(true);
+    absl::StatusOr<client::Grid> grid = client_.QueryGrid(request);
+    if (!grid.ok()) {
+      *error = std::string(grid.status().message());
+      return false;
+    }
+    // The prior variance: the map's answer far from every observation.
+    v1::QueryPointsRequest far;
+    v1::Point2D* point = far.add_points();
+    point->set_x(bounds->max_x() + 1e6);
+    point->set_y(bounds->max_y() + 1e6);
+    absl::StatusOr<v1::QueryPointsResponse> prior = client_.QueryPoints(far);
+    if (!prior.ok() || prior->variance_size() != 1) {
+      *error = prior.ok() ? "no prior variance in the answer" : std::string(prior.status().message());
+      return false;
+    }
+    const ros::Time now = ros::Time::now();
+    nav_msgs::OccupancyGrid map = ToOccupancyGrid(*grid, GridLayer::kProbability, prior->variance(0),
+                                                  parameters_.unknown_variance_fraction, parameters_.frame_id, now);
+    metadata_publisher_.publish(map.info);
+    map_publisher_.publish(map);
+    if (parameters_.publish_variance) {
+      variance_publisher_.publish(ToOccupancyGrid(*grid, GridLayer::kVariance, prior->variance(0),
+                                                  parameters_.unknown_variance_fraction, parameters_.frame_id, now));
+    }
+    ++published_;
+    return true;
+  }
+
+  bool Train(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& response) {
+    absl::StatusOr<v1::TrainingStatus> started = client_.StartTraining(v1::StartTrainingRequest());
+    response.success = started.ok();
+    response.message = started.ok() ? "training " + std::to_string(started->training_id()) + " started"
+                                    : std::string(started.status().message());
+    return true;
+  }
+
+  bool Snapshot(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& response) {
+    absl::StatusOr<v1::SnapshotResponse> snapshot = client_.Snapshot();
+    response.success = snapshot.ok();
+    response.message = snapshot.ok() ? snapshot->path() : std::string(snapshot.status().message());
+    return true;
+  }
+
+  bool Reset(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& response) {
+    const absl::Status status = client_.Reset();
+    response.success = status.ok();
+    response.message = status.ok() ? "the map is empty" : std::string(status.message());
+    return true;
+  }
+
+  // Publishes the grids now and answers when that round is done.
+  bool PublishNow(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& response) {
+    std::unique_lock lock(mutex_);
+    const std::uint64_t round = publish_rounds_;
+    publish_requested_ = true;
+    changed_.notify_all();
+    changed_.wait_for(lock, std::chrono::seconds(60), [&] { return stopping_ || publish_rounds_ > round; });
+    response.success = publish_rounds_ > round;
+    response.message = "published " + std::to_string(published_.load()) + " grids";
+    return true;
+  }
+
+  // Counters as "name=value" pairs, one per line.
+  bool Status(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& response) {
+    std::ostringstream out;
+    std::size_t queued;
+    {
+      std::lock_guard lock(mutex_);
+      queued = queue_.size();
+      out << "dropped_queue_full=" << dropped_queue_full_ << "\n";
+    }
+    absl::StatusOr<bool> serving = client_.Health();
+    std::uint64_t acknowledged, duplicates;
+    int reconnects;
+    {
+      std::lock_guard lock(writer_mutex_);
+      acknowledged = writer_->acknowledged();
+      duplicates = writer_->duplicates();
+      reconnects = writer_->reconnects();
+    }
+    out << "received=" << received_.load() << "\nqueued=" << queued << "\nsent=" << sent_.load()
+        << "\nacknowledged=" << acknowledged << "\nduplicates=" << duplicates
+        << "\nreconnects=" << reconnects << "\ndropped_no_transform=" << dropped_no_transform_.load()
+        << "\ndropped_out_of_order=" << dropped_out_of_order_.load() << "\nrefused=" << refused_.load()
+        << "\npublished=" << published_.load() << "\ngpmapd_serving=" << (serving.ok() && *serving ? 1 : 0) << "\n";
+    response.success = true;
+    response.message = out.str();
+    return true;
+  }
+
+  const BridgeParameters parameters_;
+  client::MapClient client_;
+  // Written by the sender thread; replaced (by the sender only) under writer_mutex_, which
+  // Status() holds to read its counters.
+  std::mutex writer_mutex_;
+  std::unique_ptr<client::ScanStreamWriter> writer_;
+  tf2_ros::Buffer tf_buffer_;
+  tf2_ros::TransformListener listener_;
+  ros::Publisher map_publisher_, metadata_publisher_, variance_publisher_;
+  ros::Subscriber subscriber_;
+  std::vector<ros::ServiceServer> services_;
+
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::deque<sensor_msgs::LaserScan::ConstPtr> queue_;  // guarded by mutex_
+  std::int64_t dropped_queue_full_ = 0;                 // guarded by mutex_
+  bool stopping_ = false;                               // guarded by mutex_
+  bool publish_requested_ = false;                      // guarded by mutex_
+  std::uint64_t publish_rounds_ = 0;                    // guarded by mutex_
+  ros::Time last_stamp_;  // sender thread only
+  bool have_last_stamp_ = false;
+  std::atomic<std::int64_t> received_{0}, sent_{0}, dropped_no_transform_{0}, dropped_out_of_order_{0},
+      refused_{0}, published_{0};
+  std::thread sender_, publisher_;
+};
+
+}  // namespace
+}  // namespace gpmap::ros_bridge
+
+int main(int argc, char** argv) {
+  ros::init(argc, argv, "gpmap_ros_bridge");
+  ros::NodeHandle node;
+  ros::NodeHandle private_node("~");
+  gpmap::ros_bridge::BridgeParameters parameters;
+  parameters.Read(private_node);
+  ROS_INFO("gpmap_ros_bridge: %s -> gpmapd at %s as source %s, grids in %s at %.3f m every %.2f s",
+           parameters.scan_topic.c_str(), parameters.gpmapd.c_str(), parameters.source_id.c_str(),
+           parameters.frame_id.c_str(), parameters.resolution,
+           parameters.publish_rate > 0 ? 1.0 / parameters.publish_rate : 0.0);
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  {
+    gpmap::ros_bridge::Bridge bridge(node, private_node, parameters);
+    ros::waitForShutdown();
+  }
+  return 0;
+}

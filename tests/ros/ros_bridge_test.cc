@@ -1,0 +1,550 @@
+// The ROS bridge against real ROS: a roscore on a private port (started once per process by
+// RosEnvironment), real gpmapd processes on 127.0.0.1:0, gpmap_ros_bridge as a process, bags
+// written by gpmap-carmen-to-bag and played with `rosbag play`, and this test as a ROS node
+// that publishes scans and transforms and listens to the published grids.
+//
+//   - a converted CARMEN log read back from the bag equals the log (ranges, poses, stamps), by
+//     tf and by odometry; scans without a transform or out of order are dropped and counted;
+//   - the grids' values (closed forms of the conversion);
+//   - the Intel log through rosbag play and the bridge: gpmapd's map answers as gpmap-replay on
+//     the same scans, and the published OccupancyGrid agrees with gpmapctl's grid of its region;
+//   - missing transforms, out-of-order stamps and a gpmapd kill -9 and restart in the middle:
+//     counted drops, and exactly the valid scans in gpmapd, none twice.
+//
+// C++17 (ROS 1's headers). Skipped by CMake, with a message, where ROS is not installed.
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nav_msgs/OccupancyGrid.h>
+#include <ros/ros.h>
+#include <rosbag/bag.h>
+#include <sensor_msgs/LaserScan.h>
+#include <std_srvs/Trigger.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include "bag_scans.h"
+#include "daemon_process.h"
+#include "gpmap/carmen_log.h"
+#include "gpmap_client.h"
+#include "ros_conversions.h"
+#include "tools/run_tool.h"
+
+namespace gpmap::ros_bridge {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+const std::string kIntelLog = std::string(GPMAP_SHARED_DATA_DIR) + "/intel.gfs.log.gz";
+
+// A child process with its output in a log file; SIGINT then SIGKILL when it goes.
+class ChildProcess {
+ public:
+  ChildProcess(std::vector<std::string> arguments, std::string log_path)
+      : arguments_(std::move(arguments)), log_path_(std::move(log_path)) {
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const int log = ::open(log_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      ::dup2(log, STDOUT_FILENO);
+      ::dup2(log, STDERR_FILENO);
+      ::setpgid(0, 0);  // its own group: roscore's children go with it
+      std::vector<char*> argv;
+      for (std::string& argument : arguments_) argv.push_back(argument.data());
+      argv.push_back(nullptr);
+      ::execvp(argv[0], argv.data());
+      ::_exit(127);
+    }
+  }
+  ~ChildProcess() { Stop(); }
+  // SIGINT to the group, up to 10 s, then SIGKILL; the exit status.
+  int Stop() {
+    if (pid_ <= 0) return exit_status_;
+    ::kill(-pid_, SIGINT);
+    const auto deadline = Clock::now() + std::chrono::seconds(10);
+    int status = 0;
+    while (::waitpid(pid_, &status, WNOHANG) == 0) {
+      if (Clock::now() > deadline) {
+        ::kill(-pid_, SIGKILL);
+        ::waitpid(pid_, &status, 0);
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    pid_ = 0;
+    exit_status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return exit_status_;
+  }
+  // Waits for the process to exit by itself (up to `seconds`); its exit code or -1.
+  int Wait(double seconds) {
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    int status = 0;
+    while (pid_ > 0 && ::waitpid(pid_, &status, WNOHANG) == 0) {
+      if (Clock::now() > deadline) return -1;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (pid_ > 0) exit_status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    pid_ = 0;
+    return exit_status_;
+  }
+  std::string Log() const {
+    std::ifstream in(log_path_);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  }
+
+ private:
+  std::vector<std::string> arguments_;
+  std::string log_path_;
+  pid_t pid_ = 0;
+  int exit_status_ = -1;
+};
+
+int FreePort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  address.sin_port = 0;
+  ::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address));
+  socklen_t length = sizeof(address);
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length);
+  ::close(fd);
+  return ntohs(address.sin_port);
+}
+
+bool WaitFor(const std::function<bool()>& condition, double seconds) {
+  const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  while (!condition()) {
+    if (Clock::now() > deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return true;
+}
+
+// One roscore for the whole process, on a free port, with its files in a private folder.
+class RosEnvironment : public ::testing::Environment {
+ public:
+  static RosEnvironment* instance;
+  void SetUp() override {
+    folder_ = std::filesystem::temp_directory_path() / ("gpmap_ros_test_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(folder_);
+    const int port = FreePort();
+    ::setenv("ROS_MASTER_URI", ("http://127.0.0.1:" + std::to_string(port)).c_str(), 1);
+    ::setenv("ROS_HOSTNAME", "127.0.0.1", 1);
+    ::setenv("ROS_HOME", folder_.c_str(), 1);
+    ::setenv("ROS_LOG_DIR", (folder_ / "log").c_str(), 1);
+    roscore_ = std::make_unique<ChildProcess>(std::vector<std::string>{"roscore", "-p", std::to_string(port)},
+                                              (folder_ / "roscore.log").string());
+    int argc = 1;
+    char name[] = "gpmap_ros_bridge_test";
+    char* argv[] = {name, nullptr};
+    ros::init(argc, argv, "gpmap_ros_bridge_test", ros::init_options::NoSigintHandler);
+    ASSERT_TRUE(WaitFor([] { return ros::master::check(); }, 30.0)) << roscore_->Log();
+    spinner_ = std::make_unique<ros::AsyncSpinner>(2);
+    spinner_->start();
+  }
+  void TearDown() override {
+    spinner_.reset();
+    ros::shutdown();
+    roscore_.reset();
+    std::error_code ignored;
+    std::filesystem::remove_all(folder_, ignored);
+  }
+  const std::filesystem::path& folder() const { return folder_; }
+
+ private:
+  std::filesystem::path folder_;
+  std::unique_ptr<ChildProcess> roscore_;
+  std::unique_ptr<ros::AsyncSpinner> spinner_;
+};
+RosEnvironment* RosEnvironment::instance = nullptr;
+
+class RosBridgeTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    directory_ = RosEnvironment::instance->folder() / ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::filesystem::create_directories(directory_);
+  }
+  std::string File(const std::string& name) const { return (directory_ / name).string(); }
+
+  std::unique_ptr<testing::DaemonProcess> StartDaemon(int port = 0) {
+    auto daemon = std::make_unique<testing::DaemonProcess>(directory_ / "gpmapd");
+    std::filesystem::create_directories(directory_ / "gpmapd");
+    std::string error;
+    EXPECT_TRUE(daemon->Start(port, &error)) << error;
+    return daemon;
+  }
+
+  // The bridge as a process; `parameters` are private parameters (name -> value).
+  std::unique_ptr<ChildProcess> StartBridge(const std::string& node_name, const std::map<std::string, std::string>& parameters) {
+    std::vector<std::string> arguments = {GPMAP_ROS_BRIDGE_BINARY, "__name:=" + node_name};
+    for (const auto& [name, value] : parameters) arguments.push_back("_" + name + ":=" + value);
+    auto bridge = std::make_unique<ChildProcess>(arguments, File(node_name + ".log"));
+    EXPECT_TRUE(ros::service::waitForService("/" + node_name + "/status", ros::Duration(30.0))) << bridge->Log();
+    return bridge;
+  }
+
+  // The bridge's counters from its ~status service.
+  std::map<std::string, long long> BridgeStatus(const std::string& node_name) {
+    std_srvs::Trigger call;
+    std::map<std::string, long long> counters;
+    if (!ros::service::call("/" + node_name + "/status", call)) return counters;
+    std::istringstream lines(call.response.message);
+    std::string line;
+    while (std::getline(lines, line)) {
+      const size_t equals = line.find('=');
+      if (equals != std::string::npos) counters[line.substr(0, equals)] = std::stoll(line.substr(equals + 1));
+    }
+    return counters;
+  }
+
+  std::filesystem::path directory_;
+};
+
+TEST_F(RosBridgeTest, ConvertedLogReadsBackAsTheLogByTransformsAndByOdometry) {
+  const std::string bag = File("intel.bag");
+  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY, "--log " + kIntelLog + " --out " + bag + " --max-scans 200");
+  ASSERT_EQ(converted.exit_code, 0) << converted.output;
+  absl::StatusOr<std::vector<LaserScan>> log = ReadCarmenLog(kIntelLog);
+  ASSERT_TRUE(log.ok());
+  BagReadOptions by_tf;
+  by_tf.source_id = "robot";
+  absl::StatusOr<BagScans> from_tf = ReadBagScans(bag, by_tf);
+  ASSERT_TRUE(from_tf.ok()) << from_tf.status();
+  BagReadOptions by_odometry = by_tf;
+  by_odometry.odometry_topic = "/odom";
+  absl::StatusOr<BagScans> from_odometry = ReadBagScans(bag, by_odometry);
+  ASSERT_TRUE(from_odometry.ok()) << from_odometry.status();
+  for (const BagScans* read : {&*from_tf, &*from_odometry}) {
+    ASSERT_EQ(read->scans.size(), 200u);
+    EXPECT_EQ(read->laser_messages, 200);
+    EXPECT_EQ(read->dropped_no_transform, 0);
+    EXPECT_EQ(read->dropped_out_of_order, 0);
+    for (size_t s = 0; s < 200; ++s) {
+      const LaserScan& original = (*log)[s];
+      const v1::LaserScan& scan = read->scans[s];
+      EXPECT_EQ(scan.source_id(), "robot");
+      ASSERT_EQ(scan.ranges_size(), static_cast<int>(original.ranges.size()));
+      for (int b = 0; b < scan.ranges_size(); ++b) EXPECT_EQ(scan.ranges(b), static_cast<float>(original.ranges[b]));
+      EXPECT_EQ(scan.angle_min(), static_cast<float>(original.angle_min));
+      EXPECT_EQ(scan.angle_increment(), static_cast<float>(original.angle_increment));
+      EXPECT_EQ(scan.range_max(), static_cast<float>(original.range_max));
+      EXPECT_NEAR(scan.pose().x(), original.pose.x, 1e-9);
+      EXPECT_NEAR(scan.pose().y(), original.pose.y, 1e-9);
+      EXPECT_NEAR(std::remainder(scan.pose().theta() - original.pose.theta, 2 * M_PI), 0.0, 1e-9);
+      // seq is the stamp in nanoseconds: increasing, and the log's timestamp to 1 us (one
+      // repeated timestamp of the log was moved by 1 us).
+      EXPECT_NEAR(scan.timestamp(), original.timestamp, 1.5e-6);
+      EXPECT_EQ(scan.seq(), ros::Time(scan.timestamp()).toNSec());
+      if (s > 0) EXPECT_GT(scan.seq(), read->scans[s - 1].seq());
+    }
+  }
+  EXPECT_EQ(ReadBagScans(File("missing.bag")).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(ReadBagScans(bag, [] { BagReadOptions o; o.scan_topic = "/laser"; return o; }()).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(RosBridgeTest, BagScansWithoutTransformsOrOutOfOrderAreDroppedAndCounted) {
+  const std::string path = File("gaps.bag");
+  {
+    rosbag::Bag bag(path, rosbag::bagmode::Write);
+    auto scan_at = [](double t, const std::string& frame) {
+      sensor_msgs::LaserScan scan;
+      scan.header.stamp = ros::Time(t);
+      scan.header.frame_id = frame;
+      scan.angle_min = -1.0f;
+      scan.angle_increment = 0.1f;
+      scan.range_max = 10.0f;
+      scan.ranges.assign(21, 2.0f);
+      return scan;
+    };
+    for (int k = 1; k <= 10; ++k) {
+      tf2_msgs::TFMessage tf;
+      geometry_msgs::TransformStamped transform;
+      transform.header.stamp = ros::Time(k);
+      transform.header.frame_id = "map";
+      transform.child_frame_id = "laser";
+      v1::Pose2D pose;
+      pose.set_x(0.5 * k);
+      transform.transform = TransformFromPose(pose);
+      tf.transforms.push_back(transform);
+      bag.write("/tf", ros::Time(k), tf);
+    }
+    // Recorded in this order; the one stamped 1.5 arrived after the one stamped 2.5.
+    const std::vector<std::pair<double, double>> received_and_stamp = {{1.0, 1.0}, {2.0, 2.0}, {2.5, 2.5},
+                                                                       {2.6, 1.5}, {3.0, 3.0}, {4.0, 4.0}};
+    for (const auto& [received, stamp] : received_and_stamp) bag.write("/scan", ros::Time(received), scan_at(stamp, "laser"));
+    bag.write("/scan", ros::Time(5.0), scan_at(5.0, "camera"));    // no transform to that frame
+    bag.write("/scan", ros::Time(11.0), scan_at(11.0, "laser"));   // after the last transform
+    bag.write("/scan", ros::Time(12.0), scan_at(12.0, "laser"));
+  }
+  absl::StatusOr<BagScans> read = ReadBagScans(path);
+  ASSERT_TRUE(read.ok()) << read.status();
+  EXPECT_EQ(read->laser_messages, 9);
+  EXPECT_EQ(read->dropped_out_of_order, 1);
+  EXPECT_EQ(read->dropped_no_transform, 3);
+  ASSERT_EQ(read->scans.size(), 5u);
+  // Between two transforms tf2 interpolates (x = 0.5 t), which is measured, not guessed.
+  EXPECT_NEAR(read->scans[2].pose().x(), 1.25, 1e-12);
+  EXPECT_NEAR(read->scans[4].pose().x(), 2.0, 1e-12);
+}
+
+TEST_F(RosBridgeTest, OccupancyGridValuesFollowTheProbabilityAndTheUnknownRule) {
+  client::Grid grid;
+  grid.spec.set_min_x(-1.0);
+  grid.spec.set_min_y(2.0);
+  grid.spec.set_resolution(0.5);
+  grid.spec.set_width(3);
+  grid.spec.set_height(2);
+  grid.probability = {0.0f, 0.254f, 0.5f, 0.996f, 1.0f, 0.5f};
+  grid.variance = {0.1f, 1.0f, 1.95f, 0.0f, 0.5f, 2.0f};
+  const double prior = 2.0, fraction = 0.95;
+  const nav_msgs::OccupancyGrid map = ToOccupancyGrid(grid, GridLayer::kProbability, prior, fraction, "map", ros::Time(7));
+  EXPECT_EQ(map.header.frame_id, "map");
+  EXPECT_EQ(map.info.width, 3u);
+  EXPECT_EQ(map.info.height, 2u);
+  EXPECT_FLOAT_EQ(map.info.resolution, 0.5f);
+  EXPECT_EQ(map.info.origin.position.x, -1.0);
+  EXPECT_EQ(map.info.origin.position.y, 2.0);
+  EXPECT_EQ(map.info.origin.orientation.w, 1.0);
+  // 1.95 and 2.0 are at least 0.95 of the prior 2: nothing observed there.
+  EXPECT_EQ(std::vector<int>(map.data.begin(), map.data.end()), (std::vector<int>{0, 25, -1, 100, 100, -1}));
+  const nav_msgs::OccupancyGrid variance = ToOccupancyGrid(grid, GridLayer::kVariance, prior, fraction, "map", ros::Time(7));
+  EXPECT_EQ(std::vector<int>(variance.data.begin(), variance.data.end()), (std::vector<int>{5, 50, -1, 0, 25, -1}));
+}
+
+// The latest message of a latched grid topic.
+class GridListener {
+ public:
+  explicit GridListener(const std::string& topic) {
+    subscriber_ = handle_.subscribe<nav_msgs::OccupancyGrid>(topic, 1, [this](const nav_msgs::OccupancyGrid::ConstPtr& grid) {
+      std::lock_guard lock(mutex_);
+      latest_ = grid;
+    });
+  }
+  nav_msgs::OccupancyGrid::ConstPtr latest() {
+    std::lock_guard lock(mutex_);
+    return latest_;
+  }
+
+ private:
+  ros::NodeHandle handle_;
+  ros::Subscriber subscriber_;
+  std::mutex mutex_;
+  nav_msgs::OccupancyGrid::ConstPtr latest_;
+};
+
+std::vector<double> ReadFirstColumn(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<double> values;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream fields(line);
+    double value;
+    if (fields >> value) values.push_back(value);
+  }
+  return values;
+}
+
+// An 8-bit binary PGM (P5) as values, top row first.
+std::vector<int> ReadPgm(const std::string& path, int* width, int* height) {
+  std::ifstream in(path, std::ios::binary);
+  std::string magic;
+  int max_value;
+  in >> magic >> *width >> *height >> max_value;
+  in.get();
+  std::vector<int> values(static_cast<size_t>(*width) * *height);
+  for (int& value : values) value = in.get();
+  return values;
+}
+
+TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapctlsGrid) {
+  const std::string bag = File("intel.bag");
+  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY, "--log " + kIntelLog + " --out " + bag + " --max-scans 300");
+  ASSERT_EQ(converted.exit_code, 0) << converted.output;
+  auto daemon = StartDaemon();
+  auto bridge = StartBridge("bridge_intel", {{"gpmapd", daemon->address()}, {"publish_rate", "0"},
+                                             {"resolution", "0.1"}, {"transform_timeout", "1.0"},
+                                             {"queue_size", "1000"}});
+  GridListener map_listener("/map"), variance_listener("/map_variance");
+  // -d: time for the bridge to connect to every advertised topic before the first message.
+  ChildProcess play({"rosbag", "play", "-q", "-d", "2", "-r", "50", bag}, File("play.log"));
+  ASSERT_EQ(play.Wait(120.0), 0) << play.Log();
+  client::MapClient client(daemon->address());
+  ASSERT_TRUE(WaitFor([&] {
+    auto stats = client.GetStats();
+    return stats.ok() && stats->scans() == 300;
+  }, 60.0)) << bridge->Log();
+  std::map<std::string, long long> status = BridgeStatus("bridge_intel");
+  EXPECT_EQ(status["received"], 300);
+  EXPECT_EQ(status["sent"], 300);
+  EXPECT_EQ(status["dropped_no_transform"], 0);
+  EXPECT_EQ(status["dropped_out_of_order"], 0);
+  EXPECT_EQ(status["dropped_queue_full"], 0);
+  EXPECT_EQ(status["gpmapd_serving"], 1);
+
+  // gpmapd's map is the replay's map of the same 300 scans.
+  const std::string points = File("points.txt");
+  {
+    std::ofstream out(points);
+    for (int i = 0; i < 400; ++i) out << -12.0 + 0.061 * i << " " << -5.0 + 0.037 * i << "\n";
+  }
+  const std::string server = "--server " + daemon->address() + " ";
+  auto query = testing::RunTool(GPMAPCTL_BINARY, server + "query --points " + points + " --out " + File("daemon.txt"));
+  ASSERT_EQ(query.exit_code, 0) << query.output;
+  auto replay = testing::RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog + " --max-scans 300 --query-points " + points +
+                                                          " --out " + File("replay.txt"));
+  ASSERT_EQ(replay.exit_code, 0) << replay.output;
+  const std::vector<double> daemon_p = ReadFirstColumn(File("daemon.txt")), replay_p = ReadFirstColumn(File("replay.txt"));
+  ASSERT_EQ(daemon_p.size(), 400u);
+  ASSERT_EQ(replay_p.size(), 400u);
+  // As gpmapctl push against gpmap-replay (gpmapd_test): the same map up to last-bit sums.
+  for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-4) << i;
+
+  // The published grid, after asking for one now that every scan is in.
+  std_srvs::Trigger publish;
+  ASSERT_TRUE(ros::service::call("/bridge_intel/publish", publish));
+  ASSERT_TRUE(publish.response.success) << publish.response.message;
+  ASSERT_TRUE(WaitFor([&] { return map_listener.latest() && variance_listener.latest(); }, 30.0));
+  const nav_msgs::OccupancyGrid::ConstPtr map = map_listener.latest();
+  EXPECT_EQ(map->header.frame_id, "map");
+  EXPECT_FLOAT_EQ(map->info.resolution, 0.1f);
+  const int width = map->info.width, height = map->info.height;
+  ASSERT_GT(width, 100);
+  ASSERT_GT(height, 100);
+  ASSERT_EQ(variance_listener.latest()->data.size(), map->data.size());
+  // gpmapctl's grid of the same region: PGM values round(255 (1 - p)), top row first.
+  std::ostringstream bbox;
+  bbox.precision(17);
+  bbox << map->info.origin.position.x << "," << map->info.origin.position.y << ","
+       << map->info.origin.position.x + width * 0.1 << "," << map->info.origin.position.y + height * 0.1;
+  auto grid = testing::RunTool(GPMAPCTL_BINARY, server + "grid --bbox " + bbox.str() + " --resolution 0.1 --out " + File("map.pgm"));
+  ASSERT_EQ(grid.exit_code, 0) << grid.output;
+  int pgm_width = 0, pgm_height = 0;
+  const std::vector<int> pgm = ReadPgm(File("map.pgm"), &pgm_width, &pgm_height);
+  ASSERT_EQ(pgm_width, width);
+  ASSERT_EQ(pgm_height, height);
+  int known = 0, unknown = 0, occupied = 0;
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const int value = map->data[static_cast<size_t>(y) * width + x];
+      if (value == -1) {
+        ++unknown;
+        continue;
+      }
+      ++known;
+      occupied += value >= 70 ? 1 : 0;
+      const double p = 1.0 - pgm[static_cast<size_t>(height - 1 - y) * width + x] / 255.0;
+      ASSERT_NEAR(value, 100.0 * p, 1.0) << "cell " << x << ", " << y;
+    }
+  }
+  // Intel's corridors: most of the bounding box was never seen, walls are occupied.
+  EXPECT_GT(known, 5000);
+  EXPECT_GT(unknown, 5000);
+  EXPECT_GT(occupied, 500);
+  EXPECT_EQ(bridge->Stop(), 0) << bridge->Log();
+}
+
+TEST_F(RosBridgeTest, MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCountedAndNothingDoubles) {
+  auto daemon = StartDaemon();
+  const std::string address = daemon->address();
+  const int port = daemon->port();
+  auto bridge = StartBridge("bridge_faults", {{"gpmapd", address}, {"publish_rate", "0"},
+                                              {"transform_timeout", "0.3"}, {"queue_size", "1000"}});
+  ros::NodeHandle handle;
+  ros::Publisher scans = handle.advertise<sensor_msgs::LaserScan>("/scan", 1000);
+  ros::Publisher transforms = handle.advertise<tf2_msgs::TFMessage>("/tf", 1000);
+  // Both connections up before the first message, or the first transforms could be lost.
+  ASSERT_TRUE(WaitFor([&] { return scans.getNumSubscribers() > 0 && transforms.getNumSubscribers() > 0; }, 30.0));
+  const ros::Time start = ros::Time::now();
+  auto stamp_of = [&](int k) { return start + ros::Duration(0.1 * k); };
+  auto publish = [&](int k, const std::string& frame, bool with_transform) {
+    if (with_transform) {
+      geometry_msgs::TransformStamped transform;
+      transform.header.stamp = stamp_of(k);
+      transform.header.frame_id = "map";
+      transform.child_frame_id = "laser";
+      v1::Pose2D pose;
+      pose.set_x(0.05 * k);
+      pose.set_theta(0.01 * k);
+      transform.transform = TransformFromPose(pose);
+      tf2_msgs::TFMessage message;
+      message.transforms.push_back(transform);
+      transforms.publish(message);
+    }
+    sensor_msgs::LaserScan scan;
+    scan.header.stamp = stamp_of(k);
+    scan.header.frame_id = frame;
+    scan.angle_min = -1.5f;
+    scan.angle_increment = 0.05f;
+    scan.range_min = 0.1f;
+    scan.range_max = 20.0f;
+    for (int b = 0; b < 61; ++b) scan.ranges.push_back(2.0f + 0.01f * b);
+    scans.publish(scan);
+    std::this_thread::sleep_for(std::chrono::milliseconds(15));
+  };
+  client::MapClient client(address);
+  auto stored = [&] {
+    auto stats = client.GetStats();
+    return stats.ok() ? static_cast<long long>(stats->scans()) : -1LL;
+  };
+  for (int k = 0; k < 20; ++k) publish(k, "laser", true);
+  for (int k : {5, 10, 19}) publish(k, "laser", true);              // not after the previous scan
+  for (int k = 20; k < 24; ++k) publish(k, "nowhere", false);      // no transform ever
+  ASSERT_TRUE(WaitFor([&] { return stored() == 20; }, 30.0)) << bridge->Log();
+
+  // gpmapd dies; the robot goes on; gpmapd comes back on the same port.
+  daemon->KillNow();
+  for (int k = 24; k < 44; ++k) publish(k, "laser", true);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  auto restarted = StartDaemon(port);
+  for (int k = 44; k < 54; ++k) publish(k, "laser", true);
+  client::MapClient again(address);
+  ASSERT_TRUE(WaitFor([&] {
+    auto stats = again.GetStats();
+    return stats.ok() && stats->scans() == 50;
+  }, 60.0)) << bridge->Log();
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  auto stats = again.GetStats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->scans(), 50u) << "a scan was stored twice";
+  std::map<std::string, long long> status = BridgeStatus("bridge_faults");
+  EXPECT_EQ(status["received"], 57);
+  EXPECT_EQ(status["dropped_out_of_order"], 3);
+  EXPECT_EQ(status["dropped_no_transform"], 4);
+  EXPECT_EQ(status["dropped_queue_full"], 0);
+  EXPECT_EQ(status["sent"], 50);
+  EXPECT_EQ(status["acknowledged"], 50);
+  EXPECT_GE(status["reconnects"], 1);
+  EXPECT_EQ(status["gpmapd_serving"], 1);
+  EXPECT_EQ(bridge->Stop(), 0) << bridge->Log();
+}
+
+}  // namespace
+}  // namespace gpmap::ros_bridge
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  gpmap::ros_bridge::RosEnvironment::instance = new gpmap::ros_bridge::RosEnvironment;
+  ::testing::AddGlobalTestEnvironment(gpmap::ros_bridge::RosEnvironment::instance);
+  return RUN_ALL_TESTS();
+}
