@@ -6,8 +6,9 @@
 //   - a converted CARMEN log read back from the bag equals the log (ranges, poses, stamps), by
 //     tf and by odometry; scans without a transform or out of order are dropped and counted;
 //   - the grids' values (closed forms of the conversion);
-//   - the Intel log through rosbag play and the bridge: gpmapd's map answers as gpmap-replay on
-//     the same scans, and the published OccupancyGrid agrees with gpmapctl's grid of its region;
+//   - the Intel log through rosbag play and the bridge, gpmapd killed and restarted a third of
+//     the way: every scan stored once, gpmapd's map answers as gpmap-replay on the same scans,
+//     and the published OccupancyGrid agrees with gpmapctl's grid of its region;
 //   - missing transforms, out-of-order stamps and a gpmapd kill -9 and restart in the middle:
 //     counted drops, and exactly the valid scans in gpmapd, none twice.
 //
@@ -388,6 +389,19 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   GridListener map_listener("/map"), variance_listener("/map_variance");
   // -d: time for the bridge to connect to every advertised topic before the first message.
   ChildProcess play({"rosbag", "play", "-q", "-d", "2", "-r", "50", bag}, File("play.log"));
+  // gpmapd is killed a third of the way through the bag and restarted on the same port: the
+  // bridge's stream reconnects and resends, gpmapd recovers, and every scan is stored once.
+  {
+    client::MapClient first(daemon->address());
+    ASSERT_TRUE(WaitFor([&] {
+      auto stats = first.GetStats();
+      return stats.ok() && stats->scans() >= 100;
+    }, 60.0)) << bridge->Log();
+  }
+  const int port = daemon->port();
+  daemon->KillNow();
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  daemon = StartDaemon(port);
   ASSERT_EQ(play.Wait(120.0), 0) << play.Log();
   client::MapClient client(daemon->address());
   ASSERT_TRUE(WaitFor([&] {
@@ -400,9 +414,16 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   EXPECT_EQ(status["dropped_no_transform"], 0);
   EXPECT_EQ(status["dropped_out_of_order"], 0);
   EXPECT_EQ(status["dropped_queue_full"], 0);
+  EXPECT_EQ(status["acknowledged"], 300);
+  EXPECT_GE(status["reconnects"], 1);
   EXPECT_EQ(status["gpmapd_serving"], 1);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  auto settled = client.GetStats();
+  ASSERT_TRUE(settled.ok());
+  EXPECT_EQ(settled->scans(), 300u) << "a scan was stored twice";
 
-  // gpmapd's map is the replay's map of the same 300 scans.
+  // gpmapd's map (recovered after the kill, then fed the rest) is the replay's map of the same
+  // 300 scans.
   const std::string points = File("points.txt");
   {
     std::ofstream out(points);
