@@ -182,9 +182,9 @@ int RunMulticlass(const Settings& settings) {
   Inputs inputs;
   if (std::string error = LoadInputs(settings, &inputs); !error.empty()) return Fail(kExitBadInput, error);
   const int dimension = inputs.train.dimension();
-  const gpmap::Observations* train = &inputs.train;
-  const gpmap::Observations* test = &inputs.test;
-  std::unique_ptr<gpmap::Kernel>* kernel = &inputs.kernel;
+  const gpmap::Observations& train = inputs.train;
+  const gpmap::Observations& test = inputs.test;
+  std::unique_ptr<gpmap::Kernel>& kernel = inputs.kernel;
   auto points_of = [](const gpmap::Observations& observations, const std::string& name,
                       Eigen::MatrixXd* points) -> std::string {
     points->resize(observations.dimension(), observations.size());
@@ -195,12 +195,12 @@ int RunMulticlass(const Settings& settings) {
     return "";
   };
   Eigen::MatrixXd train_points, test_points;
-  if (std::string error = points_of(*train, settings.train, &train_points); !error.empty()) return Fail(kExitBadInput, error);
-  if (std::string error = points_of(*test, settings.test, &test_points); !error.empty()) return Fail(kExitBadInput, error);
-  std::vector<int> labels(train->size());
+  if (std::string error = points_of(train, settings.train, &train_points); !error.empty()) return Fail(kExitBadInput, error);
+  if (std::string error = points_of(test, settings.test, &test_points); !error.empty()) return Fail(kExitBadInput, error);
+  std::vector<int> labels(train.size());
   int classes = 0;
-  for (int i = 0; i < train->size(); ++i) {
-    const double target = train->target(i);
+  for (int i = 0; i < train.size(); ++i) {
+    const double target = train.target(i);
     if (!(target >= 0) || target != std::floor(target) || target > 1000) {
       return Fail(kExitBadInput, settings.train + ": multiclass needs integer classes 0, 1, ... (row " +
                                      std::to_string(i + 1) + " has " + std::to_string(target) + ")");
@@ -209,14 +209,14 @@ int RunMulticlass(const Settings& settings) {
     classes = std::max(classes, labels[i] + 1);
   }
   if (classes < 2) return Fail(kExitBadInput, settings.train + ": multiclass needs at least two classes");
-  auto gp = gpmap::MulticlassGaussianProcess::Create(**kernel, classes);
+  auto gp = gpmap::MulticlassGaussianProcess::Create(*kernel, classes);
   if (!gp.ok()) return Fail(kExitBadInput, std::string(gp.status().message()));
   if (absl::Status status = gp->Fit(train_points, labels); !status.ok()) {
     return Fail(kExitFailure, std::string(status.message()));
   }
   std::ostringstream json;
-  json << "{\"command\":\"multiclass\",\"dimension\":" << dimension << ",\"train\":" << train->size()
-       << ",\"test\":" << test->size() << ",\"classes\":" << classes;
+  json << "{\"command\":\"multiclass\",\"dimension\":" << dimension << ",\"train\":" << train.size()
+       << ",\"test\":" << test.size() << ",\"classes\":" << classes;
   if (settings.optimize == "lml") {
     std::string error;
     gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(settings, gp->hyperparameters(), 0, &error);
@@ -236,7 +236,7 @@ int RunMulticlass(const Settings& settings) {
   std::ofstream out(settings.out);
   if (!out) return Fail(kExitBadInput, "cannot write " + settings.out);
   out << std::setprecision(12);
-  for (int q = 0; q < test->size(); ++q) {
+  for (int q = 0; q < test.size(); ++q) {
     out << prediction->label[q];
     for (int c = 0; c < classes; ++c) out << "," << prediction->probability(c, q);
     out << "\n";
@@ -252,26 +252,26 @@ int Run(const std::string& command, const Settings& settings) {
   Inputs inputs;
   if (std::string error = LoadInputs(settings, &inputs); !error.empty()) return Fail(kExitBadInput, error);
   const int dimension = inputs.train.dimension();
-  const gpmap::Observations* train = &inputs.train;
-  const gpmap::Observations* test = &inputs.test;
-  std::unique_ptr<gpmap::Kernel>* kernel = &inputs.kernel;
+  const gpmap::Observations& train = inputs.train;
+  const gpmap::Observations& test = inputs.test;
+  std::unique_ptr<gpmap::Kernel>& kernel = inputs.kernel;
   if (!(settings.noise >= 0) || !std::isfinite(settings.noise)) {
     return Fail(kExitBadInput, "--noise must be a finite variance >= 0");
   }
   const bool classify = command == "classify";
   if (classify) {
-    for (int i = 0; i < train->size(); ++i) {
-      if (train->target(i) != 1.0 && train->target(i) != -1.0) {
+    for (int i = 0; i < train.size(); ++i) {
+      if (train.target(i) != 1.0 && train.target(i) != -1.0) {
         return Fail(kExitBadInput, settings.train + ": classify needs targets -1 or +1 (row " +
                                        std::to_string(i + 1) + " of the data has " +
-                                       std::to_string(train->target(i)) + ")");
+                                       std::to_string(train.target(i)) + ")");
       }
     }
   }
 
   std::ostringstream json;
   json << "{\"command\":" << JsonString(command) << ",\"dimension\":" << dimension
-       << ",\"train\":" << train->size() << ",\"test\":" << test->size();
+       << ",\"train\":" << train.size() << ",\"test\":" << test.size();
 
   if (classify && settings.method == "laplace") {
     gpmap::LaplaceOptions options;
@@ -280,7 +280,7 @@ int Run(const std::string& command, const Settings& settings) {
     } else if (settings.likelihood != "probit") {
       return Fail(kExitBadInput, "--likelihood must be probit or logistic");
     }
-    std::unique_ptr<gpmap::Kernel> base = std::move(*kernel);
+    std::unique_ptr<gpmap::Kernel> base = std::move(kernel);
     std::string optimizer_json;
     if (settings.optimize == "lml") {
       // The Laplace evidence has no analytic gradient here: derivative-free methods only.
@@ -300,7 +300,7 @@ int Run(const std::string& command, const Settings& settings) {
             std::unique_ptr<gpmap::Kernel> trial = base->Clone();
             trial->SetParameters(x);
             gpmap::LaplaceClassifier classifier(std::move(trial), options);
-            if (!classifier.Fit(*train).ok()) return std::numeric_limits<double>::quiet_NaN();
+            if (!classifier.Fit(train).ok()) return std::numeric_limits<double>::quiet_NaN();
             return -classifier.ApproximateLogMarginalLikelihood();
           });
       const gpmap::OptimizerSummary summary = gpmap::Minimize(objective, start, optimizer);
@@ -314,11 +314,11 @@ int Run(const std::string& command, const Settings& settings) {
       return Fail(kExitBadInput, "--method laplace supports --optimize none or lml");
     }
     gpmap::LaplaceClassifier classifier(std::move(base), options);
-    if (absl::Status status = classifier.Fit(*train); !status.ok()) {
+    if (absl::Status status = classifier.Fit(train); !status.ok()) {
       return Fail(kExitFailure, std::string(status.message()));
     }
-    const gpmap::Prediction latent = classifier.PredictLatent(*test);
-    const Eigen::VectorXd p = classifier.Probability(*test);
+    const gpmap::Prediction latent = classifier.PredictLatent(test);
+    const Eigen::VectorXd p = classifier.Probability(test);
     if (!WriteRows(settings.out, latent, &p)) return Fail(kExitFailure, "cannot write " + settings.out);
     json << ",\"method\":\"laplace\",\"likelihood\":" << JsonString(settings.likelihood)
          << ",\"kernel\":" << JsonString(classifier.kernel().Describe())
@@ -332,9 +332,9 @@ int Run(const std::string& command, const Settings& settings) {
 
   gpmap::GaussianProcessOptions options;
   options.noise_variance = settings.noise;
-  gpmap::GaussianProcess gp(std::move(*kernel), options,
+  gpmap::GaussianProcess gp(std::move(kernel), options,
                             std::make_unique<gpmap::ConstantMean>(settings.mean));
-  if (absl::Status status = gp.Fit(*train); !status.ok()) {
+  if (absl::Status status = gp.Fit(train); !status.ok()) {
     return Fail(kExitFailure, std::string(status.message()));
   }
   std::vector<std::string> names = gp.kernel().ParameterNames();
@@ -388,7 +388,7 @@ int Run(const std::string& command, const Settings& settings) {
     return Fail(kExitBadInput, "--optimize must be none, lml or loo");
   }
 
-  const gpmap::Prediction prediction = gp.Predict(*test);
+  const gpmap::Prediction prediction = gp.Predict(test);
   Eigen::VectorXd p;
   if (classify) p = gpmap::ProbitProbability(prediction, calibration);
   if (!WriteRows(settings.out, prediction, classify ? &p : nullptr)) {
