@@ -71,11 +71,20 @@ struct BridgeParameters {
   }
 };
 
+// Shorter than the defaults: a bridge whose gpmapd is away should notice within seconds and
+// shut down promptly (the scan stream has its own, unbounded, reconnect loop).
+client::ClientOptions BridgeClientOptions() {
+  client::ClientOptions options;
+  options.deadline_seconds = 10.0;
+  options.max_attempts = 3;
+  return options;
+}
+
 class Bridge {
  public:
   Bridge(ros::NodeHandle& node, ros::NodeHandle& private_node, BridgeParameters parameters)
       : parameters_(std::move(parameters)),
-        client_(parameters_.gpmapd),
+        client_(parameters_.gpmapd, BridgeClientOptions()),
         tf_buffer_(ros::Duration(std::max(1.0, parameters_.tf_cache_time))),
         listener_(tf_buffer_) {
     writer_ = OpenStream();

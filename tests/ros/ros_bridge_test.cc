@@ -66,6 +66,8 @@ class ChildProcess {
       const int log = ::open(log_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
       ::dup2(log, STDOUT_FILENO);
       ::dup2(log, STDERR_FILENO);
+      const int nothing = ::open("/dev/null", O_RDONLY);  // rosbag play reads keys from a terminal
+      ::dup2(nothing, STDIN_FILENO);
       ::setpgid(0, 0);  // its own group: roscore's children go with it
       std::vector<char*> argv;
       for (std::string& argument : arguments_) argv.push_back(argument.data());
