@@ -258,7 +258,9 @@ TEST_F(RosBridgeTest, ConvertedLogReadsBackAsTheLogByTransformsAndByOdometry) {
       // repeated timestamp of the log was moved by 1 us).
       EXPECT_NEAR(scan.timestamp(), original.timestamp, 1.5e-6);
       EXPECT_EQ(scan.seq(), ros::Time(scan.timestamp()).toNSec());
-      if (s > 0) EXPECT_GT(scan.seq(), read->scans[s - 1].seq());
+      if (s > 0) {
+        EXPECT_GT(scan.seq(), read->scans[s - 1].seq());
+      }
     }
   }
   EXPECT_EQ(ReadBagScans(File("missing.bag")).status().code(), absl::StatusCode::kNotFound);
