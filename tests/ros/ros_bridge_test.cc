@@ -268,6 +268,31 @@ TEST_F(RosBridgeTest, ConvertedLogReadsBackAsTheLogByTransformsAndByOdometry) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// gpmapctl push --bag, by tf and then by odometry: the second push finds every scan stored
+// (seq is the stamp), and the map holds the bag's 200 scans once.
+TEST_F(RosBridgeTest, GpmapctlPushesABagAndAReplayOfItStoresNothingTwice) {
+  const std::string bag = File("intel.bag");
+  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY, "--log " + kIntelLog + " --out " + bag + " --max-scans 200");
+  ASSERT_EQ(converted.exit_code, 0) << converted.output;
+  auto daemon = StartDaemon();
+  const std::string server = "--server " + daemon->address() + " ";
+  auto first = testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --topic /scan --tf");
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  EXPECT_NE(first.output.find("200 LaserScan messages, 0 without a transform and 0 out of order"), std::string::npos)
+      << first.output;
+  EXPECT_NE(first.output.find("200 acknowledged, 0 already stored"), std::string::npos) << first.output;
+  auto again = testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --odom /odom");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("200 acknowledged, 200 already stored"), std::string::npos) << again.output;
+  client::MapClient client(daemon->address());
+  auto stats = client.GetStats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->scans(), 200u);
+  auto wrong_topic = testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --topic /laser");
+  EXPECT_EQ(wrong_topic.exit_code, 2) << wrong_topic.output;
+  EXPECT_NE(wrong_topic.output.find("no sensor_msgs/LaserScan message on /laser"), std::string::npos) << wrong_topic.output;
+}
+
 TEST_F(RosBridgeTest, BagScansWithoutTransformsOrOutOfOrderAreDroppedAndCounted) {
   const std::string path = File("gaps.bag");
   {
