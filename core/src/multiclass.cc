@@ -28,11 +28,10 @@ MulticlassGaussianProcess::MulticlassGaussianProcess(const MulticlassGaussianPro
       inputs_(other.inputs_),
       labels_(other.labels_),
       covariance_(other.covariance_),
+      factor_(other.factor_),
       alpha_(other.alpha_),
       targets_(other.targets_),
       fitted_(other.fitted_) {
-  // An Eigen::LLT that never computed holds an uninitialised status: copy only a real factor.
-  if (fitted_) factor_ = other.factor_;
   RebuildPairKernels();
 }
 
@@ -132,11 +131,12 @@ absl::Status MulticlassGaussianProcess::Refit() {
   for (int j = 0; j < n; ++j) {
     covariance_(j, j) += k_cf.col(j).cwiseAbs().sum() - std::abs(k_cf(j, j));
   }
-  factor_.compute(covariance_);
-  if (factor_.info() != Eigen::Success) {
+  factor_.emplace(covariance_);
+  if (factor_->info() != Eigen::Success) {
+    factor_.reset();
     return absl::FailedPreconditionError("the multi-class covariance is not positive definite");
   }
-  alpha_ = factor_.solve(targets_);
+  alpha_ = factor_->solve(targets_);
   return absl::OkStatus();
 }
 
@@ -175,13 +175,13 @@ absl::StatusOr<double> MulticlassGaussianProcess::LogMarginalLikelihood(Eigen::V
   const int n = num_observations();
   const int classes = num_classes_;
   const Eigen::VectorXd quadratic = (targets_.array() * alpha_.array()).colwise().sum().transpose();  // f^cT K^-1 f^c
-  const double log_determinant = 2.0 * factor_.matrixLLT().diagonal().array().log().sum();
+  const double log_determinant = 2.0 * factor_->matrixLLT().diagonal().array().log().sum();
   double value = -0.5 * classes * log_determinant - 0.5 * n * classes * (std::log(2.0 * M_PI) + 1.0);
   for (int c = 0; c < classes; ++c) value -= 0.5 * n * std::log(quadratic[c] / n);
   if (gradient == nullptr) return value;
 
   // dL = sum_ij W_ij dK_ij with W = N/2 sum_c alpha_c alpha_c^T / (f^cT alpha_c) - C/2 K^-1.
-  Eigen::MatrixXd weights = -0.5 * classes * factor_.solve(Eigen::MatrixXd::Identity(n, n));
+  Eigen::MatrixXd weights = -0.5 * classes * factor_->solve(Eigen::MatrixXd::Identity(n, n));
   for (int c = 0; c < classes; ++c) {
     weights.noalias() += (0.5 * n / quadratic[c]) * alpha_.col(c) * alpha_.col(c).transpose();
   }

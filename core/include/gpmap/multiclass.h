@@ -20,6 +20,7 @@
 #define GPMAP_MULTICLASS_H_
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -92,7 +93,9 @@ class MulticlassGaussianProcess {
   Eigen::MatrixXd inputs_;            // d x n, sorted by class
   std::vector<int> labels_;           // sorted
   Eigen::MatrixXd covariance_;        // K of eq 2.75
-  Eigen::LLT<Eigen::MatrixXd> factor_;
+  // Present once fitted. An Eigen::LLT that never computed holds an uninitialised status, which
+  // its (defaulted) copy and move would read: so there is none until there is a factor.
+  std::optional<Eigen::LLT<Eigen::MatrixXd>> factor_;
   Eigen::MatrixXd alpha_;             // n x C: K^-1 f^c
   Eigen::MatrixXd targets_;           // n x C: f^c of eq 2.71
   bool fitted_ = false;
