@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <fstream>
 #include <random>
+#include <sstream>
 
 #include "grpc/health/v1/health.grpc.pb.h"
 
@@ -33,6 +35,18 @@ void SleepSeconds(double seconds) {
   std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
 }
 
+void Authorize(grpc::ClientContext* context, const std::string& token) {
+  if (!token.empty()) context->AddMetadata("authorization", "Bearer " + token);
+}
+
+absl::StatusOr<std::string> ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError("cannot read " + path);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
 }  // namespace
 
 namespace {
@@ -45,10 +59,47 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const Cli
   arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, std::max(initial, 20));
   arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS,
                    std::max(static_cast<int>(1000 * options.max_backoff_seconds), 100));
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
+  return grpc::CreateCustomChannel(
+      address, options.credentials ? options.credentials : grpc::InsecureChannelCredentials(), arguments);
 }
 
 }  // namespace
+
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(const TlsFiles& files) {
+  if (files.cert_file.empty() != files.key_file.empty()) {
+    return absl::InvalidArgumentError("a client certificate needs its key (and the key its certificate)");
+  }
+  grpc::SslCredentialsOptions options;
+  auto read = [](const std::string& path, std::string* out) -> absl::Status {
+    absl::StatusOr<std::string> text = ReadFile(path);
+    if (!text.ok() || text->empty()) return absl::InvalidArgumentError("cannot read the PEM file " + path);
+    *out = std::move(*text);
+    return absl::OkStatus();
+  };
+  // Without a CA file, gRPC verifies against the system's roots.
+  if (!files.ca_file.empty()) {
+    if (absl::Status status = read(files.ca_file, &options.pem_root_certs); !status.ok()) return status;
+  }
+  if (!files.cert_file.empty()) {
+    if (absl::Status status = read(files.cert_file, &options.pem_cert_chain); !status.ok()) return status;
+    if (absl::Status status = read(files.key_file, &options.pem_private_key); !status.ok()) return status;
+  }
+  return grpc::SslCredentials(options);
+}
+
+absl::StatusOr<std::string> ReadTokenFile(const std::string& path) {
+  absl::StatusOr<std::string> text = ReadFile(path);
+  if (!text.ok()) return absl::NotFoundError("cannot read the token file " + path);
+  std::istringstream lines(*text);
+  std::string line;
+  while (std::getline(lines, line)) {
+    const size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    const size_t last = line.find_last_not_of(" \t\r");
+    return line.substr(first, last - first + 1);
+  }
+  return absl::InvalidArgumentError("the token file " + path + " holds no token");
+}
 
 MapClient::MapClient(const std::string& address, ClientOptions options)
     : MapClient(MakeChannel(address, options), options) {}
@@ -66,6 +117,7 @@ absl::Status MapClient::WithRetries(bool idempotent, double deadline_seconds, Ca
   for (int attempt = 1; attempt <= attempts; ++attempt) {
     grpc::ClientContext context;
     context.set_deadline(DeadlineIn(deadline_seconds));
+    Authorize(&context, options_.token);
     status = call(&context);
     if (status.ok() || !Retryable(status.error_code()) || attempt == attempts) break;
     SleepSeconds(Jittered(backoff));
@@ -248,14 +300,14 @@ absl::Status MapClient::Reset() {
 }
 
 std::unique_ptr<ScanStreamWriter> MapClient::OpenScanStream(ScanStreamOptions options) {
-  return std::unique_ptr<ScanStreamWriter>(new ScanStreamWriter(stub_.get(), options));
+  return std::unique_ptr<ScanStreamWriter>(new ScanStreamWriter(stub_.get(), options, options_.token));
 }
 
 // ---------------------------------------------------------------------------------------------
 // ScanStreamWriter
 
-ScanStreamWriter::ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options)
-    : stub_(stub), options_(options) {
+ScanStreamWriter::ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options, std::string token)
+    : stub_(stub), options_(options), token_(std::move(token)) {
   thread_ = std::thread([this] { Run(); });
 }
 
@@ -326,6 +378,7 @@ int ScanStreamWriter::reconnects() const {
 
 grpc::Status ScanStreamWriter::RunStream() {
   grpc::ClientContext context;
+  Authorize(&context, token_);
   {
     std::lock_guard lock(mutex_);
     if (abandon_) return grpc::Status(grpc::StatusCode::CANCELLED, "abandoned");
@@ -397,7 +450,8 @@ void ScanStreamWriter::Run() {
     const grpc::Status status = RunStream();
     std::unique_lock lock(mutex_);
     if (abandon_) break;
-    if (acknowledged_ > acknowledged_before) {
+    // Progress: acks arrived, or nothing waits for one (the server may end an idle stream).
+    if (acknowledged_ > acknowledged_before || pending_.empty()) {
       last_progress = std::chrono::steady_clock::now();
       backoff = options_.initial_backoff_seconds;
     }

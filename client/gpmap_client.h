@@ -40,7 +40,25 @@ struct ClientOptions {
   int max_attempts = 6;            // for idempotent calls, >= 1
   double initial_backoff_seconds = 0.1;
   double max_backoff_seconds = 5.0;
+  // Channel credentials for MapClient(address, ...): null is plaintext; ChannelCredentialsFor()
+  // makes TLS ones from PEM files.
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  // Sent as "authorization: Bearer TOKEN" with every call (streams too) when not empty.
+  std::string token;
 };
+
+// PEM files of a TLS connection: the CA that signed the server's certificate, and for mutual
+// TLS the client's certificate and key.
+struct TlsFiles {
+  std::string ca_file;
+  std::string cert_file;  // with key_file, or neither
+  std::string key_file;
+};
+// Errors: kInvalidArgument naming a file that cannot be read or a cert without its key.
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(const TlsFiles& files);
+// A token file's token: its first line that is neither blank nor a '#' comment, trimmed.
+// Errors: kNotFound if it cannot be read, kInvalidArgument if it holds no token.
+absl::StatusOr<std::string> ReadTokenFile(const std::string& path);
 
 // A grid assembled from QueryGrid's chunks; cell (x, y) is at index y * width + x, y upwards.
 struct Grid {
@@ -130,13 +148,14 @@ class ScanStreamWriter {
 
  private:
   friend class MapClient;
-  ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options);
+  ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options, std::string token);
   void Run();
   // One stream: sends pending scans and reads acks until it ends; returns its status.
   grpc::Status RunStream();
 
   v1::MapService::Stub* stub_;
   const ScanStreamOptions options_;
+  const std::string token_;
   mutable std::mutex mutex_;
   std::condition_variable changed_;
   std::deque<v1::LaserScan> pending_;  // written, not yet acknowledged, in order

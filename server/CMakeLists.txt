@@ -18,16 +18,18 @@ target_link_libraries(gpmap_conversions PUBLIC gpmap::core gpmap::proto)
 find_package(Threads REQUIRED)
 add_library(gpmap_ingest ingest_pipeline.cc)
 add_library(gpmap::ingest ALIAS gpmap_ingest)
-target_link_libraries(gpmap_ingest PUBLIC gpmap::scan_store gpmap::conversions Threads::Threads)
-
-# The daemon's state: map + store + pipeline + snapshots + background training.
 find_package(spdlog REQUIRED)
-add_library(gpmap_map_instance map_instance.cc training_job.cc)
+target_link_libraries(gpmap_ingest PUBLIC gpmap::scan_store gpmap::conversions Threads::Threads
+                      PRIVATE spdlog::spdlog)
+
+# The daemon's state: map + store + pipeline + snapshots + background training, and the lock
+# that keeps one process per data directory.
+add_library(gpmap_map_instance map_instance.cc training_job.cc data_directory_lock.cc)
 add_library(gpmap::map_instance ALIAS gpmap_map_instance)
 target_link_libraries(gpmap_map_instance PUBLIC gpmap::ingest PRIVATE spdlog::spdlog)
 
-# The gpmap.v1.MapService implementation over a MapInstance.
-add_library(gpmap_map_service map_service.cc)
+# The gpmap.v1.MapService implementation over a MapInstance, and who may call what.
+add_library(gpmap_map_service map_service.cc access_control.cc)
 add_library(gpmap::map_service ALIAS gpmap_map_service)
 target_link_libraries(gpmap_map_service PUBLIC gpmap::map_instance gpmap::proto)
 
@@ -48,9 +50,9 @@ target_link_libraries(gpmap_daemon_config PUBLIC gpmap::map_service gpmap::confi
 # gpmapd itself. sd_notify when libsystemd is there (Debian: libsystemd-dev).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD IMPORTED_TARGET libsystemd)
-add_executable(gpmapd gpmapd.cc)
-target_link_libraries(gpmapd PRIVATE gpmap::daemon_config gpmap::metrics spdlog::spdlog CLI11::CLI11
-                      gRPC::grpc++_reflection)
+add_executable(gpmapd gpmapd.cc health_service.cc)
+target_link_libraries(gpmapd PRIVATE gpmap::daemon_config gpmap::metrics gpmap::health_proto spdlog::spdlog
+                      CLI11::CLI11 gRPC::grpc++_reflection)
 if(SYSTEMD_FOUND)
   target_compile_definitions(gpmapd PRIVATE GPMAP_HAVE_SYSTEMD)
   target_link_libraries(gpmapd PRIVATE PkgConfig::SYSTEMD)

@@ -89,11 +89,19 @@ absl::StatusOr<GridSpec> FromProto(const v1::GridSpec& grid, std::int64_t max_ce
   if (grid.width() == 0 || grid.height() == 0) {
     return absl::InvalidArgumentError("grid width and height must be positive");
   }
-  const std::int64_t cells = static_cast<std::int64_t>(grid.width()) * grid.height();
-  if (cells > max_cells) {
+  // Both sides are below 2^32, so their product fits in 64 unsigned bits; the sides must also
+  // fit an int each.
+  const std::uint64_t cells = static_cast<std::uint64_t>(grid.width()) * grid.height();
+  if (cells > static_cast<std::uint64_t>(max_cells) || grid.width() > 1'000'000'000u ||
+      grid.height() > 1'000'000'000u) {
     return absl::InvalidArgumentError("grid of " + std::to_string(cells) +
                                       " cells is larger than the limit of " +
                                       std::to_string(max_cells));
+  }
+  // Every cell centre must be a finite number.
+  if (!std::isfinite(grid.min_x() + grid.resolution() * grid.width()) ||
+      !std::isfinite(grid.min_y() + grid.resolution() * grid.height())) {
+    return absl::InvalidArgumentError("grid extent (origin + resolution x size) must be finite");
   }
   GridSpec out;
   out.min_x = grid.min_x();

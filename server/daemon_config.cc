@@ -10,8 +10,50 @@ namespace gpmap::server {
 
 DaemonConfig::DaemonConfig() { instance.data_directory = "gpmap-data"; }
 
+bool IsLoopbackAddress(const std::string& listen) {
+  if (listen.starts_with("unix:") || listen.starts_with("unix-abstract:")) return true;
+  std::string host = listen;
+  if (host.starts_with("ipv4:")) host = host.substr(5);
+  if (host.starts_with("ipv6:")) host = host.substr(5);
+  if (host.starts_with("[")) {
+    const size_t close = host.find(']');
+    host = close == std::string::npos ? host : host.substr(1, close - 1);
+  } else if (const size_t colon = host.rfind(':'); colon != std::string::npos) {
+    host = host.substr(0, colon);
+  }
+  return host == "localhost" || host == "::1" || host.starts_with("127.");
+}
+
 absl::Status DaemonConfig::Validate() const {
   if (listen.empty()) return absl::InvalidArgumentError("server.listen must be host:port");
+  if (!IsLoopbackAddress(listen) && !insecure && (!tls.enabled() || tokens_file.empty())) {
+    return absl::InvalidArgumentError(
+        "server.listen " + listen + " is not a loopback address: gpmapd listens beyond loopback only "
+        "with TLS (tls.cert_file, tls.key_file) and tokens (auth.tokens_file), or with "
+        "server.insecure: true");
+  }
+  if (tls.cert_file.empty() != tls.key_file.empty()) {
+    return absl::InvalidArgumentError("tls.cert_file and tls.key_file go together");
+  }
+  if (!tls.client_ca_file.empty() && !tls.enabled()) {
+    return absl::InvalidArgumentError("tls.client_ca_file needs tls.cert_file and tls.key_file");
+  }
+  if (metrics_threads < 1) return absl::InvalidArgumentError("server.metrics_threads must be >= 1");
+  if (!(metrics_read_timeout_seconds > 0.0)) {
+    return absl::InvalidArgumentError("server.metrics_read_timeout_seconds must be > 0");
+  }
+  if (max_threads < 4) return absl::InvalidArgumentError("server.max_threads must be >= 4");
+  if (max_message_bytes < 1024) return absl::InvalidArgumentError("server.max_message_bytes must be >= 1024");
+  if (!(keepalive_seconds >= 1.0) || !(keepalive_timeout_seconds >= 1.0)) {
+    return absl::InvalidArgumentError("server.keepalive_seconds and keepalive_timeout_seconds must be >= 1");
+  }
+  if (!(connection_idle_seconds >= 1.0)) {
+    return absl::InvalidArgumentError("server.connection_idle_seconds must be >= 1");
+  }
+  if (service.max_streams < 1) return absl::InvalidArgumentError("server.max_streams must be >= 1");
+  if (!(service.stream_idle_seconds >= 0.0)) {
+    return absl::InvalidArgumentError("server.stream_idle_seconds must be >= 0");
+  }
   if (spdlog::level::from_str(log_level) == spdlog::level::off && log_level != "off") {
     return absl::InvalidArgumentError("server.log_level: expected trace, debug, info, warn, error, "
                                       "critical or off, got " + log_level);
@@ -57,7 +99,33 @@ absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const Daem
       GPMAP_RETURN_IF_ERROR(server.Read("snapshot_interval_seconds", &config.instance.snapshot_interval_seconds));
       GPMAP_RETURN_IF_ERROR(server.Read("snapshot_every_scans", &config.instance.snapshot_every_scans));
       GPMAP_RETURN_IF_ERROR(server.Read("snapshots_kept", &config.instance.snapshots_kept));
+      GPMAP_RETURN_IF_ERROR(server.Read("insecure", &config.insecure));
+      GPMAP_RETURN_IF_ERROR(server.Read("max_streams", &config.service.max_streams));
+      GPMAP_RETURN_IF_ERROR(server.Read("stream_idle_seconds", &config.service.stream_idle_seconds));
+      GPMAP_RETURN_IF_ERROR(server.Read("max_training_sample", &config.service.max_training_sample));
+      GPMAP_RETURN_IF_ERROR(server.Read("max_training_evaluations", &config.service.max_training_evaluations));
+      GPMAP_RETURN_IF_ERROR(server.Read("max_threads", &config.max_threads));
+      GPMAP_RETURN_IF_ERROR(server.Read("max_message_bytes", &config.max_message_bytes));
+      GPMAP_RETURN_IF_ERROR(server.Read("keepalive_seconds", &config.keepalive_seconds));
+      GPMAP_RETURN_IF_ERROR(server.Read("keepalive_timeout_seconds", &config.keepalive_timeout_seconds));
+      GPMAP_RETURN_IF_ERROR(server.Read("connection_idle_seconds", &config.connection_idle_seconds));
+      GPMAP_RETURN_IF_ERROR(server.Read("metrics_threads", &config.metrics_threads));
+      GPMAP_RETURN_IF_ERROR(server.Read("metrics_read_timeout_seconds", &config.metrics_read_timeout_seconds));
       GPMAP_RETURN_IF_ERROR(server.CheckUnknown());
+    }
+    if (const YAML::Node node = top.Child("tls")) {
+      if (!node.IsMap()) return absl::InvalidArgumentError("tls: must be a mapping");
+      YamlSection tls(node, "tls.");
+      GPMAP_RETURN_IF_ERROR(tls.Read("cert_file", &config.tls.cert_file));
+      GPMAP_RETURN_IF_ERROR(tls.Read("key_file", &config.tls.key_file));
+      GPMAP_RETURN_IF_ERROR(tls.Read("client_ca_file", &config.tls.client_ca_file));
+      GPMAP_RETURN_IF_ERROR(tls.CheckUnknown());
+    }
+    if (const YAML::Node node = top.Child("auth")) {
+      if (!node.IsMap()) return absl::InvalidArgumentError("auth: must be a mapping");
+      YamlSection auth(node, "auth.");
+      GPMAP_RETURN_IF_ERROR(auth.Read("tokens_file", &config.tokens_file));
+      GPMAP_RETURN_IF_ERROR(auth.CheckUnknown());
     }
     if (const YAML::Node node = top.Child("training")) {
       if (!node.IsMap()) return absl::InvalidArgumentError("training: must be a mapping");
@@ -139,6 +207,25 @@ std::string DaemonConfigReference() {
   Line(&out, "  snapshot_interval_seconds: " + number(d.instance.snapshot_interval_seconds), "0: not by time");
   Line(&out, "  snapshot_every_scans: " + std::to_string(d.instance.snapshot_every_scans), "0: not by count");
   Line(&out, "  snapshots_kept: " + std::to_string(d.instance.snapshots_kept));
+  Line(&out, "  insecure: false", "true: may listen beyond loopback without TLS + tokens");
+  Line(&out, "  max_streams: " + std::to_string(d.service.max_streams), "PushScans streams at once; more: RESOURCE_EXHAUSTED");
+  Line(&out, "  stream_idle_seconds: " + number(d.service.stream_idle_seconds), "a stream silent this long is cancelled; 0: never");
+  Line(&out, "  max_training_sample: " + std::to_string(d.service.max_training_sample), "StartTraining.sample_size, at most");
+  Line(&out, "  max_training_evaluations: " + std::to_string(d.service.max_training_evaluations),
+       "StartTraining.max_evaluations, at most");
+  Line(&out, "  max_threads: " + std::to_string(d.max_threads), "gRPC server threads (resource quota)");
+  Line(&out, "  max_message_bytes: " + std::to_string(d.max_message_bytes), "largest request");
+  Line(&out, "  keepalive_seconds: " + number(d.keepalive_seconds), "pings to idle clients");
+  Line(&out, "  keepalive_timeout_seconds: " + number(d.keepalive_timeout_seconds), "unanswered ping: connection closed");
+  Line(&out, "  connection_idle_seconds: " + number(d.connection_idle_seconds), "a connection without calls is closed");
+  Line(&out, "  metrics_threads: " + std::to_string(d.metrics_threads), "HTTP workers of /metrics");
+  Line(&out, "  metrics_read_timeout_seconds: " + number(d.metrics_read_timeout_seconds), "a silent scraper is dropped");
+  Line(&out, "tls:", "PEM files; with cert_file and key_file the gRPC port speaks TLS only");
+  Line(&out, "  cert_file: \"\"");
+  Line(&out, "  key_file: \"\"");
+  Line(&out, "  client_ca_file: \"\"", "set: clients need a certificate it signed (mutual TLS)");
+  Line(&out, "auth:");
+  Line(&out, "  tokens_file: \"\"", "lines \"ROLE TOKEN\", ROLE read/write/admin; re-read on SIGHUP");
   Line(&out, "training:", "defaults for StartTraining / gpmapctl train");
   Line(&out, "  sample_size: " + std::to_string(t.sample_size));
   Line(&out, "  max_per_submap: " + std::to_string(t.max_per_submap));
@@ -170,6 +257,10 @@ std::string DaemonConfigReference() {
   Line(&out, "  occupied_threshold: " + number(m.occupied_threshold));
   Line(&out, "  free_threshold: " + number(m.free_threshold));
   Line(&out, "  training_reservoir_scans: " + std::to_string(m.training_reservoir_scans));
+  Line(&out, "  max_extent: " + number(m.max_extent), "metres: a pose beyond +-max_extent is refused");
+  Line(&out, "  max_beams_per_scan: " + std::to_string(m.max_beams_per_scan), "readings per scan, at most");
+  Line(&out, "  max_candidates_per_scan: " + std::to_string(m.max_candidates_per_scan),
+       "observations one scan may make, at most");
   Line(&out, "  classes:", "what occupies a point, from labelled beams");
   Line(&out, "    num_classes: " + std::to_string(m.classes.num_classes), "0: off; 2..255 (scans' beam_classes 1..N)");
   Line(&out, "    kernel: \"" + m.classes.kernel + "\"");
@@ -191,6 +282,7 @@ std::string DaemonConfigReference() {
   Line(&out, "  sensor:");
   Line(&out, "    free_end_margin: " + number(m.sensor.free_end_margin));
   Line(&out, "    usable_range: " + number(m.sensor.usable_range), "0 drops no-return readings");
+  Line(&out, "    max_range: " + number(m.sensor.max_range), "metres: longer readings are no-return");
   Line(&out, "    beam_stride: " + std::to_string(m.sensor.beam_stride));
   Line(&out, "    min_travel: " + number(m.sensor.min_travel));
   return out;

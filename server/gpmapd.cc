@@ -24,7 +24,7 @@
 #include <CLI/CLI.hpp>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
-#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/resource_quota.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -32,8 +32,11 @@
 #include <systemd/sd-daemon.h>
 #endif
 
+#include "access_control.h"
 #include "daemon_config.h"
+#include "data_directory_lock.h"
 #include "gpmap/durable_file.h"
+#include "health_service.h"
 #include "map_instance.h"
 #include "map_service.h"
 #include "metrics.h"
@@ -60,6 +63,32 @@ sigset_t BlockShutdownSignals() {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   signal(SIGPIPE, SIG_IGN);
   return signals;
+}
+
+// TLS credentials from the config's PEM files, or plaintext without them. Errors:
+// kInvalidArgument naming the file that cannot be read.
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentialsFor(const TlsConfig& tls) {
+  if (!tls.enabled()) return grpc::InsecureServerCredentials();
+  auto read = [](const char* key, const std::string& path) -> absl::StatusOr<std::string> {
+    absl::StatusOr<std::string> text = ReadWholeFile(path);
+    if (!text.ok() || text->empty()) {
+      return absl::InvalidArgumentError(std::string(key) + ": cannot read " + path);
+    }
+    return text;
+  };
+  absl::StatusOr<std::string> cert = read("tls.cert_file", tls.cert_file);
+  if (!cert.ok()) return cert.status();
+  absl::StatusOr<std::string> key = read("tls.key_file", tls.key_file);
+  if (!key.ok()) return key.status();
+  grpc::SslServerCredentialsOptions options(GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE);
+  if (!tls.client_ca_file.empty()) {
+    absl::StatusOr<std::string> ca = read("tls.client_ca_file", tls.client_ca_file);
+    if (!ca.ok()) return ca.status();
+    options.pem_root_certs = *ca;
+    options.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+  }
+  options.pem_key_cert_pairs.push_back({*key, *cert});
+  return grpc::SslServerCredentials(options);
 }
 
 int Run(int argc, char** argv) {
@@ -104,16 +133,50 @@ int Run(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(config.log_level));
   spdlog::flush_on(spdlog::level::info);
 
+  // One process per data directory, decided before anything listens.
+  absl::StatusOr<std::unique_ptr<DataDirectoryLock>> lock =
+      DataDirectoryLock::Acquire(config.instance.data_directory);
+  if (!lock.ok()) {
+    spdlog::critical("{}", std::string(lock.status().message()));
+    return 1;
+  }
+  AccessControl open_access;
+  std::unique_ptr<AccessControl> tokens;
+  if (!config.tokens_file.empty()) {
+    absl::StatusOr<std::unique_ptr<AccessControl>> loaded = AccessControl::FromFile(config.tokens_file);
+    if (!loaded.ok()) {
+      spdlog::critical("auth.tokens_file: {}", std::string(loaded.status().message()));
+      return 2;
+    }
+    tokens = std::move(*loaded);
+    spdlog::info("{} tokens in force from {}", tokens->size(), config.tokens_file);
+  }
+  const AccessControl* access = tokens ? tokens.get() : &open_access;
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials = ServerCredentialsFor(config.tls);
+  if (!credentials.ok()) {
+    spdlog::critical("{}", std::string(credentials.status().message()));
+    return 2;
+  }
+  if (!IsLoopbackAddress(config.listen) && (!config.tls.enabled() || !tokens)) {
+    spdlog::warn("listening on {} without {} (server.insecure is true)", config.listen,
+                 config.tls.enabled() ? "tokens" : (tokens ? "TLS" : "TLS or tokens"));
+  }
+
   // The instance the metrics read, under a lock so that a scrape never outlives it.
   std::shared_mutex ready_mutex;
   MapInstance* ready_instance = nullptr;
+  MapService service(config.service, access);
   ServerMetrics metrics([&]() -> std::optional<InstanceStatistics> {
     std::shared_lock lock(ready_mutex);
     if (ready_instance == nullptr) return std::nullopt;
-    return ready_instance->Statistics();
+    InstanceStatistics statistics = ready_instance->Statistics();
+    statistics.active_streams = service.active_streams();
+    return statistics;
   });
   if (!config.metrics_listen.empty()) {
-    if (absl::Status status = metrics.Expose(config.metrics_listen); !status.ok()) {
+    if (absl::Status status = metrics.Expose(config.metrics_listen, config.metrics_threads,
+                                             config.metrics_read_timeout_seconds);
+        !status.ok()) {
       spdlog::critical("{}", std::string(status.message()));
       return 1;
     }
@@ -123,26 +186,38 @@ int Run(int argc, char** argv) {
     }
   }
 
-  MapService service(config.service);
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  // Health is gpmapd's own service (it checks tokens like the others). Reflection only serves
+  // the public schema, but with tokens nothing answers a caller without one: it is left out.
+  HealthService health(access);
+  grpc::EnableDefaultHealthCheckService(false);
+  if (!tokens) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(config.listen, *credentials, &port);
   builder.RegisterService(&service);
+  builder.RegisterService(&health);
+  grpc::ResourceQuota quota("gpmapd");
+  quota.SetMaxThreads(config.max_threads);
+  builder.SetResourceQuota(quota);
+  builder.SetMaxReceiveMessageSize(config.max_message_bytes);
+  auto milliseconds = [](double seconds) { return static_cast<int>(std::min(seconds * 1000.0, 2e9)); };
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, milliseconds(config.keepalive_seconds));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, milliseconds(config.keepalive_timeout_seconds));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  // Clients may ping every 10 s without being told "too many pings".
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10'000);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS, milliseconds(config.connection_idle_seconds));
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(metrics.InterceptorFactory());
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
-    spdlog::critical("cannot listen on {} (address in use or invalid?)", config.listen);
+    spdlog::critical("cannot listen on {} (address in use or invalid, or TLS files gRPC cannot use?)",
+                     config.listen);
     return 1;
   }
-  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
-  const std::string service_name = v1::MapService::service_full_name();
-  health->SetServingStatus(false);
-  health->SetServingStatus(service_name, false);
-  spdlog::info("listening on {} (port {}); recovering the map from {}", config.listen, port,
+  spdlog::info("listening on {} (port {}{}{}); recovering the map from {}", config.listen, port,
+               config.tls.enabled() ? ", TLS" : "", config.tls.client_ca_file.empty() ? "" : " with client certificates",
                config.instance.data_directory);
   if (!port_file.empty()) {
     if (absl::Status status = WriteFileDurably(port_file, std::to_string(port) + "\n"); !status.ok()) {
@@ -160,7 +235,14 @@ int Run(int argc, char** argv) {
       int received = 0;
       if (sigwait(&signals, &received) != 0) continue;
       if (received == SIGHUP) {
-        spdlog::info("SIGHUP ignored (restart gpmapd to change its config)");
+        if (!tokens) {
+          spdlog::info("SIGHUP: no tokens file to re-read (restart gpmapd to change its config)");
+        } else if (absl::Status status = tokens->Reload(); !status.ok()) {
+          spdlog::error("SIGHUP: the tokens file was not re-read, the previous tokens stay: {}",
+                        std::string(status.message()));
+        } else {
+          spdlog::info("SIGHUP: {} tokens in force from {}", tokens->size(), config.tokens_file);
+        }
         continue;
       }
       spdlog::info("received {}; shutting down", received == SIGTERM ? "SIGTERM" : "SIGINT");
@@ -176,14 +258,18 @@ int Run(int argc, char** argv) {
   Notify("STATUS=recovering the map");
   auto last_report = std::chrono::steady_clock::now();
   absl::StatusOr<std::unique_ptr<MapInstance>> opened =
-      MapInstance::Open(config.instance, [&](std::int64_t done, std::int64_t total) {
-        const auto now = std::chrono::steady_clock::now();
-        if (now - last_report > std::chrono::seconds(2) || done == total) {
-          last_report = now;
-          spdlog::info("recovery: replayed {} of {} scans", done, total);
-          Notify("STATUS=recovery: replayed " + std::to_string(done) + " of " + std::to_string(total) + " scans");
-        }
-      });
+      MapInstance::Open(
+          config.instance,
+          [&](std::int64_t done, std::int64_t total) {
+            const auto now = std::chrono::steady_clock::now();
+            if (now - last_report > std::chrono::seconds(2) || done == total) {
+              last_report = now;
+              spdlog::info("recovery: replayed {} of {} scans", done, total);
+              Notify("STATUS=recovery: replayed " + std::to_string(done) + " of " + std::to_string(total) +
+                     " scans");
+            }
+          },
+          std::move(*lock));
   if (!opened.ok()) {
     spdlog::critical("cannot open the data directory: {}", std::string(opened.status().message()));
     server->Shutdown();
@@ -197,8 +283,7 @@ int Run(int argc, char** argv) {
     std::unique_lock lock(ready_mutex);
     ready_instance = instance.get();
   }
-  health->SetServingStatus(true);
-  health->SetServingStatus(service_name, true);
+  health.SetServing(true);
   const MapStatistics statistics = instance->map().Statistics();
   spdlog::info("serving: {} scans, {} observations in {} submaps", statistics.scans,
                statistics.observations, statistics.submaps);
@@ -209,8 +294,7 @@ int Run(int argc, char** argv) {
     stop_requested.wait(lock, [&] { return stop.load(); });
   }
   Notify("STOPPING=1\nSTATUS=draining");
-  health->SetServingStatus(false);
-  health->SetServingStatus(service_name, false);
+  health.ShutDown();
   instance->pipeline().StopAccepting();
   instance->training().Cancel();
   const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(

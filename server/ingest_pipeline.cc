@@ -1,11 +1,44 @@
 #include "ingest_pipeline.h"
 
 #include <cassert>
+#include <chrono>
+#include <exception>
 #include <vector>
+
+#include <spdlog/spdlog.h>
 
 #include "conversions.h"
 
 namespace gpmap::server {
+namespace {
+
+double UnixSeconds() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+// Inserts a committed scan; on any failure (a status or an exception) records it in the
+// quarantine and returns false.
+bool InsertOrQuarantine(ScanStore& store, OccupancyMap& map, std::int64_t row,
+                        const v1::LaserScan& wire, const LaserScan* converted) {
+  std::string reason;
+  try {
+    absl::StatusOr<LaserScan> scan = converted ? absl::StatusOr<LaserScan>(*converted) : FromProto(wire);
+    absl::Status status = scan.status();
+    if (status.ok()) status = map.Insert(*scan).status();
+    if (status.ok()) return true;
+    reason = std::string(status.message());
+  } catch (const std::exception& error) {
+    reason = std::string("exception: ") + error.what();
+  } catch (...) {
+    reason = "unknown exception";
+  }
+  spdlog::error("quarantined scan {}/{} (store row {}): {}", wire.source_id(), wire.seq(), row, reason);
+  absl::Status recorded = store.Quarantine({row, wire.source_id(), wire.seq(), reason, UnixSeconds()});
+  if (!recorded.ok()) spdlog::error("cannot record the quarantine: {}", std::string(recorded.message()));
+  return false;
+}
+
+}  // namespace
 
 absl::Status IngestPipelineOptions::Validate() const {
   if (queue_capacity < 1) return absl::InvalidArgumentError("queue_capacity must be >= 1");
@@ -99,6 +132,7 @@ void IngestPipeline::Run() {
   std::vector<Item> batch;
   std::vector<const v1::LaserScan*> wire;
   std::vector<bool> inserted;
+  std::vector<std::int64_t> rows;
   for (;;) {
     {
       std::unique_lock lock(mutex_);
@@ -113,7 +147,7 @@ void IngestPipeline::Run() {
     }
     wire.clear();
     for (const Item& item : batch) wire.push_back(&item.wire);
-    const absl::Status committed = store_->Append(wire, &inserted);
+    const absl::Status committed = store_->Append(wire, &inserted, &rows);
     IngestCounters delta;
     if (!committed.ok()) {
       delta.store_failures = 1;
@@ -125,7 +159,9 @@ void IngestPipeline::Run() {
         batch[i].done(absl::OkStatus(), inserted[i]);
       }
       for (size_t i = 0; i < batch.size(); ++i) {
-        if (inserted[i] && !map_->Insert(batch[i].scan).ok()) ++delta.map_failures;
+        if (inserted[i] && !InsertOrQuarantine(*store_, *map_, rows[i], batch[i].wire, &batch[i].scan)) {
+          ++delta.map_failures;
+        }
       }
     }
     std::lock_guard lock(mutex_);
@@ -141,18 +177,29 @@ void IngestPipeline::Run() {
 
 absl::StatusOr<std::int64_t> IngestPipeline::Recover(
     ScanStore& store, OccupancyMap& map, std::int64_t after_row,
-    const std::function<void(std::int64_t row)>& replayed) {
+    const std::function<void(std::int64_t row)>& replayed, std::int64_t* quarantined) {
   std::int64_t last = after_row;
-  absl::Status status =
-      store.ForEachAfter(after_row, [&](std::int64_t row, const v1::LaserScan& wire) {
+  std::int64_t skipped = 0;
+  // A stored scan was validated before it was committed, but by the rules of the build that
+  // committed it; one that no longer converts, validates or inserts is quarantined, not fatal.
+  absl::Status status = store.ForEachAfter(
+      after_row,
+      [&](std::int64_t row, const v1::LaserScan& wire) {
         last = row;
-        absl::StatusOr<LaserScan> scan = FromProto(wire);
-        // A stored scan was validated before it was committed; one that no longer converts
-        // (or that the map cannot insert) is skipped, not fatal: the rest of the map matters.
-        if (scan.ok()) map.Insert(*scan).IgnoreError();
+        if (!InsertOrQuarantine(store, map, row, wire, nullptr)) ++skipped;
         if (replayed) replayed(row);
         return absl::OkStatus();
+      },
+      [&](std::int64_t row, const std::string& source_id, std::uint64_t seq) {
+        last = row;
+        ++skipped;
+        spdlog::error("quarantined scan {}/{} (store row {}): it does not parse", source_id, seq, row);
+        store.Quarantine({row, source_id, seq, "the stored bytes do not parse as a gpmap.v1.LaserScan",
+                          UnixSeconds()})
+            .IgnoreError();
+        if (replayed) replayed(row);
       });
+  if (quarantined != nullptr) *quarantined = skipped;
   if (!status.ok()) return status;
   return last;
 }

@@ -3,6 +3,11 @@
 // and inserts the new ones into the OccupancyMap. A scan is acknowledged only once committed;
 // the map is derived state that Recover() rebuilds from the store after a crash.
 //
+// A committed scan can never take the daemon down: one the map refuses or fails on (an error,
+// or an exception such as std::bad_alloc), live or during Recover(), is quarantined — recorded
+// in the store's quarantine table with its source, seq and reason, logged, counted — and
+// skipped; the pipeline and the recovery go on.
+//
 // Flow control: Submit() never blocks and never lets the queue grow past queue_capacity; a full
 // queue answers kResourceExhausted (the service maps it to RESOURCE_EXHAUSTED, and a stream
 // slows down by waiting for its acks). After StopAccepting() or Drain(), Submit() answers
@@ -41,7 +46,7 @@ struct IngestPipelineOptions {
 struct IngestCounters {
   std::int64_t committed = 0;      // new scans written to the store
   std::int64_t duplicates = 0;     // re-sends of scans already stored
-  std::int64_t map_failures = 0;   // committed scans the map could not insert (numerical)
+  std::int64_t map_failures = 0;   // committed scans the map could not insert: quarantined
   std::int64_t store_failures = 0; // batches the store could not commit (their scans were not acked)
 };
 
@@ -83,11 +88,13 @@ class IngestPipeline {
   IngestCounters counters() const;
 
   // Inserts every stored scan after `after_row` into the map, in commit order; returns the last
-  // row replayed (after_row if none); `replayed(row)` is called after each scan. Errors: the
-  // store's.
+  // row replayed (after_row if none); `replayed(row)` is called after each scan. Scans that do
+  // not parse, convert, validate or insert are quarantined (*quarantined counts them). Errors:
+  // the store's.
   static absl::StatusOr<std::int64_t> Recover(
       ScanStore& store, OccupancyMap& map, std::int64_t after_row,
-      const std::function<void(std::int64_t row)>& replayed = nullptr);
+      const std::function<void(std::int64_t row)>& replayed = nullptr,
+      std::int64_t* quarantined = nullptr);
 
  private:
   struct Item {

@@ -89,8 +89,14 @@ absl::Status MapInstanceOptions::Validate() const {
 }
 
 absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
-    MapInstanceOptions options, const std::function<void(std::int64_t, std::int64_t)>& progress) {
+    MapInstanceOptions options, const std::function<void(std::int64_t, std::int64_t)>& progress,
+    std::unique_ptr<DataDirectoryLock> lock) {
   if (absl::Status status = options.Validate(); !status.ok()) return status;
+  if (lock == nullptr) {
+    absl::StatusOr<std::unique_ptr<DataDirectoryLock>> acquired = DataDirectoryLock::Acquire(options.data_directory);
+    if (!acquired.ok()) return acquired.status();
+    lock = std::move(*acquired);
+  }
   const std::filesystem::path directory(options.data_directory);
   const std::filesystem::path snapshots = directory / "snapshots";
   std::error_code error;
@@ -144,23 +150,31 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
   std::int64_t replayed = 0;
   if (total > 0) spdlog::info("replaying {} stored scans after row {}", total, snapshot_row);
   const auto replay_started = std::chrono::steady_clock::now();
-  absl::StatusOr<std::int64_t> recovered =
-      IngestPipeline::Recover(**store, *map, snapshot_row, [&](std::int64_t) {
+  std::int64_t quarantined = 0;
+  absl::StatusOr<std::int64_t> recovered = IngestPipeline::Recover(
+      **store, *map, snapshot_row,
+      [&](std::int64_t) {
         ++replayed;
         if (progress) progress(replayed, total);
-      });
+      },
+      &quarantined);
   if (!recovered.ok()) return recovered.status();
   if (replayed > 0) {
     spdlog::info("replayed {} scans in {:.1f} s", replayed, SecondsSince(replay_started));
   }
-  return std::unique_ptr<MapInstance>(
-      new MapInstance(std::move(options), std::move(*store), std::move(map), snapshot_row, replayed));
+  if (quarantined > 0) {
+    spdlog::warn("{} stored scans could not be replayed and are quarantined (GetStats lists them)",
+                 quarantined);
+  }
+  return std::unique_ptr<MapInstance>(new MapInstance(std::move(options), std::move(lock), std::move(*store),
+                                                      std::move(map), snapshot_row, replayed));
 }
 
-MapInstance::MapInstance(MapInstanceOptions options, std::unique_ptr<ScanStore> store,
-                         std::unique_ptr<OccupancyMap> map, std::int64_t snapshot_row,
-                         std::int64_t recovered_scans)
+MapInstance::MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirectoryLock> lock,
+                         std::unique_ptr<ScanStore> store, std::unique_ptr<OccupancyMap> map,
+                         std::int64_t snapshot_row, std::int64_t recovered_scans)
     : options_(std::move(options)),
+      lock_(std::move(lock)),
       store_(std::move(store)),
       map_(std::move(map)),
       snapshot_row_(snapshot_row),
@@ -312,6 +326,7 @@ InstanceStatistics MapInstance::Statistics() const {
   stats.trainings_started = training_->started();
   stats.trainings_succeeded = training_->succeeded();
   stats.recovered_scans = recovered_scans_;
+  stats.quarantined_scans = std::max<std::int64_t>(0, store_->CountQuarantined());
   std::lock_guard lock(state_mutex_);
   if (beam_samples_.size() >= 2) {
     const double seconds =
@@ -349,6 +364,7 @@ void MapInstance::Shutdown() {
       spdlog::error("final snapshot failed: {}", std::string(snapshot.status().message()));
     }
   }
+  lock_.reset();  // nothing writes the directory any more: another process may take it
 }
 
 }  // namespace gpmap::server

@@ -4,6 +4,7 @@
 // hyperparameter changes, recovery at start and shutdown.
 //
 // Data directory:
+//   LOCK                         held by the one process that serves it (DataDirectoryLock)
 //   scans.sqlite (-wal, -shm)    every acknowledged scan (ScanStore)
 //   snapshots/map-<row>.gpmap    map snapshots; <row> (20 digits) is the last store row whose
 //                                scan the snapshot contains
@@ -39,6 +40,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "gpmap/occupancy_map.h"
+#include "data_directory_lock.h"
 #include "ingest_pipeline.h"
 #include "scan_store.h"
 #include "training_job.h"
@@ -78,16 +80,21 @@ struct InstanceStatistics {
   double snapshot_seconds_total = 0.0;
   double last_snapshot_unix_seconds = 0.0;  // 0: none written by this process
   std::int64_t recovered_scans = 0;         // replayed from the store at start
+  std::int64_t quarantined_scans = 0;       // in the store's quarantine (ScanStore), all time
+  std::int64_t active_streams = 0;          // PushScans streams open (set by the service)
 };
 
 class MapInstance {
  public:
-  // Opens the data directory and recovers (see above); `progress(done, total)` is called
-  // during the replay of stored scans. Errors: kInvalidArgument for invalid options,
-  // kInternal if the directory or the store cannot be opened, the store's errors.
+  // Locks the data directory (DataDirectoryLock: `lock` if the caller took it already, else
+  // taken here), opens it and recovers (see above); `progress(done, total)` is called during
+  // the replay of stored scans. Errors: kInvalidArgument for invalid options,
+  // kFailedPrecondition if another process holds the directory, kInternal if the directory
+  // or the store cannot be opened, the store's errors.
   static absl::StatusOr<std::unique_ptr<MapInstance>> Open(
       MapInstanceOptions options,
-      const std::function<void(std::int64_t done, std::int64_t total)>& progress = nullptr);
+      const std::function<void(std::int64_t done, std::int64_t total)>& progress = nullptr,
+      std::unique_ptr<DataDirectoryLock> lock = nullptr);
   ~MapInstance();  // Shutdown()
   MapInstance(const MapInstance&) = delete;
   MapInstance& operator=(const MapInstance&) = delete;
@@ -112,20 +119,21 @@ class MapInstance {
   InstanceStatistics Statistics() const;
 
   // Stops periodic snapshots, cancels a training, drains the pipeline (everything queued is
-  // committed and inserted) and writes a last snapshot if scans arrived since the previous one.
-  // Idempotent.
+  // committed and inserted), writes a last snapshot if scans arrived since the previous one
+  // and releases the data directory's lock. Idempotent.
   void Shutdown();
 
  private:
-  MapInstance(MapInstanceOptions options, std::unique_ptr<ScanStore> store,
-              std::unique_ptr<OccupancyMap> map, std::int64_t snapshot_row,
-              std::int64_t recovered_scans);
+  MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirectoryLock> lock,
+              std::unique_ptr<ScanStore> store, std::unique_ptr<OccupancyMap> map,
+              std::int64_t snapshot_row, std::int64_t recovered_scans);
   absl::StatusOr<SnapshotInfo> SnapshotLocked();
   absl::Status SaveHyperparameters();
   void AfterTraining(const TrainingRun& run);
   void Housekeeping();
 
   const MapInstanceOptions options_;
+  std::unique_ptr<DataDirectoryLock> lock_;  // released by Shutdown(), or last
   std::unique_ptr<ScanStore> store_;
   std::unique_ptr<OccupancyMap> map_;
   std::unique_ptr<IngestPipeline> pipeline_;

@@ -41,9 +41,61 @@ void WriteTrainingStatus(const TrainingRun& run, v1::TrainingStatus* out) {
   MapInstance* const name = instance_.load();    \
   if (name == nullptr) return kStarting
 
-MapService::MapService(MapServiceOptions options) : options_(options) {}
+MapService::MapService(MapServiceOptions options, const AccessControl* access)
+    : options_(options), access_(access) {
+  if (options_.stream_idle_seconds > 0.0) watchdog_ = std::thread([this] { WatchIdleStreams(); });
+}
+
+MapService::~MapService() {
+  {
+    std::lock_guard lock(streams_mutex_);
+    stopping_ = true;
+  }
+  streams_changed_.notify_all();
+  if (watchdog_.joinable()) watchdog_.join();
+}
 
 void MapService::Attach(MapInstance* instance) { instance_.store(instance); }
+
+grpc::Status MapService::Allow(const grpc::ServerContext& context, Role needed, std::string_view method) const {
+  if (access_ == nullptr) return grpc::Status::OK;
+  return access_->Check(context, needed, method);
+}
+
+std::uint64_t MapService::RegisterStream(grpc::ServerContext* context) {
+  std::lock_guard lock(streams_mutex_);
+  const std::uint64_t id = next_stream_++;
+  streams_.emplace(id, OpenStream{context, std::chrono::steady_clock::now()});
+  return id;
+}
+
+void MapService::TouchStream(std::uint64_t id) {
+  std::lock_guard lock(streams_mutex_);
+  auto it = streams_.find(id);
+  if (it != streams_.end()) it->second.last_read = std::chrono::steady_clock::now();
+}
+
+void MapService::UnregisterStream(std::uint64_t id) {
+  std::lock_guard lock(streams_mutex_);
+  streams_.erase(id);
+}
+
+void MapService::WatchIdleStreams() {
+  const auto idle = std::chrono::duration<double>(options_.stream_idle_seconds);
+  const auto period = std::chrono::duration<double>(std::min(1.0, options_.stream_idle_seconds / 4.0));
+  std::unique_lock lock(streams_mutex_);
+  while (!stopping_) {
+    streams_changed_.wait_for(lock, period, [&] { return stopping_; });
+    const auto now = std::chrono::steady_clock::now();
+    for (auto& [id, stream] : streams_) {
+      if (now - stream.last_read > idle) {
+        // Cancelling ends the stream's Read(); the handler then finishes and unregisters.
+        stream.context->TryCancel();
+        stream.last_read = now;
+      }
+    }
+  }
+}
 
 absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
                                                 const v1::LaserScan& scan,
@@ -61,6 +113,7 @@ absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
 
 grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushScanRequest* request,
                                   v1::PushScanResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScan"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   auto promise = std::make_shared<std::promise<std::pair<absl::Status, bool>>>();
   std::future<std::pair<absl::Status, bool>> committed = promise->get_future();
@@ -82,7 +135,23 @@ grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushSc
 grpc::Status MapService::PushScans(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) {
+  if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScans"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  if (active_streams_.fetch_add(1) >= options_.max_streams) {
+    active_streams_.fetch_sub(1);
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        "gpmapd already serves " + std::to_string(options_.max_streams) +
+                            " PushScans streams (server.max_streams); retry later");
+  }
+  const std::uint64_t stream_id = RegisterStream(context);
+  struct StreamSlot {
+    MapService* service;
+    std::uint64_t id;
+    ~StreamSlot() {
+      service->UnregisterStream(id);
+      service->active_streams_.fetch_sub(1);
+    }
+  } slot{this, stream_id};
   // This thread reads scans and submits them; the pipeline's worker reports commits; an ack
   // thread writes an ack whenever commits advanced (acks coalesce while a write is in flight),
   // so acks flow even while the client waits for them before sending more.
@@ -152,7 +221,17 @@ grpc::Status MapService::PushScans(
 
   v1::PushScansRequest request;
   std::uint64_t last_ticket = 0;
+  std::string stream_source;  // the one source_id this stream carries
   while (stream->Read(&request)) {
+    TouchStream(stream_id);
+    if (stream_source.empty()) stream_source = request.scan().source_id();
+    if (request.scan().source_id() != stream_source) {
+      return finish(absl::InvalidArgumentError(
+                        "scan.source_id: this PushScans stream carries the source \"" + stream_source +
+                        "\" and got a scan of \"" + request.scan().source_id() +
+                        "\"; open one stream per source"),
+                    last_ticket);
+    }
     {
       std::lock_guard lock(progress->mutex);
       if (!progress->error.ok()) break;
@@ -195,8 +274,9 @@ grpc::Status MapService::PushScans(
   return finish(absl::OkStatus(), last_ticket);
 }
 
-grpc::Status MapService::QueryPoints(grpc::ServerContext*, const v1::QueryPointsRequest* request,
+grpc::Status MapService::QueryPoints(grpc::ServerContext* context, const v1::QueryPointsRequest* request,
                                      v1::QueryPointsResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryPoints"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   if (request->points_size() > options_.max_query_points) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -224,6 +304,7 @@ grpc::Status MapService::QueryPoints(grpc::ServerContext*, const v1::QueryPoints
 
 grpc::Status MapService::QueryGrid(grpc::ServerContext* context, const v1::QueryGridRequest* request,
                                    grpc::ServerWriter<v1::GridChunk>* writer) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryGrid"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_grid_cells);
   if (!grid.ok()) return ToGrpcStatus(grid.status());
@@ -252,8 +333,9 @@ grpc::Status MapService::QueryGrid(grpc::ServerContext* context, const v1::Query
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::GetBounds(grpc::ServerContext*, const v1::GetBoundsRequest*,
+grpc::Status MapService::GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest*,
                                    v1::GetBoundsResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetBounds"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   const MapBounds bounds = instance->map().Bounds();
   response->set_empty(bounds.empty);
@@ -264,8 +346,9 @@ grpc::Status MapService::GetBounds(grpc::ServerContext*, const v1::GetBoundsRequ
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::ListSubmaps(grpc::ServerContext*, const v1::ListSubmapsRequest*,
+grpc::Status MapService::ListSubmaps(grpc::ServerContext* context, const v1::ListSubmapsRequest*,
                                      v1::ListSubmapsResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "ListSubmaps"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   for (const SubmapInfo& info : instance->map().Submaps()) {
     v1::SubmapInfo* out = response->add_submaps();
@@ -281,16 +364,18 @@ grpc::Status MapService::ListSubmaps(grpc::ServerContext*, const v1::ListSubmaps
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::GetHyperparameters(grpc::ServerContext*, const v1::GetHyperparametersRequest*,
+grpc::Status MapService::GetHyperparameters(grpc::ServerContext* context, const v1::GetHyperparametersRequest*,
                                             v1::Hyperparameters* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetHyperparameters"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   ToProto(instance->map().hyperparameters(), instance->map().HyperparameterNames(), response);
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::SetHyperparameters(grpc::ServerContext*,
+grpc::Status MapService::SetHyperparameters(grpc::ServerContext* context,
                                             const v1::SetHyperparametersRequest* request,
                                             v1::Hyperparameters* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "SetHyperparameters"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   OccupancyMap& map = instance->map();
   absl::StatusOr<MapHyperparameters> hyperparameters =
@@ -303,10 +388,21 @@ grpc::Status MapService::SetHyperparameters(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::StartTraining(grpc::ServerContext*, const v1::StartTrainingRequest* request,
+grpc::Status MapService::StartTraining(grpc::ServerContext* context, const v1::StartTrainingRequest* request,
                                        v1::StartTrainingResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "StartTraining"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   TrainingOptions options = instance->options().training;
+  if (request->sample_size() > static_cast<std::uint32_t>(options_.max_training_sample)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "sample_size: at most " + std::to_string(options_.max_training_sample) + "; got " +
+                            std::to_string(request->sample_size()));
+  }
+  if (request->max_evaluations() > static_cast<std::uint32_t>(options_.max_training_evaluations)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "max_evaluations: at most " + std::to_string(options_.max_training_evaluations) +
+                            "; got " + std::to_string(request->max_evaluations()));
+  }
   if (request->sample_size() > 0) options.sample_size = static_cast<int>(request->sample_size());
   if (!request->optimizer().empty() &&
       !ParseOptimizerAlgorithm(request->optimizer(), &options.optimizer.algorithm)) {
@@ -330,6 +426,7 @@ grpc::Status MapService::StartTraining(grpc::ServerContext*, const v1::StartTrai
 
 grpc::Status MapService::GetTraining(grpc::ServerContext* context, const v1::GetTrainingRequest* request,
                                      v1::TrainingStatus* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetTraining"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   if (!(request->wait_seconds() >= 0.0) || request->wait_seconds() > 3600.0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "wait_seconds must be in [0, 3600]");
@@ -348,8 +445,9 @@ grpc::Status MapService::GetTraining(grpc::ServerContext* context, const v1::Get
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::GetStats(grpc::ServerContext*, const v1::GetStatsRequest*,
+grpc::Status MapService::GetStats(grpc::ServerContext* context, const v1::GetStatsRequest*,
                                   v1::Stats* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetStats"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   const InstanceStatistics stats = instance->Statistics();
   response->set_scans(static_cast<std::uint64_t>(stats.map.scans));
@@ -371,11 +469,27 @@ grpc::Status MapService::GetStats(grpc::ServerContext*, const v1::GetStatsReques
   response->set_last_snapshot_unix_seconds(stats.last_snapshot_unix_seconds);
   response->set_snapshots(stats.snapshots_written);
   response->set_recovered_scans(static_cast<std::uint64_t>(stats.recovered_scans));
+  response->set_quarantined_scans(static_cast<std::uint64_t>(stats.quarantined_scans));
+  response->set_map_insert_failures(static_cast<std::uint64_t>(stats.ingest.map_failures));
+  response->set_active_streams(static_cast<std::uint32_t>(active_streams_.load()));
+  if (stats.quarantined_scans > 0) {
+    absl::StatusOr<std::vector<ScanStore::QuarantinedScan>> recent = instance->store().ListQuarantined(10);
+    if (recent.ok()) {
+      for (const ScanStore::QuarantinedScan& entry : *recent) {
+        v1::QuarantinedScan* out = response->add_recent_quarantined();
+        out->set_source_id(entry.source_id);
+        out->set_seq(entry.seq);
+        out->set_reason(entry.reason);
+        out->set_unix_seconds(entry.unix_seconds);
+      }
+    }
+  }
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::Snapshot(grpc::ServerContext*, const v1::SnapshotRequest*,
+grpc::Status MapService::Snapshot(grpc::ServerContext* context, const v1::SnapshotRequest*,
                                   v1::SnapshotResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "Snapshot"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   absl::StatusOr<SnapshotInfo> snapshot = instance->Snapshot();
   if (!snapshot.ok()) return ToGrpcStatus(snapshot.status());
@@ -385,8 +499,9 @@ grpc::Status MapService::Snapshot(grpc::ServerContext*, const v1::SnapshotReques
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::Reset(grpc::ServerContext*, const v1::ResetRequest* request,
+grpc::Status MapService::Reset(grpc::ServerContext* context, const v1::ResetRequest* request,
                                v1::ResetResponse*) {
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "Reset"); !allowed.ok()) return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   if (!request->confirm()) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,

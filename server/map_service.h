@@ -5,16 +5,27 @@
 // The service is registered before the daemon has recovered its map: until Attach(), every
 // call answers UNAVAILABLE ("starting"), as DESIGN.md §6 asks.
 //
-// Ownership: borrows the instance, which must outlive the server that serves this service.
-// Thread-safety: gRPC calls the methods from its thread pool; everything they touch is
-// thread-safe; Attach() may be called from any thread, once.
+// Every call first passes the AccessControl (the role each method needs is listed in
+// access_control.h). Limits, each in the config: at most max_streams PushScans streams at once
+// (RESOURCE_EXHAUSTED beyond), a stream that sends nothing for stream_idle_seconds is cancelled,
+// one source_id per stream, and the per-request caps below.
+//
+// Ownership: borrows the instance and the access control, which must outlive the server that
+// serves this service. Thread-safety: gRPC calls the methods from its thread pool; everything
+// they touch is thread-safe; Attach() may be called from any thread, once.
 #ifndef GPMAP_SERVER_MAP_SERVICE_H_
 #define GPMAP_SERVER_MAP_SERVICE_H_
 
-#include <cstdint>
-
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <string_view>
+#include <thread>
 
+#include "access_control.h"
 #include "gpmap/v1/map_service.grpc.pb.h"
 #include "map_instance.h"
 
@@ -28,12 +39,23 @@ struct MapServiceOptions {
   // How long a PushScan or a PushScans stream waits for room in a full ingest queue before it
   // answers RESOURCE_EXHAUSTED.
   double queue_wait_seconds = 5.0;
+  // PushScans streams open at once, at most; each holds a gRPC thread and an ack thread.
+  int max_streams = 64;
+  // A PushScans stream that sends no scan for this long is cancelled (0: never). The client
+  // library's ScanStreamWriter reopens a stream when it has scans again.
+  double stream_idle_seconds = 120.0;
+  // StartTraining: requests may ask for at most these.
+  int max_training_sample = 100'000;
+  int max_training_evaluations = 10'000;
 };
 
 class MapService final : public v1::MapService::Service {
  public:
-  explicit MapService(MapServiceOptions options = {});
+  // `access` null: every call is allowed.
+  explicit MapService(MapServiceOptions options = {}, const AccessControl* access = nullptr);
+  ~MapService() override;
   void Attach(MapInstance* instance);
+  int active_streams() const { return active_streams_.load(); }
 
   grpc::Status PushScans(grpc::ServerContext* context,
                          grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) override;
@@ -69,8 +91,27 @@ class MapService final : public v1::MapService::Service {
   absl::Status SubmitWithBackpressure(grpc::ServerContext* context, const v1::LaserScan& scan,
                                       IngestPipeline::Done done, std::uint64_t* ticket);
 
+  grpc::Status Allow(const grpc::ServerContext& context, Role needed, std::string_view method) const;
+  // The idle-stream watchdog: streams register their context and touch it after every read.
+  std::uint64_t RegisterStream(grpc::ServerContext* context);
+  void TouchStream(std::uint64_t id);
+  void UnregisterStream(std::uint64_t id);
+  void WatchIdleStreams();
+
   const MapServiceOptions options_;
+  const AccessControl* const access_;
   std::atomic<MapInstance*> instance_{nullptr};
+  std::atomic<int> active_streams_{0};
+  struct OpenStream {
+    grpc::ServerContext* context;
+    std::chrono::steady_clock::time_point last_read;
+  };
+  std::mutex streams_mutex_;
+  std::condition_variable streams_changed_;
+  std::map<std::uint64_t, OpenStream> streams_;  // under streams_mutex_
+  std::uint64_t next_stream_ = 1;
+  bool stopping_ = false;
+  std::thread watchdog_;
 };
 
 }  // namespace gpmap::server

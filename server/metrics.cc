@@ -127,6 +127,13 @@ class ServerMetrics::StatisticsCollector final : public prometheus::Collectable 
                               gauge, s.beams_per_second));
     families.push_back(Family("gpmap_store_failures_total", "Batches the scan store could not commit", counter,
                               s.ingest.store_failures));
+    families.push_back(Family("gpmap_quarantined_scans", "Stored scans the map could not take (skipped)", gauge,
+                              static_cast<double>(s.quarantined_scans)));
+    families.push_back(Family("gpmap_map_insert_failures_total",
+                              "Committed scans this process could not insert (quarantined)", counter,
+                              s.ingest.map_failures));
+    families.push_back(Family("gpmap_active_scan_streams", "PushScans streams open now", gauge,
+                              static_cast<double>(s.active_streams)));
     families.push_back(Family("gpmap_resident_memory_bytes", "Resident memory of the process", gauge,
                               static_cast<double>(s.resident_memory_bytes)));
     families.push_back(Family("gpmap_training_runs_total", "Training runs started", counter,
@@ -163,9 +170,13 @@ ServerMetrics::ServerMetrics(std::function<std::optional<InstanceStatistics>()> 
 
 ServerMetrics::~ServerMetrics() = default;
 
-absl::Status ServerMetrics::Expose(const std::string& address) {
+absl::Status ServerMetrics::Expose(const std::string& address, int threads, double read_timeout_seconds) {
+  // civetweb's options: request_timeout_ms bounds every network read and write.
+  std::vector<std::string> options = {
+      "listening_ports", address, "num_threads", std::to_string(threads), "request_timeout_ms",
+      std::to_string(static_cast<long>(read_timeout_seconds * 1000.0)), "enable_keep_alive", "no"};
   try {
-    exposer_ = std::make_unique<prometheus::Exposer>(address, 1);
+    exposer_ = std::make_unique<prometheus::Exposer>(std::move(options));
   } catch (const std::exception& error) {
     return absl::UnavailableError("cannot serve metrics on " + address + ": " + error.what());
   }

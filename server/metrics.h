@@ -42,8 +42,10 @@ class ServerMetrics {
   ServerMetrics(const ServerMetrics&) = delete;
   ServerMetrics& operator=(const ServerMetrics&) = delete;
 
-  // Serves /metrics on host:port (port 0 picks one). Errors: kUnavailable if it cannot bind.
-  absl::Status Expose(const std::string& address);
+  // Serves /metrics on host:port (port 0 picks one) with `threads` HTTP workers; a client that
+  // sends nothing for `read_timeout_seconds` is dropped, so one slow client cannot hold the
+  // scrapes. Errors: kUnavailable if it cannot bind.
+  absl::Status Expose(const std::string& address, int threads = 4, double read_timeout_seconds = 5.0);
   // The bound port, or 0 if not exposed.
   int port() const;
 

@@ -4,9 +4,12 @@
 // re-sent scan is recognised and not stored twice. Rows are numbered in commit order; on start
 // the daemon loads its newest map snapshot and replays the rows after the one the snapshot
 // covers (ForEachAfter). A small key-value table holds what else must survive (the map's
-// hyperparameters, the snapshot's row).
+// hyperparameters, the snapshot's row), and a quarantine table lists the stored scans the map
+// could not take (skipped on every replay, never fatal).
 //
-// Scans are stored as serialised gpmap.v1.LaserScan messages (proto/gpmap/v1).
+// Scans are stored as serialised gpmap.v1.LaserScan messages (proto/gpmap/v1). seq is unsigned
+// on the wire and in every answer; SQLite's integers are signed, so it is stored as the same 64
+// bits (seqs of 2^63 and above read back as negative numbers in the sqlite3 shell).
 //
 // Ownership: owns its SQLite connection. Thread-safety: all methods may be called from any
 // thread; they are serialised by an internal mutex (one writer at a time is what SQLite allows
@@ -42,8 +45,9 @@ class ScanStore {
 
   // Commits the scans in one transaction (all or none). (*inserted)[i] tells whether scan i was
   // new; a scan whose (source_id, seq) is already stored is left as it is. Durable on return.
+  // `rows`, if given, receives each new scan's row (0 for a re-send).
   absl::Status Append(const std::vector<const gpmap::v1::LaserScan*>& scans,
-                      std::vector<bool>* inserted);
+                      std::vector<bool>* inserted, std::vector<std::int64_t>* rows = nullptr);
 
   // The highest seq stored for the source, or nullopt if it has none.
   absl::StatusOr<std::optional<std::uint64_t>> DurableSeq(const std::string& source_id);
@@ -51,10 +55,26 @@ class ScanStore {
   absl::StatusOr<std::int64_t> LastRow();
   std::int64_t CountScans();
   // Calls `visit` for every scan with row > after_row, in commit order; stops at the first
-  // error `visit` returns (and returns it). kDataLoss if a stored scan does not parse.
+  // error `visit` returns (and returns it). A stored scan that does not parse goes to
+  // `unparsable(row, source_id, seq)` if given (and the visit goes on), else kDataLoss.
   absl::Status ForEachAfter(
       std::int64_t after_row,
-      const std::function<absl::Status(std::int64_t row, const gpmap::v1::LaserScan&)>& visit);
+      const std::function<absl::Status(std::int64_t row, const gpmap::v1::LaserScan&)>& visit,
+      const std::function<void(std::int64_t row, const std::string& source_id, std::uint64_t seq)>&
+          unparsable = nullptr);
+
+  // A stored scan the map could not take: recorded once per row (the first reason stays).
+  struct QuarantinedScan {
+    std::int64_t row = 0;
+    std::string source_id;
+    std::uint64_t seq = 0;
+    std::string reason;
+    double unix_seconds = 0.0;
+  };
+  absl::Status Quarantine(const QuarantinedScan& scan);
+  std::int64_t CountQuarantined();
+  // The newest `limit` entries, newest first.
+  absl::StatusOr<std::vector<QuarantinedScan>> ListQuarantined(int limit);
 
   absl::Status PutMetadata(const std::string& key, const std::string& value);
   absl::StatusOr<std::optional<std::string>> GetMetadata(const std::string& key);

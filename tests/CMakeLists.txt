@@ -1,4 +1,5 @@
 include(GoogleTest)
+find_package(SQLite3 REQUIRED)
 
 # One executable per module of core/, mirroring core/src.
 function(gpmap_test name)
@@ -30,6 +31,7 @@ gpmap_test(map_server_format_test core/map_server_format_test.cc)
 gpmap_test(simulator_test core/simulator_test.cc)
 gpmap_test(submap_test core/submap_test.cc)
 gpmap_test(occupancy_map_test core/occupancy_map_test.cc)
+gpmap_test(scan_limits_test core/scan_limits_test.cc)
 target_link_libraries(occupancy_map_test PRIVATE gpmap_evaluation)
 gpmap_test(map_snapshot_test core/map_snapshot_test.cc)
 gpmap_test(map_config_test core/map_config_test.cc)
@@ -44,7 +46,7 @@ target_link_libraries(scan_store_test PRIVATE gpmap::scan_store)
 gpmap_test(conversions_test server/conversions_test.cc)
 target_link_libraries(conversions_test PRIVATE gpmap::conversions)
 gpmap_test(ingest_pipeline_test server/ingest_pipeline_test.cc)
-target_link_libraries(ingest_pipeline_test PRIVATE gpmap::ingest)
+target_link_libraries(ingest_pipeline_test PRIVATE gpmap::ingest SQLite::SQLite3)
 gpmap_test(map_service_test server/map_service_test.cc)
 target_link_libraries(map_service_test PRIVATE gpmap::map_service)
 

@@ -1,6 +1,7 @@
 // gpmapctl: the operator's command line for gpmapd, over libgpmap_client.
 //
-//   gpmapctl [--server HOST:PORT] [--timeout S] COMMAND ...
+//   gpmapctl [--server HOST:PORT] [--timeout S] [--tls-ca FILE [--tls-cert FILE --tls-key FILE]]
+//            [--token-file FILE] COMMAND ...        (the token also from $GPMAP_TOKEN)
 //     health                      SERVING or NOT_SERVING
 //     push --log FILE | --bag FILE [--topic T] [--tf | --odom T] [--fixed-frame F]
 //          [--source-id ID] [--rate HZ] [--max-scans N]
@@ -286,14 +287,20 @@ int Stats(MapClient& client) {
       "scans %llu\nscans_duplicate %llu\nbeams_used %llu\ninvalid_readings %llu\nno_return_readings %llu\n"
       "candidates %llu\nobservations %llu\nrefused_full %llu\nsubmaps %u\ningest_queue_depth %u\n"
       "ingest_queue_capacity %u\ningest_beams_per_second %.1f\nresident_memory_bytes %llu\ntrainings %llu\n"
-      "trainings_succeeded %llu\nsnapshots %llu\nlast_snapshot_unix_seconds %.3f\nrecovered_scans %llu\n",
+      "trainings_succeeded %llu\nsnapshots %llu\nlast_snapshot_unix_seconds %.3f\nrecovered_scans %llu\n"
+      "quarantined_scans %llu\nmap_insert_failures %llu\nactive_streams %u\n",
       (unsigned long long)s.scans(), (unsigned long long)s.scans_duplicate(), (unsigned long long)s.beams_used(),
       (unsigned long long)s.invalid_readings(), (unsigned long long)s.no_return_readings(),
       (unsigned long long)s.candidates(), (unsigned long long)s.observations(),
       (unsigned long long)s.refused_full(), s.submaps(), s.ingest_queue_depth(), s.ingest_queue_capacity(),
       s.ingest_beams_per_second(), (unsigned long long)s.resident_memory_bytes(),
       (unsigned long long)s.trainings(), (unsigned long long)s.trainings_succeeded(),
-      (unsigned long long)s.snapshots(), s.last_snapshot_unix_seconds(), (unsigned long long)s.recovered_scans());
+      (unsigned long long)s.snapshots(), s.last_snapshot_unix_seconds(), (unsigned long long)s.recovered_scans(),
+      (unsigned long long)s.quarantined_scans(), (unsigned long long)s.map_insert_failures(), s.active_streams());
+  for (const gpmap::v1::QuarantinedScan& entry : s.recent_quarantined()) {
+    std::printf("quarantined %s %llu %s\n", entry.source_id().c_str(), (unsigned long long)entry.seq(),
+                entry.reason().c_str());
+  }
   return 0;
 }
 
@@ -346,6 +353,18 @@ int main(int argc, char** argv) {
   double timeout = 30.0;
   app.add_option("--server", server, "gpmapd's host:port (default $GPMAP_SERVER or 127.0.0.1:50051)");
   app.add_option("--timeout", timeout, "seconds per call attempt")->check(CLI::PositiveNumber);
+  gpmap::client::TlsFiles tls;
+  std::string token_file;
+  auto* tls_ca = app.add_option("--tls-ca", tls.ca_file, "TLS: the CA certificate (PEM) that signed gpmapd's")
+                     ->check(CLI::ExistingFile);
+  auto* tls_cert = app.add_option("--tls-cert", tls.cert_file, "mutual TLS: this client's certificate (PEM)")
+                       ->check(CLI::ExistingFile)->needs(tls_ca);
+  auto* tls_key = app.add_option("--tls-key", tls.key_file, "mutual TLS: this client's private key (PEM)")
+                      ->check(CLI::ExistingFile)->needs(tls_ca);
+  tls_cert->needs(tls_key);
+  tls_key->needs(tls_cert);
+  app.add_option("--token-file", token_file, "bearer token for gpmapd's auth (default: $GPMAP_TOKEN)")
+      ->check(CLI::ExistingFile);
   app.footer("Exit codes: 0 success, 1 server error or not serving, 2 usage or input file, 3 server unreachable.");
 
   auto* health = app.add_subcommand("health", "print SERVING or NOT_SERVING (exit 1 if not serving)");
@@ -409,10 +428,24 @@ int main(int argc, char** argv) {
 
   gpmap::client::ClientOptions options;
   options.deadline_seconds = timeout;
+  if (!tls.ca_file.empty()) {
+    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials = gpmap::client::ChannelCredentialsFor(tls);
+    if (!credentials.ok()) return Usage("tls", std::string(credentials.status().message()));
+    options.credentials = *credentials;
+  }
+  if (!token_file.empty()) {
+    absl::StatusOr<std::string> token = gpmap::client::ReadTokenFile(token_file);
+    if (!token.ok()) return Usage("token", std::string(token.status().message()));
+    options.token = *token;
+  } else if (const char* token = std::getenv("GPMAP_TOKEN"); token != nullptr) {
+    options.token = token;
+  }
   MapClient client(server, options);
   if (health->parsed()) {
     // One attempt: a health check answers now, not after retries.
-    MapClient once(server, {.deadline_seconds = timeout, .max_attempts = 1});
+    gpmap::client::ClientOptions single = options;
+    single.max_attempts = 1;
+    MapClient once(server, single);
     absl::StatusOr<bool> serving = once.Health();
     if (!serving.ok()) return Fail("health", serving.status());
     std::printf("%s\n", *serving ? "SERVING" : "NOT_SERVING");

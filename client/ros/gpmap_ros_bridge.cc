@@ -27,6 +27,8 @@
 #include <ros/ros.h>
 #include <sensor_msgs/LaserScan.h>
 #include <std_srvs/Trigger.h>
+#include <cstdlib>
+
 #include <tf2/exceptions.h>
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>
@@ -51,9 +53,16 @@ struct BridgeParameters {
   int max_grid_cells = 4'000'000;  // a larger map is published at a coarser resolution
   double unknown_variance_fraction = 0.95;
   bool publish_variance = true;
+  // TLS (the CA that signed gpmapd's certificate; a client certificate and key for mutual TLS)
+  // and the bearer token gpmapd's auth asks for (a file, or $GPMAP_TOKEN).
+  std::string tls_ca, tls_cert, tls_key, token_file;
 
   void Read(ros::NodeHandle& node) {
     node.param("gpmapd", gpmapd, gpmapd);
+    node.param("tls_ca", tls_ca, tls_ca);
+    node.param("tls_cert", tls_cert, tls_cert);
+    node.param("tls_key", tls_key, tls_key);
+    node.param("token_file", token_file, token_file);
     node.param("scan_topic", scan_topic, scan_topic);
     node.param("frame_id", frame_id, frame_id);
     node.param("source_id", source_id, ros::this_node::getName());
@@ -73,18 +82,33 @@ struct BridgeParameters {
 
 // Shorter than the defaults: a bridge whose gpmapd is away should notice within seconds and
 // shut down promptly (the scan stream has its own, unbounded, reconnect loop).
-client::ClientOptions BridgeClientOptions() {
+// Errors: a TLS or token file that cannot be read.
+absl::StatusOr<client::ClientOptions> BridgeClientOptions(const BridgeParameters& parameters) {
   client::ClientOptions options;
   options.deadline_seconds = 10.0;
   options.max_attempts = 3;
+  if (!parameters.tls_ca.empty()) {
+    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials =
+        client::ChannelCredentialsFor({parameters.tls_ca, parameters.tls_cert, parameters.tls_key});
+    if (!credentials.ok()) return credentials.status();
+    options.credentials = *credentials;
+  }
+  if (!parameters.token_file.empty()) {
+    absl::StatusOr<std::string> token = client::ReadTokenFile(parameters.token_file);
+    if (!token.ok()) return token.status();
+    options.token = *token;
+  } else if (const char* token = std::getenv("GPMAP_TOKEN"); token != nullptr) {
+    options.token = token;
+  }
   return options;
 }
 
 class Bridge {
  public:
-  Bridge(ros::NodeHandle& node, ros::NodeHandle& private_node, BridgeParameters parameters)
+  Bridge(ros::NodeHandle& node, ros::NodeHandle& private_node, BridgeParameters parameters,
+         const client::ClientOptions& client_options)
       : parameters_(std::move(parameters)),
-        client_(parameters_.gpmapd, BridgeClientOptions()),
+        client_(parameters_.gpmapd, client_options),
         tf_buffer_(ros::Duration(std::max(1.0, parameters_.tf_cache_time))),
         listener_(tf_buffer_) {
     writer_ = OpenStream();
@@ -378,10 +402,15 @@ int main(int argc, char** argv) {
            parameters.scan_topic.c_str(), parameters.gpmapd.c_str(), parameters.source_id.c_str(),
            parameters.frame_id.c_str(), parameters.resolution,
            parameters.publish_rate > 0 ? 1.0 / parameters.publish_rate : 0.0);
+  absl::StatusOr<gpmap::client::ClientOptions> client_options = gpmap::ros_bridge::BridgeClientOptions(parameters);
+  if (!client_options.ok()) {
+    ROS_FATAL("gpmap_ros_bridge: %s", std::string(client_options.status().message()).c_str());
+    return 1;
+  }
   ros::AsyncSpinner spinner(2);
   spinner.start();
   {
-    gpmap::ros_bridge::Bridge bridge(node, private_node, parameters);
+    gpmap::ros_bridge::Bridge bridge(node, private_node, parameters, *client_options);
     ros::waitForShutdown();
   }
   return 0;

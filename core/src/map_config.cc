@@ -43,6 +43,9 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
   GPMAP_RETURN_IF_ERROR(map.Read("occupied_threshold", &options.occupied_threshold));
   GPMAP_RETURN_IF_ERROR(map.Read("free_threshold", &options.free_threshold));
   GPMAP_RETURN_IF_ERROR(map.Read("training_reservoir_scans", &options.training_reservoir_scans));
+  GPMAP_RETURN_IF_ERROR(map.Read("max_extent", &options.max_extent));
+  GPMAP_RETURN_IF_ERROR(map.Read("max_beams_per_scan", &options.max_beams_per_scan));
+  GPMAP_RETURN_IF_ERROR(map.Read("max_candidates_per_scan", &options.max_candidates_per_scan));
   if (!ParseFreeSpaceModel(free_space, &options.free_space)) {
     return absl::InvalidArgumentError("map.free_space: expected points or segments, got " + free_space);
   }
@@ -54,6 +57,7 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
     YamlSection sensor(sensor_node, "map.sensor.");
     GPMAP_RETURN_IF_ERROR(sensor.Read("free_end_margin", &options.sensor.free_end_margin));
     GPMAP_RETURN_IF_ERROR(sensor.Read("usable_range", &options.sensor.usable_range));
+    GPMAP_RETURN_IF_ERROR(sensor.Read("max_range", &options.sensor.max_range));
     GPMAP_RETURN_IF_ERROR(sensor.Read("beam_stride", &options.sensor.beam_stride));
     GPMAP_RETURN_IF_ERROR(sensor.Read("min_travel", &options.sensor.min_travel));
     GPMAP_RETURN_IF_ERROR(sensor.CheckUnknown());

@@ -1,9 +1,9 @@
 // The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
 //
 //   "GPMAPSNP"            8 bytes
-//   version               u32 (kVersion = 3; versions 1 (without classes) and 2 (without
-//                         length-scale fields) are read too; others are refused with
-//                         kUnimplemented)
+//   version               u32 (kVersion = 4; versions 1 (without classes), 2 (without
+//                         length-scale fields) and 3 (without scan limits) are read too, with
+//                         the default limits; others are refused with kUnimplemented)
 //   payload size          u64
 //   payload               options, hyperparameters, counters, submaps (below)
 //   checksum              u32 CRC-32 (zlib) of the payload
@@ -24,7 +24,8 @@
 // min_spacing, f64 margin, i32 max_points_per_tile; (version 3) then non_stationary's: u8
 // enabled, i32 support_per_side, f64 prior_variance, f64 correlation_length, f64
 // process_noise, f64 max_log_offset, i32 min_observations, i32 max_observations, i32
-// max_evaluations.
+// max_evaluations; (version 4) then the scan limits: f64 sensor.max_range, f64 max_extent, i32
+// max_beams_per_scan, i32 max_candidates_per_scan.
 //
 // observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
 // variance (-1 = the model's).
@@ -55,7 +56,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
 
 constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
-constexpr std::uint32_t kVersion = 3;
+constexpr std::uint32_t kVersion = 4;
 
 class Writer {
  public:
@@ -143,6 +144,10 @@ void PutOptions(const OccupancyMapOptions& o, Writer* w) {
   w->Put<std::int32_t>(n.min_observations);
   w->Put<std::int32_t>(n.max_observations);
   w->Put<std::int32_t>(n.max_evaluations);
+  w->Put(o.sensor.max_range);
+  w->Put(o.max_extent);
+  w->Put<std::int32_t>(o.max_beams_per_scan);
+  w->Put<std::int32_t>(o.max_candidates_per_scan);
 }
 
 void PutObservations(const Observations& o, Writer* w) {
@@ -220,6 +225,15 @@ bool GetOptions(Reader* r, std::uint32_t version, OccupancyMapOptions* o) {
     n.min_observations = min_observations;
     n.max_observations = max_observations;
     n.max_evaluations = max_evaluations;
+  }
+  if (version >= 4) {
+    std::int32_t max_beams, max_candidates;
+    if (!r->Get(&o->sensor.max_range) || !r->Get(&o->max_extent) || !r->Get(&max_beams) ||
+        !r->Get(&max_candidates)) {
+      return false;
+    }
+    o->max_beams_per_scan = max_beams;
+    o->max_candidates_per_scan = max_candidates;
   }
   return true;
 }

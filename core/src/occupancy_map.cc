@@ -69,6 +69,18 @@ absl::Status OccupancyMapOptions::Validate() const {
   if (!(max_segment_length > 0.0) || !Finite(max_segment_length)) {
     return absl::InvalidArgumentError("max_segment_length must be positive and finite");
   }
+  if (!(max_extent > 0.0) || !Finite(max_extent)) {
+    return absl::InvalidArgumentError("max_extent must be positive and finite");
+  }
+  // Tile indices are ints at every level: the extent (and the beams beyond it) must fit.
+  if ((max_extent + sensor.max_range) / std::ldexp(tile_size, -max_split_depth) > 1e9) {
+    return absl::InvalidArgumentError("max_extent is too large for tile_size and max_split_depth "
+                                      "(more than 1e9 tiles across at the deepest level)");
+  }
+  if (max_beams_per_scan < 1) return absl::InvalidArgumentError("max_beams_per_scan must be >= 1");
+  if (max_candidates_per_scan < 1) {
+    return absl::InvalidArgumentError("max_candidates_per_scan must be >= 1");
+  }
   if (training_reservoir_scans < 0) {
     return absl::InvalidArgumentError("training_reservoir_scans must be >= 0");
   }
@@ -194,8 +206,12 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::Create(OccupancyMapO
 double OccupancyMap::SideAt(int level) const { return std::ldexp(options_.tile_size, -level); }
 
 OccupancyMap::TileKey OccupancyMap::KeyAt(int level, double x, double y) const {
+  // Clamped: points far beyond max_extent (queries may ask anywhere) map to tiles that do not
+  // exist instead of overflowing the index.
   const double side = SideAt(level);
-  return {level, static_cast<int>(std::floor(x / side)), static_cast<int>(std::floor(y / side))};
+  constexpr double kLimit = 1 << 30;
+  auto index = [&](double v) { return static_cast<int>(std::clamp(std::floor(v / side), -kLimit, kLimit)); };
+  return {level, index(x), index(y)};
 }
 
 void OccupancyMap::CollectLeavesLocked(double min_x, double min_y, double max_x, double max_y,
@@ -431,8 +447,53 @@ void OccupancyMap::AddToReservoir(const Observations& scan_observations) {
   if (slot < static_cast<std::uint64_t>(capacity)) reservoir_[slot] = scan_observations;
 }
 
+std::int64_t OccupancyMap::CandidateBound(const LaserScan& scan) const {
+  // An upper bound of what MakeCandidates() makes of the sensor model's observations.
+  const SensorModelOptions& sensor = options_.sensor;
+  const double range_limit = sensor.RangeLimit(scan);
+  auto free_candidates = [&](double length) -> std::int64_t {
+    if (!(length > 0.0)) return 0;
+    if (options_.free_space == FreeSpaceModel::kPoints) {
+      return std::max<std::int64_t>(1, static_cast<std::int64_t>(length / options_.free_point_spacing + 0.5));
+    }
+    // Pieces of at most max_segment_length, and a cut at each tile border crossed on each axis.
+    return static_cast<std::int64_t>(length / options_.max_segment_length) + 1 +
+           2 * (static_cast<std::int64_t>(length / options_.tile_size) + 1);
+  };
+  std::int64_t bound = 0;
+  for (size_t i = 0; i < scan.ranges.size(); i += static_cast<size_t>(sensor.beam_stride)) {
+    const double range = scan.ranges[i];
+    if (!Finite(range) || range < scan.range_min) continue;
+    if (range >= range_limit) {
+      if (sensor.usable_range > 0.0) bound += free_candidates(std::min(sensor.usable_range, range_limit));
+      continue;
+    }
+    bound += 1 + free_candidates(range - sensor.free_end_margin);
+  }
+  return bound;
+}
+
 absl::Status OccupancyMap::CheckScan(const LaserScan& scan) const {
   if (absl::Status status = scan.Validate(); !status.ok()) return status;
+  for (const auto& [axis, value] : {std::pair{"pose.x", scan.pose.x}, std::pair{"pose.y", scan.pose.y}}) {
+    if (std::abs(value) > options_.max_extent) {
+      return absl::InvalidArgumentError(std::string(axis) + " = " + std::to_string(value) +
+                                        " is outside the map's extent (at most " +
+                                        std::to_string(options_.max_extent) +
+                                        " m from the origin, map.max_extent)");
+    }
+  }
+  if (scan.ranges.size() > static_cast<size_t>(options_.max_beams_per_scan)) {
+    return absl::InvalidArgumentError("ranges has " + std::to_string(scan.ranges.size()) +
+                                      " readings; at most " + std::to_string(options_.max_beams_per_scan) +
+                                      " (map.max_beams_per_scan)");
+  }
+  if (const std::int64_t bound = CandidateBound(scan); bound > options_.max_candidates_per_scan) {
+    return absl::InvalidArgumentError(
+        "ranges would make " + std::to_string(bound) + " observations; at most " +
+        std::to_string(options_.max_candidates_per_scan) +
+        " per scan (map.max_candidates_per_scan; readings count up to map.sensor.max_range)");
+  }
   for (int c : scan.beam_classes) {
     if (c == 0) continue;
     if (class_layer_ == nullptr) {
@@ -479,11 +540,12 @@ absl::StatusOr<InsertSummary> OccupancyMap::Insert(const LaserScan& scan) {
   summary.offers = *offers;
   if (class_layer_ != nullptr && !scan.beam_classes.empty()) {
     // Labelled hits: valid returns of labelled beams, where the beam ended.
+    const double range_limit = options_.sensor.RangeLimit(scan);
     std::vector<double> xy;
     std::vector<int> labels;
     for (size_t i = 0; i < scan.ranges.size(); ++i) {
       const double r = scan.ranges[i];
-      if (scan.beam_classes[i] == 0 || !Finite(r) || r < scan.range_min || r >= scan.range_max) continue;
+      if (scan.beam_classes[i] == 0 || !Finite(r) || r < scan.range_min || r >= range_limit) continue;
       const double angle = scan.pose.theta + scan.angle_min + static_cast<double>(i) * scan.angle_increment;
       xy.push_back(scan.pose.x + r * std::cos(angle));
       xy.push_back(scan.pose.y + r * std::sin(angle));
@@ -505,6 +567,11 @@ absl::StatusOr<OfferSummary> OccupancyMap::InsertObservations(const Observations
     if (!Finite(s[0]) || !Finite(s[1]) || !Finite(e[0]) || !Finite(e[1]) ||
         !Finite(observations.target(i))) {
       return absl::InvalidArgumentError("observation " + std::to_string(i) + " is not finite");
+    }
+    const double reach = options_.max_extent + options_.sensor.max_range;
+    if (std::max({std::abs(s[0]), std::abs(s[1]), std::abs(e[0]), std::abs(e[1])}) > reach) {
+      return absl::InvalidArgumentError("observation " + std::to_string(i) +
+                                        " is outside the map's extent (map.max_extent)");
     }
   }
   std::lock_guard writer(writer_mutex_);

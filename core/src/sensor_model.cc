@@ -1,5 +1,6 @@
 #include "gpmap/sensor_model.h"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 
@@ -12,11 +13,21 @@ absl::Status SensorModelOptions::Validate() const {
   if (!(usable_range >= 0.0) || !std::isfinite(usable_range)) {
     return absl::InvalidArgumentError("usable_range must be finite and >= 0");
   }
+  if (!(max_range > 0.0) || !std::isfinite(max_range)) {
+    return absl::InvalidArgumentError("max_range must be positive and finite");
+  }
+  if (usable_range > max_range) {
+    return absl::InvalidArgumentError("usable_range must not exceed max_range");
+  }
   if (beam_stride < 1) return absl::InvalidArgumentError("beam_stride must be >= 1");
   if (!(min_travel >= 0.0) || !std::isfinite(min_travel)) {
     return absl::InvalidArgumentError("min_travel must be finite and >= 0");
   }
   return absl::OkStatus();
+}
+
+double SensorModelOptions::RangeLimit(const LaserScan& scan) const {
+  return std::min(scan.range_max, max_range);
 }
 
 SensorModel::SensorModel(SensorModelOptions options) : options_(options) {
@@ -36,6 +47,7 @@ absl::StatusOr<ScanObservations> SensorModel::Convert(const LaserScan& scan) {
   last_used_pose_ = scan.pose;
   const double origin[2] = {scan.pose.x, scan.pose.y};
   const int n = static_cast<int>(scan.ranges.size());
+  const double range_limit = options_.RangeLimit(scan);
   for (int i = 0; i < n; ++i) {
     if (i % options_.beam_stride != 0) {
       ++result.skipped_by_stride;
@@ -48,10 +60,10 @@ absl::StatusOr<ScanObservations> SensorModel::Convert(const LaserScan& scan) {
     }
     const double angle = scan.pose.theta + scan.angle_min + i * scan.angle_increment;
     const double c = std::cos(angle), s = std::sin(angle);
-    if (range >= scan.range_max) {
+    if (range >= range_limit) {
       ++result.no_return;
       if (options_.usable_range > 0.0) {
-        const double reach = std::min(options_.usable_range, scan.range_max);
+        const double reach = std::min(options_.usable_range, range_limit);
         const double end[2] = {origin[0] + reach * c, origin[1] + reach * s};
         result.observations.AddSegment(origin, end, -1.0);
         ++result.beams_used;

@@ -31,11 +31,25 @@ TEST(DaemonConfigTest, ReadsEverySection) {
   auto parsed = ParseDaemonConfig(R"(
 server:
   listen: 0.0.0.0:6000
+  insecure: false
   data_dir: /var/lib/gpmap
   metrics_listen: ""
   log_level: debug
   ingest_queue_capacity: 16
   snapshot_every_scans: 0
+  max_streams: 8
+  stream_idle_seconds: 30
+  max_threads: 64
+  max_message_bytes: 1048576
+  keepalive_seconds: 30
+  metrics_threads: 2
+  metrics_read_timeout_seconds: 2.5
+tls:
+  cert_file: /etc/gpmap/server.pem
+  key_file: /etc/gpmap/server.key
+  client_ca_file: /etc/gpmap/clients.pem
+auth:
+  tokens_file: /etc/gpmap/tokens
 training:
   optimizer: neldermead
   max_evaluations: 50
@@ -56,6 +70,46 @@ map:
   EXPECT_FALSE(parsed->instance.training.learn_noise);
   EXPECT_EQ(parsed->instance.map.submap.max_observations, 200);
   EXPECT_EQ(parsed->instance.map.fusion, FusionKind::kRobust);
+  EXPECT_EQ(parsed->service.max_streams, 8);
+  EXPECT_EQ(parsed->service.stream_idle_seconds, 30.0);
+  EXPECT_EQ(parsed->max_threads, 64);
+  EXPECT_EQ(parsed->max_message_bytes, 1048576);
+  EXPECT_EQ(parsed->keepalive_seconds, 30.0);
+  EXPECT_EQ(parsed->metrics_threads, 2);
+  EXPECT_EQ(parsed->metrics_read_timeout_seconds, 2.5);
+  EXPECT_EQ(parsed->tls.cert_file, "/etc/gpmap/server.pem");
+  EXPECT_EQ(parsed->tls.key_file, "/etc/gpmap/server.key");
+  EXPECT_EQ(parsed->tls.client_ca_file, "/etc/gpmap/clients.pem");
+  EXPECT_EQ(parsed->tokens_file, "/etc/gpmap/tokens");
+  EXPECT_FALSE(parsed->insecure);
+}
+
+TEST(DaemonConfigTest, ListensBeyondLoopbackOnlyWithTlsAndTokensOrInsecure) {
+  for (const char* address : {"127.0.0.1:50051", "127.1.2.3:1", "localhost:50051", "[::1]:50051",
+                              "unix:/run/gpmap.sock", "ipv4:127.0.0.1:7"}) {
+    EXPECT_TRUE(IsLoopbackAddress(address)) << address;
+  }
+  for (const char* address : {"0.0.0.0:50051", "[::]:50051", "192.168.1.4:50051", "gpmap.example:443",
+                              "128.0.0.1:1"}) {
+    EXPECT_FALSE(IsLoopbackAddress(address)) << address;
+  }
+  auto plain = ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\n");
+  ASSERT_FALSE(plain.ok());
+  EXPECT_NE(plain.status().message().find("server.listen 0.0.0.0:50051 is not a loopback address"),
+            std::string::npos)
+      << plain.status();
+  auto tls_only = ParseDaemonConfig(
+      "server:\n  listen: 0.0.0.0:50051\ntls:\n  cert_file: c.pem\n  key_file: k.pem\n");
+  EXPECT_FALSE(tls_only.ok());
+  auto tokens_only = ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\nauth:\n  tokens_file: t\n");
+  EXPECT_FALSE(tokens_only.ok());
+  EXPECT_TRUE(ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\ntls:\n  cert_file: c.pem\n  key_file: "
+                                "k.pem\nauth:\n  tokens_file: t\n")
+                  .ok());
+  EXPECT_TRUE(ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\n  insecure: true\n").ok());
+  auto half = ParseDaemonConfig("tls:\n  cert_file: c.pem\n");
+  ASSERT_FALSE(half.ok());
+  EXPECT_NE(half.status().message().find("tls.cert_file and tls.key_file go together"), std::string::npos);
 }
 
 TEST(DaemonConfigTest, RefusesWhatItDoesNotKnow) {
@@ -74,6 +128,9 @@ TEST(DaemonConfigTest, RefusesWhatItDoesNotKnow) {
   expect_error("training:\n  sample_size: 1\n", "sample_size must be >= 2");
   expect_error("map:\n  tile_sise: 2\n", "unknown key map.tile_sise");
   expect_error("server: [1, 2]\n", "server: must be a mapping");
+  expect_error("tls:\n  cert: x\n", "unknown key tls.cert at line 2");
+  expect_error("auth:\n  tokens: x\n", "unknown key auth.tokens at line 2");
+  expect_error("server:\n  max_streams: 0\n", "server.max_streams must be >= 1");
   EXPECT_EQ(LoadDaemonConfig("/nonexistent/gpmapd.yaml").status().code(), absl::StatusCode::kNotFound);
 }
 

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include "conversions.h"
 #include "gpmap/simulator.h"
@@ -137,6 +138,51 @@ TEST_F(IngestPipelineTest, RecoveryRebuildsTheSameMapFromTheStore) {
   auto partial = std::move(*OccupancyMap::Create({}));
   EXPECT_EQ(*IngestPipeline::Recover(*store_, *partial, 20), 25);
   EXPECT_EQ(partial->Statistics().scans, 5);
+}
+
+TEST_F(IngestPipelineTest, RecoveryQuarantinesStoredScansTheMapCannotTakeAndGoesOn) {
+  // Scans committed by an older build or written behind the pipeline's back: one with a pose
+  // beyond the extent, one that no longer validates, and a row whose bytes do not parse.
+  auto scans = WireScans("robot", 6, 4);
+  v1::LaserScan far = scans[2];
+  far.mutable_pose()->set_x(1e12);
+  v1::LaserScan empty = scans[4];
+  empty.clear_ranges();
+  std::vector<bool> inserted;
+  ASSERT_TRUE(store_->Append({&scans[0], &scans[1], &far, &scans[3], &empty, &scans[5]}, &inserted).ok());
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(directory_.File("scans.sqlite").c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db, "UPDATE scans SET scan = x'ffffffff0a' WHERE row = 4;", nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  std::int64_t quarantined = -1;
+  int replayed = 0;
+  auto last = IngestPipeline::Recover(*store_, *map_, 0, [&](std::int64_t) { ++replayed; }, &quarantined);
+  ASSERT_TRUE(last.ok()) << last.status();
+  EXPECT_EQ(*last, 6);
+  EXPECT_EQ(replayed, 6);
+  EXPECT_EQ(quarantined, 3);
+  EXPECT_EQ(map_->Statistics().scans, 3);  // rows 1, 2 and 6
+  auto entries = store_->ListQuarantined(10);
+  ASSERT_TRUE(entries.ok());
+  ASSERT_EQ(entries->size(), 3u);
+  EXPECT_EQ((*entries)[0].row, 5);
+  EXPECT_NE((*entries)[0].reason.find("no ranges"), std::string::npos) << (*entries)[0].reason;
+  EXPECT_EQ((*entries)[1].row, 4);
+  EXPECT_EQ((*entries)[1].seq, 3u);  // from the row's columns: the bytes do not parse
+  EXPECT_NE((*entries)[1].reason.find("do not parse"), std::string::npos);
+  EXPECT_EQ((*entries)[2].row, 3);
+  EXPECT_EQ((*entries)[2].source_id, "robot");
+  EXPECT_EQ((*entries)[2].seq, 2u);
+  EXPECT_NE((*entries)[2].reason.find("pose.x"), std::string::npos) << (*entries)[2].reason;
+  // A second recovery skips them again and records nothing twice.
+  auto again = std::move(*OccupancyMap::Create({}));
+  ASSERT_TRUE(IngestPipeline::Recover(*store_, *again, 0, nullptr, &quarantined).ok());
+  EXPECT_EQ(quarantined, 3);
+  EXPECT_EQ(store_->CountQuarantined(), 3);
+  EXPECT_EQ(again->Statistics().scans, 3);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <limits>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -50,6 +51,54 @@ TEST_F(ScanStoreTest, AppendsAreIdempotentBySourceAndSeq) {
   gpmap::v1::LaserScan anonymous = Scan("", 5);
   EXPECT_EQ((*store)->Append({&anonymous}, &inserted).code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ((*store)->CountScans(), 4);
+}
+
+TEST_F(ScanStoreTest, SeqIsUnsignedEndToEnd) {
+  // seq 2^64 - 1 after seq 7: the durable seq is 2^64 - 1, not 7 (SQLite's integers are signed).
+  auto store = ScanStore::Open(path_);
+  ASSERT_TRUE(store.ok());
+  constexpr std::uint64_t kTop = std::numeric_limits<std::uint64_t>::max();
+  const auto seven = Scan("robot", 7), top = Scan("robot", kTop), half = Scan("robot", 1ull << 63);
+  std::vector<bool> inserted;
+  std::vector<std::int64_t> rows;
+  ASSERT_TRUE((*store)->Append({&seven, &top}, &inserted, &rows).ok());
+  EXPECT_EQ(rows, (std::vector<std::int64_t>{1, 2}));
+  EXPECT_EQ(*(*store)->DurableSeq("robot"), std::optional<std::uint64_t>(kTop));
+  ASSERT_TRUE((*store)->Append({&half, &top}, &inserted, &rows).ok());
+  EXPECT_EQ(inserted, (std::vector<bool>{true, false}));  // 2^64 - 1 is recognised as a re-send
+  EXPECT_EQ(rows, (std::vector<std::int64_t>{3, 0}));
+  EXPECT_EQ(*(*store)->DurableSeq("robot"), std::optional<std::uint64_t>(kTop));
+  const auto low = Scan("other", 1ull << 62), high = Scan("other", (1ull << 63) + 5);
+  ASSERT_TRUE((*store)->Append({&high, &low}, &inserted).ok());
+  EXPECT_EQ(*(*store)->DurableSeq("other"), std::optional<std::uint64_t>((1ull << 63) + 5));
+  std::vector<std::uint64_t> replayed;
+  ASSERT_TRUE((*store)->ForEachAfter(0, [&](std::int64_t, const gpmap::v1::LaserScan& scan) {
+    replayed.push_back(scan.seq());
+    return absl::OkStatus();
+  }).ok());
+  EXPECT_EQ(replayed, (std::vector<std::uint64_t>{7, kTop, 1ull << 63, (1ull << 63) + 5, 1ull << 62}));
+}
+
+TEST_F(ScanStoreTest, QuarantineKeepsOneEntryPerRowNewestFirst) {
+  auto store = ScanStore::Open(path_);
+  ASSERT_TRUE(store.ok());
+  EXPECT_EQ((*store)->CountQuarantined(), 0);
+  ASSERT_TRUE((*store)->Quarantine({4, "robot", 9, "pose.x out of the extent", 100.0}).ok());
+  ASSERT_TRUE((*store)->Quarantine({4, "robot", 9, "again", 101.0}).ok());  // the first reason stays
+  ASSERT_TRUE((*store)->Quarantine({7, "other", std::numeric_limits<std::uint64_t>::max(), "bad", 102.0}).ok());
+  EXPECT_EQ((*store)->CountQuarantined(), 2);
+  auto listed = (*store)->ListQuarantined(10);
+  ASSERT_TRUE(listed.ok());
+  ASSERT_EQ(listed->size(), 2u);
+  EXPECT_EQ((*listed)[0].row, 7);
+  EXPECT_EQ((*listed)[0].seq, std::numeric_limits<std::uint64_t>::max());
+  EXPECT_EQ((*listed)[1].source_id, "robot");
+  EXPECT_EQ((*listed)[1].reason, "pose.x out of the extent");
+  EXPECT_EQ((*listed)[1].unix_seconds, 100.0);
+  store->reset();
+  auto reopened = ScanStore::Open(path_);
+  ASSERT_TRUE(reopened.ok());
+  EXPECT_EQ((*reopened)->CountQuarantined(), 2);
 }
 
 TEST_F(ScanStoreTest, PersistsAndReplaysInCommitOrder) {

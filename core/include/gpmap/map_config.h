@@ -1,5 +1,5 @@
 // Map configuration in YAML: the `map:` section of a gpmap config file (gpmap-replay's
-// --config, and gpmapd's config later), mapped onto OccupancyMapOptions. Every key is optional;
+// --config and gpmapd's config), mapped onto OccupancyMapOptions. Every key is optional;
 // absent keys keep the values of `base`. Unknown keys are errors, so a typo never silently falls
 // back to a default.
 //
@@ -20,6 +20,9 @@
 //     occupied_threshold: 0.7
 //     free_threshold: 0.3
 //     training_reservoir_scans: 200
+//     max_extent: 1000000       # metres: poses within +-max_extent on both axes
+//     max_beams_per_scan: 16384
+//     max_candidates_per_scan: 100000
 //     classes:                # what occupies a point, from labelled beams (class_layer.h)
 //       num_classes: 0          # 0: off; 2..255
 //       kernel: "matern3(ell=0.5,sf2=1)"
@@ -29,6 +32,7 @@
 //     sensor:
 //       free_end_margin: 0.1
 //       usable_range: 0.0       # 0 drops no-return readings
+//       max_range: 100.0        # longer readings are no-return readings
 //       beam_stride: 1
 //       min_travel: 0.0
 //

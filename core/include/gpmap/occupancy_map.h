@@ -115,6 +115,14 @@ struct OccupancyMapOptions {
   ClassLayerOptions classes;
   // Local length scales per level-0 tile (see the file comment); off by default.
   NonStationaryMapOptions non_stationary;
+  // What one scan may be (CheckScan), so that whatever passes inserts in bounded time and
+  // memory. Poses must lie within max_extent metres of the origin on both axes (a building,
+  // a campus or a city; beams reach at most sensor.max_range further); a scan may hold at most
+  // max_beams_per_scan readings (planar scanners have 100-4000) and make at most
+  // max_candidates_per_scan candidates (hits plus free points or pieces of free beams).
+  double max_extent = 1e6;
+  int max_beams_per_scan = 16'384;
+  int max_candidates_per_scan = 100'000;
 
   absl::Status Validate() const;
 };
@@ -272,8 +280,10 @@ class OccupancyMap {
   // the submaps; labelled hits go to the class layer. Errors: CheckScan()'s (the map is
   // unchanged); kFailedPrecondition if a factorisation failed (what was kept before stays).
   absl::StatusOr<InsertSummary> Insert(const LaserScan& scan);
-  // What Insert() would refuse: LaserScan::Validate(), beam classes above
-  // classes.num_classes, or any beam class on a map without classes (kInvalidArgument).
+  // What Insert() would refuse (kInvalidArgument, the message naming the field and the limit):
+  // LaserScan::Validate(), a pose beyond max_extent, more than max_beams_per_scan readings or
+  // max_candidates_per_scan candidates, beam classes above classes.num_classes, or any beam
+  // class on a map without classes.
   absl::Status CheckScan(const LaserScan& scan) const;
   // P(class c | occupied) at each point, num_classes x m (NaN columns where no labelled hit is
   // near). Errors: kFailedPrecondition for a map without classes; ClassLayer::Query()'s.
@@ -282,6 +292,7 @@ class OccupancyMap {
   // Offers map-frame observations directly (2D; free beams as segments from the sensor).
   absl::StatusOr<OfferSummary> InsertObservations(const Observations& observations);
 
+  // Points beyond max_extent (+ sensor.max_range) hold no data and answer the prior.
   // Errors: kInvalidArgument for non-finite points, or more than max_full_fusion_points with
   // FusionKind::kFull.
   absl::StatusOr<OccupancyQueryResult> Query(const Eigen::Ref<const Eigen::Matrix2Xd>& points) const;
@@ -343,6 +354,8 @@ class OccupancyMap {
 
   explicit OccupancyMap(OccupancyMapOptions options, std::unique_ptr<GaussianProcess> prototype);
   TileKey KeyAt(int level, double x, double y) const;
+  // At least as many candidates as Insert() would make of the scan (CheckScan's limit).
+  std::int64_t CandidateBound(const LaserScan& scan) const;
   double SideAt(int level) const;
   // The leaf holding (x, y), or null if its level-0 tile does not exist. Caller holds
   // index_mutex_.
