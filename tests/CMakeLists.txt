@@ -49,6 +49,8 @@ gpmap_test(ingest_pipeline_test server/ingest_pipeline_test.cc)
 target_link_libraries(ingest_pipeline_test PRIVATE gpmap::ingest SQLite::SQLite3)
 gpmap_test(map_service_test server/map_service_test.cc)
 target_link_libraries(map_service_test PRIVATE gpmap::map_service)
+gpmap_test(service_limits_test server/service_limits_test.cc)
+target_link_libraries(service_limits_test PRIVATE gpmap::map_service)
 
 # gpmapd as a process, with gpmapctl, gpmap-replay and libgpmap_client.
 gpmap_test(gpmapd_test server/gpmapd_test.cc)
@@ -59,6 +61,12 @@ target_compile_definitions(gpmapd_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpma
                            GPMAP_REPLAY_BINARY="$<TARGET_FILE:gpmap-replay>"
                            GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 add_dependencies(gpmapd_test gpmapd gpmapctl gpmap-replay)
+gpmap_test(hostile_clients_test server/hostile_clients_test.cc)
+target_link_libraries(hostile_clients_test PRIVATE gpmap::client gpmap::conversions gpmap::scan_store)
+target_include_directories(hostile_clients_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/server)
+target_compile_definitions(hostile_clients_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd>"
+                           GPMAPCTL_BINARY="$<TARGET_FILE:gpmapctl>")
+add_dependencies(hostile_clients_test gpmapd gpmapctl)
 gpmap_test(daemon_config_test server/daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE gpmap::daemon_config)
 gpmap_test(multiclass_test core/multiclass_test.cc)

@@ -25,9 +25,13 @@ namespace gpmap::testing {
 
 class DaemonProcess {
  public:
-  // `directory` holds the data directory (data/), the port files and the log.
-  explicit DaemonProcess(std::filesystem::path directory, std::vector<std::string> extra_arguments = {})
-      : directory_(std::move(directory)), extra_arguments_(std::move(extra_arguments)) {}
+  // `directory` holds the data directory (data/, unless `data_directory` names another), the
+  // port files and the log.
+  explicit DaemonProcess(std::filesystem::path directory, std::vector<std::string> extra_arguments = {},
+                         std::filesystem::path data_directory = {})
+      : directory_(std::move(directory)),
+        extra_arguments_(std::move(extra_arguments)),
+        data_directory_(data_directory.empty() ? directory_ / "data" : std::move(data_directory)) {}
   ~DaemonProcess() {
     if (pid_ > 0) {
       ::kill(pid_, SIGKILL);
@@ -44,7 +48,7 @@ class DaemonProcess {
     std::filesystem::remove(metrics_port_file);
     std::vector<std::string> arguments = {GPMAPD_BINARY,
                                           "--listen", "127.0.0.1:" + std::to_string(port),
-                                          "--data-dir", (directory_ / "data").string(),
+                                          "--data-dir", data_directory_.string(),
                                           "--metrics-listen", "127.0.0.1:0",
                                           "--port-file", port_file,
                                           "--metrics-port-file", metrics_port_file};
@@ -65,6 +69,7 @@ class DaemonProcess {
       int status = 0;
       if (::waitpid(pid_, &status, WNOHANG) == pid_) {
         pid_ = -1;
+        exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
         *error = "gpmapd exited at start: " + Log();
         return false;
       }
@@ -100,6 +105,9 @@ class DaemonProcess {
   }
 
   int port() const { return port_; }
+  pid_t pid() const { return pid_; }
+  // The exit code of a Start() that failed because gpmapd exited (-1 otherwise).
+  int exit_code() const { return exit_code_; }
   int metrics_port() const { return metrics_port_; }
   std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
   std::string log_path() const { return (directory_ / "gpmapd.log").string(); }
@@ -113,7 +121,9 @@ class DaemonProcess {
  private:
   std::filesystem::path directory_;
   std::vector<std::string> extra_arguments_;
+  std::filesystem::path data_directory_;
   pid_t pid_ = -1;
+  int exit_code_ = -1;
   int port_ = 0;
   int metrics_port_ = 0;
 };
