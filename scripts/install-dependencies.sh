@@ -7,7 +7,10 @@ packages=(
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto libsqlite3-dev
   libspdlog-dev prometheus-cpp-dev libsystemd-dev
   libgtest-dev libgmock-dev libbenchmark-dev liboctomap-dev
+  openssl clang libclang-rt-14-dev
 )
+# openssl makes the test certificates (scripts/make-test-ca.sh); clang with its runtime builds
+# the libFuzzer targets (fuzz/).
 # The ROS 1 bridge (client/ros) and its tests; GPMAP_WITHOUT_ROS=1 leaves them out (the
 # build then skips the bridge, as it does wherever ROS is missing).
 if [ "${GPMAP_WITHOUT_ROS:-0}" != "1" ]; then

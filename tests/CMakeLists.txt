@@ -67,6 +67,12 @@ target_include_directories(hostile_clients_test PRIVATE ${CMAKE_CURRENT_SOURCE_D
 target_compile_definitions(hostile_clients_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd>"
                            GPMAPCTL_BINARY="$<TARGET_FILE:gpmapctl>")
 add_dependencies(hostile_clients_test gpmapd gpmapctl)
+gpmap_test(tls_auth_test server/tls_auth_test.cc)
+target_link_libraries(tls_auth_test PRIVATE gpmap::client)
+target_include_directories(tls_auth_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/server)
+target_compile_definitions(tls_auth_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd>"
+                           GPMAPCTL_BINARY="$<TARGET_FILE:gpmapctl>" GPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(tls_auth_test gpmapd gpmapctl)
 gpmap_test(daemon_config_test server/daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE gpmap::daemon_config)
 gpmap_test(multiclass_test core/multiclass_test.cc)
@@ -87,6 +93,7 @@ if(GPMAP_ROS_FOUND)
                              GPMAP_REPLAY_BINARY="$<TARGET_FILE:gpmap-replay>"
                              GPMAP_ROS_BRIDGE_BINARY="$<TARGET_FILE:gpmap_ros_bridge>"
                              GPMAP_CARMEN_TO_BAG_BINARY="$<TARGET_FILE:gpmap-carmen-to-bag>"
+                             GPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                              GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   add_dependencies(ros_bridge_test gpmapd gpmapctl gpmap-replay gpmap_ros_bridge gpmap-carmen-to-bag)
   gtest_discover_tests(ros_bridge_test DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -49,24 +49,8 @@ constexpr int kServerError = 1;
 constexpr int kUsage = 2;
 constexpr int kUnreachable = 3;
 
-const char* CodeName(absl::StatusCode code) {
-  switch (code) {
-    case absl::StatusCode::kInvalidArgument: return "INVALID_ARGUMENT";
-    case absl::StatusCode::kFailedPrecondition: return "FAILED_PRECONDITION";
-    case absl::StatusCode::kResourceExhausted: return "RESOURCE_EXHAUSTED";
-    case absl::StatusCode::kUnavailable: return "UNAVAILABLE";
-    case absl::StatusCode::kDeadlineExceeded: return "DEADLINE_EXCEEDED";
-    case absl::StatusCode::kNotFound: return "NOT_FOUND";
-    case absl::StatusCode::kInternal: return "INTERNAL";
-    case absl::StatusCode::kDataLoss: return "DATA_LOSS";
-    case absl::StatusCode::kCancelled: return "CANCELLED";
-    case absl::StatusCode::kUnimplemented: return "UNIMPLEMENTED";
-    default: return "ERROR";
-  }
-}
-
 int Fail(const std::string& command, const absl::Status& status) {
-  std::cerr << "gpmapctl: " << command << ": " << CodeName(status.code()) << ": " << status.message() << "\n";
+  std::cerr << "gpmapctl: " << command << ": " << absl::StatusCodeToString(status.code()) << ": " << status.message() << "\n";
   const bool unreachable = status.code() == absl::StatusCode::kUnavailable ||
                            status.code() == absl::StatusCode::kDeadlineExceeded;
   return unreachable ? kUnreachable : kServerError;

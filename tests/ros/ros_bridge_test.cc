@@ -189,8 +189,8 @@ class RosBridgeTest : public ::testing::Test {
   }
   std::string File(const std::string& name) const { return (directory_ / name).string(); }
 
-  std::unique_ptr<testing::DaemonProcess> StartDaemon(int port = 0) {
-    auto daemon = std::make_unique<testing::DaemonProcess>(directory_ / "gpmapd");
+  std::unique_ptr<testing::DaemonProcess> StartDaemon(int port = 0, std::vector<std::string> extra = {}) {
+    auto daemon = std::make_unique<testing::DaemonProcess>(directory_ / "gpmapd", std::move(extra));
     std::filesystem::create_directories(directory_ / "gpmapd");
     std::string error;
     EXPECT_TRUE(daemon->Start(port, &error)) << error;
@@ -586,6 +586,66 @@ TEST_F(RosBridgeTest, MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCount
   EXPECT_EQ(status["acknowledged"], 50);
   EXPECT_GE(status["reconnects"], 1);
   EXPECT_EQ(status["gpmapd_serving"], 1);
+  EXPECT_EQ(bridge->Stop(), 0) << bridge->Log();
+}
+
+TEST_F(RosBridgeTest, TheBridgeStreamsOverTlsWithAWriteToken) {
+  ASSERT_EQ(std::system(("bash " + std::string(GPMAP_SOURCE_DIR) + "/scripts/make-test-ca.sh " + File("pki") +
+                         " > /dev/null")
+                            .c_str()),
+            0);
+  const std::string write_token = "bridge-write-token-4e7f1a2b3c";
+  const std::string admin_token = "bridge-admin-token-9d8c7b6a5f";
+  std::ofstream(File("tokens")) << "write " << write_token << "\nadmin " << admin_token << "\n";
+  std::ofstream(File("bridge.token")) << write_token << "\n";
+  std::ofstream(File("gpmapd.yaml")) << "tls:\n  cert_file: " << File("pki/server.pem") << "\n  key_file: "
+                                     << File("pki/server.key") << "\nauth:\n  tokens_file: " << File("tokens") << "\n";
+  auto daemon = StartDaemon(0, {"--config", File("gpmapd.yaml")});
+  auto bridge = StartBridge("bridge_tls", {{"gpmapd", daemon->address()}, {"publish_rate", "0"},
+                                           {"tls_ca", File("pki/ca.pem")}, {"token_file", File("bridge.token")}});
+  ros::NodeHandle handle;
+  ros::Publisher scans = handle.advertise<sensor_msgs::LaserScan>("/scan", 100);
+  ros::Publisher transforms = handle.advertise<tf2_msgs::TFMessage>("/tf", 100);
+  ASSERT_TRUE(WaitFor([&] { return scans.getNumSubscribers() > 0 && transforms.getNumSubscribers() > 0; }, 30.0));
+  const ros::Time start = ros::Time::now();
+  for (int k = 0; k < 10; ++k) {
+    geometry_msgs::TransformStamped transform;
+    transform.header.stamp = start + ros::Duration(0.1 * k);
+    transform.header.frame_id = "map";
+    transform.child_frame_id = "laser";
+    v1::Pose2D pose;
+    pose.set_x(0.05 * k);
+    transform.transform = TransformFromPose(pose);
+    tf2_msgs::TFMessage message;
+    message.transforms.push_back(transform);
+    transforms.publish(message);
+    sensor_msgs::LaserScan scan;
+    scan.header.stamp = transform.header.stamp;
+    scan.header.frame_id = "laser";
+    scan.angle_min = -1.5f;
+    scan.angle_increment = 0.05f;
+    scan.range_min = 0.1f;
+    scan.range_max = 20.0f;
+    for (int b = 0; b < 61; ++b) scan.ranges.push_back(2.0f + 0.01f * b);
+    scans.publish(scan);
+    std::this_thread::sleep_for(std::chrono::milliseconds(15));
+  }
+  client::TlsFiles files;
+  files.ca_file = File("pki/ca.pem");
+  client::ClientOptions options;
+  options.credentials = *client::ChannelCredentialsFor(files);
+  options.token = admin_token;
+  client::MapClient admin(daemon->address(), options);
+  ASSERT_TRUE(WaitFor([&] {
+    auto stats = admin.GetStats();
+    return stats.ok() && stats->scans() == 10;
+  }, 30.0)) << bridge->Log();
+  std::map<std::string, long long> status = BridgeStatus("bridge_tls");
+  EXPECT_EQ(status["acknowledged"], 10);
+  EXPECT_EQ(status["gpmapd_serving"], 1);
+  // A plaintext client without a token gets nothing from this gpmapd.
+  client::MapClient plaintext(daemon->address(), {.deadline_seconds = 2, .max_attempts = 1});
+  EXPECT_FALSE(plaintext.GetStats().ok());
   EXPECT_EQ(bridge->Stop(), 0) << bridge->Log();
 }
 
