@@ -20,6 +20,7 @@ option(GPMAP_BUILD_BENCHMARKS "Build the Google Benchmark programs in tests/benc
 option(GPMAP_ASSERTIONS "Keep assert()/eigen_assert checks in optimised builds" ON)
 option(GPMAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(GPMAP_NATIVE "Optimise for this machine's CPU (-march=native); turn off for portable binaries" ON)
+option(GPMAP_FUZZ "Build the fuzz targets with libFuzzer (clang; fuzz/README.md)" OFF)
 
 # Release with assertions: the test build keeps every check (DESIGN.md: programmer errors are
 # checks). Benchmarks quoted in tests/bench/README.md are measured with -DGPMAP_ASSERTIONS=OFF.
@@ -31,6 +32,16 @@ endif()
 
 if(GPMAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# libFuzzer: coverage for every library, address and undefined-behaviour checks everywhere.
+if(GPMAP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GPMAP_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined -g)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -68,6 +79,11 @@ if(GPMAP_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+
+if(GPMAP_BUILD_TESTS OR GPMAP_FUZZ)
+  enable_testing()
+  add_subdirectory(fuzz)
 endif()
 
 if(GPMAP_BUILD_BENCHMARKS)

@@ -42,9 +42,9 @@ struct ClientOptions {
   double max_backoff_seconds = 5.0;
   // Channel credentials for MapClient(address, ...): null is plaintext; ChannelCredentialsFor()
   // makes TLS ones from PEM files.
-  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  std::shared_ptr<grpc::ChannelCredentials> credentials = nullptr;
   // Sent as "authorization: Bearer TOKEN" with every call (streams too) when not empty.
-  std::string token;
+  std::string token = "";
 };
 
 // PEM files of a TLS connection: the CA that signed the server's certificate, and for mutual

@@ -1,6 +1,10 @@
 # gpmapd in a container on Debian 12. Build from the repository's root:
 #   docker build -f deploy/Dockerfile -t gpmapd .
-#   docker run -p 50051:50051 -p 9464:9464 -v gpmap-data:/var/lib/gpmap gpmapd
+# then run it with its TLS files and tokens (docs/security.md; deploy/gpmapd.yaml names the
+# paths), readable by the image's user gpmap:
+#   docker run -p 50051:50051 -v gpmap-data:/var/lib/gpmap \
+#     -v "$PWD/pki:/etc/gpmap/tls:ro" -v "$PWD/tokens:/etc/gpmap/tokens:ro" gpmapd
+# The metrics endpoint stays on the container's loopback unless the config says otherwise.
 FROM debian:12 AS build
 RUN apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends sudo \
     && rm -rf /var/lib/apt/lists/*
@@ -25,6 +29,6 @@ COPY --from=build /opt/gpmap /usr/local
 COPY deploy/gpmapd.yaml /etc/gpmap/gpmapd.yaml
 USER gpmap
 VOLUME /var/lib/gpmap
-EXPOSE 50051 9464
+EXPOSE 50051
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["/usr/local/bin/gpmapd", "--config", "/etc/gpmap/gpmapd.yaml"]

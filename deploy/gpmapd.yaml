@@ -1,16 +1,29 @@
 # Example gpmapd config for a deployment (systemd, container, Kubernetes). Every key is
 # optional; `gpmapd --help` lists all of them with their defaults. Command-line flags
 # (--listen, --data-dir, --metrics-listen, --log-level) override what is set here.
+#
+# gpmapd listens beyond loopback only with TLS and tokens (or `server.insecure: true`): the
+# files below must exist. docs/security.md says how to make them (scripts/make-test-ca.sh for
+# a trial; your own CA for a real deployment) and what each token role may do.
 server:
-  listen: 0.0.0.0:50051           # gRPC; robots and planners connect here
-  data_dir: /var/lib/gpmap        # scans.sqlite + snapshots/; systemd's StateDirectory
-  metrics_listen: 0.0.0.0:9464    # Prometheus scrapes http://HOST:9464/metrics
+  listen: 0.0.0.0:50051           # gRPC, TLS only; robots and planners connect here
+  data_dir: /var/lib/gpmap        # scans.sqlite + snapshots/ + LOCK; systemd's StateDirectory
+  metrics_listen: 127.0.0.1:9464  # Prometheus /metrics (no secrets, but keep it local unless scraped remotely)
   log_level: info
   shutdown_grace_seconds: 10      # keep below the supervisor's stop timeout
   ingest_queue_capacity: 1024
   snapshot_interval_seconds: 300
   snapshot_every_scans: 5000
   snapshots_kept: 2
+  max_streams: 64                 # robots streaming at once
+  stream_idle_seconds: 120
+  max_threads: 256
+tls:
+  cert_file: /etc/gpmap/tls/server.pem
+  key_file: /etc/gpmap/tls/server.key
+  # client_ca_file: /etc/gpmap/tls/ca.pem   # uncomment for mutual TLS (client certificates)
+auth:
+  tokens_file: /etc/gpmap/tokens  # "ROLE TOKEN" lines; re-read on SIGHUP (systemctl reload gpmapd)
 training:
   sample_size: 3000
   optimizer: lbfgs
@@ -19,3 +32,5 @@ map:
   # with a measurement of your own.
   max_observations: 300
   kl_threshold: 0.5
+  sensor:
+    max_range: 100.0              # metres: the scanners' physical maximum range

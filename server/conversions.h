@@ -1,6 +1,6 @@
 // Conversions between the gpmap.v1 wire messages (proto/gpmap/v1) and the engine's types
-// (core/), and the one-to-one mapping of absl::Status onto grpc::Status that DESIGN.md §6 asks
-// for. Pure functions; thread-safe.
+// (core/), and the one-to-one mapping of absl::Status onto grpc::Status (the codes are equal;
+// proto/gpmap/v1/map_service.proto says which means what). Pure functions; thread-safe.
 #ifndef GPMAP_SERVER_CONVERSIONS_H_
 #define GPMAP_SERVER_CONVERSIONS_H_
 
@@ -20,7 +20,8 @@ namespace gpmap::server {
 // The same code and message (absl and gRPC share the canonical codes).
 grpc::Status ToGrpcStatus(const absl::Status& status);
 
-// Beams per scan, at most (2D lidars have a few thousand).
+// Beams per scan on the wire, at most, before anything is copied; the map's own, lower limit
+// (OccupancyMapOptions::max_beams_per_scan) is applied by OccupancyMap::CheckScan().
 inline constexpr int kMaxRangesPerScan = 100'000;
 
 // Errors: kInvalidArgument from LaserScan::Validate() (non-finite pose or angles, empty scan,
@@ -32,8 +33,8 @@ void ToProto(const LaserScan& scan, v1::LaserScan* out);
 v1::OccupancyClass ToProto(OccupancyClass value);
 void ToProto(const OccupancyQueryResult& result, v1::QueryPointsResponse* out);
 
-// Errors: kInvalidArgument for a non-finite origin, a non-positive resolution or size, or more
-// than max_cells cells.
+// Errors: kInvalidArgument for a non-finite origin or extent, a non-positive resolution or
+// size, a side above 10^9 or more than max_cells cells (counted without overflow).
 absl::StatusOr<GridSpec> FromProto(const v1::GridSpec& grid, std::int64_t max_cells);
 
 // `names` are the map's GP hyperparameter names (OccupancyMap::HyperparameterNames()).

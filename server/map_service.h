@@ -3,7 +3,7 @@
 // map, concurrently with ingestion and training; training runs in the background.
 //
 // The service is registered before the daemon has recovered its map: until Attach(), every
-// call answers UNAVAILABLE ("starting"), as DESIGN.md §6 asks.
+// call answers UNAVAILABLE ("starting").
 //
 // Every call first passes the AccessControl (the role each method needs is listed in
 // access_control.h). Limits, each in the config: at most max_streams PushScans streams at once

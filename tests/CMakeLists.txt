@@ -73,6 +73,11 @@ target_include_directories(tls_auth_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/ser
 target_compile_definitions(tls_auth_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd>"
                            GPMAPCTL_BINARY="$<TARGET_FILE:gpmapctl>" GPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(tls_auth_test gpmapd gpmapctl)
+gpmap_test(soak_test server/soak_test.cc)
+target_link_libraries(soak_test PRIVATE gpmap::client gpmap::ingest)
+target_include_directories(soak_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/server)
+target_compile_definitions(soak_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd>")
+add_dependencies(soak_test gpmapd)
 gpmap_test(daemon_config_test server/daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE gpmap::daemon_config)
 gpmap_test(multiclass_test core/multiclass_test.cc)

@@ -34,6 +34,7 @@
 #include <zlib.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fcntl.h>
@@ -163,7 +164,10 @@ void PutObservations(const Observations& o, Writer* w) {
   }
 }
 
-bool GetObservations(Reader* r, Observations* o) {
+// `reach`: no coordinate of a stored observation lies farther from the origin on either axis
+// (the map's extent plus the sensor's range); with `candidates`, no segment is shorter than
+// MakeCandidates() lets a submap's be.
+bool GetObservations(Reader* r, Observations* o, double reach, bool candidates) {
   std::uint32_t n;
   if (!r->Get(&n)) return false;
   for (std::uint32_t i = 0; i < n; ++i) {
@@ -173,6 +177,13 @@ bool GetObservations(Reader* r, Observations* o) {
         !r->Get(&e[1]) || !r->Get(&target) || !r->Get(&noise)) {
       return false;
     }
+    // What no map could hold: a corrupt file that happens to pass the checksum.
+    if (!std::isfinite(s[0]) || !std::isfinite(s[1]) || !std::isfinite(e[0]) || !std::isfinite(e[1]) ||
+        !std::isfinite(target) || !(noise == -1.0 || (noise > 0.0 && std::isfinite(noise)))) {
+      return false;
+    }
+    if (std::max({std::abs(s[0]), std::abs(s[1]), std::abs(e[0]), std::abs(e[1])}) > reach) return false;
+    if (candidates && segment && std::hypot(e[0] - s[0], e[1] - s[1]) <= 1e-10) return false;
     if (segment) o->AddSegment(s, e, target, noise);
     else o->AddPoint(s, target, noise);
   }
@@ -333,6 +344,7 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   if (!GetOptions(&r, version, &options)) return absl::DataLossError("snapshot options are malformed");
   absl::StatusOr<std::unique_ptr<OccupancyMap>> map = Create(options);
   if (!map.ok()) return map.status();
+  const double reach = options.max_extent + options.sensor.max_range;
   std::uint32_t count;
   if (!r.Get(&count) || count > 4096) return absl::DataLossError("snapshot model is malformed");
   MapHyperparameters h;
@@ -348,11 +360,12 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   if (version >= 3) {
     std::uint32_t field_count;
     if (!r.Get(&field_count)) return absl::DataLossError("snapshot length-scale fields are truncated");
-    const std::uint32_t per_tile =
-        static_cast<std::uint32_t>(options.non_stationary.support_per_side * options.non_stationary.support_per_side);
     if (field_count > 0 && !options.non_stationary.enabled) {
       return absl::DataLossError("snapshot has length-scale fields but its map is stationary");
     }
+    // support_per_side is validated only when the option is enabled: 64 bits for its square.
+    const std::int64_t side = options.non_stationary.support_per_side;
+    const std::uint64_t per_tile = field_count > 0 ? static_cast<std::uint64_t>(side * side) : 0;
     for (std::uint32_t f = 0; f < field_count; ++f) {
       std::int32_t x, y;
       std::uint32_t size;
@@ -381,7 +394,7 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   if (!r.Get(&tiles)) return absl::DataLossError("snapshot submaps are truncated");
   std::vector<std::pair<TileKey, Observations>> contents;
   std::vector<bool> split;
-  contents.reserve(tiles);
+  contents.reserve(std::min<size_t>(tiles, r.remaining() / 17));  // each takes 17 bytes at least
   for (std::uint32_t t = 0; t < tiles; ++t) {
     std::int32_t level, x, y;
     std::uint8_t is_split;
@@ -393,16 +406,22 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
     }
     split.push_back(is_split != 0);
     Observations o(2);
-    if (!GetObservations(&r, &o)) return absl::DataLossError("snapshot observations are truncated");
+    if (!GetObservations(&r, &o, reach, true)) return absl::DataLossError("snapshot observations are truncated or not finite");
+    if (o.size() > options.submap.max_observations) {
+      return absl::DataLossError("snapshot submap holds more than max_observations");
+    }
     contents.emplace_back(TileKey{level, x, y}, std::move(o));
   }
   std::uint32_t reservoir_count;
   if (!r.Get(&m.reservoir_seen_) || !r.Get(&m.reservoir_state_) || !r.Get(&reservoir_count)) {
     return absl::DataLossError("snapshot training reservoir is truncated");
   }
+  if (reservoir_count > static_cast<std::uint32_t>(options.training_reservoir_scans)) {
+    return absl::DataLossError("snapshot training reservoir is larger than training_reservoir_scans");
+  }
   for (std::uint32_t i = 0; i < reservoir_count; ++i) {
     Observations scan(2);
-    if (!GetObservations(&r, &scan)) {
+    if (!GetObservations(&r, &scan, reach, false)) {
       return absl::DataLossError("snapshot training reservoir is truncated");
     }
     m.reservoir_.push_back(std::move(scan));

@@ -861,9 +861,19 @@ absl::Status OccupancyMap::ApplyHyperparameters(const MapHyperparameters& hyperp
         "expected " + std::to_string(current->prototype->num_hyperparameters()) +
         " GP hyperparameters, got " + std::to_string(hyperparameters.gp.size()));
   }
-  if (!hyperparameters.gp.allFinite() || !Finite(hyperparameters.calibration.beta) ||
-      !(hyperparameters.calibration.alpha > 0.0) || !Finite(hyperparameters.calibration.alpha)) {
-    return absl::InvalidArgumentError("hyperparameters must be finite and alpha positive");
+  // Log-space values beyond +-40 make lengths and variances of e^40 (or 1/e^40): kernels
+  // then overflow or divide by zero; no map needs them.
+  constexpr double kLogLimit = 40.0;
+  if (!hyperparameters.gp.allFinite() || hyperparameters.gp.cwiseAbs().maxCoeff() > kLogLimit ||
+      !Finite(hyperparameters.calibration.beta) || !(hyperparameters.calibration.alpha > 0.0) ||
+      !Finite(hyperparameters.calibration.alpha)) {
+    return absl::InvalidArgumentError(
+        "hyperparameters must be finite, log-space values within +-40, and alpha positive");
+  }
+  if (fields != nullptr) {
+    for (const auto& [tile, offsets] : *fields) {
+      if (!offsets.allFinite()) return absl::InvalidArgumentError("length-scale offsets must be finite");
+    }
   }
   auto model = std::make_shared<Model>();
   model->prototype = std::make_unique<GaussianProcess>(*current->prototype);

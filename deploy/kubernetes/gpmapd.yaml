@@ -1,5 +1,10 @@
 # gpmapd on Kubernetes: one replica with its own volume (the map is a single writer over its
-# SQLite store), gRPC health probes (Kubernetes >= 1.24), a Service for gRPC and metrics.
+# SQLite store and locks it), TLS and tokens from a Secret, health probes through gpmapctl
+# (Kubernetes' own gRPC probes speak neither TLS nor tokens), a Service for gRPC and metrics.
+# Make the Secret first (docs/security.md: the server certificate must name the Service,
+# gpmapd.NAMESPACE.svc, and 127.0.0.1 for the probes; probe.token holds a read token):
+#   kubectl create secret generic gpmapd-secrets --from-file=server.pem --from-file=server.key \
+#     --from-file=ca.pem --from-file=tokens --from-file=probe.token
 #   kubectl apply -f deploy/kubernetes/gpmapd.yaml
 # The image is deploy/Dockerfile's, pushed where your cluster can pull it.
 apiVersion: v1
@@ -11,9 +16,14 @@ data:
     server:
       listen: 0.0.0.0:50051
       data_dir: /var/lib/gpmap
-      metrics_listen: 0.0.0.0:9464
+      metrics_listen: 0.0.0.0:9464   # the pod network, for Prometheus
       log_level: info
       shutdown_grace_seconds: 10
+    tls:
+      cert_file: /etc/gpmap/secrets/server.pem
+      key_file: /etc/gpmap/secrets/server.key
+    auth:
+      tokens_file: /etc/gpmap/secrets/tokens
 ---
 apiVersion: apps/v1
 kind: StatefulSet
@@ -40,7 +50,7 @@ spec:
       containers:
         - name: gpmapd
           image: gpmapd:latest
-          args: ["--config", "/etc/gpmap/gpmapd.yaml"]
+          args: ["--config", "/etc/gpmap/config/gpmapd.yaml"]
           ports:
             - name: grpc
               containerPort: 50051
@@ -50,16 +60,23 @@ spec:
             - name: data
               mountPath: /var/lib/gpmap
             - name: config
-              mountPath: /etc/gpmap
-          # NOT_SERVING while the map is recovered at start and while draining.
+              mountPath: /etc/gpmap/config
+            - name: secrets
+              mountPath: /etc/gpmap/secrets
+              readOnly: true
+          # NOT_SERVING while the map is recovered at start and while draining: gpmapctl exits 1.
           startupProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: ["/usr/local/bin/gpmapctl", "--server", "127.0.0.1:50051", "--timeout", "3",
+                        "--tls-ca", "/etc/gpmap/secrets/ca.pem",
+                        "--token-file", "/etc/gpmap/secrets/probe.token", "health"]
             periodSeconds: 5
             failureThreshold: 120
           readinessProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: ["/usr/local/bin/gpmapctl", "--server", "127.0.0.1:50051", "--timeout", "3",
+                        "--tls-ca", "/etc/gpmap/secrets/ca.pem",
+                        "--token-file", "/etc/gpmap/secrets/probe.token", "health"]
             periodSeconds: 5
           livenessProbe:
             tcpSocket:
@@ -76,6 +93,10 @@ spec:
         - name: config
           configMap:
             name: gpmapd-config
+        - name: secrets
+          secret:
+            secretName: gpmapd-secrets
+            defaultMode: 0440
   volumeClaimTemplates:
     - metadata:
         name: data

@@ -316,7 +316,7 @@ class OccupancyMap {
   MapHyperparameters hyperparameters() const;
   std::vector<std::string> HyperparameterNames() const;
   // Sets and refactorises every submap. Errors: kInvalidArgument for a wrong size or
-  // non-finite values; kFailedPrecondition if a submap cannot be factorised (the map keeps its
+  // non-finite values or log-space values beyond +-40; kFailedPrecondition if a submap cannot be factorised (the map keeps its
   // previous hyperparameters).
   absl::Status SetHyperparameters(const MapHyperparameters& hyperparameters);
   // Learns hyperparameters from a sample of the stored observations, then sets them. Inserts

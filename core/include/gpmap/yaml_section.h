@@ -39,7 +39,12 @@ class YamlSection {
 
   absl::Status CheckUnknown() const {
     for (const auto& entry : node_) {
-      const std::string key = entry.first.as<std::string>();
+      if (!entry.first.IsScalar()) {
+        return absl::InvalidArgumentError("a key of " + (path_.empty() ? std::string("the config") : path_) +
+                                          " is not a plain name at line " +
+                                          std::to_string(entry.first.Mark().line + 1));
+      }
+      const std::string key = entry.first.Scalar();
       if (!used_.count(key)) {
         return absl::InvalidArgumentError("unknown key " + path_ + key + " at line " +
                                           std::to_string(entry.first.Mark().line + 1));

@@ -1,0 +1,42 @@
+# Fuzz targets over the parsers of untrusted input: the CARMEN reader, the YAML config, the
+# snapshot loader, and proto conversion + validation (fuzz/README.md).
+#
+# With GPMAP_FUZZ=ON (clang: -fsanitize=fuzzer, with address and undefined everywhere) each is a
+# libFuzzer binary, and ctest runs each for a bounded time (GPMAP_FUZZ_SECONDS) from its seed
+# corpus; a crash, a leak, a timeout or an out-of-memory fails the test and leaves the input in
+# fuzz-artifacts/. Without it (the normal build) each target is linked with replay_main.cc and
+# ctest feeds it its seed corpus and its regression inputs, the crashes found so far.
+set(GPMAP_FUZZ_SECONDS 30 CACHE STRING "Seconds each fuzz target runs under ctest (GPMAP_FUZZ=ON)")
+add_custom_target(gpmap_fuzzers)
+
+function(gpmap_fuzz_target name)
+  if(GPMAP_FUZZ)
+    add_executable(${name} ${name}.cc)
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  else()
+    add_executable(${name} ${name}.cc replay_main.cc)
+  endif()
+  target_link_libraries(${name} PRIVATE ${ARGN})
+  add_dependencies(gpmap_fuzzers ${name})
+  set(corpus ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name})
+  # Found crashes, one file each (only once there are any).
+  set(regressions "")
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+    set(regressions ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+  endif()
+  if(GPMAP_FUZZ)
+    # The run's own corpus grows in the build tree; the seeds are read only.
+    set(work ${CMAKE_BINARY_DIR}/fuzz-corpus/${name})
+    set(artifacts ${CMAKE_BINARY_DIR}/fuzz-artifacts/${name}/)
+    add_test(NAME Fuzz.${name}
+             COMMAND sh -c "mkdir -p '${work}' '${artifacts}' && exec '$<TARGET_FILE:${name}>' -max_total_time=${GPMAP_FUZZ_SECONDS} -timeout=20 -rss_limit_mb=3072 -max_len=65536 -print_final_stats=1 -artifact_prefix='${artifacts}' '${work}' '${corpus}' ${regressions}")
+    set_tests_properties(Fuzz.${name} PROPERTIES TIMEOUT 600)
+  else()
+    add_test(NAME FuzzRegression.${name} COMMAND ${name} ${corpus} ${regressions})
+  endif()
+endfunction()
+
+gpmap_fuzz_target(carmen_log_fuzzer gpmap::core)
+gpmap_fuzz_target(config_fuzzer gpmap::daemon_config)
+gpmap_fuzz_target(snapshot_fuzzer gpmap::core ZLIB::ZLIB)
+gpmap_fuzz_target(scan_proto_fuzzer gpmap::conversions)

@@ -1,0 +1,28 @@
+// Fuzz target: the CARMEN reader (ParseCarmenLine) on every line of the input, and each scan
+// it parses through the map's CheckScan() and, if accepted, Insert() into a default map. What
+// passes must insert in bounded time and memory.
+#include <cstddef>
+#include <cstdint>
+#include <string>
+
+#include "gpmap/carmen_log.h"
+#include "gpmap/occupancy_map.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  static auto map = std::move(*gpmap::OccupancyMap::Create({}));
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    gpmap::LaserScan scan;
+    bool is_scan = false;
+    if (gpmap::ParseCarmenLine(text.substr(start, end - start), {}, &scan, &is_scan).ok() && is_scan &&
+        map->CheckScan(scan).ok()) {
+      map->Insert(scan).IgnoreError();
+      if (map->Statistics().scans > 50) map->Reset();  // keep the state small
+    }
+    start = end + 1;
+  }
+  return 0;
+}
