@@ -2,11 +2,13 @@
 # snapshot loader, and proto conversion + validation (fuzz/README.md).
 #
 # With GPMAP_FUZZ=ON (clang: -fsanitize=fuzzer, with address and undefined everywhere) each is a
-# libFuzzer binary, and ctest runs each for a bounded time (GPMAP_FUZZ_SECONDS) from its seed
-# corpus; a crash, a leak, a timeout or an out-of-memory fails the test and leaves the input in
+# libFuzzer binary, and ctest runs each for a bounded number of inputs from its seed corpus; a crash, a leak, a timeout or an out-of-memory fails the test and leaves the input in
 # fuzz-artifacts/. Without it (the normal build) each target is linked with replay_main.cc and
 # ctest feeds it its seed corpus and its regression inputs, the crashes found so far.
-set(GPMAP_FUZZ_SECONDS 30 CACHE STRING "Seconds each fuzz target runs under ctest (GPMAP_FUZZ=ON)")
+# Under ctest each target runs GPMAP_FUZZ_RUNS inputs from a fixed seed, so that a run is
+# repeatable (the same inputs here and in CI), and at most GPMAP_FUZZ_SECONDS.
+set(GPMAP_FUZZ_RUNS 20000 CACHE STRING "Inputs each fuzz target runs under ctest (GPMAP_FUZZ=ON)")
+set(GPMAP_FUZZ_SECONDS 120 CACHE STRING "Seconds each fuzz target may run under ctest at most")
 add_custom_target(gpmap_fuzzers)
 
 function(gpmap_fuzz_target name)
@@ -29,7 +31,7 @@ function(gpmap_fuzz_target name)
     set(work ${CMAKE_BINARY_DIR}/fuzz-corpus/${name})
     set(artifacts ${CMAKE_BINARY_DIR}/fuzz-artifacts/${name}/)
     add_test(NAME Fuzz.${name}
-             COMMAND sh -c "mkdir -p '${work}' '${artifacts}' && exec '$<TARGET_FILE:${name}>' -max_total_time=${GPMAP_FUZZ_SECONDS} -timeout=20 -rss_limit_mb=3072 -max_len=65536 -print_final_stats=1 -artifact_prefix='${artifacts}' '${work}' '${corpus}' ${regressions}")
+             COMMAND sh -c "mkdir -p '${work}' '${artifacts}' && exec '$<TARGET_FILE:${name}>' -runs=${GPMAP_FUZZ_RUNS} -seed=1 -max_total_time=${GPMAP_FUZZ_SECONDS} -timeout=20 -rss_limit_mb=3072 -max_len=65536 -print_final_stats=1 -artifact_prefix='${artifacts}' '${work}' '${corpus}' ${regressions}")
     set_tests_properties(Fuzz.${name} PROPERTIES TIMEOUT 600)
   else()
     add_test(NAME FuzzRegression.${name} COMMAND ${name} ${corpus} ${regressions})

@@ -1,6 +1,6 @@
 // Fuzz target: the CARMEN reader (ParseCarmenLine) on every line of the input, and each scan
 // it parses through the map's CheckScan() and, if accepted, Insert() into a default map. What
-// passes must insert in bounded time and memory.
+// passes must insert in bounded time and memory (with a lower cap on candidates, for speed).
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -9,7 +9,13 @@
 #include "gpmap/occupancy_map.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  static auto map = std::move(*gpmap::OccupancyMap::Create({}));
+  static auto map = [] {
+    // The default limits but for the candidates per scan: a scan at the default cap takes up
+    // to a second (tests/bench/admissible_scan_benchmark.cc), too slow to fuzz the parser.
+    gpmap::OccupancyMapOptions options;
+    options.max_candidates_per_scan = 5000;
+    return std::move(*gpmap::OccupancyMap::Create(options));
+  }();
   const std::string text(reinterpret_cast<const char*>(data), size);
   std::size_t start = 0;
   while (start <= text.size()) {

@@ -7,9 +7,15 @@
 //   SIGTERM:  NOT_SERVING, STOPPING=1, refuse new scans, cancel training, let in-flight calls
 //   SIGINT    finish (shutdown_grace_seconds), commit what is queued, write a last snapshot,
 //             exit 0
+//   SIGHUP:   re-read the tokens file (auth.tokens_file)
+//
+// Before anything listens it takes the data directory's lock (one gpmapd per directory), reads
+// the tokens and the TLS files, and refuses a non-loopback address without TLS and tokens
+// (docs/security.md).
 //
 // Exit codes: 0 after a clean shutdown, 1 if it cannot start (address in use, data directory
-// unusable), 2 for a bad command line or config.
+// unusable or held by another gpmapd), 2 for a bad command line or config (TLS and tokens
+// files included).
 #include <signal.h>
 
 #include <atomic>

@@ -66,6 +66,32 @@ OptimizerSummary LearnByEq280(MulticlassGaussianProcess* gp) {
   return Minimize(objective, gp->hyperparameters(), options);
 }
 
+// Regression (UBSan, in gpmapd on a map with classes): Create() returns by value, and the
+// defaulted move of an unfitted GP read an Eigen::LLT that had never computed (its status
+// uninitialised). Copies and moves of unfitted and fitted GPs must be clean under the sanitizer
+// build and behave as the original.
+TEST(MulticlassTest, RegressionUnfittedAndFittedGpsCopyAndMoveWithoutReadingAnUnsetFactor) {
+  auto created = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 1.0, 1.0), 3);
+  ASSERT_TRUE(created.ok());
+  MulticlassGaussianProcess moved = std::move(*created);
+  MulticlassGaussianProcess copied = moved;
+  MulticlassGaussianProcess assigned = ThreeClassGp({0.5, 0.5, 0.5});
+  assigned = copied;
+  assigned = std::move(copied);
+  const Eigen::MatrixXd point = Eigen::MatrixXd::Zero(2, 1);
+  EXPECT_EQ(moved.Predict(point).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(assigned.Predict(point).status().code(), absl::StatusCode::kFailedPrecondition);
+  const Labelled data = Sample(30, 4.0, 3, [](double x, double) { return x < 1.3 ? 0 : x < 2.6 ? 1 : 2; });
+  ASSERT_TRUE(moved.Fit(data.points, data.labels).ok());
+  MulticlassGaussianProcess fitted_copy = moved;
+  MulticlassGaussianProcess fitted_moved = std::move(fitted_copy);
+  auto a = moved.Predict(data.points);
+  auto b = fitted_moved.Predict(data.points);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->label, b->label);
+  EXPECT_LT((a->probability - b->probability).cwiseAbs().maxCoeff(), 1e-15);
+}
+
 TEST(MulticlassTest, CovarianceIsEq273PlusTheDiagonalDominanceCorrection) {
   MulticlassGaussianProcess gp = ThreeClassGp({0.5, 1.0, 2.0});
   EXPECT_EQ(gp.HyperparameterNames()[3], "class1.ell");

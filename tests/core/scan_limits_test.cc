@@ -200,5 +200,20 @@ TEST(ScanLimitsTest, LimitsAreValidatedAndKeptInSnapshots) {
   }
 }
 
+TEST(ScanLimitsTest, ExtremeLogHyperparametersAreRefused) {
+  // Found by the snapshot fuzzer: e^(+-50) lengths overflowed the tabulated line integrals.
+  auto map = DefaultMap();
+  ASSERT_TRUE(map->Insert(OneBeam(3.0, 30.0)).ok());
+  MapHyperparameters h = map->hyperparameters();
+  const MapHyperparameters before = h;
+  for (double extreme : {50.0, -50.0}) {
+    h.gp[0] = extreme;
+    EXPECT_EQ(map->SetHyperparameters(h).code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_EQ(map->hyperparameters().gp, before.gp);
+  }
+  h.gp[0] = before.gp[0] + 0.1;
+  EXPECT_TRUE(map->SetHyperparameters(h).ok());
+}
+
 }  // namespace
 }  // namespace gpmap
