@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -463,7 +464,9 @@ void ScanStreamWriter::Run() {
       break;
     }
     if (std::chrono::steady_clock::now() - last_progress > std::chrono::duration<double>(options_.give_up_seconds)) {
-      error_ = absl::UnavailableError("no acknowledgement for " + std::to_string(options_.give_up_seconds) +
+      char seconds[32];
+      std::snprintf(seconds, sizeof seconds, "%g", options_.give_up_seconds);
+      error_ = absl::UnavailableError(std::string("no acknowledgement for ") + seconds +
                                       " s; last error: " + status.error_message());
       break;
     }

@@ -99,15 +99,9 @@ int main(int argc, char** argv) {
 
   auto scans = gpmap::ReadCarmenLog(log_path);
   if (!scans.ok()) return Fail(std::string(scans.status().message()));
-  // Ranges as a laser driver, ROS and gpmapd's wire carry them: 32-bit floats. The map then
-  // equals gpmapd's after `gpmapctl push` of the same log, bit for bit.
-  for (gpmap::LaserScan& scan : *scans) {
-    for (double& range : scan.ranges) range = static_cast<float>(range);
-    scan.range_min = static_cast<float>(scan.range_min);
-    scan.range_max = static_cast<float>(scan.range_max);
-    scan.angle_min = static_cast<float>(scan.angle_min);
-    scan.angle_increment = static_cast<float>(scan.angle_increment);
-  }
+  // Angles, range limits and readings as a laser driver, ROS and gpmapd's wire carry them:
+  // 32-bit floats. The map then equals gpmapd's after `gpmapctl push` of the same log.
+  for (gpmap::LaserScan& scan : *scans) gpmap::RoundToWirePrecision(&scan);
   const long total = max_scans > 0 ? std::min<long>(max_scans, scans->size()) : scans->size();
 
   auto train_map = [&](double* seconds) -> absl::StatusOr<gpmap::TrainingSummary> {
@@ -239,7 +233,11 @@ int main(int argc, char** argv) {
        << ",\"query_seconds\":" << query_seconds << ",\"grid_cells\":" << grid_cells
        << ",\"grid_seconds\":" << grid_seconds << ",\"peak_rss_mb\":" << PeakRssMegabytes()
        << ",\"hyperparameters\":{";
-  for (size_t i = 0; i < names.size(); ++i) json << "\"" << names[i] << "\":" << h.gp[i] << ",";
+  // As a person reads them: the lengths and variances, not the logs the optimiser works in.
+  for (size_t i = 0; i < names.size(); ++i) {
+    const std::string name = names[i].rfind("log_", 0) == 0 ? names[i].substr(4) : names[i];
+    json << "\"" << name << "\":" << std::exp(h.gp[i]) << ",";
+  }
   json << "\"alpha\":" << h.calibration.alpha << ",\"beta\":" << h.calibration.beta << "}}";
   std::cout << json.str() << std::endl;
   return 0;

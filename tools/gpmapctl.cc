@@ -9,6 +9,7 @@
 //     query --points FILE --out FILE [--classes]   lines "x y" in, "p mean var [c1 .. cN]" out
 //     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
 //     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
+//                                 (kernel lengths and variances as they are, not their logs)
 //
 // Exit codes: 0 success; 1 the server answered with an error (or is not serving); 2 bad
 // command line or input file; 3 the server cannot be reached. Errors go to stderr as
@@ -61,9 +62,17 @@ int Usage(const std::string& command, const std::string& message) {
   return kUsage;
 }
 
+// The GP's hyperparameters travel in log space (they are positive: lengths in metres,
+// variances); an operator reads and writes them as they are: exp() of the wire's values.
+// The name a person reads: the wire's without its "log_" (log_noise_variance: noise_variance).
+std::string ReadableName(const std::string& wire_name) {
+  return wire_name.rfind("log_", 0) == 0 ? wire_name.substr(4) : wire_name;
+}
+
 void PrintHyperparameters(const gpmap::v1::Hyperparameters& h) {
-  std::map<std::string, double> sorted(h.gp().begin(), h.gp().end());
-  for (const auto& [name, value] : sorted) std::printf("%s %.17g\n", name.c_str(), value);
+  std::map<std::string, double> sorted;
+  for (const auto& [name, value] : h.gp()) sorted[ReadableName(name)] = value;
+  for (const auto& [name, value] : sorted) std::printf("%s %.17g\n", name.c_str(), std::exp(value));
   std::printf("alpha %.17g\nbeta %.17g\n", h.alpha(), h.beta());
 }
 
@@ -105,11 +114,15 @@ absl::StatusOr<std::vector<gpmap::v1::LaserScan>> LoadScans(const PushSource& so
   return wire;
 }
 
-int Push(MapClient& client, const PushSource& source, double rate, long max_scans) {
+// Gives up (exit code 3) once `timeout` seconds pass without an acknowledgement: a robot keeps
+// retrying through the library, an operator at a terminal wants an answer.
+int Push(MapClient& client, const PushSource& source, double rate, long max_scans, double timeout) {
   absl::StatusOr<std::vector<gpmap::v1::LaserScan>> scans = LoadScans(source);
   if (!scans.ok()) return Usage("push", std::string(scans.status().message()));
   const long total = max_scans > 0 ? std::min<long>(max_scans, scans->size()) : scans->size();
-  auto stream = client.OpenScanStream();
+  gpmap::client::ScanStreamOptions stream_options;
+  stream_options.give_up_seconds = timeout;
+  auto stream = client.OpenScanStream(stream_options);
   gpmap::tools::ProgressBar bar("push", total);
   const auto start = std::chrono::steady_clock::now();
   for (long s = 0; s < total; ++s) {
@@ -314,11 +327,14 @@ int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments
       wanted.set_alpha(value);
     } else if (name == "beta") {
       wanted.set_beta(value);
-    } else if (wanted.gp().count(name)) {
-      (*wanted.mutable_gp())[name] = value;
+    } else if (wanted.gp().count(name) || wanted.gp().count("log_" + name)) {
+      if (!(value > 0.0) || !std::isfinite(value)) {
+        return Usage("hyperparameters", name + " must be positive and finite (lengths in metres, variances)");
+      }
+      (*wanted.mutable_gp())[wanted.gp().count(name) ? name : "log_" + name] = std::log(value);
     } else {
       std::string known = "alpha, beta";
-      for (const auto& [key, unused] : wanted.gp()) known += ", " + key;
+      for (const auto& [key, unused] : wanted.gp()) known += ", " + ReadableName(key);
       return Usage("hyperparameters", "unknown hyperparameter " + name + " (the map has " + known + ")");
     }
   }
@@ -336,7 +352,8 @@ int main(int argc, char** argv) {
   std::string server = std::getenv("GPMAP_SERVER") ? std::getenv("GPMAP_SERVER") : "127.0.0.1:50051";
   double timeout = 30.0;
   app.add_option("--server", server, "gpmapd's host:port (default $GPMAP_SERVER or 127.0.0.1:50051)");
-  app.add_option("--timeout", timeout, "seconds per call attempt")->check(CLI::PositiveNumber);
+  app.add_option("--timeout", timeout, "seconds per call attempt; push: without an acknowledgement")
+      ->check(CLI::PositiveNumber);
   gpmap::client::TlsFiles tls;
   std::string token_file;
   auto* tls_ca = app.add_option("--tls-ca", tls.ca_file, "TLS: the CA certificate (PEM) that signed gpmapd's")
@@ -402,7 +419,8 @@ int main(int argc, char** argv) {
   auto* reset = app.add_subcommand("reset", "drop every observation and stored scan");
   reset->add_flag("--yes", yes, "confirm");
   std::vector<std::string> hyper_arguments;
-  auto* hyper = app.add_subcommand("hyperparameters", "get, or set NAME=VALUE ...");
+  auto* hyper = app.add_subcommand("hyperparameters",
+                                   "get, or set NAME=VALUE ... (lengths in metres and variances, not logs)");
   hyper->add_option("arguments", hyper_arguments, "get | set NAME=VALUE ...");
   try {
     app.parse(argc, argv);
@@ -437,7 +455,7 @@ int main(int argc, char** argv) {
   }
   if (push->parsed()) {
     if (source.log.empty() && source.bag.empty()) return Usage("push", "give --log FILE or --bag FILE");
-    return Push(client, source, rate, max_scans);
+    return Push(client, source, rate, max_scans, timeout);
   }
   if (train->parsed()) return Train(client, wait, sample_size, optimizer, max_evaluations, train_timeout);
   if (query->parsed()) return Query(client, points_path, out_path, max_points, with_classes);

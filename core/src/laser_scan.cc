@@ -35,4 +35,21 @@ absl::Status LaserScan::Validate() const {
   return absl::OkStatus();
 }
 
+namespace {
+
+double ThroughFloat(double value) {
+  volatile float rounded = static_cast<float>(value);
+  return rounded;
+}
+
+}  // namespace
+
+void RoundToWirePrecision(LaserScan* scan) {
+  scan->angle_min = ThroughFloat(scan->angle_min);
+  scan->angle_increment = ThroughFloat(scan->angle_increment);
+  scan->range_min = ThroughFloat(scan->range_min);
+  scan->range_max = ThroughFloat(scan->range_max);
+  for (double& range : scan->ranges) range = ThroughFloat(range);
+}
+
 }  // namespace gpmap

@@ -6,9 +6,12 @@ target_link_libraries(core_benchmark PRIVATE gpmap::core benchmark::benchmark TB
 
 # The held-out-beam protocol (DESIGN.md section 5), shared by the comparison programs and tested
 # in tests/bench/evaluation_test.cc.
-add_library(gpmap_evaluation evaluation.cc)
-target_include_directories(gpmap_evaluation PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(gpmap_evaluation PUBLIC gpmap::core)
+# (tests/CMakeLists.txt defines it first when the tests are built: occupancy_map_test uses it.)
+if(NOT TARGET gpmap_evaluation)
+  add_library(gpmap_evaluation evaluation.cc)
+  target_include_directories(gpmap_evaluation PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(gpmap_evaluation PUBLIC gpmap::core)
+endif()
 
 find_package(octomap CONFIG QUIET)
 if(octomap_FOUND)

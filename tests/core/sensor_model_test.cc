@@ -93,5 +93,27 @@ TEST(SensorModelTest, InvalidScansAreRejected) {
   EXPECT_FALSE(SensorModelOptions{.beam_stride = 0}.Validate().ok());
 }
 
+// Regression: gpmap-replay rounded to float with `x = static_cast<float>(x)` pairs, which GCC
+// 12.2 -O2 removed (its SLP vectoriser), so its map differed from gpmapd's (issue 13).
+TEST(SensorModelTest, RoundToWirePrecisionGivesTheFloatOfEveryValue) {
+  LaserScan scan;
+  scan.angle_min = -1.5707963267948966;
+  scan.angle_increment = 0.017453292519943295;
+  scan.range_min = 0.1;
+  scan.range_max = 81.83;
+  scan.ranges = {1.2345678901234567, 3.3, 0.1};
+  const LaserScan original = scan;
+  RoundToWirePrecision(&scan);
+  EXPECT_EQ(scan.angle_min, -1.5707963705062866);  // the float nearest -pi/2
+  EXPECT_EQ(scan.angle_increment, 0.01745329238474369);
+  EXPECT_EQ(scan.range_min, static_cast<double>(0.1f));
+  EXPECT_EQ(scan.range_max, static_cast<double>(81.83f));
+  const float ranges[] = {1.2345678901234567f, 3.3f, 0.1f};
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(scan.ranges[i], static_cast<double>(ranges[i])) << i;
+    EXPECT_NE(scan.ranges[i], original.ranges[i]) << i;
+  }
+}
+
 }  // namespace
 }  // namespace gpmap

@@ -467,8 +467,11 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   const std::vector<double> daemon_p = ReadFirstColumn(File("daemon.txt")), replay_p = ReadFirstColumn(File("replay.txt"));
   ASSERT_EQ(daemon_p.size(), 400u);
   ASSERT_EQ(replay_p.size(), 400u);
-  // As gpmapctl push against gpmap-replay (gpmapd_test): the same map up to last-bit sums.
-  for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-4) << i;
+  // As gpmapctl push against gpmap-replay (gpmapd_test).
+  double worst = 0.0;
+  for (size_t i = 0; i < daemon_p.size(); ++i) worst = std::max(worst, std::abs(daemon_p[i] - replay_p[i]));
+  std::printf("bridge vs replay: max |dp| %.3g\n", worst);
+  for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-9) << i;
 
   // The published grid, after asking for one now that every scan is in.
   std_srvs::Trigger publish;

@@ -125,13 +125,15 @@ TEST_F(GpmapdTest, PushedLogAnswersAsGpmapReplay) {
   const std::vector<double> replay_p = ReadColumns(directory_.File("replay.txt"), 0);
   ASSERT_EQ(daemon_p.size(), 400u);
   ASSERT_EQ(replay_p.size(), 400u);
-  // Both round ranges and angles to float, as the wire does, and insert in the same order:
-  // the same map, up to the 9 digits printed.
-  // Both round ranges and angles to float as the wire does and insert in the same order, yet
-  // the maps are not bit-identical: vectorised sums over buffers that sit at other addresses
-  // in the two processes round differently in the last bit, and active sampling's threshold
-  // can then keep one observation more or less (measured: 43,765 vs 43,766 kept, |dp| <= 4e-6).
-  for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-4) << i;
+  // Both round angles, range limits and readings to float, as the wire does, and insert in
+  // the same order: the same map, to the 9 digits printed. (They differed by up to 3e-5 while
+  // gpmap-replay's rounding was compiled away; RoundToWirePrecision in laser_scan.h.)
+  const std::vector<double> daemon_mean = ReadColumns(directory_.File("daemon.txt"), 1);
+  const std::vector<double> replay_mean = ReadColumns(directory_.File("replay.txt"), 1);
+  for (size_t i = 0; i < daemon_p.size(); ++i) {
+    EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-9) << i;
+    EXPECT_NEAR(daemon_mean[i], replay_mean[i], 1e-9 * std::max(1.0, std::abs(replay_mean[i]))) << i;
+  }
 
   auto png = RunTool(GPMAPCTL_BINARY, server + "grid --resolution 0.1 --out " + directory_.File("map.png"));
   ASSERT_EQ(png.exit_code, 0) << png.output;
@@ -152,7 +154,7 @@ TEST_F(GpmapdTest, PushedLogAnswersAsGpmapReplay) {
   const size_t json_at = replay.output.find("\"observations_kept\":");
   ASSERT_NE(json_at, std::string::npos);
   const double kept_by_replay = std::stod(replay.output.substr(json_at + 20));
-  EXPECT_NEAR(kept_by_daemon, kept_by_replay, 1e-3 * kept_by_replay);
+  EXPECT_EQ(kept_by_daemon, kept_by_replay);
 }
 
 TEST_F(GpmapdTest, BadInputGetsItsCodeAndLeavesTheMapUnchanged) {
@@ -482,6 +484,25 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_NE(get.output.find("alpha 4.5\nbeta -0.25\n"), std::string::npos) << get.output;
   auto wrong = RunTool(GPMAPCTL_BINARY, server + "hyperparameters set gamma=1");
   EXPECT_EQ(wrong.exit_code, 2) << wrong.output;
+  // Lengths and variances as a person reads them (the thesis kernel's 1.1524 m), not their logs;
+  // set takes them the same way (issue 13).
+  auto value = [](const std::string& output, const std::string& name) {
+    const size_t at = ("\n" + output).find("\n" + name + " ");
+    return at == std::string::npos ? std::nan("") : std::stod(output.substr(at + name.size() + 1));
+  };
+  EXPECT_NEAR(value(get.output, "0.ell"), 1.1524, 1e-12) << get.output;
+  EXPECT_NEAR(value(get.output, "noise_variance"), 0.01, 1e-14) << get.output;
+  EXPECT_EQ(get.output.find("log_"), std::string::npos) << get.output;
+  auto lengths = RunTool(GPMAPCTL_BINARY, server + "hyperparameters set 0.ell=0.8 noise_variance=0.02");
+  EXPECT_EQ(lengths.exit_code, 0) << lengths.output;
+  EXPECT_NEAR(value(lengths.output, "0.ell"), 0.8, 1e-12) << lengths.output;
+  EXPECT_NEAR(value(lengths.output, "noise_variance"), 0.02, 1e-14) << lengths.output;
+  MapClient wire(daemon->address());
+  absl::StatusOr<v1::Hyperparameters> stored = wire.GetHyperparameters();
+  ASSERT_TRUE(stored.ok());
+  EXPECT_NEAR(stored->gp().at("0.ell"), std::log(0.8), 1e-15);  // the wire keeps the log
+  auto negative = RunTool(GPMAPCTL_BINARY, server + "hyperparameters set 0.ell=-0.5");
+  EXPECT_EQ(negative.exit_code, 2) << negative.output;
   // An empty map cannot train: the run fails and gpmapctl says so with exit code 1.
   auto train = RunTool(GPMAPCTL_BINARY, server + "train --wait");
   EXPECT_EQ(train.exit_code, 1) << train.output;
@@ -495,6 +516,21 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
 
 // A map with classes (map.classes in the config): labelled beams streamed in, class
 // probabilities out, with the number of classes; unknown classes refused.
+// gpmapctl push gives up after --timeout without an acknowledgement, with exit code 3 (a robot
+// retries through the library for as long as its ScanStreamOptions say).
+TEST_F(GpmapdTest, PushToAServerThatIsGoneGivesUpAfterTheTimeout) {
+  if (!std::filesystem::exists(kIntelLog)) GTEST_SKIP() << kIntelLog << " not found";
+  auto daemon = StartDaemon();
+  const std::string address = daemon->address();
+  daemon->KillNow();
+  const auto start = std::chrono::steady_clock::now();
+  auto push = RunTool(GPMAPCTL_BINARY, "--server " + address + " --timeout 2 push --log " + kIntelLog + " --max-scans 5");
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_EQ(push.exit_code, 3) << push.output;
+  EXPECT_NE(push.output.find("no acknowledgement for 2 s"), std::string::npos) << push.output;
+  EXPECT_LT(seconds, 20.0);  // gpmapctl reads the log first; before the fix it waited 60 s
+}
+
 TEST_F(GpmapdTest, LabelledScansGiveClassProbabilities) {
   WriteConfig("map:\n  classes:\n    num_classes: 2\n");
   auto daemon = StartDaemon(0, true);

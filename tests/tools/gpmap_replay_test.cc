@@ -79,11 +79,7 @@ TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
   ASSERT_TRUE(map.ok());
   // gpmap-replay rounds ranges and angles to float, as gpmapd's wire does.
   for (gpmap::LaserScan scan : *scans) {
-    for (double& range : scan.ranges) range = static_cast<float>(range);
-    scan.range_min = static_cast<float>(scan.range_min);
-    scan.range_max = static_cast<float>(scan.range_max);
-    scan.angle_min = static_cast<float>(scan.angle_min);
-    scan.angle_increment = static_cast<float>(scan.angle_increment);
+    gpmap::RoundToWirePrecision(&scan);
     ASSERT_TRUE((*map)->Insert(scan).ok());
   }
   ASSERT_TRUE((*map)->Train({}).ok());
@@ -134,6 +130,12 @@ TEST_F(GpmapReplayTest, ReadsItsConfig) {
   // No active sampling: every candidate is kept unless a deepest submap was full.
   EXPECT_EQ(Field(run.output, "observations_kept") + Field(run.output, "refused_full"),
             Field(run.output, "candidates"));
+  // Untrained, the thesis's kernel as a person reads it (lengths in metres, variances), not
+  // the logs the optimiser uses (issue 13).
+  EXPECT_NEAR(Field(run.output, "0.ell"), 1.1524, 1e-6);
+  EXPECT_NEAR(Field(run.output, "1.sf2"), 1.4413, 1e-6);
+  EXPECT_NEAR(Field(run.output, "noise_variance"), 0.01, 1e-9);
+  EXPECT_EQ(run.output.find("log_"), std::string::npos) << run.output;
 }
 
 TEST_F(GpmapReplayTest, ExitCodesAScriptCanRelyOn) {

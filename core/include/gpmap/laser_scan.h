@@ -40,6 +40,12 @@ struct LaserScan {
   absl::Status Validate() const;
 };
 
+// Rounds the scan's angles, range limits and readings to 32-bit floats, the precision of
+// gpmap.v1.LaserScan, ROS and most laser drivers: a scan inserted after this is the scan gpmapd
+// inserts after the wire. Each value goes through a volatile float, because GCC 12.2 at -O2
+// (its SLP vectoriser) drops adjacent `x = static_cast<float>(x)` round trips altogether.
+void RoundToWirePrecision(LaserScan* scan);
+
 }  // namespace gpmap
 
 #endif  // GPMAP_LASER_SCAN_H_
