@@ -102,9 +102,10 @@ if(GPMAP_ROS_FOUND)
                              GPMAP_REPLAY_BINARY="$<TARGET_FILE:gpmap-replay>"
                              GPMAP_ROS_BRIDGE_BINARY="$<TARGET_FILE:gpmap_ros_bridge>"
                              GPMAP_CARMEN_TO_BAG_BINARY="$<TARGET_FILE:gpmap-carmen-to-bag>"
+                             GPMAP_SIM_BINARY="$<TARGET_FILE:gpmap-sim>"
                              GPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                              GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
-  add_dependencies(ros_bridge_test gpmapd gpmapctl gpmap-replay gpmap_ros_bridge gpmap-carmen-to-bag)
+  add_dependencies(ros_bridge_test gpmapd gpmapctl gpmap-replay gpmap-sim gpmap_ros_bridge gpmap-carmen-to-bag)
   gtest_discover_tests(ros_bridge_test DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 else()
   add_test(NAME RosBridgeTest.SkippedWithoutRos

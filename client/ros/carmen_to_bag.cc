@@ -6,9 +6,12 @@
 // Each scan becomes a sensor_msgs/LaserScan on --scan-topic in --laser-frame, preceded by its
 // (corrected) laser pose as a /tf message from --fixed-frame to --laser-frame at the scan's
 // stamp, and as a nav_msgs/Odometry on --odom-topic ("" for none). Stamps are the log's
-// timestamps; a timestamp that does not increase is moved 1 us after the previous one (counted).
-// Ranges and angles are float32, as in any LaserScan. Exit codes: 0 done, 1 runtime failure,
-// 2 bad command line or log.
+// timestamps when they are usable (positive and increasing, but for at most 1 in 20, which are
+// moved 1 us after the previous one); a log without usable timestamps (all 0, or mostly
+// repeated) is stamped at a nominal --rate (10 Hz, a laser's usual rate) from 1 s, so that
+// `rosbag play` plays it as a laser would, not all at once. Ranges and angles are
+// float32, as in any LaserScan. Exit codes: 0 done, 1 runtime failure, 2 bad command line or
+// log.
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -31,6 +34,11 @@ int main(int argc, char** argv) {
   app.add_option("--fixed-frame", options.fixed_frame)->capture_default_str();
   app.add_option("--laser-frame", options.laser_frame)->capture_default_str();
   app.add_option("--odom-topic", options.odometry_topic, "nav_msgs/Odometry topic (\"\": none)")->capture_default_str();
+  double rate = 10.0;
+  bool restamp = false;
+  app.add_option("--rate", rate, "scans per second for a log without usable timestamps")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_flag("--restamp", restamp, "stamp every scan at --rate even where the log's timestamps are usable");
   CLI11_PARSE(app, argc, argv);
 
   absl::StatusOr<std::vector<gpmap::LaserScan>> scans = gpmap::ReadCarmenLog(log);
@@ -40,11 +48,21 @@ int main(int argc, char** argv) {
   }
   const size_t count = max_scans > 0 ? std::min<size_t>(max_scans, scans->size()) : scans->size();
   std::vector<gpmap::v1::LaserScan> wire(count);
+  // Usable: positive, and increasing but for a few (at most 1 in 20, each then moved 1 us
+  // after the previous one, as a clock hiccup).
+  size_t not_increasing = 0;
+  for (size_t i = 0; i < count; ++i) {
+    const double t = (*scans)[i].timestamp;
+    if (!(t > 0.0) || (i > 0 && !(t > (*scans)[i - 1].timestamp))) ++not_increasing;
+  }
+  const bool usable = !restamp && 20 * not_increasing <= count;
   int moved = 0;
   double previous = 0.0;
   for (size_t i = 0; i < count; ++i) {
     gpmap::LaserScan& scan = (*scans)[i];
-    if (!(scan.timestamp > previous)) {
+    if (!usable) {
+      scan.timestamp = 1.0 + static_cast<double>(i) / rate;
+    } else if (!(scan.timestamp > previous)) {
       scan.timestamp = previous + 1e-6;
       ++moved;
     }
@@ -55,6 +73,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "gpmap-carmen-to-bag: %s\n", std::string(status.message()).c_str());
     return 1;
   }
-  std::printf("wrote %zu scans to %s (%d timestamps moved to keep them increasing)\n", count, out.c_str(), moved);
+  if (usable) {
+    std::printf("wrote %zu scans to %s with the log's timestamps (%d moved to keep them increasing)\n", count,
+                out.c_str(), moved);
+  } else {
+    std::printf("wrote %zu scans to %s stamped at %g Hz (the log's timestamps are %s)\n", count, out.c_str(), rate,
+                restamp ? "ignored" : "not positive and increasing");
+  }
   return 0;
 }

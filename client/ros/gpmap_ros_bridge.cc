@@ -5,6 +5,13 @@
 // nav_msgs/OccupancyGrid (latched) with its variance as a second grid, and offers train,
 // snapshot, reset and status services. Parameters and topics: client/ros/README.md.
 //
+// Every scan is accounted for: ROS's subscription queues follow queue_size and tf_queue_size;
+// a scan ROS dropped before the callback (a gap in its publisher's header.seq) is counted as
+// dropped_in_transport, and every scan the callback sees is either sent or counted as dropped
+// by cause. The bridge feeds its tf2 buffer from its own /tf and /tf_static subscriptions
+// (tf2_ros::TransformListener's queues are fixed at 100 messages, too few for a bag played at
+// speed, and a lost transform would have been interpolated over without a word).
+//
 // Threads: the subscriber callback only copies the scan into a bounded queue (full: the scan
 // is dropped and counted), so ROS callbacks never wait for the network; one sender thread does
 // the tf lookups (bounded wait) and writes the stream; one publisher thread queries the grid at
@@ -16,6 +23,7 @@
 #include <condition_variable>
 #include <cstdio>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <sstream>
@@ -31,7 +39,7 @@
 
 #include <tf2/exceptions.h>
 #include <tf2_ros/buffer.h>
-#include <tf2_ros/transform_listener.h>
+#include <tf2_msgs/TFMessage.h>
 
 #include "gpmap_client.h"
 #include "ros_conversions.h"
@@ -47,7 +55,8 @@ struct BridgeParameters {
   double max_range = 0.0;        // > 0: readings at or beyond it count as no return
   double transform_timeout = 0.2;  // seconds to wait for a scan's transform
   double tf_cache_time = 60.0;     // seconds of transforms kept (tf2's default is 10)
-  int queue_size = 200;            // scans between the callback and the stream
+  int queue_size = 200;            // scans between the callback and the stream, and ROS's scan queue
+  int tf_queue_size = 2000;        // ROS's queue of /tf (and /tf_static) messages
   double resolution = 0.05;        // of the published grids, metres
   double publish_rate = 0.5;       // Hz; 0: publish only when asked (~publish service)
   int max_grid_cells = 4'000'000;  // a larger map is published at a coarser resolution
@@ -70,12 +79,14 @@ struct BridgeParameters {
     node.param("transform_timeout", transform_timeout, transform_timeout);
     node.param("tf_cache_time", tf_cache_time, tf_cache_time);
     node.param("queue_size", queue_size, queue_size);
+    node.param("tf_queue_size", tf_queue_size, tf_queue_size);
     node.param("resolution", resolution, resolution);
     node.param("publish_rate", publish_rate, publish_rate);
     node.param("max_grid_cells", max_grid_cells, max_grid_cells);
     node.param("unknown_variance_fraction", unknown_variance_fraction, unknown_variance_fraction);
     node.param("publish_variance", publish_variance, publish_variance);
     queue_size = std::max(1, queue_size);
+    tf_queue_size = std::max(1, tf_queue_size);
     resolution = resolution > 0.0 ? resolution : 0.05;
   }
 };
@@ -109,15 +120,22 @@ class Bridge {
          const client::ClientOptions& client_options)
       : parameters_(std::move(parameters)),
         client_(parameters_.gpmapd, client_options),
-        tf_buffer_(ros::Duration(std::max(1.0, parameters_.tf_cache_time))),
-        listener_(tf_buffer_) {
+        tf_buffer_(ros::Duration(std::max(1.0, parameters_.tf_cache_time))) {
+    // The spinner's threads fill the buffer while the sender waits in lookupTransform.
+    tf_buffer_.setUsingDedicatedThread(true);
+    tf_subscriber_ = node.subscribe<tf2_msgs::TFMessage>(
+        "/tf", parameters_.tf_queue_size,
+        [this](const tf2_msgs::TFMessage::ConstPtr& message) { OnTransforms(*message, false); });
+    tf_static_subscriber_ = node.subscribe<tf2_msgs::TFMessage>(
+        "/tf_static", parameters_.tf_queue_size,
+        [this](const tf2_msgs::TFMessage::ConstPtr& message) { OnTransforms(*message, true); });
     writer_ = OpenStream();
     map_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map", 1, /*latch=*/true);
     metadata_publisher_ = node.advertise<nav_msgs::MapMetaData>("map_metadata", 1, /*latch=*/true);
     if (parameters_.publish_variance) {
       variance_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map_variance", 1, /*latch=*/true);
     }
-    subscriber_ = node.subscribe(parameters_.scan_topic, 100, &Bridge::OnScan, this);
+    subscriber_ = node.subscribe(parameters_.scan_topic, parameters_.queue_size, &Bridge::OnScan, this);
     services_.push_back(private_node.advertiseService("train", &Bridge::Train, this));
     services_.push_back(private_node.advertiseService("snapshot", &Bridge::Snapshot, this));
     services_.push_back(private_node.advertiseService("reset", &Bridge::Reset, this));
@@ -157,10 +175,32 @@ class Bridge {
     return client_.OpenScanStream(options);
   }
 
-  void OnScan(const sensor_msgs::LaserScan::ConstPtr& scan) {
+  void OnTransforms(const tf2_msgs::TFMessage& message, bool is_static) {
+    for (const geometry_msgs::TransformStamped& transform : message.transforms) {
+      try {
+        tf_buffer_.setTransform(transform, "gpmap_ros_bridge", is_static);
+        ++transforms_received_;
+      } catch (const tf2::TransformException& error) {
+        ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: transform refused by tf2: %s", error.what());
+      }
+    }
+  }
+
+  void OnScan(const ros::MessageEvent<sensor_msgs::LaserScan const>& event) {
+    const sensor_msgs::LaserScan::ConstPtr scan = event.getConstMessage();
     ++received_;
     {
       std::lock_guard lock(mutex_);
+      // ROS numbers each publisher's messages (header.seq): a gap is scans its queues dropped.
+      auto [last, first] = last_seq_.try_emplace(event.getPublisherName(), scan->header.seq);
+      if (!first) {
+        if (scan->header.seq > last->second + 1) {
+          dropped_in_transport_ += scan->header.seq - last->second - 1;
+          ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: ROS dropped %u scans before the bridge saw them "
+                                 "(raise ~queue_size)", scan->header.seq - last->second - 1);
+        }
+        last->second = scan->header.seq;
+      }
       if (static_cast<int>(queue_.size()) >= parameters_.queue_size) {
         ++dropped_queue_full_;
         ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: scan queue full (%d); dropping scans", parameters_.queue_size);
@@ -342,7 +382,8 @@ class Bridge {
     {
       std::lock_guard lock(mutex_);
       queued = queue_.size();
-      out << "dropped_queue_full=" << dropped_queue_full_ << "\n";
+      out << "dropped_queue_full=" << dropped_queue_full_ << "\ndropped_in_transport=" << dropped_in_transport_
+          << "\n";
     }
     absl::StatusOr<bool> serving = client_.Health();
     std::uint64_t acknowledged, duplicates;
@@ -357,7 +398,8 @@ class Bridge {
         << "\nacknowledged=" << acknowledged << "\nduplicates=" << duplicates
         << "\nreconnects=" << reconnects << "\ndropped_no_transform=" << dropped_no_transform_.load()
         << "\ndropped_out_of_order=" << dropped_out_of_order_.load() << "\nrefused=" << refused_.load()
-        << "\npublished=" << published_.load() << "\ngpmapd_serving=" << (serving.ok() && *serving ? 1 : 0) << "\n";
+        << "\npublished=" << published_.load() << "\ntransforms_received=" << transforms_received_.load()
+        << "\ngpmapd_serving=" << (serving.ok() && *serving ? 1 : 0) << "\n";
     response.success = true;
     response.message = out.str();
     return true;
@@ -370,7 +412,7 @@ class Bridge {
   std::mutex writer_mutex_;
   std::unique_ptr<client::ScanStreamWriter> writer_;
   tf2_ros::Buffer tf_buffer_;
-  tf2_ros::TransformListener listener_;
+  ros::Subscriber tf_subscriber_, tf_static_subscriber_;
   ros::Publisher map_publisher_, metadata_publisher_, variance_publisher_;
   ros::Subscriber subscriber_;
   std::vector<ros::ServiceServer> services_;
@@ -379,13 +421,15 @@ class Bridge {
   std::condition_variable changed_;
   std::deque<sensor_msgs::LaserScan::ConstPtr> queue_;  // guarded by mutex_
   std::int64_t dropped_queue_full_ = 0;                 // guarded by mutex_
+  std::int64_t dropped_in_transport_ = 0;               // guarded by mutex_
+  std::map<std::string, std::uint32_t> last_seq_;       // per publisher; guarded by mutex_
   bool stopping_ = false;                               // guarded by mutex_
   bool publish_requested_ = false;                      // guarded by mutex_
   std::uint64_t publish_rounds_ = 0;                    // guarded by mutex_
   ros::Time last_stamp_;  // sender thread only
   bool have_last_stamp_ = false;
   std::atomic<std::int64_t> received_{0}, sent_{0}, dropped_no_transform_{0}, dropped_out_of_order_{0},
-      refused_{0}, published_{0};
+      refused_{0}, published_{0}, transforms_received_{0};
   std::thread sender_, publisher_;
 };
 

@@ -592,6 +592,76 @@ TEST_F(RosBridgeTest, MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCount
   EXPECT_EQ(bridge->Stop(), 0) << bridge->Log();
 }
 
+// Issue 13: a log without usable timestamps (the simulator's are all 0) becomes a bag at a
+// nominal 10 Hz, and `rosbag play` at its own timing and at 5x ends with every scan of the bag
+// stored or counted as dropped by cause, the counts adding up to the bag's, with the default
+// queue sizes.
+TEST_F(RosBridgeTest, EveryScanOfABagPlayedAtItsTimingOrFasterIsStoredOrCounted) {
+  const std::string simulated_log = File("simulated.log"), log = File("zero_stamps.log");
+  auto simulated = testing::RunTool(GPMAP_SIM_BINARY, "--log " + simulated_log + " --poses 40 --beams 90");
+  ASSERT_EQ(simulated.exit_code, 0) << simulated.output;
+  {
+    // Every record's timestamps (before and after the host name) set to 0, as in logs whose
+    // logger wrote none.
+    std::ifstream in(simulated_log);
+    std::ofstream out(log);
+    std::string line;
+    while (std::getline(in, line)) {
+      std::istringstream fields(line);
+      std::vector<std::string> tokens;
+      for (std::string token; fields >> token;) tokens.push_back(token);
+      for (size_t i = 1; i + 1 < tokens.size(); ++i) {
+        if (tokens[i] == "gpmap-sim") tokens[i - 1] = tokens[i + 1] = "0";
+      }
+      for (size_t i = 0; i < tokens.size(); ++i) out << (i ? " " : "") << tokens[i];
+      out << "\n";
+    }
+  }
+  const std::string bag = File("zero_stamps.bag");
+  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY, "--log " + log + " --out " + bag);
+  ASSERT_EQ(converted.exit_code, 0) << converted.output;
+  EXPECT_NE(converted.output.find("stamped at 10 Hz"), std::string::npos) << converted.output;
+  auto read = ReadBagScans(bag);
+  ASSERT_TRUE(read.ok()) << read.status();
+  ASSERT_EQ(read->scans.size(), 40u);
+  EXPECT_NEAR(read->scans[39].timestamp() - read->scans[0].timestamp(), 3.9, 1e-6);
+
+  auto daemon = StartDaemon();
+  client::MapClient client(daemon->address());
+  long long stored_before = 0;
+  for (const char* speed : {"1", "5"}) {
+    const std::string node = std::string("bridge_timing_") + speed;
+    auto bridge = StartBridge(node, {{"gpmapd", daemon->address()}, {"publish_rate", "0"},
+                                     {"source_id", node}});
+    const auto started = std::chrono::steady_clock::now();
+    ChildProcess play({"rosbag", "play", "-q", "-d", "2", "-r", speed, bag}, File(node + "_play.log"));
+    ASSERT_EQ(play.Wait(120.0), 0) << play.Log();
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    EXPECT_GT(seconds, 2.0 + 3.9 / std::stod(speed) * 0.9) << "the bag did not play at its timing";
+    std::map<std::string, long long> status;
+    auto accounted = [&] {
+      status = BridgeStatus(node);
+      const long long dropped = status["dropped_no_transform"] + status["dropped_out_of_order"] +
+                                status["dropped_queue_full"] + status["refused"];
+      return status["received"] + status["dropped_in_transport"] == 40 &&
+             status["acknowledged"] + dropped == status["received"];
+    };
+    ASSERT_TRUE(WaitFor(accounted, 30.0)) << bridge->Log();
+    auto stats = client.GetStats();
+    ASSERT_TRUE(stats.ok());
+    const long long stored = static_cast<long long>(stats->scans()) - stored_before;
+    EXPECT_EQ(stored, status["acknowledged"]) << speed << "x";
+    // At these rates nothing should be lost at all.
+    EXPECT_EQ(status["dropped_in_transport"], 0) << speed << "x";
+    EXPECT_EQ(status["dropped_queue_full"], 0) << speed << "x";
+    EXPECT_EQ(status["dropped_no_transform"], 0) << speed << "x";
+    EXPECT_EQ(stored, 40) << speed << "x";
+    EXPECT_GE(status["transforms_received"], 40) << speed << "x";
+    stored_before += stored;
+    EXPECT_EQ(bridge->Stop(), 0) << bridge->Log();
+  }
+}
+
 TEST_F(RosBridgeTest, TheBridgeStreamsOverTlsWithAWriteToken) {
   ASSERT_EQ(std::system(("bash " + std::string(GPMAP_SOURCE_DIR) + "/scripts/make-test-ca.sh " + File("pki") +
                          " > /dev/null")
