@@ -24,6 +24,7 @@
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
 #include "temporary_directory.h"
 #include "tools/run_tool.h"
+#include "wait_serving.h"
 
 namespace gpmap {
 namespace {
@@ -91,12 +92,7 @@ class GpmapdTest : public ::testing::Test {
   }
   // Waits until gpmapd reports SERVING.
   static void WaitServing(MapClient& client) {
-    for (int i = 0; i < 600; ++i) {
-      absl::StatusOr<bool> serving = client.Health();
-      if (serving.ok() && *serving) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    FAIL() << "gpmapd never became SERVING";
+    ASSERT_TRUE(testing::WaitServing(client)) << "gpmapd never became SERVING";
   }
 
   testing::TemporaryDirectory directory_{"gpmapd_test"};

@@ -23,6 +23,7 @@
 #include "scan_store.h"
 #include "temporary_directory.h"
 #include "tools/run_tool.h"
+#include "wait_serving.h"
 
 namespace gpmap {
 namespace {
@@ -63,12 +64,7 @@ class HostileClientsTest : public ::testing::Test {
   }
   static void WaitServing(const std::string& address) {
     MapClient probe(address, {.deadline_seconds = 5, .max_attempts = 1});
-    for (int i = 0; i < 600; ++i) {
-      absl::StatusOr<bool> serving = probe.Health();
-      if (serving.ok() && *serving) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    FAIL() << "gpmapd never became SERVING";
+    ASSERT_TRUE(testing::WaitServing(probe)) << "gpmapd never became SERVING";
   }
 
   testing::TemporaryDirectory directory_{"gpmap_hostile_clients_test"};

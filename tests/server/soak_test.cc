@@ -23,6 +23,7 @@
 #include "ingest_pipeline.h"
 #include "scan_store.h"
 #include "temporary_directory.h"
+#include "wait_serving.h"
 
 namespace gpmap {
 namespace {
@@ -63,12 +64,7 @@ std::vector<v1::LaserScan> RobotScans(int robot) {
 
 void WaitServing(const std::string& address) {
   MapClient probe(address, {.deadline_seconds = 2, .max_attempts = 1});
-  for (int i = 0; i < 1200; ++i) {
-    absl::StatusOr<bool> serving = probe.Health();
-    if (serving.ok() && *serving) return;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  FAIL() << "gpmapd never became SERVING";
+  ASSERT_TRUE(testing::WaitServing(probe, 60.0)) << "gpmapd never became SERVING";
 }
 
 TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAndThreadsBounded) {

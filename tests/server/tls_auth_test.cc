@@ -15,6 +15,7 @@
 #include "gpmap_client.h"
 #include "temporary_directory.h"
 #include "tools/run_tool.h"
+#include "wait_serving.h"
 
 namespace gpmap {
 namespace {
@@ -72,12 +73,7 @@ class TlsAuthTest : public ::testing::Test {
     return options;
   }
   static void WaitServing(MapClient& client) {
-    for (int i = 0; i < 600; ++i) {
-      absl::StatusOr<bool> serving = client.Health();
-      if (serving.ok() && *serving) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    FAIL() << "gpmapd never became SERVING";
+    ASSERT_TRUE(testing::WaitServing(client)) << "gpmapd never became SERVING";
   }
 
   testing::TemporaryDirectory directory_{"gpmap_tls_auth_test"};
