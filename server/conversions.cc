@@ -12,6 +12,15 @@ grpc::Status ToGrpcStatus(const absl::Status& status) {
 
 absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan) {
   if (scan.source_id().empty()) return absl::InvalidArgumentError("scan has no source_id");
+  if (scan.source_id().size() > kMaxSourceIdBytes) {
+    return absl::InvalidArgumentError("scan.source_id has " + std::to_string(scan.source_id().size()) +
+                                      " bytes; at most " + std::to_string(kMaxSourceIdBytes));
+  }
+  for (unsigned char c : scan.source_id()) {
+    if (c < 0x20 || c == 0x7f) {
+      return absl::InvalidArgumentError("scan.source_id holds a control character");
+    }
+  }
   if (scan.ranges_size() > kMaxRangesPerScan) {
     return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) + " has " +
                                       std::to_string(scan.ranges_size()) + " ranges; at most " +

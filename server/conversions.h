@@ -23,10 +23,13 @@ grpc::Status ToGrpcStatus(const absl::Status& status);
 // Beams per scan on the wire, at most, before anything is copied; the map's own, lower limit
 // (OccupancyMapOptions::max_beams_per_scan) is applied by OccupancyMap::CheckScan().
 inline constexpr int kMaxRangesPerScan = 100'000;
+// A source_id names a robot or a sensor: at most this many bytes, no control characters (it is
+// stored with every scan and shown in logs and stats).
+inline constexpr size_t kMaxSourceIdBytes = 128;
 
 // Errors: kInvalidArgument from LaserScan::Validate() (non-finite pose or angles, empty scan,
-// bad range limits, negative readings), for a missing source_id or more than
-// kMaxRangesPerScan ranges.
+// bad range limits, negative readings), for a missing, too long or unprintable source_id, or
+// more than kMaxRangesPerScan ranges.
 absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan);
 void ToProto(const LaserScan& scan, v1::LaserScan* out);
 

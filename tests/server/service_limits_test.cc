@@ -110,6 +110,17 @@ TEST_F(ServiceLimitsTest, AStreamCarriesOneSourceAndAcknowledgesUnsignedSeqs) {
   }
   instance_->pipeline().WaitIdle();
   EXPECT_EQ(instance_->store().CountScans(), 3);
+  // A source_id is a name: bounded and printable.
+  for (const std::string& source : {std::string(129, 'r'), std::string("robot\n1")}) {
+    grpc::ClientContext context;
+    v1::PushScanRequest request;
+    *request.mutable_scan() = Scan(source, 1);
+    v1::PushScanResponse response;
+    const grpc::Status status = stub_->PushScan(&context, request, &response);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(status.error_message().find("scan.source_id"), std::string::npos) << status.error_message();
+  }
+  EXPECT_EQ(instance_->store().CountScans(), 3);
 }
 
 TEST_F(ServiceLimitsTest, StreamsBeyondTheLimitAreRefusedAndIdleOnesCancelled) {
