@@ -226,9 +226,10 @@ grpc::Status MapService::PushScans(
     TouchStream(stream_id);
     if (stream_source.empty()) stream_source = request.scan().source_id();
     if (request.scan().source_id() != stream_source) {
+      auto shown = [](const std::string& source) { return source.substr(0, 64); };  // names are short
       return finish(absl::InvalidArgumentError(
-                        "scan.source_id: this PushScans stream carries the source \"" + stream_source +
-                        "\" and got a scan of \"" + request.scan().source_id() +
+                        "scan.source_id: this PushScans stream carries the source \"" + shown(stream_source) +
+                        "\" and got a scan of \"" + shown(request.scan().source_id()) +
                         "\"; open one stream per source"),
                     last_ticket);
     }

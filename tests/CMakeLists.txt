@@ -84,6 +84,7 @@ target_compile_definitions(soak_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd
 add_dependencies(soak_test gpmapd)
 gpmap_test(daemon_config_test server/daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE gpmap::daemon_config)
+target_compile_definitions(daemon_config_test PRIVATE GPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gpmap_test(multiclass_test core/multiclass_test.cc)
 gpmap_test(non_stationary_kernel_test core/non_stationary_kernel_test.cc)
 gpmap_test(local_length_scales_test core/local_length_scales_test.cc)

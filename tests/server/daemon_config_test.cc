@@ -112,6 +112,16 @@ TEST(DaemonConfigTest, ListensBeyondLoopbackOnlyWithTlsAndTokensOrInsecure) {
   EXPECT_NE(half.status().message().find("tls.cert_file and tls.key_file go together"), std::string::npos);
 }
 
+TEST(DaemonConfigTest, TheDeploymentConfigParsesWithTlsAndTokensOn) {
+  auto deployed = LoadDaemonConfig(std::string(GPMAP_SOURCE_DIR) + "/deploy/gpmapd.yaml");
+  ASSERT_TRUE(deployed.ok()) << deployed.status();
+  EXPECT_EQ(deployed->listen, "0.0.0.0:50051");
+  EXPECT_TRUE(deployed->tls.enabled());
+  EXPECT_FALSE(deployed->tokens_file.empty());
+  EXPECT_FALSE(deployed->insecure);
+  EXPECT_TRUE(IsLoopbackAddress(deployed->metrics_listen));
+}
+
 TEST(DaemonConfigTest, RefusesWhatItDoesNotKnow) {
   auto expect_error = [](const std::string& yaml, const std::string& words) {
     auto parsed = ParseDaemonConfig(yaml);
