@@ -11,7 +11,10 @@ set(GPMAP_FUZZ_RUNS 20000 CACHE STRING "Inputs each fuzz target runs under ctest
 set(GPMAP_FUZZ_SECONDS 120 CACHE STRING "Seconds each fuzz target may run under ctest at most")
 add_custom_target(gpmap_fuzzers)
 
-function(gpmap_fuzz_target name)
+# gpmap_fuzz_target(NAME RUNS LIBRARIES...): RUNS scales GPMAP_FUZZ_RUNS for targets whose
+# inputs are slow (they insert scans into a map), so that every run ends by its count, not by
+# the time cap, and replays the same inputs everywhere.
+function(gpmap_fuzz_target name runs_percent)
   if(GPMAP_FUZZ)
     add_executable(${name} ${name}.cc)
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
@@ -26,19 +29,20 @@ function(gpmap_fuzz_target name)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
     set(regressions ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
   endif()
+  math(EXPR runs "${GPMAP_FUZZ_RUNS} * ${runs_percent} / 100")
   if(GPMAP_FUZZ)
     # The run's own corpus grows in the build tree; the seeds are read only.
     set(work ${CMAKE_BINARY_DIR}/fuzz-corpus/${name})
     set(artifacts ${CMAKE_BINARY_DIR}/fuzz-artifacts/${name}/)
     add_test(NAME Fuzz.${name}
-             COMMAND sh -c "mkdir -p '${work}' '${artifacts}' && exec '$<TARGET_FILE:${name}>' -runs=${GPMAP_FUZZ_RUNS} -seed=1 -max_total_time=${GPMAP_FUZZ_SECONDS} -timeout=20 -rss_limit_mb=3072 -max_len=65536 -print_final_stats=1 -artifact_prefix='${artifacts}' '${work}' '${corpus}' ${regressions}")
+             COMMAND sh -c "mkdir -p '${work}' '${artifacts}' && exec '$<TARGET_FILE:${name}>' -runs=${runs} -seed=1 -max_total_time=${GPMAP_FUZZ_SECONDS} -timeout=20 -rss_limit_mb=3072 -max_len=65536 -print_final_stats=1 -artifact_prefix='${artifacts}' '${work}' '${corpus}' ${regressions}")
     set_tests_properties(Fuzz.${name} PROPERTIES TIMEOUT 600)
   else()
     add_test(NAME FuzzRegression.${name} COMMAND ${name} ${corpus} ${regressions})
   endif()
 endfunction()
 
-gpmap_fuzz_target(carmen_log_fuzzer gpmap::core)
-gpmap_fuzz_target(config_fuzzer gpmap::daemon_config)
-gpmap_fuzz_target(snapshot_fuzzer gpmap::core ZLIB::ZLIB)
-gpmap_fuzz_target(scan_proto_fuzzer gpmap::conversions)
+gpmap_fuzz_target(carmen_log_fuzzer 5 gpmap::core)
+gpmap_fuzz_target(config_fuzzer 100 gpmap::daemon_config)
+gpmap_fuzz_target(snapshot_fuzzer 100 gpmap::core ZLIB::ZLIB)
+gpmap_fuzz_target(scan_proto_fuzzer 25 gpmap::conversions)

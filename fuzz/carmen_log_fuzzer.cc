@@ -26,7 +26,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (gpmap::ParseCarmenLine(text.substr(start, end - start), {}, &scan, &is_scan).ok() && is_scan &&
         map->CheckScan(scan).ok()) {
       map->Insert(scan).IgnoreError();
-      if (map->Statistics().scans > 50) map->Reset();  // keep the state small
+      if (map->Statistics().scans > 10) map->Reset();  // keep the state small (and the runs fast)
     }
     start = end + 1;
   }

@@ -32,7 +32,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     absl::StatusOr<gpmap::LaserScan> scan = gpmap::server::FromProto(request.scan());
     if (scan.ok() && map->CheckScan(*scan).ok()) {
       map->Insert(*scan).IgnoreError();
-      if (map->Statistics().scans > 50) map->Reset();
+      if (map->Statistics().scans > 10) map->Reset();
     }
   }
   gpmap::v1::QueryGridRequest grid;
