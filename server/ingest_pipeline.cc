@@ -22,9 +22,13 @@ bool InsertOrQuarantine(ScanStore& store, OccupancyMap& map, std::int64_t row,
                         const v1::LaserScan& wire, const LaserScan* converted) {
   std::string reason;
   try {
-    absl::StatusOr<LaserScan> scan = converted ? absl::StatusOr<LaserScan>(*converted) : FromProto(wire);
-    absl::Status status = scan.status();
-    if (status.ok()) status = map.Insert(*scan).status();
+    absl::Status status;
+    if (converted != nullptr) {
+      status = map.Insert(*converted).status();
+    } else {
+      absl::StatusOr<LaserScan> scan = FromProto(wire);
+      status = scan.ok() ? map.Insert(*scan).status() : scan.status();
+    }
     if (status.ok()) return true;
     reason = std::string(status.message());
   } catch (const std::exception& error) {

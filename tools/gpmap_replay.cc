@@ -23,6 +23,7 @@
 #include "gpmap/map_config.h"
 #include "gpmap/map_server_format.h"
 #include "gpmap/occupancy_map.h"
+#include "hyperparameter_names.h"
 #include "points_file.h"
 #include "progress_bar.h"
 
@@ -235,8 +236,7 @@ int main(int argc, char** argv) {
        << ",\"hyperparameters\":{";
   // As a person reads them: the lengths and variances, not the logs the optimiser works in.
   for (size_t i = 0; i < names.size(); ++i) {
-    const std::string name = names[i].rfind("log_", 0) == 0 ? names[i].substr(4) : names[i];
-    json << "\"" << name << "\":" << std::exp(h.gp[i]) << ",";
+    json << "\"" << gpmap::tools::ReadableHyperparameterName(names[i]) << "\":" << std::exp(h.gp[i]) << ",";
   }
   json << "\"alpha\":" << h.calibration.alpha << ",\"beta\":" << h.calibration.beta << "}}";
   std::cout << json.str() << std::endl;

@@ -36,6 +36,7 @@
 #include "gpmap/map_server_format.h"
 #include "gpmap/occupancy_map.h"
 #include "gpmap_client.h"
+#include "hyperparameter_names.h"
 #include "points_file.h"
 #include "progress_bar.h"
 #ifdef GPMAP_WITH_ROS_BAGS
@@ -64,14 +65,9 @@ int Usage(const std::string& command, const std::string& message) {
 
 // The GP's hyperparameters travel in log space (they are positive: lengths in metres,
 // variances); an operator reads and writes them as they are: exp() of the wire's values.
-// The name a person reads: the wire's without its "log_" (log_noise_variance: noise_variance).
-std::string ReadableName(const std::string& wire_name) {
-  return wire_name.rfind("log_", 0) == 0 ? wire_name.substr(4) : wire_name;
-}
-
 void PrintHyperparameters(const gpmap::v1::Hyperparameters& h) {
   std::map<std::string, double> sorted;
-  for (const auto& [name, value] : h.gp()) sorted[ReadableName(name)] = value;
+  for (const auto& [name, value] : h.gp()) sorted[gpmap::tools::ReadableHyperparameterName(name)] = value;
   for (const auto& [name, value] : sorted) std::printf("%s %.17g\n", name.c_str(), std::exp(value));
   std::printf("alpha %.17g\nbeta %.17g\n", h.alpha(), h.beta());
 }
@@ -334,7 +330,7 @@ int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments
       (*wanted.mutable_gp())[wanted.gp().count(name) ? name : "log_" + name] = std::log(value);
     } else {
       std::string known = "alpha, beta";
-      for (const auto& [key, unused] : wanted.gp()) known += ", " + ReadableName(key);
+      for (const auto& [key, unused] : wanted.gp()) known += ", " + gpmap::tools::ReadableHyperparameterName(key);
       return Usage("hyperparameters", "unknown hyperparameter " + name + " (the map has " + known + ")");
     }
   }
