@@ -23,8 +23,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (end == std::string::npos) end = text.size();
     gpmap::LaserScan scan;
     bool is_scan = false;
-    if (gpmap::ParseCarmenLine(text.substr(start, end - start), {}, &scan, &is_scan).ok() && is_scan &&
-        map->CheckScan(scan).ok()) {
+    if (gpmap::ParseCarmenLine(text.substr(start, end - start), {}, &scan, &is_scan).ok() &&
+        is_scan && map->CheckScan(scan).ok()) {
       map->Insert(scan).IgnoreError();
       if (map->Statistics().scans > 10) map->Reset();  // keep the state small (and the runs fast)
     }

@@ -1,12 +1,13 @@
 // Fuzz target: what a client generated from the proto can send. The input is parsed as a
 // gpmap.v1.PushScanRequest, converted and validated as gpmapd does before it commits a scan
 // (FromProto, CheckScan), and an accepted scan is inserted into a default map: it must insert
-// in bounded time and memory (with a lower cap on candidates, for speed). The same bytes are also tried as a QueryGridRequest's grid and
-// a SetHyperparametersRequest (the other conversions of untrusted input).
+// in bounded time and memory (with a lower cap on candidates, for speed). The same bytes are also
+// tried as a QueryGridRequest's grid and a SetHyperparametersRequest (the other conversions of
+// untrusted input).
+#include <google/protobuf/stubs/logging.h>
+
 #include <cstddef>
 #include <cstdint>
-
-#include <google/protobuf/stubs/logging.h>
 
 #include "conversions.h"
 #include "gpmap/occupancy_map.h"
@@ -47,7 +48,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   gpmap::v1::SetHyperparametersRequest hyperparameters;
   if (hyperparameters.ParseFromArray(data, static_cast<int>(size))) {
-    gpmap::server::FromProto(hyperparameters.hyperparameters(), map->HyperparameterNames()).IgnoreError();
+    gpmap::server::FromProto(hyperparameters.hyperparameters(), map->HyperparameterNames())
+        .IgnoreError();
   }
   return 0;
 }

@@ -19,13 +19,15 @@ std::string Wrap(std::uint32_t version, const std::string& payload) {
   out.append(reinterpret_cast<const char*>(&size), 8);
   out.append(payload);
   const std::uint32_t crc = static_cast<std::uint32_t>(
-      crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(payload.data()), static_cast<uInt>(payload.size())));
+      crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(payload.data()),
+            static_cast<uInt>(payload.size())));
   out.append(reinterpret_cast<const char*>(&crc), 4);
   return out;
 }
 
 void Load(const std::string& bytes) {
-  absl::StatusOr<std::unique_ptr<gpmap::OccupancyMap>> map = gpmap::OccupancyMap::DeserializeSnapshot(bytes);
+  absl::StatusOr<std::unique_ptr<gpmap::OccupancyMap>> map =
+      gpmap::OccupancyMap::DeserializeSnapshot(bytes);
   if (!map.ok()) return;
   const std::string again = (*map)->SerializeSnapshot();
   if (!gpmap::OccupancyMap::DeserializeSnapshot(again).ok()) __builtin_trap();

@@ -18,10 +18,14 @@ bool ConstantTimeEqual(std::string_view a, std::string_view b) {
 }
 
 bool ParseRole(std::string_view name, Role* role) {
-  if (name == "read") *role = Role::kRead;
-  else if (name == "write") *role = Role::kWrite;
-  else if (name == "admin") *role = Role::kAdmin;
-  else return false;
+  if (name == "read")
+    *role = Role::kRead;
+  else if (name == "write")
+    *role = Role::kWrite;
+  else if (name == "admin")
+    *role = Role::kAdmin;
+  else
+    return false;
   return true;
 }
 
@@ -29,9 +33,12 @@ bool ParseRole(std::string_view name, Role* role) {
 
 const char* RoleName(Role role) {
   switch (role) {
-    case Role::kRead: return "read";
-    case Role::kWrite: return "write";
-    case Role::kAdmin: return "admin";
+    case Role::kRead:
+      return "read";
+    case Role::kWrite:
+      return "write";
+    case Role::kAdmin:
+      return "admin";
   }
   return "?";
 }
@@ -66,7 +73,8 @@ absl::StatusOr<std::vector<TokenEntry>> ParseTokens(std::string_view text) {
     }
     for (char c : token) {
       if (c <= ' ' || c > '~') {
-        return absl::InvalidArgumentError(where + ": the token must be printable ASCII without spaces");
+        return absl::InvalidArgumentError(where +
+                                          ": the token must be printable ASCII without spaces");
       }
     }
     tokens.push_back({role, std::string(token)});
@@ -85,7 +93,8 @@ absl::Status AccessControl::Reload() {
   absl::StatusOr<std::string> text = ReadWholeFile(path_);
   if (!text.ok()) return absl::NotFoundError("cannot read the tokens file " + path_);
   absl::StatusOr<std::vector<TokenEntry>> tokens = ParseTokens(*text);
-  if (!tokens.ok()) return absl::InvalidArgumentError(path_ + ": " + std::string(tokens.status().message()));
+  if (!tokens.ok())
+    return absl::InvalidArgumentError(path_ + ": " + std::string(tokens.status().message()));
   if (tokens->empty()) return absl::InvalidArgumentError(path_ + ": no tokens");
   auto table = std::make_shared<const std::vector<TokenEntry>>(std::move(*tokens));
   std::lock_guard lock(mutex_);
@@ -111,7 +120,8 @@ absl::StatusOr<Role> AccessControl::Authenticate(std::string_view authorization)
   }
   if (tokens == nullptr) return Role::kAdmin;
   constexpr std::string_view kScheme = "Bearer ";
-  if (authorization.size() <= kScheme.size() || authorization.substr(0, kScheme.size()) != kScheme) {
+  if (authorization.size() <= kScheme.size() ||
+      authorization.substr(0, kScheme.size()) != kScheme) {
     return absl::UnauthenticatedError("expected the metadata \"authorization: Bearer TOKEN\"");
   }
   const std::string_view presented = authorization.substr(kScheme.size());
@@ -134,7 +144,8 @@ grpc::Status AccessControl::Check(const grpc::ServerContext& context, Role neede
   const auto& metadata = context.client_metadata();
   const auto found = metadata.find("authorization");
   const std::string_view header =
-      found == metadata.end() ? std::string_view() : std::string_view(found->second.data(), found->second.size());
+      found == metadata.end() ? std::string_view()
+                              : std::string_view(found->second.data(), found->second.size());
   absl::StatusOr<Role> role = Authenticate(header);
   if (!role.ok()) {
     return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
@@ -143,8 +154,8 @@ grpc::Status AccessControl::Check(const grpc::ServerContext& context, Role neede
   }
   if (static_cast<int>(*role) < static_cast<int>(needed)) {
     return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
-                        std::string(method) + " needs the " + RoleName(needed) + " role; this token has " +
-                            RoleName(*role));
+                        std::string(method) + " needs the " + RoleName(needed) +
+                            " role; this token has " + RoleName(*role));
   }
   return grpc::Status::OK;
 }

@@ -22,13 +22,13 @@
 #ifndef GPMAP_SERVER_ACCESS_CONTROL_H_
 #define GPMAP_SERVER_ACCESS_CONTROL_H_
 
+#include <grpcpp/grpcpp.h>
+
 #include <memory>
 #include <mutex>
 #include <string>
 #include <string_view>
 #include <vector>
-
-#include <grpcpp/grpcpp.h>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -56,7 +56,8 @@ class AccessControl {
   bool enabled() const;
   // OK if the call's token has `needed` (or no tokens are configured); UNAUTHENTICATED or
   // PERMISSION_DENIED naming `method` and the role it needs otherwise.
-  grpc::Status Check(const grpc::ServerContext& context, Role needed, std::string_view method) const;
+  grpc::Status Check(const grpc::ServerContext& context, Role needed,
+                     std::string_view method) const;
   // The role of a bearer header's value ("Bearer TOKEN"), or kUnauthenticated.
   absl::StatusOr<Role> Authenticate(std::string_view authorization) const;
   // Re-reads the file FromFile() read. Errors: as FromFile(); the old tokens stay then.

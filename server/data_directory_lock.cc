@@ -10,11 +10,13 @@
 
 namespace gpmap::server {
 
-absl::StatusOr<std::unique_ptr<DataDirectoryLock>> DataDirectoryLock::Acquire(const std::string& directory) {
+absl::StatusOr<std::unique_ptr<DataDirectoryLock>> DataDirectoryLock::Acquire(
+    const std::string& directory) {
   std::error_code error;
   std::filesystem::create_directories(directory, error);
   if (error) {
-    return absl::InternalError("cannot create the data directory " + directory + ": " + error.message());
+    return absl::InternalError("cannot create the data directory " + directory + ": " +
+                               error.message());
   }
   const std::string path = (std::filesystem::path(directory) / "LOCK").string();
   const int descriptor = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);

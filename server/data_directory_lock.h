@@ -30,7 +30,8 @@ class DataDirectoryLock {
   const std::string& path() const { return path_; }
 
  private:
-  DataDirectoryLock(std::string path, int descriptor) : path_(std::move(path)), descriptor_(descriptor) {}
+  DataDirectoryLock(std::string path, int descriptor)
+      : path_(std::move(path)), descriptor_(descriptor) {}
 
   const std::string path_;
   const int descriptor_;

@@ -35,20 +35,25 @@ void HealthService::ShutDown() {
   changed_.notify_all();
 }
 
-grpc::Status HealthService::Check(grpc::ServerContext* context, const grpc::health::v1::HealthCheckRequest* request,
+grpc::Status HealthService::Check(grpc::ServerContext* context,
+                                  const grpc::health::v1::HealthCheckRequest* request,
                                   HealthCheckResponse* response) {
-  if (grpc::Status allowed = access_->Check(*context, Role::kRead, "Health.Check"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = access_->Check(*context, Role::kRead, "Health.Check"); !allowed.ok())
+    return allowed;
   if (!Known(request->service())) {
-    return grpc::Status(grpc::StatusCode::NOT_FOUND, "unknown service \"" + request->service() + "\"");
+    return grpc::Status(grpc::StatusCode::NOT_FOUND,
+                        "unknown service \"" + request->service() + "\"");
   }
   std::lock_guard lock(mutex_);
   response->set_status(serving_ ? HealthCheckResponse::SERVING : HealthCheckResponse::NOT_SERVING);
   return grpc::Status::OK;
 }
 
-grpc::Status HealthService::Watch(grpc::ServerContext* context, const grpc::health::v1::HealthCheckRequest* request,
+grpc::Status HealthService::Watch(grpc::ServerContext* context,
+                                  const grpc::health::v1::HealthCheckRequest* request,
                                   grpc::ServerWriter<HealthCheckResponse>* writer) {
-  if (grpc::Status allowed = access_->Check(*context, Role::kRead, "Health.Watch"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = access_->Check(*context, Role::kRead, "Health.Watch"); !allowed.ok())
+    return allowed;
   const bool known = Known(request->service());
   std::uint64_t sent = 0;
   bool first = true;
@@ -56,14 +61,15 @@ grpc::Status HealthService::Watch(grpc::ServerContext* context, const grpc::heal
   for (;;) {
     if (first || version_ != sent) {
       HealthCheckResponse response;
-      response.set_status(!known      ? HealthCheckResponse::SERVICE_UNKNOWN
+      response.set_status(!known     ? HealthCheckResponse::SERVICE_UNKNOWN
                           : serving_ ? HealthCheckResponse::SERVING
                                      : HealthCheckResponse::NOT_SERVING);
       sent = version_;
       first = false;
       const bool done = shut_down_;
       lock.unlock();
-      if (!writer->Write(response)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+      if (!writer->Write(response))
+        return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
       if (done) return grpc::Status::OK;
       lock.lock();
     }

@@ -1,11 +1,11 @@
 // What one scan may be: the hostile scans of issue 12 are refused by CheckScan with the field
 // and the limit named, or absorbed (a beam past the sensor's physical range is a no-return
 // reading); CandidateBound is never below what Insert makes; points anywhere answer the prior.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "gpmap/occupancy_map.h"
 #include "gpmap/sensor_model.h"
@@ -126,7 +126,8 @@ TEST(ScanLimitsTest, TooManyBeamsOrCandidatesAreRefusedBeforeAnythingIsInserted)
 
 TEST(ScanLimitsTest, TheCandidateBoundIsNeverBelowWhatInsertMakes) {
   std::mt19937 random(5);
-  std::uniform_real_distribution<double> range(0.0, 120.0), angle(-M_PI, M_PI), position(-30.0, 30.0);
+  std::uniform_real_distribution<double> range(0.0, 120.0), angle(-M_PI, M_PI),
+      position(-30.0, 30.0);
   for (FreeSpaceModel free_space : {FreeSpaceModel::kPoints, FreeSpaceModel::kSegments}) {
     for (double usable_range : {0.0, 40.0}) {
       OccupancyMapOptions options;
@@ -153,7 +154,8 @@ TEST(ScanLimitsTest, TheCandidateBoundIsNeverBelowWhatInsertMakes) {
         if (summary->offers.offered > 1) {
           EXPECT_FALSE(strict->CheckScan(scan).ok()) << "bound below " << summary->offers.offered;
         }
-        tight.max_candidates_per_scan = 6 * summary->offers.offered + 200;  // and not absurdly above
+        tight.max_candidates_per_scan =
+            6 * summary->offers.offered + 200;  // and not absurdly above
         EXPECT_TRUE(std::move(*OccupancyMap::Create(tight))->CheckScan(scan).ok());
       }
     }
@@ -190,10 +192,11 @@ TEST(ScanLimitsTest, LimitsAreValidatedAndKeptInSnapshots) {
   EXPECT_EQ((*loaded)->options().max_candidates_per_scan, 4096);
   EXPECT_EQ((*loaded)->options().sensor.max_range, 40.0);
 
-  for (auto broken : {+[](OccupancyMapOptions* o) { o->max_extent = 0.0; },
-                      +[](OccupancyMapOptions* o) { o->max_extent = 1e15; },  // tile indices overflow
-                      +[](OccupancyMapOptions* o) { o->max_beams_per_scan = 0; },
-                      +[](OccupancyMapOptions* o) { o->max_candidates_per_scan = 0; }}) {
+  for (auto broken :
+       {+[](OccupancyMapOptions* o) { o->max_extent = 0.0; },
+        +[](OccupancyMapOptions* o) { o->max_extent = 1e15; },  // tile indices overflow
+        +[](OccupancyMapOptions* o) { o->max_beams_per_scan = 0; },
+        +[](OccupancyMapOptions* o) { o->max_candidates_per_scan = 0; }}) {
     OccupancyMapOptions bad;
     broken(&bad);
     EXPECT_FALSE(bad.Validate().ok());

@@ -5,6 +5,8 @@
 // (quarantined, listed in GetStats and the metrics); a half-sent scrape does not block /metrics;
 // idle streams beyond the limit are refused and the threads stay bounded; a non-loopback
 // address without TLS and tokens is refused.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 
@@ -13,9 +15,6 @@
 #include <filesystem>
 #include <limits>
 #include <thread>
-
-#include <grpcpp/grpcpp.h>
-#include <gtest/gtest.h>
 
 #include "conversions.h"
 #include "daemon_process.h"
@@ -32,7 +31,8 @@ using client::MapClient;
 using testing::DaemonProcess;
 using testing::RunTool;
 
-v1::LaserScan Scan(const std::string& source, std::uint64_t seq, int beams, float range, float range_max) {
+v1::LaserScan Scan(const std::string& source, std::uint64_t seq, int beams, float range,
+                   float range_max) {
   v1::LaserScan scan;
   scan.set_source_id(source);
   scan.set_seq(seq);
@@ -46,7 +46,8 @@ v1::LaserScan Scan(const std::string& source, std::uint64_t seq, int beams, floa
 int Threads(pid_t pid) {
   int count = 0;
   std::error_code error;
-  for (const auto& entry : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", error)) {
+  for (const auto& entry :
+       std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", error)) {
     (void)entry;
     ++count;
   }
@@ -76,8 +77,10 @@ TEST_F(HostileClientsTest, EveryRowOfTheTableGetsAClearAnswerAndGpmapdStaysServi
   const std::uint64_t rss_before = client.GetStats()->resident_memory_bytes();
 
   // Absorbed: beams far beyond any laser's range are no-return readings (range_max 3e38).
-  for (auto [seq, beams, range] : {std::tuple{1u, 1, 1.07e9f}, std::tuple{2u, 1, 1e5f}, std::tuple{3u, 180, 1000.0f}}) {
-    absl::StatusOr<v1::PushScanResponse> pushed = client.PushScan(Scan("hostile", seq, beams, range, 3e38f));
+  for (auto [seq, beams, range] :
+       {std::tuple{1u, 1, 1.07e9f}, std::tuple{2u, 1, 1e5f}, std::tuple{3u, 180, 1000.0f}}) {
+    absl::StatusOr<v1::PushScanResponse> pushed =
+        client.PushScan(Scan("hostile", seq, beams, range, 3e38f));
     ASSERT_TRUE(pushed.ok()) << pushed.status();
     EXPECT_TRUE(pushed->inserted());
   }
@@ -92,7 +95,8 @@ TEST_F(HostileClientsTest, EveryRowOfTheTableGetsAClearAnswerAndGpmapdStaysServi
   auto expect_invalid = [&](const v1::LaserScan& scan, const std::string& words) {
     absl::StatusOr<v1::PushScanResponse> pushed = client.PushScan(scan);
     ASSERT_EQ(pushed.status().code(), absl::StatusCode::kInvalidArgument) << pushed.status();
-    EXPECT_NE(pushed.status().message().find(words), std::string::npos) << pushed.status().message();
+    EXPECT_NE(pushed.status().message().find(words), std::string::npos)
+        << pushed.status().message();
   };
   for (double x : {1e12, 1e300}) {
     v1::LaserScan far = Scan("hostile", 10, 10, 2.0f, 30.0f);
@@ -175,7 +179,8 @@ TEST_F(HostileClientsTest, ASecondGpmapdOnALockedDataDirExitsAtOnceNamingTheHold
   EXPECT_FALSE(second.Start(0, &error));
   EXPECT_LT(std::chrono::steady_clock::now() - started, std::chrono::seconds(1));
   EXPECT_EQ(second.exit_code(), 1);
-  EXPECT_NE(error.find("is in use by another gpmapd (pid " + std::to_string(first->pid())), std::string::npos)
+  EXPECT_NE(error.find("is in use by another gpmapd (pid " + std::to_string(first->pid())),
+            std::string::npos)
       << error;
   EXPECT_NE(error.find((directory_.path() / "data").string()), std::string::npos) << error;
   // The holder is untouched; once it is killed, its stale LOCK file does not block a restart.
@@ -215,12 +220,15 @@ TEST_F(HostileClientsTest, StoredScansTheMapCannotTakeAreQuarantinedAndGpmapdCom
     EXPECT_EQ(stats->recent_quarantined(0).source_id(), "robot");
     EXPECT_EQ(stats->recent_quarantined(0).seq(), 2u);
     EXPECT_NE(stats->recent_quarantined(0).reason().find("pose.x"), std::string::npos);
-    EXPECT_NE(testing::HttpGet(daemon->metrics_port(), "/metrics").find("gpmap_quarantined_scans 1"),
-              std::string::npos);
+    EXPECT_NE(
+        testing::HttpGet(daemon->metrics_port(), "/metrics").find("gpmap_quarantined_scans 1"),
+        std::string::npos);
     EXPECT_NE(daemon->Log().find("quarantined scan robot/2"), std::string::npos);
     auto stats_tool = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " stats");
-    EXPECT_NE(stats_tool.output.find("quarantined_scans 1\n"), std::string::npos) << stats_tool.output;
-    EXPECT_NE(stats_tool.output.find("quarantined robot 2 "), std::string::npos) << stats_tool.output;
+    EXPECT_NE(stats_tool.output.find("quarantined_scans 1\n"), std::string::npos)
+        << stats_tool.output;
+    EXPECT_NE(stats_tool.output.find("quarantined robot 2 "), std::string::npos)
+        << stats_tool.output;
     daemon->KillNow();  // no snapshot: the next start replays (and skips) the same rows
   }
 }
@@ -238,14 +246,16 @@ TEST_F(HostileClientsTest, IdleStreamsBeyondTheLimitAndSlowScrapersAreBounded) {
   const std::string partial = "GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\n";
   ::send(slow, partial.data(), partial.size(), 0);
   for (int i = 0; i < 5; ++i) {
-    EXPECT_NE(testing::HttpGet(daemon->metrics_port(), "/metrics").find("gpmap_ready 1"), std::string::npos);
+    EXPECT_NE(testing::HttpGet(daemon->metrics_port(), "/metrics").find("gpmap_ready 1"),
+              std::string::npos);
   }
 
   // 200 idle PushScans streams: 64 (server.max_streams) are served, the rest refused.
   auto channel = grpc::CreateChannel(daemon->address(), grpc::InsecureChannelCredentials());
   auto stub = v1::MapService::NewStub(channel);
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
-  std::vector<std::unique_ptr<grpc::ClientReaderWriter<v1::PushScansRequest, v1::PushScansAck>>> streams;
+  std::vector<std::unique_ptr<grpc::ClientReaderWriter<v1::PushScansRequest, v1::PushScansAck>>>
+      streams;
   // The served ones end at their deadline; the refused ones have ended already.
   const auto deadline = std::chrono::system_clock::now() + std::chrono::seconds(5);
   for (int i = 0; i < 200; ++i) {
@@ -285,9 +295,11 @@ TEST_F(HostileClientsTest, IdleStreamsBeyondTheLimitAndSlowScrapersAreBounded) {
 
 TEST_F(HostileClientsTest, ANonLoopbackAddressNeedsTlsAndTokensOrInsecure) {
   const std::string data = (directory_.path() / "plain").string();
-  auto refused = RunTool(GPMAPD_BINARY, "--listen 0.0.0.0:0 --metrics-listen none --data-dir " + data);
+  auto refused =
+      RunTool(GPMAPD_BINARY, "--listen 0.0.0.0:0 --metrics-listen none --data-dir " + data);
   EXPECT_EQ(refused.exit_code, 2) << refused.output;
-  EXPECT_NE(refused.output.find("server.listen 0.0.0.0:0 is not a loopback address"), std::string::npos)
+  EXPECT_NE(refused.output.find("server.listen 0.0.0.0:0 is not a loopback address"),
+            std::string::npos)
       << refused.output;
 }
 

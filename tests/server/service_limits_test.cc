@@ -2,12 +2,12 @@
 // stream, at most max_streams streams, idle streams cancelled, unsigned seqs acknowledged, the
 // grid-size check without overflow, per-request caps, and bearer tokens with their roles
 // (UNAUTHENTICATED without a known token, PERMISSION_DENIED without the role, re-read files).
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
 #include <fstream>
 #include <limits>
 #include <thread>
-
-#include <grpcpp/grpcpp.h>
-#include <gtest/gtest.h>
 
 #include "access_control.h"
 #include "conversions.h"
@@ -48,8 +48,8 @@ class ServiceLimitsTest : public ::testing::Test {
     builder.RegisterService(service_.get());
     server_ = builder.BuildAndStart();
     ASSERT_NE(server_, nullptr);
-    stub_ = v1::MapService::NewStub(
-        grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+    stub_ = v1::MapService::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
+                                                        grpc::InsecureChannelCredentials()));
   }
   void TearDown() override {
     if (server_) server_->Shutdown();
@@ -104,7 +104,8 @@ TEST_F(ServiceLimitsTest, AStreamCarriesOneSourceAndAcknowledgesUnsignedSeqs) {
     while (stream->Read(&ack)) last = ack;
     const grpc::Status status = stream->Finish();
     EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_NE(status.error_message().find("scan.source_id"), std::string::npos) << status.error_message();
+    EXPECT_NE(status.error_message().find("scan.source_id"), std::string::npos)
+        << status.error_message();
     EXPECT_EQ(last.source_id(), "a");
     EXPECT_EQ(last.durable_seq(), 1u);
   }
@@ -118,7 +119,8 @@ TEST_F(ServiceLimitsTest, AStreamCarriesOneSourceAndAcknowledgesUnsignedSeqs) {
     v1::PushScanResponse response;
     const grpc::Status status = stub_->PushScan(&context, request, &response);
     EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_NE(status.error_message().find("scan.source_id"), std::string::npos) << status.error_message();
+    EXPECT_NE(status.error_message().find("scan.source_id"), std::string::npos)
+        << status.error_message();
   }
   EXPECT_EQ(instance_->store().CountScans(), 3);
 }
@@ -138,7 +140,8 @@ TEST_F(ServiceLimitsTest, StreamsBeyondTheLimitAreRefusedAndIdleOnesCancelled) {
     auto third = stub_->PushScans(&context);
     const grpc::Status status = third->Finish();
     EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-    EXPECT_NE(status.error_message().find("server.max_streams"), std::string::npos) << status.error_message();
+    EXPECT_NE(status.error_message().find("server.max_streams"), std::string::npos)
+        << status.error_message();
   }
   // The first keeps sending and lives; the silent second is cancelled after about a second.
   const auto start = std::chrono::steady_clock::now();
@@ -174,7 +177,8 @@ TEST_F(ServiceLimitsTest, GridSizesAndTrainingRequestsAreCheckedWithoutOverflow)
   EXPECT_FALSE(reader->Read(&chunk));
   grpc::Status status = reader->Finish();
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_NE(status.error_message().find("18446744065119617025 cells"), std::string::npos) << status.error_message();
+  EXPECT_NE(status.error_message().find("18446744065119617025 cells"), std::string::npos)
+      << status.error_message();
   // One side alone above an int, the other 1.
   request.mutable_grid()->set_height(1);
   grpc::ClientContext narrow_context;
@@ -182,7 +186,8 @@ TEST_F(ServiceLimitsTest, GridSizesAndTrainingRequestsAreCheckedWithoutOverflow)
   EXPECT_FALSE(narrow->Read(&chunk));
   EXPECT_EQ(narrow->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
 
-  for (auto [sample, evaluations, field] : {std::tuple{5001u, 0u, "sample_size"}, std::tuple{0u, 101u, "max_evaluations"}}) {
+  for (auto [sample, evaluations, field] :
+       {std::tuple{5001u, 0u, "sample_size"}, std::tuple{0u, 101u, "max_evaluations"}}) {
     v1::StartTrainingRequest training;
     training.set_sample_size(sample);
     training.set_max_evaluations(evaluations);
@@ -195,8 +200,8 @@ TEST_F(ServiceLimitsTest, GridSizesAndTrainingRequestsAreCheckedWithoutOverflow)
 }
 
 TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
-  const std::string path = WriteTokens(std::string("# roles\nread ") + kReadToken + "\nwrite " + kWriteToken +
-                                       "\n\nadmin " + kAdminToken + "\n");
+  const std::string path = WriteTokens(std::string("# roles\nread ") + kReadToken + "\nwrite " +
+                                       kWriteToken + "\n\nadmin " + kAdminToken + "\n");
   auto access = AccessControl::FromFile(path);
   ASSERT_TRUE(access.ok()) << access.status();
   EXPECT_EQ((*access)->size(), 3);
@@ -241,7 +246,8 @@ TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
   };
 
   // No token, a malformed header, an unknown token: UNAUTHENTICATED, the map untouched.
-  for (const grpc::Status& status : {push(nullptr, 1), query(nullptr), reset(nullptr), stream(nullptr)}) {
+  for (const grpc::Status& status :
+       {push(nullptr, 1), query(nullptr), reset(nullptr), stream(nullptr)}) {
     EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAUTHENTICATED) << status.error_message();
   }
   {
@@ -262,7 +268,8 @@ TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
   EXPECT_TRUE(query(kReadToken).ok());
   grpc::Status denied = push(kReadToken, 1);
   EXPECT_EQ(denied.error_code(), grpc::StatusCode::PERMISSION_DENIED);
-  EXPECT_NE(denied.error_message().find("PushScan needs the write role; this token has read"), std::string::npos)
+  EXPECT_NE(denied.error_message().find("PushScan needs the write role; this token has read"),
+            std::string::npos)
       << denied.error_message();
   EXPECT_EQ(stream(kReadToken).error_code(), grpc::StatusCode::PERMISSION_DENIED);
   // write: scans and queries, not admin.
@@ -292,12 +299,15 @@ TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
   WriteTokens("owner fresh-admin-token-0123456789\n");
   const absl::Status broken = (*access)->Reload();
   EXPECT_EQ(broken.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(broken.message().find("line 1: the role must be read, write or admin"), std::string::npos) << broken;
+  EXPECT_NE(broken.message().find("line 1: the role must be read, write or admin"),
+            std::string::npos)
+      << broken;
   EXPECT_TRUE(query("fresh-admin-token-0123456789").ok());
 }
 
 TEST(AccessControlTest, TokensFilesAreParsedStrictlyWithoutEchoingTokens) {
-  auto parsed = ParseTokens("# comment\n\n  read   abcdefghijklmnopqrstu  \r\nadmin\tABCDEFGHIJKLMNOPQRSTU\n");
+  auto parsed = ParseTokens(
+      "# comment\n\n  read   abcdefghijklmnopqrstu  \r\nadmin\tABCDEFGHIJKLMNOPQRSTU\n");
   ASSERT_TRUE(parsed.ok()) << parsed.status();
   ASSERT_EQ(parsed->size(), 2u);
   EXPECT_EQ((*parsed)[0].role, Role::kRead);
@@ -316,7 +326,8 @@ TEST(AccessControlTest, TokensFilesAreParsedStrictlyWithoutEchoingTokens) {
   AccessControl open;
   EXPECT_FALSE(open.enabled());
   EXPECT_EQ(*open.Authenticate(""), Role::kAdmin);
-  EXPECT_EQ(AccessControl::FromFile("/nonexistent/tokens").status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(AccessControl::FromFile("/nonexistent/tokens").status().code(),
+            absl::StatusCode::kNotFound);
 }
 
 }  // namespace

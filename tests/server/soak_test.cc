@@ -3,6 +3,7 @@
 // SIGKILL and restarted on its port twice in the middle. At the end every acknowledged scan is
 // stored exactly once, the served map equals a replay of the store, the resident memory stayed
 // under a stated bound, and gpmapd holds no more threads than before the load.
+#include <gtest/gtest.h>
 #include <signal.h>
 
 #include <atomic>
@@ -13,8 +14,6 @@
 #include <random>
 #include <set>
 #include <thread>
-
-#include <gtest/gtest.h>
 
 #include "conversions.h"
 #include "daemon_process.h"
@@ -50,8 +49,8 @@ long ProcessValue(pid_t pid, const std::string& file, const std::string& key) {
 std::vector<v1::LaserScan> RobotScans(int robot) {
   SimulatedLaser laser;
   laser.beams = 180;
-  std::vector<LaserScan> scans =
-      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(kScansPerRobot), laser, 100 + robot);
+  std::vector<LaserScan> scans = SimulateScans(
+      SimulatedWorld::ThesisRoom(), ThesisTrajectory(kScansPerRobot), laser, 100 + robot);
   std::vector<v1::LaserScan> wire(scans.size());
   for (size_t i = 0; i < scans.size(); ++i) {
     scans[i].source_id = "robot-" + std::to_string(robot);
@@ -121,8 +120,10 @@ TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAnd
           point->set_x(x(random));
           point->set_y(y(random));
         }
-        if (client.QueryPoints(request).ok()) ++answered;
-        else std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        if (client.QueryPoints(request).ok())
+          ++answered;
+        else
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
       }
     });
   }
@@ -173,8 +174,8 @@ TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAnd
   std::this_thread::sleep_for(std::chrono::seconds(2));
   const long threads = ProcessValue(daemon->pid(), "status", "Threads:");
   EXPECT_LT(threads, 40) << "gpmapd holds " << threads << " threads once idle";
-  std::printf("soak: %ld scans, %ld query calls answered, peak RSS %ld kB, %ld threads once idle\n", total,
-              answered.load(), peak_rss_kb.load(), threads);
+  std::printf("soak: %ld scans, %ld query calls answered, peak RSS %ld kB, %ld threads once idle\n",
+              total, answered.load(), peak_rss_kb.load(), threads);
 
   // The served map, then the store: each (source, seq) once, nothing missing.
   v1::QueryGridRequest grid;
@@ -193,14 +194,18 @@ TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAnd
   ASSERT_TRUE(store.ok());
   EXPECT_EQ((*store)->CountScans(), total);
   std::set<std::pair<std::string, std::uint64_t>> keys;
-  ASSERT_TRUE((*store)->ForEachAfter(0, [&](std::int64_t, const v1::LaserScan& scan) {
-    keys.emplace(scan.source_id(), scan.seq());
-    return absl::OkStatus();
-  }).ok());
+  ASSERT_TRUE((*store)
+                  ->ForEachAfter(0,
+                                 [&](std::int64_t, const v1::LaserScan& scan) {
+                                   keys.emplace(scan.source_id(), scan.seq());
+                                   return absl::OkStatus();
+                                 })
+                  .ok());
   EXPECT_EQ(static_cast<long>(keys.size()), total);
   for (int r = 0; r < kRobots; ++r) {
     for (std::uint64_t seq = 0; seq < kScansPerRobot; ++seq) {
-      ASSERT_TRUE(keys.count({"robot-" + std::to_string(r), seq})) << "robot " << r << " seq " << seq << " is missing";
+      ASSERT_TRUE(keys.count({"robot-" + std::to_string(r), seq}))
+          << "robot " << r << " seq " << seq << " is missing";
     }
   }
   // A replay of the store, in commit order, in-process: the map gpmapd served.

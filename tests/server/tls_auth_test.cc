@@ -3,13 +3,12 @@
 // and a client with the wrong role are refused; libgpmap_client and gpmapctl work with the
 // right ones; tokens are re-read on SIGHUP and never logged; with tls.client_ca_file a client
 // needs a certificate the CA signed.
+#include <gtest/gtest.h>
 #include <signal.h>
 
 #include <filesystem>
 #include <fstream>
 #include <thread>
-
-#include <gtest/gtest.h>
 
 #include "daemon_process.h"
 #include "gpmap_client.h"
@@ -42,7 +41,8 @@ v1::LaserScan Scan(std::uint64_t seq) {
 class TlsAuthTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    auto made = RunTool("bash", std::string(GPMAP_SOURCE_DIR) + "/scripts/make-test-ca.sh " + File("pki"));
+    auto made =
+        RunTool("bash", std::string(GPMAP_SOURCE_DIR) + "/scripts/make-test-ca.sh " + File("pki"));
     ASSERT_EQ(made.exit_code, 0) << made.output;
     WriteTokens(kRead);
     std::ofstream(File("read.token")) << "# the operator's token\n" << kRead << "\n";
@@ -50,22 +50,27 @@ class TlsAuthTest : public ::testing::Test {
   }
   std::string File(const std::string& name) { return directory_.File(name); }
   void WriteTokens(const std::string& read_token) {
-    std::ofstream(File("tokens")) << "read " << read_token << "\nwrite " << kWrite << "\nadmin " << kAdmin << "\n";
+    std::ofstream(File("tokens")) << "read " << read_token << "\nwrite " << kWrite << "\nadmin "
+                                  << kAdmin << "\n";
   }
   std::unique_ptr<DaemonProcess> Start(bool mutual) {
-    std::ofstream(File("gpmapd.yaml")) << "tls:\n  cert_file: " << File("pki/server.pem") << "\n  key_file: "
-                                       << File("pki/server.key") << "\n"
-                                       << (mutual ? "  client_ca_file: " + File("pki/ca.pem") + "\n" : "")
-                                       << "auth:\n  tokens_file: " << File("tokens") << "\n";
-    auto daemon = std::make_unique<DaemonProcess>(directory_.path(), std::vector<std::string>{"--config", File("gpmapd.yaml")});
+    std::ofstream(File("gpmapd.yaml"))
+        << "tls:\n  cert_file: " << File("pki/server.pem")
+        << "\n  key_file: " << File("pki/server.key") << "\n"
+        << (mutual ? "  client_ca_file: " + File("pki/ca.pem") + "\n" : "")
+        << "auth:\n  tokens_file: " << File("tokens") << "\n";
+    auto daemon = std::make_unique<DaemonProcess>(
+        directory_.path(), std::vector<std::string>{"--config", File("gpmapd.yaml")});
     std::string error;
     EXPECT_TRUE(daemon->Start(0, &error)) << error;
     return daemon;
   }
   client::ClientOptions Options(const std::string& token, bool with_certificate = false) {
     client::TlsFiles files{File("pki/ca.pem"), "", ""};
-    if (with_certificate) files = {File("pki/ca.pem"), File("pki/client.pem"), File("pki/client.key")};
-    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials = client::ChannelCredentialsFor(files);
+    if (with_certificate)
+      files = {File("pki/ca.pem"), File("pki/client.pem"), File("pki/client.key")};
+    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials =
+        client::ChannelCredentialsFor(files);
     EXPECT_TRUE(credentials.ok()) << credentials.status();
     client::ClientOptions options{.deadline_seconds = 5, .max_attempts = 1};
     options.credentials = *credentials;
@@ -113,22 +118,27 @@ TEST_F(TlsAuthTest, PlaintextTokenlessAndWrongRoleClientsAreRefusedTheRightOnesS
   EXPECT_EQ(stats->scans(), 20u);
 
   // gpmapctl: --tls-ca with --token-file or $GPMAP_TOKEN.
-  const std::string tls = "--server " + daemon->address() + " --timeout 5 --tls-ca " + File("pki/ca.pem") + " ";
+  const std::string tls =
+      "--server " + daemon->address() + " --timeout 5 --tls-ca " + File("pki/ca.pem") + " ";
   auto ok = RunTool(GPMAPCTL_BINARY, tls + "--token-file " + File("read.token") + " stats");
   EXPECT_EQ(ok.exit_code, 0) << ok.output;
   EXPECT_NE(ok.output.find("scans 20\n"), std::string::npos) << ok.output;
-  auto denied = RunTool(GPMAPCTL_BINARY, tls + "--token-file " + File("read.token") + " reset --yes");
+  auto denied =
+      RunTool(GPMAPCTL_BINARY, tls + "--token-file " + File("read.token") + " reset --yes");
   EXPECT_EQ(denied.exit_code, 1) << denied.output;
-  EXPECT_NE(denied.output.find("PERMISSION_DENIED: Reset needs the admin role; this token has read"),
-            std::string::npos)
+  EXPECT_NE(
+      denied.output.find("PERMISSION_DENIED: Reset needs the admin role; this token has read"),
+      std::string::npos)
       << denied.output;
   auto missing = RunTool(GPMAPCTL_BINARY, tls + "stats");
   EXPECT_EQ(missing.exit_code, 1) << missing.output;
   EXPECT_NE(missing.output.find("UNAUTHENTICATED"), std::string::npos) << missing.output;
-  auto admin = RunTool("GPMAP_TOKEN=" + std::string(kAdmin) + " " + GPMAPCTL_BINARY, tls + "snapshot");
+  auto admin =
+      RunTool("GPMAP_TOKEN=" + std::string(kAdmin) + " " + GPMAPCTL_BINARY, tls + "snapshot");
   EXPECT_EQ(admin.exit_code, 0) << admin.output;
-  auto plain = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " --timeout 2 --token-file " +
-                                            File("admin.token") + " health");
+  auto plain =
+      RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " --timeout 2 --token-file " +
+                                   File("admin.token") + " health");
   EXPECT_EQ(plain.exit_code, 3) << plain.output;
 
   // SIGHUP re-reads the tokens file: the old read token is out, the new one in.
@@ -146,7 +156,8 @@ TEST_F(TlsAuthTest, PlaintextTokenlessAndWrongRoleClientsAreRefusedTheRightOnesS
   daemon->Signal(SIGTERM);
   EXPECT_EQ(daemon->Wait(30), 0);
   const std::string log = daemon->Log();
-  for (const char* token : {kRead, kWrite, kAdmin, "read-token-after-sighup-7777", "a-token-nobody-issued"}) {
+  for (const char* token :
+       {kRead, kWrite, kAdmin, "read-token-after-sighup-7777", "a-token-nobody-issued"}) {
     EXPECT_EQ(log.find(token), std::string::npos) << "the log shows a token";
   }
   EXPECT_NE(log.find("SIGHUP: 3 tokens in force"), std::string::npos) << log;
@@ -160,10 +171,10 @@ TEST_F(TlsAuthTest, MutualTlsNeedsAClientCertificateTheCaSigned) {
   EXPECT_EQ(uncertified.Health().status().code(), absl::StatusCode::kUnavailable);
   EXPECT_TRUE(certified.PushScan(Scan(1)).ok());
   EXPECT_TRUE(certified.Snapshot().ok());
-  const std::string tls = "--server " + daemon->address() + " --timeout 5 --tls-ca " + File("pki/ca.pem") +
-                          " --token-file " + File("admin.token") + " ";
-  auto with = RunTool(GPMAPCTL_BINARY, tls + "--tls-cert " + File("pki/client.pem") + " --tls-key " +
-                                           File("pki/client.key") + " stats");
+  const std::string tls = "--server " + daemon->address() + " --timeout 5 --tls-ca " +
+                          File("pki/ca.pem") + " --token-file " + File("admin.token") + " ";
+  auto with = RunTool(GPMAPCTL_BINARY, tls + "--tls-cert " + File("pki/client.pem") +
+                                           " --tls-key " + File("pki/client.key") + " stats");
   EXPECT_EQ(with.exit_code, 0) << with.output;
   auto without = RunTool(GPMAPCTL_BINARY, tls + "health");
   EXPECT_EQ(without.exit_code, 3) << without.output;
