@@ -30,6 +30,7 @@ add_library(gpmap_core
   src/map_snapshot.cc
   src/durable_file.cc
   src/multiclass.cc
+  src/one_versus_rest.cc
   src/local_length_scales.cc
   src/non_stationary_kernel.cc
   src/class_layer.cc

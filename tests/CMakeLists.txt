@@ -18,6 +18,14 @@ gpmap_test(committee_test core/committee_test.cc)
 gpmap_test(active_sampling_test core/active_sampling_test.cc)
 gpmap_test(kernel_spec_test core/kernel_spec_test.cc)
 gpmap_test(gpmap_gp_test tools/gpmap_gp_test.cc)
+# Peers in Python: Debian's own interpreter, which has python3-sklearn (a pyenv python3 earlier
+# on PATH does not).
+if(EXISTS /usr/bin/python3)
+  add_test(NAME MulticlassPeerTest.ReidsGpAndOneVersusRestAgainstScikitLearn
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/peers/multiclass_against_scikit_learn.py
+                   $<TARGET_FILE:gpmap-gp>)
+  set_tests_properties(MulticlassPeerTest.ReidsGpAndOneVersusRestAgainstScikitLearn PROPERTIES TIMEOUT 600)
+endif()
 target_compile_definitions(gpmap_gp_test PRIVATE GPMAP_GP_BINARY="$<TARGET_FILE:gpmap-gp>")
 add_dependencies(gpmap_gp_test gpmap-gp)
 gpmap_test(gpmap_demo_test tools/gpmap_demo_test.cc)

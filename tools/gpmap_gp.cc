@@ -3,6 +3,7 @@
 //   gpmap-gp regress  --kernel SPEC --noise S2 --train FILE --test FILE --out FILE [options]
 //   gpmap-gp classify --kernel SPEC --noise S2 --train FILE --test FILE --out FILE [options]
 //   gpmap-gp multiclass --kernel SPEC --train FILE --test FILE --out FILE [--optimize lml]
+//                       [--calibration loo|none]
 //
 // Writes one CSV row per test row ("mean,variance" for regress; "mean,variance,p" for classify;
 // "label,p_0,...,p_{C-1}" for multiclass, whose training targets are integer classes 0..C-1)
@@ -24,6 +25,7 @@
 #include "gpmap/learning.h"
 #include "gpmap/multiclass.h"
 #include "gpmap/observation_csv.h"
+#include "gpmap/one_versus_rest.h"
 #include "gpmap/probabilistic_least_squares.h"
 
 namespace {
@@ -42,6 +44,9 @@ struct Settings {
   int restarts = 0;
   // classify
   std::string method = "plsc";  // plsc | laplace
+  // multiclass
+  std::string calibration = "loo";  // loo | none
+  std::string multiclass_method = "reid";  // reid | one-vs-rest
   std::string likelihood = "probit";
   double alpha = 1.0, beta = 0.0;
 };
@@ -177,6 +182,58 @@ std::string LoadInputs(const Settings& settings, Inputs* inputs) {
   return "";
 }
 
+bool WriteClassRows(const std::string& path, const gpmap::MulticlassPrediction& prediction) {
+  std::ofstream out(path);
+  if (!out) return false;
+  out << std::setprecision(12);
+  for (size_t q = 0; q < prediction.label.size(); ++q) {
+    out << prediction.label[q];
+    for (Eigen::Index c = 0; c < prediction.probability.rows(); ++c) {
+      out << "," << prediction.probability(c, static_cast<Eigen::Index>(q));
+    }
+    out << "\n";
+  }
+  return static_cast<bool>(out);
+}
+
+// C binary Laplace classifiers (logistic), class against the rest, each learning its own kernel
+// parameters by the Laplace evidence with a derivative-free search (--optimizer, default
+// neldermead here).
+int RunOneVersusRest(const Settings& settings, const gpmap::Kernel& kernel, const Eigen::MatrixXd& train_points,
+                     const std::vector<int>& labels, int classes, const Eigen::MatrixXd& test_points) {
+  auto classifier = gpmap::OneVersusRestClassifier::Create(kernel, classes);
+  if (!classifier.ok()) return Fail(kExitBadInput, std::string(classifier.status().message()));
+  if (absl::Status status = classifier->Fit(train_points, labels); !status.ok()) {
+    return Fail(kExitFailure, std::string(status.message()));
+  }
+  std::ostringstream json;
+  json << "{\"command\":\"multiclass\",\"method\":\"one-vs-rest\",\"dimension\":" << train_points.rows()
+       << ",\"train\":" << train_points.cols() << ",\"test\":" << test_points.cols() << ",\"classes\":" << classes;
+  if (settings.optimize == "lml") {
+    Settings search = settings;
+    if (search.optimizer == "lbfgs") search.optimizer = "neldermead";
+    std::string error;
+    gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(search, classifier->hyperparameters(), 0, &error);
+    if (!error.empty()) return Fail(kExitBadInput, error);
+    absl::StatusOr<std::vector<gpmap::OptimizerSummary>> summaries = classifier->LearnHyperparameters(optimizer);
+    if (!summaries.ok()) return Fail(kExitBadInput, std::string(summaries.status().message()));
+    json << ",\"optimizer\":[";
+    const std::vector<std::string> names = kernel.ParameterNames();
+    for (size_t c = 0; c < summaries->size(); ++c) json << (c ? "," : "") << SummaryJson((*summaries)[c], names);
+    json << "]";
+  } else if (settings.optimize != "none") {
+    return Fail(kExitBadInput, "multiclass: --optimize must be none or lml");
+  }
+  absl::StatusOr<gpmap::MulticlassPrediction> prediction = classifier->Predict(test_points);
+  if (!prediction.ok()) return Fail(kExitFailure, "prediction failed");
+  if (!WriteClassRows(settings.out, *prediction)) return Fail(kExitBadInput, "cannot write " + settings.out);
+  json << ",\"log_marginal_likelihood\":" << JsonNumber(classifier->ApproximateLogMarginalLikelihood())
+       << ",\"hyperparameters\":" << ParametersJson(classifier->HyperparameterNames(), classifier->hyperparameters())
+       << "}";
+  std::cout << json.str() << std::endl;
+  return 0;
+}
+
 // Reid's multi-class GP (thesis 2.7.1): one kernel structure, its parameters learned per class.
 int RunMulticlass(const Settings& settings) {
   Inputs inputs;
@@ -209,7 +266,19 @@ int RunMulticlass(const Settings& settings) {
     classes = std::max(classes, labels[i] + 1);
   }
   if (classes < 2) return Fail(kExitBadInput, settings.train + ": multiclass needs at least two classes");
-  auto gp = gpmap::MulticlassGaussianProcess::Create(*kernel, classes);
+  if (settings.multiclass_method == "one-vs-rest") {
+    return RunOneVersusRest(settings, *kernel, train_points, labels, classes, test_points);
+  }
+  if (settings.multiclass_method != "reid") {
+    return Fail(kExitBadInput, "multiclass: --method must be reid or one-vs-rest");
+  }
+  gpmap::MulticlassCalibration calibration = gpmap::MulticlassCalibration::kLeaveOneOut;
+  if (settings.calibration == "none") {
+    calibration = gpmap::MulticlassCalibration::kNone;
+  } else if (settings.calibration != "loo") {
+    return Fail(kExitBadInput, "multiclass: --calibration must be loo or none");
+  }
+  auto gp = gpmap::MulticlassGaussianProcess::Create(*kernel, classes, calibration);
   if (!gp.ok()) return Fail(kExitBadInput, std::string(gp.status().message()));
   if (absl::Status status = gp->Fit(train_points, labels); !status.ok()) {
     return Fail(kExitFailure, std::string(status.message()));
@@ -221,28 +290,22 @@ int RunMulticlass(const Settings& settings) {
     std::string error;
     gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(settings, gp->hyperparameters(), 0, &error);
     if (!error.empty()) return Fail(kExitBadInput, error);
-    gpmap::MulticlassLikelihoodObjective objective(&*gp);
-    const gpmap::OptimizerSummary summary = gpmap::Minimize(objective, gp->hyperparameters(), optimizer);
-    if (summary.x.size() != gp->num_hyperparameters() || !gp->SetHyperparameters(summary.x).ok()) {
-      return Fail(kExitFailure, "optimisation failed: " + summary.termination);
+    absl::StatusOr<gpmap::OptimizerSummary> summary = gpmap::LearnHyperparameters(&*gp, optimizer);
+    if (!summary.ok() || summary->x.size() != gp->num_hyperparameters()) {
+      return Fail(kExitFailure, "optimisation failed: " +
+                                    (summary.ok() ? summary->termination : std::string(summary.status().message())));
     }
-    json << ",\"optimizer\":" << SummaryJson(summary, gp->HyperparameterNames());
+    json << ",\"optimizer\":" << SummaryJson(*summary, gp->HyperparameterNames());
   } else if (settings.optimize != "none") {
     return Fail(kExitBadInput, "multiclass: --optimize must be none or lml (eq 2.80)");
   }
   auto likelihood = gp->LogMarginalLikelihood();
   auto prediction = gp->Predict(test_points);
   if (!likelihood.ok() || !prediction.ok()) return Fail(kExitFailure, "prediction failed");
-  std::ofstream out(settings.out);
-  if (!out) return Fail(kExitBadInput, "cannot write " + settings.out);
-  out << std::setprecision(12);
-  for (int q = 0; q < test.size(); ++q) {
-    out << prediction->label[q];
-    for (int c = 0; c < classes; ++c) out << "," << prediction->probability(c, q);
-    out << "\n";
-  }
-  if (!out) return Fail(kExitBadInput, "cannot write " + settings.out);
+  if (!WriteClassRows(settings.out, *prediction)) return Fail(kExitBadInput, "cannot write " + settings.out);
   json << ",\"log_marginal_likelihood\":" << JsonNumber(*likelihood)
+       << ",\"calibration\":" << JsonString(settings.calibration)
+       << ",\"softmax_scale\":" << JsonNumber(gp->softmax_scale())
        << ",\"hyperparameters\":" << ParametersJson(gp->HyperparameterNames(), gp->hyperparameters()) << "}";
   std::cout << json.str() << std::endl;
   return 0;
@@ -465,6 +528,15 @@ int main(int argc, char** argv) {
   CLI::App* multiclass = app.add_subcommand(
       "multiclass", "Reid's multi-class GP (thesis 2.7.1), integer classes: writes label,p_0,...,p_{C-1}");
   add_common(multiclass);
+  multiclass
+      ->add_option("--method", settings.multiclass_method,
+                   "reid: Reid's multi-class GP (default); one-vs-rest: C binary Laplace classifiers")
+      ->check(CLI::IsMember({"reid", "one-vs-rest"}));
+  multiclass
+      ->add_option("--calibration", settings.calibration,
+                   "loo: softmax temperature by the leave-one-out log-likelihood (default); none: "
+                   "eq 2.78 as the thesis writes it")
+      ->check(CLI::IsMember({"loo", "none"}));
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -9,21 +9,24 @@
 
 namespace gpmap {
 
-MulticlassGaussianProcess::MulticlassGaussianProcess(std::unique_ptr<Kernel> prototype, int num_classes)
-    : prototype_(std::move(prototype)), num_classes_(num_classes) {
+MulticlassGaussianProcess::MulticlassGaussianProcess(std::unique_ptr<Kernel> prototype, int num_classes,
+                                                     MulticlassCalibration calibration)
+    : prototype_(std::move(prototype)), num_classes_(num_classes), calibration_(calibration) {
   class_parameters_ = prototype_->GetParameters().replicate(1, num_classes_);
   RebuildPairKernels();
 }
 
-absl::StatusOr<MulticlassGaussianProcess> MulticlassGaussianProcess::Create(const Kernel& prototype,
-                                                                            int num_classes) {
+absl::StatusOr<MulticlassGaussianProcess> MulticlassGaussianProcess::Create(
+    const Kernel& prototype, int num_classes, MulticlassCalibration calibration) {
   if (num_classes < 2) return absl::InvalidArgumentError("a multi-class GP needs at least 2 classes");
-  return MulticlassGaussianProcess(prototype.Clone(), num_classes);
+  return MulticlassGaussianProcess(prototype.Clone(), num_classes, calibration);
 }
 
 MulticlassGaussianProcess::MulticlassGaussianProcess(const MulticlassGaussianProcess& other)
     : prototype_(other.prototype_->Clone()),
       num_classes_(other.num_classes_),
+      calibration_(other.calibration_),
+      softmax_scale_(other.softmax_scale_),
       class_parameters_(other.class_parameters_),
       inputs_(other.inputs_),
       labels_(other.labels_),
@@ -137,7 +140,75 @@ absl::Status MulticlassGaussianProcess::Refit() {
     return absl::FailedPreconditionError("the multi-class covariance is not positive definite");
   }
   alpha_ = factor_->solve(targets_);
+  softmax_scale_ = calibration_ == MulticlassCalibration::kLeaveOneOut ? FitSoftmaxScale() : 1.0;
   return absl::OkStatus();
+}
+
+absl::StatusOr<Eigen::MatrixXd> MulticlassGaussianProcess::LeaveOneOutLatent() const {
+  if (!fitted_) return absl::FailedPreconditionError("Fit() first");
+  // [K^-1]_ii = sum_k (L^-1)_ki^2 with K = L L^T.
+  const int n = num_observations();
+  const Eigen::MatrixXd inverse_factor =
+      factor_->matrixL().solve(Eigen::MatrixXd::Identity(n, n));
+  const Eigen::VectorXd inverse_diagonal = inverse_factor.colwise().squaredNorm().transpose();
+  return targets_ - (alpha_.array().colwise() / inverse_diagonal.array()).matrix();
+}
+
+double MulticlassGaussianProcess::FitSoftmaxScale() const {
+  const Eigen::MatrixXd latent = *LeaveOneOutLatent();
+  const int n = num_observations();
+  const int classes = num_classes_;
+  // Smoothed targets t_ic = (n [y_i = c] + 1 / C) / (n + 1): one pseudo-observation spread over
+  // the classes. The cost -sum_i sum_c t_ic log softmax(s z_i)_c is convex in s with derivative
+  // sum_i (E_softmax[z_i] - sum_c t_ic z_ic): a bisection on its sign finds the minimum.
+  const double own = n / (n + 1.0), spread = 1.0 / ((n + 1.0) * classes);
+  Eigen::VectorXd target_mean(n);
+  for (int i = 0; i < n; ++i) target_mean[i] = own * latent(i, labels_[i]) + spread * latent.row(i).sum();
+  auto slope = [&](double s) {
+    double total = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::ArrayXd z = latent.row(i).transpose().array();
+      const Eigen::ArrayXd weight = (s * (z - z.maxCoeff())).exp();
+      total += (weight * z).sum() / weight.sum() - target_mean[i];
+    }
+    return total;
+  };
+  if (slope(0.0) >= 0.0) return 0.0;  // the LOO latents carry no information: uniform
+  double low = 0.0, high = 1.0;
+  while (slope(high) < 0.0 && high < 1e6) {
+    low = high;
+    high *= 2.0;
+  }
+  for (int iteration = 0; iteration < 60 && high - low > 1e-9 * high; ++iteration) {
+    const double middle = 0.5 * (low + high);
+    (slope(middle) < 0.0 ? low : high) = middle;
+  }
+  return 0.5 * (low + high);
+}
+
+absl::StatusOr<Eigen::VectorXd> MulticlassGaussianProcess::LengthScaleFloor() const {
+  if (!fitted_) return absl::FailedPreconditionError("Fit() first");
+  const int n = num_observations();
+  std::vector<double> nearest(static_cast<size_t>(n), std::numeric_limits<double>::infinity());
+  tbb::parallel_for(0, n, [&](int i) {
+    for (int j = 0; j < n; ++j) {
+      if (j != i) nearest[i] = std::min(nearest[i], (inputs_.col(i) - inputs_.col(j)).squaredNorm());
+    }
+  });
+  Eigen::VectorXd floor = Eigen::VectorXd::Constant(num_hyperparameters(), -std::numeric_limits<double>::infinity());
+  if (n < 2) return floor;
+  std::nth_element(nearest.begin(), nearest.begin() + n / 2, nearest.end());
+  const double spacing = std::sqrt(nearest[n / 2]);
+  if (!(spacing > 0.0) || !std::isfinite(spacing)) return floor;
+  const std::vector<std::string> names = prototype_->ParameterNames();
+  const int p = parameters_per_class();
+  for (int k = 0; k < p; ++k) {
+    const std::string& name = names[k];
+    const std::string leaf = name.substr(name.rfind('.') == std::string::npos ? 0 : name.rfind('.') + 1);
+    if (leaf != "ell" && leaf.rfind("ell[", 0) != 0) continue;
+    for (int c = 0; c < num_classes_; ++c) floor[c * p + k] = std::log(spacing);
+  }
+  return floor;
 }
 
 absl::StatusOr<MulticlassPrediction> MulticlassGaussianProcess::Predict(const Eigen::MatrixXd& points) const {
@@ -163,7 +234,7 @@ absl::StatusOr<MulticlassPrediction> MulticlassGaussianProcess::Predict(const Ei
   for (int q = 0; q < m; ++q) {
     Eigen::Index best = 0;
     const double top = out.latent.col(q).maxCoeff(&best);
-    out.probability.col(q) = (out.latent.col(q).array() - top).exp();
+    out.probability.col(q) = (softmax_scale_ * (out.latent.col(q).array() - top)).exp();
     out.probability.col(q) /= out.probability.col(q).sum();
     out.label[q] = static_cast<int>(best);
   }
@@ -213,6 +284,31 @@ double MulticlassLikelihoodObjective::Evaluate(const Eigen::VectorXd& x, Eigen::
   if (!value.ok()) return std::numeric_limits<double>::quiet_NaN();
   if (gradient) *gradient = -*gradient;
   return -*value;
+}
+
+absl::StatusOr<OptimizerSummary> LearnHyperparameters(MulticlassGaussianProcess* gp,
+                                                      OptimizerOptions options, Objective* objective) {
+  absl::StatusOr<Eigen::VectorXd> floor = gp->LengthScaleFloor();
+  if (!floor.ok()) return floor.status();
+  const Eigen::VectorXd start = gp->hyperparameters();
+  if (options.lower_bounds.size() == 0) {
+    options.lower_bounds = *floor;
+  } else if (options.lower_bounds.size() == floor->size()) {
+    options.lower_bounds = options.lower_bounds.cwiseMax(*floor);
+  }
+  if (options.upper_bounds.size() == options.lower_bounds.size()) {
+    options.upper_bounds = options.upper_bounds.cwiseMax(options.lower_bounds);
+  }
+  MulticlassLikelihoodObjective likelihood(gp);
+  OptimizerSummary summary =
+      Minimize(objective != nullptr ? *objective : likelihood, start.cwiseMax(options.lower_bounds), options);
+  const Eigen::VectorXd result = summary.x.size() == start.size() ? summary.x : start;
+  if (absl::Status status = gp->SetHyperparameters(result); !status.ok()) {
+    summary.success = false;
+    summary.termination = "the learned hyperparameters cannot be fitted: " + std::string(status.message());
+    if (!gp->SetHyperparameters(start).ok()) return status;
+  }
+  return summary;
 }
 
 }  // namespace gpmap

@@ -1213,7 +1213,9 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
       const Eigen::VectorXd start = sample->hyperparameters();
       optimizer.lower_bounds = start.array() - options.log_range;
       optimizer.upper_bounds = start.array() + options.log_range;
-      summary.classes = Minimize(objective, start, optimizer);
+      absl::StatusOr<OptimizerSummary> learned_classes = LearnHyperparameters(&*sample, optimizer, &objective);
+      if (!learned_classes.ok()) return learned_classes.status();
+      summary.classes = *std::move(learned_classes);
       if (objective.cancelled()) return cancelled;
       if (summary.classes.x.size() == start.size()) {
         if (absl::Status status = class_layer_->SetHyperparameters(summary.classes.x); !status.ok()) return status;

@@ -309,7 +309,8 @@ OptimizerSummary Minimize(Objective& objective, const Eigen::VectorXd& start,
   for (int restart = 0; restart < options.restarts; ++restart) {
     Eigen::VectorXd from(start.size());
     for (int i = 0; i < from.size(); ++i) {
-      if (options.lower_bounds.size() && options.upper_bounds.size()) {
+      if (options.lower_bounds.size() && options.upper_bounds.size() &&
+          std::isfinite(options.lower_bounds[i]) && std::isfinite(options.upper_bounds[i])) {
         from[i] = std::uniform_real_distribution<double>(options.lower_bounds[i],
                                                          options.upper_bounds[i])(random);
       } else {

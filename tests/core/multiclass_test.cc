@@ -5,12 +5,15 @@
 
 #include <array>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
 #include "gpmap/kernel.h"
+#include "gpmap/laplace_classifier.h"
+#include "gpmap/one_versus_rest.h"
 #include "gpmap/optimizer.h"
 
 namespace gpmap {
@@ -232,6 +235,163 @@ TEST(MulticlassTest, RingsAndCirclesOfSection512) {
   EXPECT_GT(by_hand[0], 0.9);
   EXPECT_GT(by_hand[1], 0.95);
   EXPECT_GT(by_hand[2], 0.95);
+}
+
+// The leave-one-out latent values against a brute-force refit on the other n - 1 points, with
+// the matrix of eq 2.75 (its diagonal included) restricted to them.
+TEST(MulticlassTest, LeaveOneOutLatentEqualsTheRefitWithoutThePoint) {
+  MulticlassGaussianProcess gp = ThreeClassGp({0.7, 1.3, 0.4});
+  const Labelled data = Sample(25, 3.0, 9, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
+  ASSERT_TRUE(gp.Fit(data.points, data.labels).ok());
+  absl::StatusOr<Eigen::MatrixXd> latent = gp.LeaveOneOutLatent();
+  ASSERT_TRUE(latent.ok());
+  const Eigen::MatrixXd& k = gp.covariance();
+  const int n = static_cast<int>(k.rows());
+  for (int left_out = 0; left_out < n; ++left_out) {
+    std::vector<int> kept;
+    for (int i = 0; i < n; ++i) {
+      if (i != left_out) kept.push_back(i);
+    }
+    Eigen::MatrixXd k_kept(n - 1, n - 1);
+    Eigen::VectorXd k_cross(n - 1);
+    for (int a = 0; a < n - 1; ++a) {
+      k_cross[a] = k(left_out, kept[a]);
+      for (int b = 0; b < n - 1; ++b) k_kept(a, b) = k(kept[a], kept[b]);
+    }
+    for (int c = 0; c < 3; ++c) {
+      Eigen::VectorXd targets(n - 1);
+      for (int a = 0; a < n - 1; ++a) targets[a] = gp.sorted_labels()[kept[a]] == c ? 1.0 : -1.0;
+      const double expected = k_cross.dot(k_kept.llt().solve(targets));
+      EXPECT_NEAR((*latent)(left_out, c), expected, 1e-9) << left_out << " " << c;
+    }
+  }
+}
+
+// The temperature minimises the smoothed leave-one-out cost (checked on both sides), leaves
+// every label of eq 2.78 as it was, and makes the probabilities the softmax of s x the latents;
+// kNone is eq 2.78 itself.
+TEST(MulticlassTest, SoftmaxTemperatureMinimisesTheLeaveOneOutCostAndKeepsTheLabels) {
+  const Labelled data = Sample(120, 4.0, 10, [](double x, double y) { return static_cast<int>(x + 0.5 * y) % 3; });
+  const Labelled test = Sample(300, 4.0, 11, [](double, double) { return 0; });
+  auto plain = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 1.0, 0.6), 3, MulticlassCalibration::kNone);
+  auto calibrated = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 1.0, 0.6), 3);
+  ASSERT_TRUE(plain.ok() && calibrated.ok());
+  ASSERT_TRUE(plain->Fit(data.points, data.labels).ok());
+  ASSERT_TRUE(calibrated->Fit(data.points, data.labels).ok());
+  EXPECT_EQ(plain->softmax_scale(), 1.0);
+  const double s = calibrated->softmax_scale();
+  EXPECT_GT(s, 1.5);  // the latents of +-1 targets through eq 2.76's K are small
+
+  const Eigen::MatrixXd latent = *calibrated->LeaveOneOutLatent();
+  const int n = static_cast<int>(latent.rows());
+  auto cost = [&](double scale) {
+    double total = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::ArrayXd z = scale * latent.row(i).transpose().array();
+      const Eigen::ArrayXd log_p = z - (z.maxCoeff() + std::log((z - z.maxCoeff()).exp().sum()));
+      for (int c = 0; c < 3; ++c) {
+        const double target = ((calibrated->sorted_labels()[i] == c ? n : 0) + 1.0 / 3.0) / (n + 1.0);
+        total -= target * log_p[c];
+      }
+    }
+    return total;
+  };
+  EXPECT_LT(cost(s), cost(s * 1.01));
+  EXPECT_LT(cost(s), cost(s / 1.01));
+
+  auto p_plain = plain->Predict(test.points);
+  auto p_calibrated = calibrated->Predict(test.points);
+  ASSERT_TRUE(p_plain.ok() && p_calibrated.ok());
+  EXPECT_EQ(p_plain->label, p_calibrated->label);
+  EXPECT_LT((p_plain->latent - p_calibrated->latent).cwiseAbs().maxCoeff(), 1e-12);
+  for (int q = 0; q < 300; ++q) {
+    const Eigen::ArrayXd f = p_plain->latent.col(q).array();
+    const Eigen::ArrayXd eq278 = f.exp() / f.exp().sum();
+    const Eigen::ArrayXd tempered = (s * f).exp() / (s * f).exp().sum();
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_NEAR(p_plain->probability(c, q), eq278[c], 1e-12);
+      EXPECT_NEAR(p_calibrated->probability(c, q), tempered[c], 1e-12);
+    }
+  }
+}
+
+// The floor is log(median nearest-neighbour distance) on the length scales only: on a
+// square lattice of spacing 0.2 every point's nearest neighbour is 0.2 away.
+TEST(MulticlassTest, LengthScaleFloorIsTheMedianSpacingOnLengthScalesOnly) {
+  Eigen::MatrixXd points(2, 36);
+  std::vector<int> labels;
+  for (int i = 0; i < 36; ++i) {
+    points.col(i) << 0.2 * (i % 6), 0.2 * (i / 6);
+    labels.push_back(i % 3);
+  }
+  MulticlassGaussianProcess gp = ThreeClassGp({1.0, 1.0, 1.0});
+  EXPECT_EQ(gp.LengthScaleFloor().status().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(gp.Fit(points, labels).ok());
+  absl::StatusOr<Eigen::VectorXd> floor = gp.LengthScaleFloor();
+  ASSERT_TRUE(floor.ok());
+  ASSERT_EQ(floor->size(), 6);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_EQ((*floor)[2 * c], -std::numeric_limits<double>::infinity());  // sf2
+    EXPECT_NEAR((*floor)[2 * c + 1], std::log(0.2), 1e-12);                 // ell
+  }
+}
+
+// One class whose points are far apart from each other and interleaved with the rest: eq 2.80
+// alone would shrink its length scale towards the bound; learning keeps it at or above the
+// floor, from any start, and the result is at least as good under eq 2.80 as the start.
+TEST(MulticlassTest, LearningKeepsLengthScalesAtOrAboveTheFloor) {
+  const Labelled data = Sample(150, 5.0, 12, [](double x, double y) {
+    return std::fmod(std::hypot(x, y), 1.0) < 0.3 ? 1 : (x < 2.5 ? 0 : 2);
+  });
+  MulticlassGaussianProcess gp = ThreeClassGp({0.01, 1.0, 1.0});
+  ASSERT_TRUE(gp.Fit(data.points, data.labels).ok());
+  const Eigen::VectorXd floor = *gp.LengthScaleFloor();
+  OptimizerOptions options;
+  options.max_evaluations = 100;
+  options.lower_bounds = gp.hyperparameters().array() - 7.0;
+  options.upper_bounds = gp.hyperparameters().array() + 7.0;
+  absl::StatusOr<OptimizerSummary> summary = LearnHyperparameters(&gp, options);
+  ASSERT_TRUE(summary.ok());
+  const Eigen::VectorXd learned = gp.hyperparameters();
+  EXPECT_EQ(learned, summary->x);
+  for (int k = 0; k < 6; ++k) EXPECT_GE(learned[k], floor[k] - 1e-12) << k;
+  EXPECT_GT(std::exp(learned[1]), 0.01);  // the start was below the floor
+  EXPECT_LE(summary->final_cost, summary->initial_cost);
+}
+
+// One-vs-rest: each class's probability is its binary Laplace classifier's, normalised; the
+// label is the most probable class.
+TEST(MulticlassTest, OneVersusRestNormalisesTheBinaryLaplaceProbabilities) {
+  const Labelled data = Sample(60, 3.0, 13, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
+  const Labelled test = Sample(50, 3.0, 14, [](double, double) { return 0; });
+  auto kernel = MakeSquaredExponential(2, 1.0, 0.8);
+  auto classifier = OneVersusRestClassifier::Create(*kernel, 3);
+  ASSERT_TRUE(classifier.ok());
+  EXPECT_EQ(classifier->Predict(test.points).status().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(classifier->Fit(data.points, data.labels).ok());
+  auto prediction = classifier->Predict(test.points);
+  ASSERT_TRUE(prediction.ok());
+  Observations queries(2);
+  for (int q = 0; q < 50; ++q) queries.AddPoint(test.points.col(q).data(), 0.0);
+  Eigen::MatrixXd binary(3, 50);
+  LaplaceOptions logistic;
+  logistic.likelihood = Likelihood::kLogistic;
+  for (int c = 0; c < 3; ++c) {
+    Observations one_class(2);
+    for (int i = 0; i < 60; ++i) one_class.AddPoint(data.points.col(i).data(), data.labels[i] == c ? 1.0 : -1.0);
+    LaplaceClassifier laplace(kernel->Clone(), logistic);
+    ASSERT_TRUE(laplace.Fit(one_class).ok());
+    binary.row(c) = laplace.Probability(queries).transpose();
+  }
+  for (int q = 0; q < 50; ++q) {
+    const Eigen::VectorXd expected = binary.col(q) / binary.col(q).sum();
+    EXPECT_LT((prediction->probability.col(q) - expected).cwiseAbs().maxCoeff(), 1e-12) << q;
+    Eigen::Index best = 0;
+    expected.maxCoeff(&best);
+    EXPECT_EQ(prediction->label[q], best);
+  }
+  // A gradient-based search is refused: the Laplace evidence has no gradient here.
+  EXPECT_EQ(classifier->LearnHyperparameters(OptimizerOptions{}).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

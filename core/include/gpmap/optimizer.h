@@ -79,7 +79,7 @@ struct OptimizerOptions {
   int max_evaluations = 500;
   double relative_tolerance = 1e-8;
   // Extra local runs from random starts (uniform within the bounds, or the start point plus
-  // N(0, 1) per coordinate when unbounded); the best result is kept.
+  // N(0, 1) per coordinate that is unbounded on either side); the best result is kept.
   int restarts = 0;
   std::uint64_t seed = 1;
   AnnealingOptions annealing;
