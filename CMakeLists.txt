@@ -22,7 +22,7 @@ option(GPMAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitize
 option(GPMAP_NATIVE "Optimise for this machine's CPU (-march=native); turn off for portable binaries" ON)
 option(GPMAP_FUZZ "Build the fuzz targets with libFuzzer (clang; fuzz/README.md)" OFF)
 
-# Release with assertions: the test build keeps every check (DESIGN.md: programmer errors are
+# Release with assertions: the test build keeps every check (docs/conventions.md: programmer errors are
 # checks). Benchmarks quoted in tests/bench/README.md are measured with -DGPMAP_ASSERTIONS=OFF.
 if(GPMAP_ASSERTIONS)
   foreach(flags CMAKE_CXX_FLAGS_RELEASE CMAKE_CXX_FLAGS_RELWITHDEBINFO)

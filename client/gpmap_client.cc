@@ -23,7 +23,8 @@ bool Retryable(grpc::StatusCode code) {
 
 std::chrono::system_clock::time_point DeadlineIn(double seconds) {
   return std::chrono::system_clock::now() +
-         std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::duration<double>(seconds));
+         std::chrono::duration_cast<std::chrono::system_clock::duration>(
+             std::chrono::duration<double>(seconds));
 }
 
 // Exponential backoff with jitter in [delay/2, delay].
@@ -54,36 +55,44 @@ namespace {
 
 // gRPC's own reconnect backoff (1 s, growing to 120 s) would outlast our retries after a
 // restart; keep it in step with them.
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const ClientOptions& options) {
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
+                                           const ClientOptions& options) {
   grpc::ChannelArguments arguments;
   const int initial = static_cast<int>(1000 * options.initial_backoff_seconds);
   arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, std::max(initial, 20));
   arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS,
                    std::max(static_cast<int>(1000 * options.max_backoff_seconds), 100));
   return grpc::CreateCustomChannel(
-      address, options.credentials ? options.credentials : grpc::InsecureChannelCredentials(), arguments);
+      address, options.credentials ? options.credentials : grpc::InsecureChannelCredentials(),
+      arguments);
 }
 
 }  // namespace
 
-absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(const TlsFiles& files) {
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(
+    const TlsFiles& files) {
   if (files.cert_file.empty() != files.key_file.empty()) {
-    return absl::InvalidArgumentError("a client certificate needs its key (and the key its certificate)");
+    return absl::InvalidArgumentError(
+        "a client certificate needs its key (and the key its certificate)");
   }
   grpc::SslCredentialsOptions options;
   auto read = [](const std::string& path, std::string* out) -> absl::Status {
     absl::StatusOr<std::string> text = ReadFile(path);
-    if (!text.ok() || text->empty()) return absl::InvalidArgumentError("cannot read the PEM file " + path);
+    if (!text.ok() || text->empty())
+      return absl::InvalidArgumentError("cannot read the PEM file " + path);
     *out = std::move(*text);
     return absl::OkStatus();
   };
   // Without a CA file, gRPC verifies against the system's roots.
   if (!files.ca_file.empty()) {
-    if (absl::Status status = read(files.ca_file, &options.pem_root_certs); !status.ok()) return status;
+    if (absl::Status status = read(files.ca_file, &options.pem_root_certs); !status.ok())
+      return status;
   }
   if (!files.cert_file.empty()) {
-    if (absl::Status status = read(files.cert_file, &options.pem_cert_chain); !status.ok()) return status;
-    if (absl::Status status = read(files.key_file, &options.pem_private_key); !status.ok()) return status;
+    if (absl::Status status = read(files.cert_file, &options.pem_cert_chain); !status.ok())
+      return status;
+    if (absl::Status status = read(files.key_file, &options.pem_private_key); !status.ok())
+      return status;
   }
   return grpc::SslCredentials(options);
 }
@@ -132,9 +141,9 @@ absl::StatusOr<bool> MapClient::Health(const std::string& service) {
   grpc::health::v1::HealthCheckRequest request;
   request.set_service(service);
   grpc::health::v1::HealthCheckResponse response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    return health->Check(context, request, &response);
-  });
+  absl::Status status = WithRetries(
+      true, options_.deadline_seconds,
+      [&](grpc::ClientContext* context) { return health->Check(context, request, &response); });
   if (!status.ok()) return status;
   return response.status() == grpc::health::v1::HealthCheckResponse::SERVING;
 }
@@ -143,93 +152,104 @@ absl::StatusOr<v1::PushScanResponse> MapClient::PushScan(const v1::LaserScan& sc
   v1::PushScanRequest request;
   *request.mutable_scan() = scan;
   v1::PushScanResponse response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    return stub_->PushScan(context, request, &response);
-  });
+  absl::Status status = WithRetries(
+      true, options_.deadline_seconds,
+      [&](grpc::ClientContext* context) { return stub_->PushScan(context, request, &response); });
   if (!status.ok()) return status;
   return response;
 }
 
-absl::StatusOr<v1::QueryPointsResponse> MapClient::QueryPoints(const v1::QueryPointsRequest& request) {
+absl::StatusOr<v1::QueryPointsResponse> MapClient::QueryPoints(
+    const v1::QueryPointsRequest& request) {
   v1::QueryPointsResponse response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    response.Clear();
-    return stub_->QueryPoints(context, request, &response);
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        response.Clear();
+        return stub_->QueryPoints(context, request, &response);
+      });
   if (!status.ok()) return status;
   return response;
 }
 
 absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
   Grid grid;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    grid = Grid{};
-    grid.spec = request.grid();
-    const size_t cells = static_cast<size_t>(request.grid().width()) * request.grid().height();
-    grid.probability.reserve(std::min<size_t>(cells, size_t{1} << 24));  // the server checks the size
-    auto reader = stub_->QueryGrid(context, request);
-    v1::GridChunk chunk;
-    std::uint32_t next_row = 0;
-    while (reader->Read(&chunk)) {
-      if (chunk.first_row() != next_row) {
-        context->TryCancel();
-        reader->Finish();
-        return grpc::Status(grpc::StatusCode::DATA_LOSS, "grid chunks out of order");
-      }
-      next_row += chunk.rows();
-      grid.probability.insert(grid.probability.end(), chunk.probability().begin(), chunk.probability().end());
-      grid.mean.insert(grid.mean.end(), chunk.mean().begin(), chunk.mean().end());
-      grid.variance.insert(grid.variance.end(), chunk.variance().begin(), chunk.variance().end());
-      for (int c : chunk.classes()) grid.classes.push_back(static_cast<v1::OccupancyClass>(c));
-    }
-    grpc::Status finished = reader->Finish();
-    if (finished.ok() && grid.probability.size() != cells) {
-      return grpc::Status(grpc::StatusCode::DATA_LOSS, "grid stream ended early");
-    }
-    return finished;
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        grid = Grid{};
+        grid.spec = request.grid();
+        const size_t cells = static_cast<size_t>(request.grid().width()) * request.grid().height();
+        grid.probability.reserve(
+            std::min<size_t>(cells, size_t{1} << 24));  // the server checks the size
+        auto reader = stub_->QueryGrid(context, request);
+        v1::GridChunk chunk;
+        std::uint32_t next_row = 0;
+        while (reader->Read(&chunk)) {
+          if (chunk.first_row() != next_row) {
+            context->TryCancel();
+            reader->Finish();
+            return grpc::Status(grpc::StatusCode::DATA_LOSS, "grid chunks out of order");
+          }
+          next_row += chunk.rows();
+          grid.probability.insert(grid.probability.end(), chunk.probability().begin(),
+                                  chunk.probability().end());
+          grid.mean.insert(grid.mean.end(), chunk.mean().begin(), chunk.mean().end());
+          grid.variance.insert(grid.variance.end(), chunk.variance().begin(),
+                               chunk.variance().end());
+          for (int c : chunk.classes()) grid.classes.push_back(static_cast<v1::OccupancyClass>(c));
+        }
+        grpc::Status finished = reader->Finish();
+        if (finished.ok() && grid.probability.size() != cells) {
+          return grpc::Status(grpc::StatusCode::DATA_LOSS, "grid stream ended early");
+        }
+        return finished;
+      });
   if (!status.ok()) return status;
   return grid;
 }
 
 absl::StatusOr<v1::GetBoundsResponse> MapClient::GetBounds() {
   v1::GetBoundsResponse response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    return stub_->GetBounds(context, v1::GetBoundsRequest{}, &response);
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        return stub_->GetBounds(context, v1::GetBoundsRequest{}, &response);
+      });
   if (!status.ok()) return status;
   return response;
 }
 
 absl::StatusOr<v1::ListSubmapsResponse> MapClient::ListSubmaps() {
   v1::ListSubmapsResponse response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    response.Clear();
-    return stub_->ListSubmaps(context, v1::ListSubmapsRequest{}, &response);
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        response.Clear();
+        return stub_->ListSubmaps(context, v1::ListSubmapsRequest{}, &response);
+      });
   if (!status.ok()) return status;
   return response;
 }
 
-absl::StatusOr<v1::TrainingStatus> MapClient::StartTraining(const v1::StartTrainingRequest& request) {
+absl::StatusOr<v1::TrainingStatus> MapClient::StartTraining(
+    const v1::StartTrainingRequest& request) {
   v1::StartTrainingResponse response;
-  absl::Status status = WithRetries(false, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    return stub_->StartTraining(context, request, &response);
-  });
+  absl::Status status =
+      WithRetries(false, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        return stub_->StartTraining(context, request, &response);
+      });
   if (!status.ok()) return status;
   return response.status();
 }
 
-absl::StatusOr<v1::TrainingStatus> MapClient::GetTraining(std::uint64_t training_id, double wait_seconds) {
+absl::StatusOr<v1::TrainingStatus> MapClient::GetTraining(std::uint64_t training_id,
+                                                          double wait_seconds) {
   v1::GetTrainingRequest request;
   request.set_training_id(training_id);
   request.set_wait_seconds(wait_seconds);
   v1::TrainingStatus response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds + wait_seconds, [&](grpc::ClientContext* context) {
-        response.Clear();
-        return stub_->GetTraining(context, request, &response);
-      });
+  absl::Status status = WithRetries(true, options_.deadline_seconds + wait_seconds,
+                                    [&](grpc::ClientContext* context) {
+                                      response.Clear();
+                                      return stub_->GetTraining(context, request, &response);
+                                    });
   if (!status.ok()) return status;
   return response;
 }
@@ -237,56 +257,65 @@ absl::StatusOr<v1::TrainingStatus> MapClient::GetTraining(std::uint64_t training
 absl::StatusOr<v1::TrainingStatus> MapClient::WaitForTraining(
     std::uint64_t training_id, double timeout_seconds,
     const std::function<void(const v1::TrainingStatus&)>& progress) {
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
   for (;;) {
-    const double left = std::chrono::duration<double>(deadline - std::chrono::steady_clock::now()).count();
-    absl::StatusOr<v1::TrainingStatus> status = GetTraining(training_id, std::clamp(left, 0.0, 1.0));
+    const double left =
+        std::chrono::duration<double>(deadline - std::chrono::steady_clock::now()).count();
+    absl::StatusOr<v1::TrainingStatus> status =
+        GetTraining(training_id, std::clamp(left, 0.0, 1.0));
     if (!status.ok()) return status;
     if (progress) progress(*status);
     if (status->state() != v1::TRAINING_STATE_RUNNING) return status;
     if (left <= 0.0) {
       return absl::DeadlineExceededError("training " + std::to_string(training_id) +
-                                         " still running after " + std::to_string(timeout_seconds) + " s");
+                                         " still running after " + std::to_string(timeout_seconds) +
+                                         " s");
     }
   }
 }
 
 absl::StatusOr<v1::Hyperparameters> MapClient::GetHyperparameters() {
   v1::Hyperparameters response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    response.Clear();
-    return stub_->GetHyperparameters(context, v1::GetHyperparametersRequest{}, &response);
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        response.Clear();
+        return stub_->GetHyperparameters(context, v1::GetHyperparametersRequest{}, &response);
+      });
   if (!status.ok()) return status;
   return response;
 }
 
-absl::StatusOr<v1::Hyperparameters> MapClient::SetHyperparameters(const v1::Hyperparameters& hyperparameters) {
+absl::StatusOr<v1::Hyperparameters> MapClient::SetHyperparameters(
+    const v1::Hyperparameters& hyperparameters) {
   v1::SetHyperparametersRequest request;
   *request.mutable_hyperparameters() = hyperparameters;
   v1::Hyperparameters response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    response.Clear();
-    return stub_->SetHyperparameters(context, request, &response);
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        response.Clear();
+        return stub_->SetHyperparameters(context, request, &response);
+      });
   if (!status.ok()) return status;
   return response;
 }
 
 absl::StatusOr<v1::Stats> MapClient::GetStats() {
   v1::Stats response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    return stub_->GetStats(context, v1::GetStatsRequest{}, &response);
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        return stub_->GetStats(context, v1::GetStatsRequest{}, &response);
+      });
   if (!status.ok()) return status;
   return response;
 }
 
 absl::StatusOr<v1::SnapshotResponse> MapClient::Snapshot() {
   v1::SnapshotResponse response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    return stub_->Snapshot(context, v1::SnapshotRequest{}, &response);
-  });
+  absl::Status status =
+      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+        return stub_->Snapshot(context, v1::SnapshotRequest{}, &response);
+      });
   if (!status.ok()) return status;
   return response;
 }
@@ -301,13 +330,15 @@ absl::Status MapClient::Reset() {
 }
 
 std::unique_ptr<ScanStreamWriter> MapClient::OpenScanStream(ScanStreamOptions options) {
-  return std::unique_ptr<ScanStreamWriter>(new ScanStreamWriter(stub_.get(), options, options_.token));
+  return std::unique_ptr<ScanStreamWriter>(
+      new ScanStreamWriter(stub_.get(), options, options_.token));
 }
 
 // ---------------------------------------------------------------------------------------------
 // ScanStreamWriter
 
-ScanStreamWriter::ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options, std::string token)
+ScanStreamWriter::ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options,
+                                   std::string token)
     : stub_(stub), options_(options), token_(std::move(token)) {
   thread_ = std::thread([this] { Run(); });
 }
@@ -334,8 +365,9 @@ absl::Status ScanStreamWriter::Write(v1::LaserScan scan) {
                                       "\"), got \"" + scan.source_id() + "\"");
   }
   if (last_seq_.has_value() && scan.seq() <= *last_seq_) {
-    return absl::InvalidArgumentError("seq must increase within a stream: " + std::to_string(scan.seq()) +
-                                      " after " + std::to_string(*last_seq_));
+    return absl::InvalidArgumentError(
+        "seq must increase within a stream: " + std::to_string(scan.seq()) + " after " +
+        std::to_string(*last_seq_));
   }
   changed_.wait(lock, [&] {
     return !error_.ok() || static_cast<int>(pending_.size()) < options_.max_unacknowledged;
@@ -463,7 +495,8 @@ void ScanStreamWriter::Run() {
       error_ = ToAbsl(status);
       break;
     }
-    if (std::chrono::steady_clock::now() - last_progress > std::chrono::duration<double>(options_.give_up_seconds)) {
+    if (std::chrono::steady_clock::now() - last_progress >
+        std::chrono::duration<double>(options_.give_up_seconds)) {
       char seconds[32];
       std::snprintf(seconds, sizeof seconds, "%g", options_.give_up_seconds);
       error_ = absl::UnavailableError(std::string("no acknowledgement for ") + seconds +

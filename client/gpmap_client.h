@@ -16,6 +16,8 @@
 #ifndef GPMAP_CLIENT_GPMAP_CLIENT_H_
 #define GPMAP_CLIENT_GPMAP_CLIENT_H_
 
+#include <grpcpp/grpcpp.h>
+
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -26,8 +28,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <grpcpp/grpcpp.h>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -55,7 +55,8 @@ struct TlsFiles {
   std::string key_file;
 };
 // Errors: kInvalidArgument naming a file that cannot be read or a cert without its key.
-absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(const TlsFiles& files);
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ChannelCredentialsFor(
+    const TlsFiles& files);
 // A token file's token: its first line that is neither blank nor a '#' comment, trimmed.
 // Errors: kNotFound if it cannot be read, kInvalidArgument if it holds no token.
 absl::StatusOr<std::string> ReadTokenFile(const std::string& path);
@@ -64,8 +65,8 @@ absl::StatusOr<std::string> ReadTokenFile(const std::string& path);
 struct Grid {
   v1::GridSpec spec;
   std::vector<float> probability;
-  std::vector<float> mean;      // if asked for
-  std::vector<float> variance;  // if asked for
+  std::vector<float> mean;                  // if asked for
+  std::vector<float> variance;              // if asked for
   std::vector<v1::OccupancyClass> classes;  // if asked for
 };
 
@@ -98,14 +99,16 @@ class MapClient {
   absl::StatusOr<v1::GetBoundsResponse> GetBounds();
   absl::StatusOr<v1::ListSubmapsResponse> ListSubmaps();
   absl::StatusOr<v1::TrainingStatus> StartTraining(const v1::StartTrainingRequest& request);
-  absl::StatusOr<v1::TrainingStatus> GetTraining(std::uint64_t training_id, double wait_seconds = 0.0);
+  absl::StatusOr<v1::TrainingStatus> GetTraining(std::uint64_t training_id,
+                                                 double wait_seconds = 0.0);
   // Polls until the run is no longer RUNNING or `timeout_seconds` passed (kDeadlineExceeded);
   // `progress` sees each status. The final status may be FAILED: check its state.
   absl::StatusOr<v1::TrainingStatus> WaitForTraining(
       std::uint64_t training_id, double timeout_seconds,
       const std::function<void(const v1::TrainingStatus&)>& progress = nullptr);
   absl::StatusOr<v1::Hyperparameters> GetHyperparameters();
-  absl::StatusOr<v1::Hyperparameters> SetHyperparameters(const v1::Hyperparameters& hyperparameters);
+  absl::StatusOr<v1::Hyperparameters> SetHyperparameters(
+      const v1::Hyperparameters& hyperparameters);
   absl::StatusOr<v1::Stats> GetStats();
   absl::StatusOr<v1::SnapshotResponse> Snapshot();
   absl::Status Reset();

@@ -1,48 +1,72 @@
-# libgpmap_core: GP maths (and, later, the mapping engine). No gRPC inside.
-add_library(gpmap_core
-  src/quadrature.cc
-  src/length_scale.cc
-  src/kernel_stationary.cc
-  src/kernel_dot_product.cc
-  src/kernel_composite.cc
-  src/observation.cc
-  src/observation_covariance.cc
-  src/profile_integral_table.cc
-  src/mean_function.cc
-  src/gaussian_process.cc
-  src/normal.cc
-  src/probabilistic_least_squares.cc
-  src/laplace_classifier.cc
-  src/optimizer.cc
-  src/learning.cc
-  src/active_sampling.cc
-  src/committee.cc
-  src/kernel_spec.cc
-  src/observation_csv.cc
-  src/image.cc
-  src/map_server_format.cc
-  src/laser_scan.cc
-  src/carmen_log.cc
-  src/sensor_model.cc
-  src/simulator.cc
-  src/submap.cc
-  src/occupancy_map.cc
-  src/map_snapshot.cc
-  src/durable_file.cc
-  src/multiclass.cc
-  src/one_versus_rest.cc
-  src/local_length_scales.cc
-  src/non_stationary_kernel.cc
-  src/class_layer.cc
-)
-add_library(gpmap::core ALIAS gpmap_core)
-target_include_directories(gpmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(gpmap_core
-  PUBLIC Eigen3::Eigen absl::status absl::statusor
-  PRIVATE TBB::tbb NLopt::nlopt PNG::PNG ZLIB::ZLIB)
-
-# The YAML `map:` section of config files (gpmap-replay, gpmapd).
+# The engine, in four libraries whose folders are their modules (docs/architecture.md). Public
+# headers: include/gpmap/<module>/; sources and module-internal headers: <module>/. No gRPC or
+# protobuf anywhere in core/.
 find_package(yaml-cpp REQUIRED)
-add_library(gpmap_config src/map_config.cc)
-add_library(gpmap::config ALIAS gpmap_config)
-target_link_libraries(gpmap_config PUBLIC gpmap::core yaml-cpp)
+
+# gp: kernels, observations and their covariances, the GP, classifiers, learning, optimisers,
+# the committee, active sampling. Knows nothing of maps, scans or files.
+add_library(gpmap_gp
+  gp/quadrature.cc
+  gp/length_scale.cc
+  gp/kernel_stationary.cc
+  gp/kernel_dot_product.cc
+  gp/kernel_composite.cc
+  gp/kernel_spec.cc
+  gp/non_stationary_kernel.cc
+  gp/observation.cc
+  gp/observation_covariance.cc
+  gp/profile_integral_table.cc
+  gp/mean_function.cc
+  gp/gaussian_process.cc
+  gp/normal.cc
+  gp/probabilistic_least_squares.cc
+  gp/laplace_classifier.cc
+  gp/multiclass.cc
+  gp/one_versus_rest.cc
+  gp/optimizer.cc
+  gp/learning.cc
+  gp/active_sampling.cc
+  gp/committee.cc
+)
+add_library(gpmap::gp ALIAS gpmap_gp)
+target_include_directories(gpmap_gp PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(gpmap_gp
+  PUBLIC Eigen3::Eigen absl::status absl::statusor
+  PRIVATE TBB::tbb NLopt::nlopt)
+
+# io: what crosses the disk — the LaserScan record, CARMEN logs, PNG, map_server files,
+# observation CSV, durable files, the YAML section reader.
+add_library(gpmap_io
+  io/laser_scan.cc
+  io/carmen_log.cc
+  io/image.cc
+  io/map_server_format.cc
+  io/observation_csv.cc
+  io/durable_file.cc
+)
+add_library(gpmap::io ALIAS gpmap_io)
+target_link_libraries(gpmap_io PUBLIC gpmap::gp yaml-cpp PRIVATE PNG::PNG ZLIB::ZLIB)
+
+# map: the occupancy map — sensor model, submaps, the tile quadtree, insertion, queries,
+# training, classes, length-scale fields, snapshots and the `map:` config section.
+add_library(gpmap_map
+  map/sensor_model.cc
+  map/submap.cc
+  map/occupancy_map.cc
+  map/map_snapshot.cc
+  map/local_length_scales.cc
+  map/class_layer.cc
+  map/map_config.cc
+)
+add_library(gpmap::map ALIAS gpmap_map)
+target_link_libraries(gpmap_map PUBLIC gpmap::gp gpmap::io PRIVATE TBB::tbb ZLIB::ZLIB)
+
+# sim: simulated worlds and lasers for tests, benchmarks and the demo.
+add_library(gpmap_sim sim/simulator.cc)
+add_library(gpmap::sim ALIAS gpmap_sim)
+target_link_libraries(gpmap_sim PUBLIC gpmap::io)
+
+# Everything above, for programs that use the whole engine.
+add_library(gpmap_core INTERFACE)
+add_library(gpmap::core ALIAS gpmap_core)
+target_link_libraries(gpmap_core INTERFACE gpmap::gp gpmap::io gpmap::map gpmap::sim)

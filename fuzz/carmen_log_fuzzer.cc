@@ -5,8 +5,8 @@
 #include <cstdint>
 #include <string>
 
-#include "gpmap/carmen_log.h"
-#include "gpmap/occupancy_map.h"
+#include "gpmap/io/carmen_log.h"
+#include "gpmap/map/occupancy_map.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   static auto map = [] {

@@ -10,7 +10,7 @@
 #include <cstdint>
 
 #include "conversions.h"
-#include "gpmap/occupancy_map.h"
+#include "gpmap/map/occupancy_map.h"
 
 namespace {
 // Strings that are not UTF-8 make protobuf log an error for each input: quiet.

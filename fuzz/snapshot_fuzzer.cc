@@ -8,7 +8,7 @@
 #include <cstring>
 #include <string>
 
-#include "gpmap/occupancy_map.h"
+#include "gpmap/map/occupancy_map.h"
 
 namespace {
 

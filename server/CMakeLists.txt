@@ -45,7 +45,7 @@ target_link_libraries(gpmap_metrics PUBLIC gpmap::map_instance gRPC::grpc++
 # The daemon's YAML config (server:, training:, map:).
 add_library(gpmap_daemon_config daemon_config.cc)
 add_library(gpmap::daemon_config ALIAS gpmap_daemon_config)
-target_link_libraries(gpmap_daemon_config PUBLIC gpmap::map_service gpmap::config PRIVATE spdlog::spdlog)
+target_link_libraries(gpmap_daemon_config PUBLIC gpmap::map_service gpmap::map PRIVATE spdlog::spdlog)
 
 # gpmapd itself. sd_notify when libsystemd is there (Debian: libsystemd-dev).
 find_package(PkgConfig REQUIRED)

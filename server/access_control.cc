@@ -1,6 +1,6 @@
 #include "access_control.h"
 
-#include "gpmap/durable_file.h"
+#include "gpmap/io/durable_file.h"
 
 namespace gpmap::server {
 namespace {

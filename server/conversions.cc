@@ -13,8 +13,9 @@ grpc::Status ToGrpcStatus(const absl::Status& status) {
 absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan) {
   if (scan.source_id().empty()) return absl::InvalidArgumentError("scan has no source_id");
   if (scan.source_id().size() > kMaxSourceIdBytes) {
-    return absl::InvalidArgumentError("scan.source_id has " + std::to_string(scan.source_id().size()) +
-                                      " bytes; at most " + std::to_string(kMaxSourceIdBytes));
+    return absl::InvalidArgumentError("scan.source_id has " +
+                                      std::to_string(scan.source_id().size()) + " bytes; at most " +
+                                      std::to_string(kMaxSourceIdBytes));
   }
   for (unsigned char c : scan.source_id()) {
     if (c < 0x20 || c == 0x7f) {
@@ -22,7 +23,8 @@ absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan) {
     }
   }
   if (scan.ranges_size() > kMaxRangesPerScan) {
-    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) + " has " +
+    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" +
+                                      std::to_string(scan.seq()) + " has " +
                                       std::to_string(scan.ranges_size()) + " ranges; at most " +
                                       std::to_string(kMaxRangesPerScan));
   }
@@ -41,8 +43,9 @@ absl::StatusOr<LaserScan> FromProto(const v1::LaserScan& scan) {
     out.beam_classes.push_back(c > 1'000'000 ? -1 : static_cast<int>(c));  // -1 fails Validate()
   }
   if (absl::Status status = out.Validate(); !status.ok()) {
-    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) +
-                                      ": " + std::string(status.message()));
+    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" +
+                                      std::to_string(scan.seq()) + ": " +
+                                      std::string(status.message()));
   }
   return out;
 }
@@ -66,9 +69,12 @@ void ToProto(const LaserScan& scan, v1::LaserScan* out) {
 
 v1::OccupancyClass ToProto(OccupancyClass value) {
   switch (value) {
-    case OccupancyClass::kFree: return v1::OCCUPANCY_CLASS_FREE;
-    case OccupancyClass::kOccupied: return v1::OCCUPANCY_CLASS_OCCUPIED;
-    case OccupancyClass::kUnknown: return v1::OCCUPANCY_CLASS_UNKNOWN;
+    case OccupancyClass::kFree:
+      return v1::OCCUPANCY_CLASS_FREE;
+    case OccupancyClass::kOccupied:
+      return v1::OCCUPANCY_CLASS_OCCUPIED;
+    case OccupancyClass::kUnknown:
+      return v1::OCCUPANCY_CLASS_UNKNOWN;
   }
   return v1::OCCUPANCY_CLASS_UNSPECIFIED;
 }
@@ -124,7 +130,8 @@ absl::StatusOr<GridSpec> FromProto(const v1::GridSpec& grid, std::int64_t max_ce
 void ToProto(const MapHyperparameters& hyperparameters, const std::vector<std::string>& names,
              v1::Hyperparameters* out) {
   out->Clear();
-  for (size_t i = 0; i < names.size() && static_cast<Eigen::Index>(i) < hyperparameters.gp.size(); ++i) {
+  for (size_t i = 0; i < names.size() && static_cast<Eigen::Index>(i) < hyperparameters.gp.size();
+       ++i) {
     (*out->mutable_gp())[names[i]] = hyperparameters.gp[static_cast<Eigen::Index>(i)];
   }
   out->set_alpha(hyperparameters.calibration.alpha);

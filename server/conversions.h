@@ -4,15 +4,15 @@
 #ifndef GPMAP_SERVER_CONVERSIONS_H_
 #define GPMAP_SERVER_CONVERSIONS_H_
 
+#include <grpcpp/support/status.h>
+
 #include <string>
 #include <vector>
 
-#include <grpcpp/support/status.h>
-
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "gpmap/laser_scan.h"
-#include "gpmap/occupancy_map.h"
+#include "gpmap/io/laser_scan.h"
+#include "gpmap/map/occupancy_map.h"
 #include "gpmap/v1/map_service.pb.h"
 
 namespace gpmap::server {

@@ -2,9 +2,9 @@
 
 #include <spdlog/common.h>
 
-#include "gpmap/durable_file.h"
-#include "gpmap/map_config.h"
-#include "gpmap/yaml_section.h"
+#include "gpmap/io/durable_file.h"
+#include "gpmap/io/yaml_section.h"
+#include "gpmap/map/map_config.h"
 
 namespace gpmap::server {
 
@@ -28,7 +28,8 @@ absl::Status DaemonConfig::Validate() const {
   if (listen.empty()) return absl::InvalidArgumentError("server.listen must be host:port");
   if (!IsLoopbackAddress(listen) && !insecure && (!tls.enabled() || tokens_file.empty())) {
     return absl::InvalidArgumentError(
-        "server.listen " + listen + " is not a loopback address: gpmapd listens beyond loopback only "
+        "server.listen " + listen +
+        " is not a loopback address: gpmapd listens beyond loopback only "
         "with TLS (tls.cert_file, tls.key_file) and tokens (auth.tokens_file), or with "
         "server.insecure: true");
   }
@@ -43,9 +44,11 @@ absl::Status DaemonConfig::Validate() const {
     return absl::InvalidArgumentError("server.metrics_read_timeout_seconds must be > 0");
   }
   if (max_threads < 4) return absl::InvalidArgumentError("server.max_threads must be >= 4");
-  if (max_message_bytes < 1024) return absl::InvalidArgumentError("server.max_message_bytes must be >= 1024");
+  if (max_message_bytes < 1024)
+    return absl::InvalidArgumentError("server.max_message_bytes must be >= 1024");
   if (!(keepalive_seconds >= 1.0) || !(keepalive_timeout_seconds >= 1.0)) {
-    return absl::InvalidArgumentError("server.keepalive_seconds and keepalive_timeout_seconds must be >= 1");
+    return absl::InvalidArgumentError(
+        "server.keepalive_seconds and keepalive_timeout_seconds must be >= 1");
   }
   if (!(connection_idle_seconds >= 1.0)) {
     return absl::InvalidArgumentError("server.connection_idle_seconds must be >= 1");
@@ -55,15 +58,20 @@ absl::Status DaemonConfig::Validate() const {
     return absl::InvalidArgumentError("server.stream_idle_seconds must be >= 0");
   }
   if (spdlog::level::from_str(log_level) == spdlog::level::off && log_level != "off") {
-    return absl::InvalidArgumentError("server.log_level: expected trace, debug, info, warn, error, "
-                                      "critical or off, got " + log_level);
+    return absl::InvalidArgumentError(
+        "server.log_level: expected trace, debug, info, warn, error, "
+        "critical or off, got " +
+        log_level);
   }
   if (!(shutdown_grace_seconds >= 0.0)) {
     return absl::InvalidArgumentError("server.shutdown_grace_seconds must be >= 0");
   }
-  if (service.max_query_points < 1) return absl::InvalidArgumentError("server.max_query_points must be >= 1");
-  if (service.max_grid_cells < 1) return absl::InvalidArgumentError("server.max_grid_cells must be >= 1");
-  if (service.grid_chunk_cells < 1) return absl::InvalidArgumentError("server.grid_chunk_cells must be >= 1");
+  if (service.max_query_points < 1)
+    return absl::InvalidArgumentError("server.max_query_points must be >= 1");
+  if (service.max_grid_cells < 1)
+    return absl::InvalidArgumentError("server.max_grid_cells must be >= 1");
+  if (service.grid_chunk_cells < 1)
+    return absl::InvalidArgumentError("server.grid_chunk_cells must be >= 1");
   if (!(service.queue_wait_seconds >= 0.0)) {
     return absl::InvalidArgumentError("server.queue_wait_seconds must be >= 0");
   }
@@ -94,23 +102,32 @@ absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const Daem
       GPMAP_RETURN_IF_ERROR(server.Read("max_grid_cells", &config.service.max_grid_cells));
       GPMAP_RETURN_IF_ERROR(server.Read("grid_chunk_cells", &config.service.grid_chunk_cells));
       GPMAP_RETURN_IF_ERROR(server.Read("queue_wait_seconds", &config.service.queue_wait_seconds));
-      GPMAP_RETURN_IF_ERROR(server.Read("ingest_queue_capacity", &config.instance.ingest.queue_capacity));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("ingest_queue_capacity", &config.instance.ingest.queue_capacity));
       GPMAP_RETURN_IF_ERROR(server.Read("ingest_max_batch", &config.instance.ingest.max_batch));
-      GPMAP_RETURN_IF_ERROR(server.Read("snapshot_interval_seconds", &config.instance.snapshot_interval_seconds));
-      GPMAP_RETURN_IF_ERROR(server.Read("snapshot_every_scans", &config.instance.snapshot_every_scans));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("snapshot_interval_seconds", &config.instance.snapshot_interval_seconds));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("snapshot_every_scans", &config.instance.snapshot_every_scans));
       GPMAP_RETURN_IF_ERROR(server.Read("snapshots_kept", &config.instance.snapshots_kept));
       GPMAP_RETURN_IF_ERROR(server.Read("insecure", &config.insecure));
       GPMAP_RETURN_IF_ERROR(server.Read("max_streams", &config.service.max_streams));
-      GPMAP_RETURN_IF_ERROR(server.Read("stream_idle_seconds", &config.service.stream_idle_seconds));
-      GPMAP_RETURN_IF_ERROR(server.Read("max_training_sample", &config.service.max_training_sample));
-      GPMAP_RETURN_IF_ERROR(server.Read("max_training_evaluations", &config.service.max_training_evaluations));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("stream_idle_seconds", &config.service.stream_idle_seconds));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("max_training_sample", &config.service.max_training_sample));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("max_training_evaluations", &config.service.max_training_evaluations));
       GPMAP_RETURN_IF_ERROR(server.Read("max_threads", &config.max_threads));
       GPMAP_RETURN_IF_ERROR(server.Read("max_message_bytes", &config.max_message_bytes));
       GPMAP_RETURN_IF_ERROR(server.Read("keepalive_seconds", &config.keepalive_seconds));
-      GPMAP_RETURN_IF_ERROR(server.Read("keepalive_timeout_seconds", &config.keepalive_timeout_seconds));
-      GPMAP_RETURN_IF_ERROR(server.Read("connection_idle_seconds", &config.connection_idle_seconds));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("keepalive_timeout_seconds", &config.keepalive_timeout_seconds));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("connection_idle_seconds", &config.connection_idle_seconds));
       GPMAP_RETURN_IF_ERROR(server.Read("metrics_threads", &config.metrics_threads));
-      GPMAP_RETURN_IF_ERROR(server.Read("metrics_read_timeout_seconds", &config.metrics_read_timeout_seconds));
+      GPMAP_RETURN_IF_ERROR(
+          server.Read("metrics_read_timeout_seconds", &config.metrics_read_timeout_seconds));
       GPMAP_RETURN_IF_ERROR(server.CheckUnknown());
     }
     if (const YAML::Node node = top.Child("tls")) {
@@ -147,8 +164,10 @@ absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const Daem
       GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
       GPMAP_RETURN_IF_ERROR(training.CheckUnknown());
       if (!ParseOptimizerAlgorithm(optimizer, &options.optimizer.algorithm)) {
-        return absl::InvalidArgumentError("training.optimizer: expected lbfgs, slsqp, neldermead, "
-                                          "direct, crs, mlsl or sa, got " + optimizer);
+        return absl::InvalidArgumentError(
+            "training.optimizer: expected lbfgs, slsqp, neldermead, "
+            "direct, crs, mlsl or sa, got " +
+            optimizer);
       }
     }
     GPMAP_RETURN_IF_ERROR(top.CheckUnknown());
@@ -164,7 +183,8 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path, const Dae
   absl::StatusOr<std::string> text = ReadWholeFile(path);
   if (!text.ok()) return absl::NotFoundError("cannot read config " + path);
   absl::StatusOr<DaemonConfig> config = ParseDaemonConfig(*text, base);
-  if (!config.ok()) return absl::InvalidArgumentError(path + ": " + std::string(config.status().message()));
+  if (!config.ok())
+    return absl::InvalidArgumentError(path + ": " + std::string(config.status().message()));
   return config;
 }
 
@@ -194,52 +214,73 @@ std::string DaemonConfigReference() {
   std::string out;
   Line(&out, "server:");
   Line(&out, "  listen: " + d.listen, "gRPC host:port; port 0 picks a free one");
-  Line(&out, "  data_dir: " + d.instance.data_directory, "scans.sqlite + snapshots/ (created if missing)");
-  Line(&out, "  metrics_listen: " + d.metrics_listen, "Prometheus /metrics host:port; \"\" for none");
+  Line(&out, "  data_dir: " + d.instance.data_directory,
+       "scans.sqlite + snapshots/ (created if missing)");
+  Line(&out, "  metrics_listen: " + d.metrics_listen,
+       "Prometheus /metrics host:port; \"\" for none");
   Line(&out, "  log_level: " + d.log_level, "trace debug info warn error critical off");
-  Line(&out, "  shutdown_grace_seconds: " + number(d.shutdown_grace_seconds), "SIGTERM: in-flight calls get this long");
-  Line(&out, "  max_query_points: " + std::to_string(d.service.max_query_points), "per QueryPoints call");
+  Line(&out, "  shutdown_grace_seconds: " + number(d.shutdown_grace_seconds),
+       "SIGTERM: in-flight calls get this long");
+  Line(&out, "  max_query_points: " + std::to_string(d.service.max_query_points),
+       "per QueryPoints call");
   Line(&out, "  max_grid_cells: " + std::to_string(d.service.max_grid_cells), "per QueryGrid call");
-  Line(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells), "cells per streamed grid chunk");
-  Line(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds), "wait for queue room, then RESOURCE_EXHAUSTED");
-  Line(&out, "  ingest_queue_capacity: " + std::to_string(d.instance.ingest.queue_capacity), "scans queued before commit, at most");
-  Line(&out, "  ingest_max_batch: " + std::to_string(d.instance.ingest.max_batch), "scans per store transaction");
-  Line(&out, "  snapshot_interval_seconds: " + number(d.instance.snapshot_interval_seconds), "0: not by time");
-  Line(&out, "  snapshot_every_scans: " + std::to_string(d.instance.snapshot_every_scans), "0: not by count");
+  Line(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells),
+       "cells per streamed grid chunk");
+  Line(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds),
+       "wait for queue room, then RESOURCE_EXHAUSTED");
+  Line(&out, "  ingest_queue_capacity: " + std::to_string(d.instance.ingest.queue_capacity),
+       "scans queued before commit, at most");
+  Line(&out, "  ingest_max_batch: " + std::to_string(d.instance.ingest.max_batch),
+       "scans per store transaction");
+  Line(&out, "  snapshot_interval_seconds: " + number(d.instance.snapshot_interval_seconds),
+       "0: not by time");
+  Line(&out, "  snapshot_every_scans: " + std::to_string(d.instance.snapshot_every_scans),
+       "0: not by count");
   Line(&out, "  snapshots_kept: " + std::to_string(d.instance.snapshots_kept));
   Line(&out, "  insecure: false", "true: may listen beyond loopback without TLS + tokens");
-  Line(&out, "  max_streams: " + std::to_string(d.service.max_streams), "PushScans streams at once; more: RESOURCE_EXHAUSTED");
-  Line(&out, "  stream_idle_seconds: " + number(d.service.stream_idle_seconds), "a stream silent this long is cancelled; 0: never");
-  Line(&out, "  max_training_sample: " + std::to_string(d.service.max_training_sample), "StartTraining.sample_size, at most");
+  Line(&out, "  max_streams: " + std::to_string(d.service.max_streams),
+       "PushScans streams at once; more: RESOURCE_EXHAUSTED");
+  Line(&out, "  stream_idle_seconds: " + number(d.service.stream_idle_seconds),
+       "a stream silent this long is cancelled; 0: never");
+  Line(&out, "  max_training_sample: " + std::to_string(d.service.max_training_sample),
+       "StartTraining.sample_size, at most");
   Line(&out, "  max_training_evaluations: " + std::to_string(d.service.max_training_evaluations),
        "StartTraining.max_evaluations, at most");
-  Line(&out, "  max_threads: " + std::to_string(d.max_threads), "gRPC server threads (resource quota)");
+  Line(&out, "  max_threads: " + std::to_string(d.max_threads),
+       "gRPC server threads (resource quota)");
   Line(&out, "  max_message_bytes: " + std::to_string(d.max_message_bytes), "largest request");
   Line(&out, "  keepalive_seconds: " + number(d.keepalive_seconds), "pings to idle clients");
-  Line(&out, "  keepalive_timeout_seconds: " + number(d.keepalive_timeout_seconds), "unanswered ping: connection closed");
-  Line(&out, "  connection_idle_seconds: " + number(d.connection_idle_seconds), "a connection without calls is closed");
+  Line(&out, "  keepalive_timeout_seconds: " + number(d.keepalive_timeout_seconds),
+       "unanswered ping: connection closed");
+  Line(&out, "  connection_idle_seconds: " + number(d.connection_idle_seconds),
+       "a connection without calls is closed");
   Line(&out, "  metrics_threads: " + std::to_string(d.metrics_threads), "HTTP workers of /metrics");
-  Line(&out, "  metrics_read_timeout_seconds: " + number(d.metrics_read_timeout_seconds), "a silent scraper is dropped");
+  Line(&out, "  metrics_read_timeout_seconds: " + number(d.metrics_read_timeout_seconds),
+       "a silent scraper is dropped");
   Line(&out, "tls:", "PEM files; with cert_file and key_file the gRPC port speaks TLS only");
   Line(&out, "  cert_file: \"\"");
   Line(&out, "  key_file: \"\"");
   Line(&out, "  client_ca_file: \"\"", "set: clients need a certificate it signed (mutual TLS)");
   Line(&out, "auth:");
-  Line(&out, "  tokens_file: \"\"", "lines \"ROLE TOKEN\", ROLE read/write/admin; re-read on SIGHUP");
+  Line(&out, "  tokens_file: \"\"",
+       "lines \"ROLE TOKEN\", ROLE read/write/admin; re-read on SIGHUP");
   Line(&out, "training:", "defaults for StartTraining / gpmapctl train");
   Line(&out, "  sample_size: " + std::to_string(t.sample_size));
   Line(&out, "  max_per_submap: " + std::to_string(t.max_per_submap));
-  Line(&out, "  optimizer: " + OptimizerAlgorithmName(t.optimizer.algorithm), "lbfgs slsqp neldermead direct crs mlsl sa");
+  Line(&out, "  optimizer: " + OptimizerAlgorithmName(t.optimizer.algorithm),
+       "lbfgs slsqp neldermead direct crs mlsl sa");
   Line(&out, "  max_evaluations: " + std::to_string(t.optimizer.max_evaluations));
   Line(&out, "  learn_kernel: true", "summed marginal likelihood (eq 2.52)");
   Line(&out, "  learn_calibration: true", "alpha, beta by LOO-CV (eq 2.39)");
   Line(&out, "  learn_noise: true");
   Line(&out, "  learn_classes: true", "with map.classes: the class kernel by eq 2.80");
   Line(&out, "  class_sample: " + std::to_string(t.class_sample));
-  Line(&out, "  learn_length_scales: true", "with map.non_stationary: each tile's field by eq 2.67");
+  Line(&out, "  learn_length_scales: true",
+       "with map.non_stationary: each tile's field by eq 2.67");
   Line(&out, "  max_alpha: " + number(t.max_alpha));
   Line(&out, "  min_noise_variance: " + number(t.min_noise_variance));
-  Line(&out, "  log_range: " + number(t.log_range), "kernel parameters stay within +-log_range of their start");
+  Line(&out, "  log_range: " + number(t.log_range),
+       "kernel parameters stay within +-log_range of their start");
   Line(&out, "map:", "used for a new map; a recovered map keeps its snapshot's options");
   Line(&out, "  kernel: \"" + m.kernel + "\"");
   Line(&out, "  noise_variance: " + number(m.noise_variance));
@@ -257,12 +298,15 @@ std::string DaemonConfigReference() {
   Line(&out, "  occupied_threshold: " + number(m.occupied_threshold));
   Line(&out, "  free_threshold: " + number(m.free_threshold));
   Line(&out, "  training_reservoir_scans: " + std::to_string(m.training_reservoir_scans));
-  Line(&out, "  max_extent: " + number(m.max_extent), "metres: a pose beyond +-max_extent is refused");
-  Line(&out, "  max_beams_per_scan: " + std::to_string(m.max_beams_per_scan), "readings per scan, at most");
+  Line(&out, "  max_extent: " + number(m.max_extent),
+       "metres: a pose beyond +-max_extent is refused");
+  Line(&out, "  max_beams_per_scan: " + std::to_string(m.max_beams_per_scan),
+       "readings per scan, at most");
   Line(&out, "  max_candidates_per_scan: " + std::to_string(m.max_candidates_per_scan),
        "observations one scan may make, at most");
   Line(&out, "  classes:", "what occupies a point, from labelled beams");
-  Line(&out, "    num_classes: " + std::to_string(m.classes.num_classes), "0: off; 2..255 (scans' beam_classes 1..N)");
+  Line(&out, "    num_classes: " + std::to_string(m.classes.num_classes),
+       "0: off; 2..255 (scans' beam_classes 1..N)");
   Line(&out, "    kernel: \"" + m.classes.kernel + "\"");
   Line(&out, "    min_spacing: " + number(m.classes.min_spacing));
   Line(&out, "    margin: " + number(m.classes.margin));
@@ -271,18 +315,22 @@ std::string DaemonConfigReference() {
   Line(&out, "  non_stationary:", "local length scales per tile, learned by training");
   Line(&out, std::string("    enabled: ") + (n.enabled ? "true" : "false"),
        "needs a single isotropic kernel and free_space points");
-  Line(&out, "    support_per_side: " + std::to_string(n.support_per_side), "support points per tile: its square");
+  Line(&out, "    support_per_side: " + std::to_string(n.support_per_side),
+       "support points per tile: its square");
   Line(&out, "    prior_variance: " + number(n.prior_variance), "of the log-length offsets");
-  Line(&out, "    correlation_length: " + number(n.correlation_length), "metres, of the length process");
+  Line(&out, "    correlation_length: " + number(n.correlation_length),
+       "metres, of the length process");
   Line(&out, "    process_noise: " + number(n.process_noise));
   Line(&out, "    max_log_offset: " + number(n.max_log_offset));
   Line(&out, "    min_observations: " + std::to_string(n.min_observations));
-  Line(&out, "    max_observations: " + std::to_string(n.max_observations), "sampled per tile for learning");
+  Line(&out, "    max_observations: " + std::to_string(n.max_observations),
+       "sampled per tile for learning");
   Line(&out, "    max_evaluations: " + std::to_string(n.max_evaluations), "per tile");
   Line(&out, "  sensor:");
   Line(&out, "    free_end_margin: " + number(m.sensor.free_end_margin));
   Line(&out, "    usable_range: " + number(m.sensor.usable_range), "0 drops no-return readings");
-  Line(&out, "    max_range: " + number(m.sensor.max_range), "metres: longer readings are no-return");
+  Line(&out, "    max_range: " + number(m.sensor.max_range),
+       "metres: longer readings are no-return");
   Line(&out, "    beam_stride: " + std::to_string(m.sensor.beam_stride));
   Line(&out, "    min_travel: " + number(m.sensor.min_travel));
   return out;

@@ -27,11 +27,11 @@ struct TlsConfig {
 };
 
 struct DaemonConfig {
-  std::string listen = "127.0.0.1:50051";  // host:port of the gRPC server; port 0 picks one
+  std::string listen = "127.0.0.1:50051";         // host:port of the gRPC server; port 0 picks one
   std::string metrics_listen = "127.0.0.1:9464";  // host:port of /metrics; empty: none
-  int metrics_threads = 4;                  // HTTP workers of /metrics
-  double metrics_read_timeout_seconds = 5.0;  // a scraper silent this long is dropped
-  std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
+  int metrics_threads = 4;                        // HTTP workers of /metrics
+  double metrics_read_timeout_seconds = 5.0;      // a scraper silent this long is dropped
+  std::string log_level = "info";                 // trace, debug, info, warn, error, critical, off
   // On SIGTERM: how long in-flight calls may take to finish before they are cancelled.
   double shutdown_grace_seconds = 10.0;
   TlsConfig tls;
@@ -59,9 +59,11 @@ bool IsLoopbackAddress(const std::string& listen);
 
 // Errors: kInvalidArgument for malformed YAML, unknown sections or keys, wrong types, or a
 // config that does not validate; messages name the key.
-absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const DaemonConfig& base = {});
+absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml,
+                                               const DaemonConfig& base = {});
 // As ParseDaemonConfig on the file; kNotFound if it cannot be read.
-absl::StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path, const DaemonConfig& base = {});
+absl::StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path,
+                                              const DaemonConfig& base = {});
 
 // The reference of every setting, as YAML with comments and the defaults.
 std::string DaemonConfigReference();

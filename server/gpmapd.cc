@@ -16,8 +16,14 @@
 // Exit codes: 0 after a clean shutdown, 1 if it cannot start (address in use, data directory
 // unusable or held by another gpmapd), 2 for a bad command line or config (TLS and tokens
 // files included).
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/resource_quota.h>
 #include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 
+#include <CLI/CLI.hpp>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -27,13 +33,6 @@
 #include <string>
 #include <thread>
 
-#include <CLI/CLI.hpp>
-#include <grpcpp/ext/proto_server_reflection_plugin.h>
-#include <grpcpp/grpcpp.h>
-#include <grpcpp/resource_quota.h>
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
-
 #ifdef GPMAP_HAVE_SYSTEMD
 #include <systemd/sd-daemon.h>
 #endif
@@ -41,7 +40,7 @@
 #include "access_control.h"
 #include "daemon_config.h"
 #include "data_directory_lock.h"
-#include "gpmap/durable_file.h"
+#include "gpmap/io/durable_file.h"
 #include "health_service.h"
 #include "map_instance.h"
 #include "map_service.h"
@@ -73,7 +72,8 @@ sigset_t BlockShutdownSignals() {
 
 // TLS credentials from the config's PEM files, or plaintext without them. Errors:
 // kInvalidArgument naming the file that cannot be read.
-absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentialsFor(const TlsConfig& tls) {
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentialsFor(
+    const TlsConfig& tls) {
   if (!tls.enabled()) return grpc::InsecureServerCredentials();
   auto read = [](const char* key, const std::string& path) -> absl::StatusOr<std::string> {
     absl::StatusOr<std::string> text = ReadWholeFile(path);
@@ -101,16 +101,20 @@ int Run(int argc, char** argv) {
   const sigset_t signals = BlockShutdownSignals();
 
   CLI::App app{"gpmapd: the gpmap occupancy map service (Gaussian-process maps over gRPC)"};
-  std::string config_path, listen, data_dir, metrics_listen, log_level, port_file, metrics_port_file;
-  app.add_option("--config", config_path, "YAML config file (settings below)")->check(CLI::ExistingFile);
+  std::string config_path, listen, data_dir, metrics_listen, log_level, port_file,
+      metrics_port_file;
+  app.add_option("--config", config_path, "YAML config file (settings below)")
+      ->check(CLI::ExistingFile);
   app.add_option("--listen", listen, "gRPC host:port, overrides server.listen; port 0 picks one");
   app.add_option("--data-dir", data_dir, "data directory, overrides server.data_dir");
   app.add_option("--metrics-listen", metrics_listen,
                  "Prometheus host:port, overrides server.metrics_listen; \"none\" disables");
   app.add_option("--log-level", log_level, "overrides server.log_level");
   app.add_option("--port-file", port_file, "write the bound gRPC port to this file once listening");
-  app.add_option("--metrics-port-file", metrics_port_file, "write the bound metrics port to this file");
-  app.footer("Settings (YAML, every key optional; shown with the defaults):\n\n" + DaemonConfigReference());
+  app.add_option("--metrics-port-file", metrics_port_file,
+                 "write the bound metrics port to this file");
+  app.footer("Settings (YAML, every key optional; shown with the defaults):\n\n" +
+             DaemonConfigReference());
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
@@ -128,7 +132,8 @@ int Run(int argc, char** argv) {
   }
   if (!listen.empty()) config.listen = listen;
   if (!data_dir.empty()) config.instance.data_directory = data_dir;
-  if (!metrics_listen.empty()) config.metrics_listen = metrics_listen == "none" ? "" : metrics_listen;
+  if (!metrics_listen.empty())
+    config.metrics_listen = metrics_listen == "none" ? "" : metrics_listen;
   if (!log_level.empty()) config.log_level = log_level;
   if (absl::Status status = config.Validate(); !status.ok()) {
     std::fprintf(stderr, "gpmapd: %s\n", std::string(status.message()).c_str());
@@ -149,7 +154,8 @@ int Run(int argc, char** argv) {
   AccessControl open_access;
   std::unique_ptr<AccessControl> tokens;
   if (!config.tokens_file.empty()) {
-    absl::StatusOr<std::unique_ptr<AccessControl>> loaded = AccessControl::FromFile(config.tokens_file);
+    absl::StatusOr<std::unique_ptr<AccessControl>> loaded =
+        AccessControl::FromFile(config.tokens_file);
     if (!loaded.ok()) {
       spdlog::critical("auth.tokens_file: {}", std::string(loaded.status().message()));
       return 2;
@@ -158,7 +164,8 @@ int Run(int argc, char** argv) {
     spdlog::info("{} tokens in force from {}", tokens->size(), config.tokens_file);
   }
   const AccessControl* access = tokens ? tokens.get() : &open_access;
-  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials = ServerCredentialsFor(config.tls);
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials =
+      ServerCredentialsFor(config.tls);
   if (!credentials.ok()) {
     spdlog::critical("{}", std::string(credentials.status().message()));
     return 2;
@@ -206,27 +213,34 @@ int Run(int argc, char** argv) {
   quota.SetMaxThreads(config.max_threads);
   builder.SetResourceQuota(quota);
   builder.SetMaxReceiveMessageSize(config.max_message_bytes);
-  auto milliseconds = [](double seconds) { return static_cast<int>(std::min(seconds * 1000.0, 2e9)); };
+  auto milliseconds = [](double seconds) {
+    return static_cast<int>(std::min(seconds * 1000.0, 2e9));
+  };
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, milliseconds(config.keepalive_seconds));
-  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, milliseconds(config.keepalive_timeout_seconds));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS,
+                             milliseconds(config.keepalive_timeout_seconds));
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   // Clients may ping every 10 s without being told "too many pings".
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10'000);
-  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS, milliseconds(config.connection_idle_seconds));
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS,
+                             milliseconds(config.connection_idle_seconds));
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(metrics.InterceptorFactory());
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
-    spdlog::critical("cannot listen on {} (address in use or invalid, or TLS files gRPC cannot use?)",
-                     config.listen);
+    spdlog::critical(
+        "cannot listen on {} (address in use or invalid, or TLS files gRPC cannot use?)",
+        config.listen);
     return 1;
   }
   spdlog::info("listening on {} (port {}{}{}); recovering the map from {}", config.listen, port,
-               config.tls.enabled() ? ", TLS" : "", config.tls.client_ca_file.empty() ? "" : " with client certificates",
+               config.tls.enabled() ? ", TLS" : "",
+               config.tls.client_ca_file.empty() ? "" : " with client certificates",
                config.instance.data_directory);
   if (!port_file.empty()) {
-    if (absl::Status status = WriteFileDurably(port_file, std::to_string(port) + "\n"); !status.ok()) {
+    if (absl::Status status = WriteFileDurably(port_file, std::to_string(port) + "\n");
+        !status.ok()) {
       spdlog::critical("{}", std::string(status.message()));
       return 1;
     }
@@ -263,19 +277,18 @@ int Run(int argc, char** argv) {
 
   Notify("STATUS=recovering the map");
   auto last_report = std::chrono::steady_clock::now();
-  absl::StatusOr<std::unique_ptr<MapInstance>> opened =
-      MapInstance::Open(
-          config.instance,
-          [&](std::int64_t done, std::int64_t total) {
-            const auto now = std::chrono::steady_clock::now();
-            if (now - last_report > std::chrono::seconds(2) || done == total) {
-              last_report = now;
-              spdlog::info("recovery: replayed {} of {} scans", done, total);
-              Notify("STATUS=recovery: replayed " + std::to_string(done) + " of " + std::to_string(total) +
-                     " scans");
-            }
-          },
-          std::move(*lock));
+  absl::StatusOr<std::unique_ptr<MapInstance>> opened = MapInstance::Open(
+      config.instance,
+      [&](std::int64_t done, std::int64_t total) {
+        const auto now = std::chrono::steady_clock::now();
+        if (now - last_report > std::chrono::seconds(2) || done == total) {
+          last_report = now;
+          spdlog::info("recovery: replayed {} of {} scans", done, total);
+          Notify("STATUS=recovery: replayed " + std::to_string(done) + " of " +
+                 std::to_string(total) + " scans");
+        }
+      },
+      std::move(*lock));
   if (!opened.ok()) {
     spdlog::critical("cannot open the data directory: {}", std::string(opened.status().message()));
     server->Shutdown();
@@ -313,8 +326,8 @@ int Run(int argc, char** argv) {
     ready_instance = nullptr;
   }
   const IngestCounters counters = instance->pipeline().counters();
-  spdlog::info("stopped cleanly: {} scans committed by this process, {} duplicates", counters.committed,
-               counters.duplicates);
+  spdlog::info("stopped cleanly: {} scans committed by this process, {} duplicates",
+               counters.committed, counters.duplicates);
   signal_thread.join();
   return 0;
 }

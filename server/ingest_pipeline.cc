@@ -1,11 +1,11 @@
 #include "ingest_pipeline.h"
 
+#include <spdlog/spdlog.h>
+
 #include <cassert>
 #include <chrono>
 #include <exception>
 #include <vector>
-
-#include <spdlog/spdlog.h>
 
 #include "conversions.h"
 
@@ -36,9 +36,12 @@ bool InsertOrQuarantine(ScanStore& store, OccupancyMap& map, std::int64_t row,
   } catch (...) {
     reason = "unknown exception";
   }
-  spdlog::error("quarantined scan {}/{} (store row {}): {}", wire.source_id(), wire.seq(), row, reason);
-  absl::Status recorded = store.Quarantine({row, wire.source_id(), wire.seq(), reason, UnixSeconds()});
-  if (!recorded.ok()) spdlog::error("cannot record the quarantine: {}", std::string(recorded.message()));
+  spdlog::error("quarantined scan {}/{} (store row {}): {}", wire.source_id(), wire.seq(), row,
+                reason);
+  absl::Status recorded =
+      store.Quarantine({row, wire.source_id(), wire.seq(), reason, UnixSeconds()});
+  if (!recorded.ok())
+    spdlog::error("cannot record the quarantine: {}", std::string(recorded.message()));
   return false;
 }
 
@@ -63,7 +66,8 @@ absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done, std::uint64_t
   if (!converted.ok()) return converted.status();
   // What the map would refuse is refused now, before it is stored and acknowledged.
   if (absl::Status status = map_->CheckScan(*converted); !status.ok()) {
-    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" + std::to_string(scan.seq()) + ": " +
+    return absl::InvalidArgumentError("scan " + scan.source_id() + "/" +
+                                      std::to_string(scan.seq()) + ": " +
                                       std::string(status.message()));
   }
   {
@@ -140,7 +144,8 @@ void IngestPipeline::Run() {
   for (;;) {
     {
       std::unique_lock lock(mutex_);
-      wake_.wait(lock, [&] { return (!paused_ && !queue_.empty()) || (draining_ && queue_.empty()); });
+      wake_.wait(lock,
+                 [&] { return (!paused_ && !queue_.empty()) || (draining_ && queue_.empty()); });
       if (queue_.empty()) return;  // draining and nothing left
       busy_ = true;
       batch.clear();
@@ -163,7 +168,8 @@ void IngestPipeline::Run() {
         batch[i].done(absl::OkStatus(), inserted[i]);
       }
       for (size_t i = 0; i < batch.size(); ++i) {
-        if (inserted[i] && !InsertOrQuarantine(*store_, *map_, rows[i], batch[i].wire, &batch[i].scan)) {
+        if (inserted[i] &&
+            !InsertOrQuarantine(*store_, *map_, rows[i], batch[i].wire, &batch[i].scan)) {
           ++delta.map_failures;
         }
       }
@@ -197,9 +203,11 @@ absl::StatusOr<std::int64_t> IngestPipeline::Recover(
       [&](std::int64_t row, const std::string& source_id, std::uint64_t seq) {
         last = row;
         ++skipped;
-        spdlog::error("quarantined scan {}/{} (store row {}): it does not parse", source_id, seq, row);
-        store.Quarantine({row, source_id, seq, "the stored bytes do not parse as a gpmap.v1.LaserScan",
-                          UnixSeconds()})
+        spdlog::error("quarantined scan {}/{} (store row {}): it does not parse", source_id, seq,
+                      row);
+        store
+            .Quarantine({row, source_id, seq,
+                         "the stored bytes do not parse as a gpmap.v1.LaserScan", UnixSeconds()})
             .IgnoreError();
         if (replayed) replayed(row);
       });

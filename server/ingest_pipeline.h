@@ -28,7 +28,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "gpmap/occupancy_map.h"
+#include "gpmap/map/occupancy_map.h"
 #include "gpmap/v1/map_service.pb.h"
 #include "scan_store.h"
 
@@ -44,10 +44,11 @@ struct IngestPipelineOptions {
 };
 
 struct IngestCounters {
-  std::int64_t committed = 0;      // new scans written to the store
-  std::int64_t duplicates = 0;     // re-sends of scans already stored
-  std::int64_t map_failures = 0;   // committed scans the map could not insert: quarantined
-  std::int64_t store_failures = 0; // batches the store could not commit (their scans were not acked)
+  std::int64_t committed = 0;     // new scans written to the store
+  std::int64_t duplicates = 0;    // re-sends of scans already stored
+  std::int64_t map_failures = 0;  // committed scans the map could not insert: quarantined
+  std::int64_t store_failures =
+      0;  // batches the store could not commit (their scans were not acked)
 };
 
 class IngestPipeline {

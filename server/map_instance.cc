@@ -1,5 +1,6 @@
 #include "map_instance.h"
 
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -10,10 +11,8 @@
 #include <fstream>
 #include <vector>
 
-#include <spdlog/spdlog.h>
-
 #include "conversions.h"
-#include "gpmap/durable_file.h"
+#include "gpmap/io/durable_file.h"
 
 namespace gpmap::server {
 namespace {
@@ -50,7 +49,8 @@ std::vector<std::pair<std::int64_t, std::filesystem::path>> ListSnapshots(
     const std::int64_t row = SnapshotRow(entry.path().filename().string());
     if (row >= 0) snapshots.emplace_back(row, entry.path());
   }
-  std::sort(snapshots.begin(), snapshots.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::sort(snapshots.begin(), snapshots.end(),
+            [](const auto& a, const auto& b) { return a.first > b.first; });
   return snapshots;
 }
 
@@ -83,7 +83,8 @@ absl::Status MapInstanceOptions::Validate() const {
   if (!(snapshot_interval_seconds >= 0.0)) {
     return absl::InvalidArgumentError("snapshot_interval_seconds must be >= 0");
   }
-  if (snapshot_every_scans < 0) return absl::InvalidArgumentError("snapshot_every_scans must be >= 0");
+  if (snapshot_every_scans < 0)
+    return absl::InvalidArgumentError("snapshot_every_scans must be >= 0");
   if (snapshots_kept < 1) return absl::InvalidArgumentError("snapshots_kept must be >= 1");
   return training.Validate();
 }
@@ -93,7 +94,8 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
     std::unique_ptr<DataDirectoryLock> lock) {
   if (absl::Status status = options.Validate(); !status.ok()) return status;
   if (lock == nullptr) {
-    absl::StatusOr<std::unique_ptr<DataDirectoryLock>> acquired = DataDirectoryLock::Acquire(options.data_directory);
+    absl::StatusOr<std::unique_ptr<DataDirectoryLock>> acquired =
+        DataDirectoryLock::Acquire(options.data_directory);
     if (!acquired.ok()) return acquired.status();
     lock = std::move(*acquired);
   }
@@ -105,7 +107,8 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
     return absl::InternalError("cannot create the data directory " + snapshots.string() + ": " +
                                error.message());
   }
-  absl::StatusOr<std::unique_ptr<ScanStore>> store = ScanStore::Open((directory / "scans.sqlite").string());
+  absl::StatusOr<std::unique_ptr<ScanStore>> store =
+      ScanStore::Open((directory / "scans.sqlite").string());
   if (!store.ok()) return store.status();
   absl::StatusOr<std::int64_t> last_row = (*store)->LastRow();
   if (!last_row.ok()) return last_row.status();
@@ -113,9 +116,11 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
   std::unique_ptr<OccupancyMap> map;
   std::int64_t snapshot_row = 0;
   for (const auto& [row, path] : ListSnapshots(snapshots)) {
-    absl::StatusOr<std::unique_ptr<OccupancyMap>> loaded = OccupancyMap::LoadSnapshot(path.string());
+    absl::StatusOr<std::unique_ptr<OccupancyMap>> loaded =
+        OccupancyMap::LoadSnapshot(path.string());
     if (!loaded.ok()) {
-      spdlog::warn("skipping snapshot {}: {}", path.string(), std::string(loaded.status().message()));
+      spdlog::warn("skipping snapshot {}: {}", path.string(),
+                   std::string(loaded.status().message()));
       continue;
     }
     map = std::move(*loaded);
@@ -138,7 +143,8 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
         wire.ParseFromString(**saved) ? FromProto(wire, map->HyperparameterNames())
                                       : absl::DataLossError("unparsable");
     if (!hyperparameters.ok()) {
-      spdlog::warn("ignoring the stored hyperparameters: {}", std::string(hyperparameters.status().message()));
+      spdlog::warn("ignoring the stored hyperparameters: {}",
+                   std::string(hyperparameters.status().message()));
     } else if (!SameHyperparameters(*hyperparameters, map->hyperparameters())) {
       spdlog::info("applying the stored hyperparameters (newer than the snapshot)");
       if (absl::Status status = map->SetHyperparameters(*hyperparameters); !status.ok()) {
@@ -166,8 +172,9 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
     spdlog::warn("{} stored scans could not be replayed and are quarantined (GetStats lists them)",
                  quarantined);
   }
-  return std::unique_ptr<MapInstance>(new MapInstance(std::move(options), std::move(lock), std::move(*store),
-                                                      std::move(map), snapshot_row, replayed));
+  return std::unique_ptr<MapInstance>(new MapInstance(std::move(options), std::move(lock),
+                                                      std::move(*store), std::move(map),
+                                                      snapshot_row, replayed));
 }
 
 MapInstance::MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirectoryLock> lock,
@@ -181,7 +188,8 @@ MapInstance::MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirecto
       snapshot_time_(std::chrono::steady_clock::now()),
       recovered_scans_(recovered_scans) {
   pipeline_ = std::make_unique<IngestPipeline>(store_.get(), map_.get(), options_.ingest);
-  training_ = std::make_unique<TrainingJob>(map_.get(), [this](const TrainingRun& run) { AfterTraining(run); });
+  training_ = std::make_unique<TrainingJob>(map_.get(),
+                                            [this](const TrainingRun& run) { AfterTraining(run); });
   housekeeping_ = std::thread([this] { Housekeeping(); });
 }
 
@@ -201,7 +209,8 @@ absl::StatusOr<SnapshotInfo> MapInstance::SnapshotLocked() {
   if (row.ok()) bytes = map_->SerializeSnapshot();
   pipeline_->Resume();
   if (!row.ok()) return row.status();
-  const std::filesystem::path directory = std::filesystem::path(options_.data_directory) / "snapshots";
+  const std::filesystem::path directory =
+      std::filesystem::path(options_.data_directory) / "snapshots";
   SnapshotInfo info;
   info.path = (directory / SnapshotFileName(*row)).string();
   info.row = *row;
@@ -240,7 +249,8 @@ absl::Status MapInstance::Reset() {
   std::string bytes;
   if (row.ok()) bytes = map_->SerializeSnapshot();
   absl::Status status = row.status();
-  const std::filesystem::path directory = std::filesystem::path(options_.data_directory) / "snapshots";
+  const std::filesystem::path directory =
+      std::filesystem::path(options_.data_directory) / "snapshots";
   if (status.ok()) status = WriteFileDurably((directory / SnapshotFileName(*row)).string(), bytes);
   if (status.ok()) {
     for (const auto& [snapshot_row, path] : ListSnapshots(directory)) {
@@ -278,11 +288,13 @@ absl::StatusOr<TrainingRun> MapInstance::StartTraining(TrainingOptions options) 
 void MapInstance::AfterTraining(const TrainingRun& run) {
   std::lock_guard admin(admin_mutex_);
   if (absl::Status status = SaveHyperparameters(); !status.ok()) {
-    spdlog::error("training {}: cannot save the hyperparameters: {}", run.id, std::string(status.message()));
+    spdlog::error("training {}: cannot save the hyperparameters: {}", run.id,
+                  std::string(status.message()));
   }
   if (shut_down_) return;
   if (absl::StatusOr<SnapshotInfo> snapshot = SnapshotLocked(); !snapshot.ok()) {
-    spdlog::error("training {}: snapshot failed: {}", run.id, std::string(snapshot.status().message()));
+    spdlog::error("training {}: snapshot failed: {}", run.id,
+                  std::string(snapshot.status().message()));
   }
   spdlog::info("training {} done in {:.1f} s", run.id, run.seconds);
 }
@@ -301,9 +313,10 @@ void MapInstance::Housekeeping() {
     absl::StatusOr<std::int64_t> last_row = store_->LastRow();
     const std::int64_t fresh = last_row.ok() ? *last_row - snapshot_row : 0;
     const bool due =
-        fresh > 0 && ((options_.snapshot_interval_seconds > 0.0 &&
-                       since_snapshot >= options_.snapshot_interval_seconds) ||
-                      (options_.snapshot_every_scans > 0 && fresh >= options_.snapshot_every_scans));
+        fresh > 0 &&
+        ((options_.snapshot_interval_seconds > 0.0 &&
+          since_snapshot >= options_.snapshot_interval_seconds) ||
+         (options_.snapshot_every_scans > 0 && fresh >= options_.snapshot_every_scans));
     if (due) {
       if (absl::StatusOr<SnapshotInfo> snapshot = Snapshot(); !snapshot.ok()) {
         spdlog::error("periodic snapshot failed: {}", std::string(snapshot.status().message()));
@@ -330,9 +343,11 @@ InstanceStatistics MapInstance::Statistics() const {
   std::lock_guard lock(state_mutex_);
   if (beam_samples_.size() >= 2) {
     const double seconds =
-        std::chrono::duration<double>(beam_samples_.back().first - beam_samples_.front().first).count();
+        std::chrono::duration<double>(beam_samples_.back().first - beam_samples_.front().first)
+            .count();
     if (seconds > 0.0) {
-      stats.beams_per_second = (beam_samples_.back().second - beam_samples_.front().second) / seconds;
+      stats.beams_per_second =
+          (beam_samples_.back().second - beam_samples_.front().second) / seconds;
     }
   }
   stats.snapshots_written = snapshots_written_;

@@ -18,7 +18,7 @@
 //
 // What triggers a snapshot: Snapshot(), every snapshot_interval_seconds or snapshot_every_scans
 // (whichever comes first, only if scans arrived), after every hyperparameter change (trained
-// or set), after Reset(), and at Shutdown(). Writing is durable (gpmap/durable_file.h); the
+// or set), after Reset(), and at Shutdown(). Writing is durable (gpmap/io/durable_file.h); the
 // newest snapshots_kept files are kept.
 //
 // Ownership: owns everything above. Thread-safety: every method may be called from any thread;
@@ -39,8 +39,8 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "gpmap/occupancy_map.h"
 #include "data_directory_lock.h"
+#include "gpmap/map/occupancy_map.h"
 #include "ingest_pipeline.h"
 #include "scan_store.h"
 #include "training_job.h"
@@ -150,7 +150,7 @@ class MapInstance {
   std::deque<std::pair<std::chrono::steady_clock::time_point, std::int64_t>> beam_samples_;
 
   std::condition_variable stop_housekeeping_;
-  bool stopping_ = false;  // under state_mutex_
+  bool stopping_ = false;   // under state_mutex_
   bool shut_down_ = false;  // under admin_mutex_
   std::thread housekeeping_;
 };

@@ -20,15 +20,22 @@ const grpc::Status kStarting(grpc::StatusCode::UNAVAILABLE,
 void WriteTrainingStatus(const TrainingRun& run, v1::TrainingStatus* out) {
   out->set_training_id(run.id);
   switch (run.state) {
-    case TrainingState::kRunning: out->set_state(v1::TRAINING_STATE_RUNNING); break;
-    case TrainingState::kSucceeded: out->set_state(v1::TRAINING_STATE_SUCCEEDED); break;
-    case TrainingState::kFailed: out->set_state(v1::TRAINING_STATE_FAILED); break;
+    case TrainingState::kRunning:
+      out->set_state(v1::TRAINING_STATE_RUNNING);
+      break;
+    case TrainingState::kSucceeded:
+      out->set_state(v1::TRAINING_STATE_SUCCEEDED);
+      break;
+    case TrainingState::kFailed:
+      out->set_state(v1::TRAINING_STATE_FAILED);
+      break;
   }
   out->set_stage(run.stage);
   out->set_progress(run.progress);
   out->set_error(run.error);
   ToProto(run.before, run.parameter_names, out->mutable_before());
-  if (run.state == TrainingState::kSucceeded) ToProto(run.after, run.parameter_names, out->mutable_after());
+  if (run.state == TrainingState::kSucceeded)
+    ToProto(run.after, run.parameter_names, out->mutable_after());
   for (const std::string& name : run.at_bounds) out->add_at_bounds(name);
   out->set_seconds(run.seconds);
   out->set_length_scale_tiles(static_cast<std::uint32_t>(run.length_scale_tiles));
@@ -37,8 +44,8 @@ void WriteTrainingStatus(const TrainingRun& run, v1::TrainingStatus* out) {
 }  // namespace
 
 // Resolves the instance or answers UNAVAILABLE while the daemon starts.
-#define GPMAP_INSTANCE_OR_UNAVAILABLE(name)      \
-  MapInstance* const name = instance_.load();    \
+#define GPMAP_INSTANCE_OR_UNAVAILABLE(name)   \
+  MapInstance* const name = instance_.load(); \
   if (name == nullptr) return kStarting
 
 MapService::MapService(MapServiceOptions options, const AccessControl* access)
@@ -57,7 +64,8 @@ MapService::~MapService() {
 
 void MapService::Attach(MapInstance* instance) { instance_.store(instance); }
 
-grpc::Status MapService::Allow(const grpc::ServerContext& context, Role needed, std::string_view method) const {
+grpc::Status MapService::Allow(const grpc::ServerContext& context, Role needed,
+                               std::string_view method) const {
   if (access_ == nullptr) return grpc::Status::OK;
   return access_->Check(context, needed, method);
 }
@@ -82,7 +90,8 @@ void MapService::UnregisterStream(std::uint64_t id) {
 
 void MapService::WatchIdleStreams() {
   const auto idle = std::chrono::duration<double>(options_.stream_idle_seconds);
-  const auto period = std::chrono::duration<double>(std::min(1.0, options_.stream_idle_seconds / 4.0));
+  const auto period =
+      std::chrono::duration<double>(std::min(1.0, options_.stream_idle_seconds / 4.0));
   std::unique_lock lock(streams_mutex_);
   while (!stopping_) {
     streams_changed_.wait_for(lock, period, [&] { return stopping_; });
@@ -100,8 +109,8 @@ void MapService::WatchIdleStreams() {
 absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
                                                 const v1::LaserScan& scan,
                                                 IngestPipeline::Done done, std::uint64_t* ticket) {
-  const auto deadline = std::chrono::steady_clock::now() +
-                        std::chrono::duration<double>(options_.queue_wait_seconds);
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(options_.queue_wait_seconds);
   for (;;) {
     absl::Status status = instance_.load()->pipeline().Submit(scan, done, ticket);
     if (status.code() != absl::StatusCode::kResourceExhausted) return status;
@@ -113,14 +122,17 @@ absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
 
 grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushScanRequest* request,
                                   v1::PushScanResponse* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScan"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScan"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   auto promise = std::make_shared<std::promise<std::pair<absl::Status, bool>>>();
   std::future<std::pair<absl::Status, bool>> committed = promise->get_future();
   std::uint64_t ticket = 0;
   absl::Status submitted = SubmitWithBackpressure(
       context, request->scan(),
-      [promise](const absl::Status& status, bool inserted) { promise->set_value({status, inserted}); },
+      [promise](const absl::Status& status, bool inserted) {
+        promise->set_value({status, inserted});
+      },
       &ticket);
   if (!submitted.ok()) return ToGrpcStatus(submitted);
   const auto [status, inserted] = committed.get();
@@ -135,7 +147,8 @@ grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushSc
 grpc::Status MapService::PushScans(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) {
-  if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScans"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScans"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   if (active_streams_.fetch_add(1) >= options_.max_streams) {
     active_streams_.fetch_sub(1);
@@ -182,9 +195,8 @@ grpc::Status MapService::PushScans(
   std::thread acker([&] {
     std::unique_lock lock(progress->mutex);
     for (;;) {
-      progress->changed.wait(lock, [&] {
-        return stop_acks || progress->accepted + progress->duplicates != acked;
-      });
+      progress->changed.wait(
+          lock, [&] { return stop_acks || progress->accepted + progress->duplicates != acked; });
       if (stop_acks) return;
       v1::PushScansAck ack;
       if (!make_ack(false, &ack)) continue;
@@ -226,11 +238,13 @@ grpc::Status MapService::PushScans(
     TouchStream(stream_id);
     if (stream_source.empty()) stream_source = request.scan().source_id();
     if (request.scan().source_id() != stream_source) {
-      auto shown = [](const std::string& source) { return source.substr(0, 64); };  // names are short
+      auto shown = [](const std::string& source) {
+        return source.substr(0, 64);
+      };  // names are short
       return finish(absl::InvalidArgumentError(
-                        "scan.source_id: this PushScans stream carries the source \"" + shown(stream_source) +
-                        "\" and got a scan of \"" + shown(request.scan().source_id()) +
-                        "\"; open one stream per source"),
+                        "scan.source_id: this PushScans stream carries the source \"" +
+                        shown(stream_source) + "\" and got a scan of \"" +
+                        shown(request.scan().source_id()) + "\"; open one stream per source"),
                     last_ticket);
     }
     {
@@ -275,9 +289,11 @@ grpc::Status MapService::PushScans(
   return finish(absl::OkStatus(), last_ticket);
 }
 
-grpc::Status MapService::QueryPoints(grpc::ServerContext* context, const v1::QueryPointsRequest* request,
+grpc::Status MapService::QueryPoints(grpc::ServerContext* context,
+                                     const v1::QueryPointsRequest* request,
                                      v1::QueryPointsResponse* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryPoints"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryPoints"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   if (request->points_size() > options_.max_query_points) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -297,15 +313,18 @@ grpc::Status MapService::QueryPoints(grpc::ServerContext* context, const v1::Que
     response->set_num_classes(static_cast<std::uint32_t>(classes->rows()));
     response->mutable_class_probabilities()->Reserve(static_cast<int>(classes->size()));
     for (Eigen::Index i = 0; i < classes->size(); ++i) {
-      response->add_class_probabilities(static_cast<float>(classes->data()[i]));  // column-major: point after point
+      response->add_class_probabilities(
+          static_cast<float>(classes->data()[i]));  // column-major: point after point
     }
   }
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::QueryGrid(grpc::ServerContext* context, const v1::QueryGridRequest* request,
+grpc::Status MapService::QueryGrid(grpc::ServerContext* context,
+                                   const v1::QueryGridRequest* request,
                                    grpc::ServerWriter<v1::GridChunk>* writer) {
-  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryGrid"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryGrid"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_grid_cells);
   if (!grid.ok()) return ToGrpcStatus(grid.status());
@@ -336,7 +355,8 @@ grpc::Status MapService::QueryGrid(grpc::ServerContext* context, const v1::Query
 
 grpc::Status MapService::GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest*,
                                    v1::GetBoundsResponse* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetBounds"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetBounds"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   const MapBounds bounds = instance->map().Bounds();
   response->set_empty(bounds.empty);
@@ -349,7 +369,8 @@ grpc::Status MapService::GetBounds(grpc::ServerContext* context, const v1::GetBo
 
 grpc::Status MapService::ListSubmaps(grpc::ServerContext* context, const v1::ListSubmapsRequest*,
                                      v1::ListSubmapsResponse* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kRead, "ListSubmaps"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "ListSubmaps"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   for (const SubmapInfo& info : instance->map().Submaps()) {
     v1::SubmapInfo* out = response->add_submaps();
@@ -365,9 +386,11 @@ grpc::Status MapService::ListSubmaps(grpc::ServerContext* context, const v1::Lis
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::GetHyperparameters(grpc::ServerContext* context, const v1::GetHyperparametersRequest*,
+grpc::Status MapService::GetHyperparameters(grpc::ServerContext* context,
+                                            const v1::GetHyperparametersRequest*,
                                             v1::Hyperparameters* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetHyperparameters"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetHyperparameters"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   ToProto(instance->map().hyperparameters(), instance->map().HyperparameterNames(), response);
   return grpc::Status::OK;
@@ -376,7 +399,8 @@ grpc::Status MapService::GetHyperparameters(grpc::ServerContext* context, const 
 grpc::Status MapService::SetHyperparameters(grpc::ServerContext* context,
                                             const v1::SetHyperparametersRequest* request,
                                             v1::Hyperparameters* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "SetHyperparameters"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "SetHyperparameters"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   OccupancyMap& map = instance->map();
   absl::StatusOr<MapHyperparameters> hyperparameters =
@@ -389,20 +413,23 @@ grpc::Status MapService::SetHyperparameters(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::StartTraining(grpc::ServerContext* context, const v1::StartTrainingRequest* request,
+grpc::Status MapService::StartTraining(grpc::ServerContext* context,
+                                       const v1::StartTrainingRequest* request,
                                        v1::StartTrainingResponse* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "StartTraining"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "StartTraining"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   TrainingOptions options = instance->options().training;
   if (request->sample_size() > static_cast<std::uint32_t>(options_.max_training_sample)) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "sample_size: at most " + std::to_string(options_.max_training_sample) + "; got " +
-                            std::to_string(request->sample_size()));
+                        "sample_size: at most " + std::to_string(options_.max_training_sample) +
+                            "; got " + std::to_string(request->sample_size()));
   }
   if (request->max_evaluations() > static_cast<std::uint32_t>(options_.max_training_evaluations)) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "max_evaluations: at most " + std::to_string(options_.max_training_evaluations) +
-                            "; got " + std::to_string(request->max_evaluations()));
+                        "max_evaluations: at most " +
+                            std::to_string(options_.max_training_evaluations) + "; got " +
+                            std::to_string(request->max_evaluations()));
   }
   if (request->sample_size() > 0) options.sample_size = static_cast<int>(request->sample_size());
   if (!request->optimizer().empty() &&
@@ -415,7 +442,8 @@ grpc::Status MapService::StartTraining(grpc::ServerContext* context, const v1::S
   if (request->has_learn_calibration()) options.learn_calibration = request->learn_calibration();
   if (request->has_learn_noise()) options.learn_noise = request->learn_noise();
   if (request->has_learn_classes()) options.learn_classes = request->learn_classes();
-  if (request->has_learn_length_scales()) options.learn_length_scales = request->learn_length_scales();
+  if (request->has_learn_length_scales())
+    options.learn_length_scales = request->learn_length_scales();
   if (request->max_evaluations() > 0) {
     options.optimizer.max_evaluations = static_cast<int>(request->max_evaluations());
   }
@@ -425,9 +453,11 @@ grpc::Status MapService::StartTraining(grpc::ServerContext* context, const v1::S
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::GetTraining(grpc::ServerContext* context, const v1::GetTrainingRequest* request,
+grpc::Status MapService::GetTraining(grpc::ServerContext* context,
+                                     const v1::GetTrainingRequest* request,
                                      v1::TrainingStatus* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetTraining"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetTraining"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   if (!(request->wait_seconds() >= 0.0) || request->wait_seconds() > 3600.0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "wait_seconds must be in [0, 3600]");
@@ -448,7 +478,8 @@ grpc::Status MapService::GetTraining(grpc::ServerContext* context, const v1::Get
 
 grpc::Status MapService::GetStats(grpc::ServerContext* context, const v1::GetStatsRequest*,
                                   v1::Stats* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetStats"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "GetStats"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   const InstanceStatistics stats = instance->Statistics();
   response->set_scans(static_cast<std::uint64_t>(stats.map.scans));
@@ -474,7 +505,8 @@ grpc::Status MapService::GetStats(grpc::ServerContext* context, const v1::GetSta
   response->set_map_insert_failures(static_cast<std::uint64_t>(stats.ingest.map_failures));
   response->set_active_streams(static_cast<std::uint32_t>(active_streams_.load()));
   if (stats.quarantined_scans > 0) {
-    absl::StatusOr<std::vector<ScanStore::QuarantinedScan>> recent = instance->store().ListQuarantined(10);
+    absl::StatusOr<std::vector<ScanStore::QuarantinedScan>> recent =
+        instance->store().ListQuarantined(10);
     if (recent.ok()) {
       for (const ScanStore::QuarantinedScan& entry : *recent) {
         v1::QuarantinedScan* out = response->add_recent_quarantined();
@@ -490,7 +522,8 @@ grpc::Status MapService::GetStats(grpc::ServerContext* context, const v1::GetSta
 
 grpc::Status MapService::Snapshot(grpc::ServerContext* context, const v1::SnapshotRequest*,
                                   v1::SnapshotResponse* response) {
-  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "Snapshot"); !allowed.ok()) return allowed;
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "Snapshot"); !allowed.ok())
+    return allowed;
   GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
   absl::StatusOr<SnapshotInfo> snapshot = instance->Snapshot();
   if (!snapshot.ok()) return ToGrpcStatus(snapshot.status());

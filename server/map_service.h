@@ -35,7 +35,7 @@ struct MapServiceOptions {
   // Per QueryPoints call; 100,000 points keep request and answer under gRPC's 4 MiB default.
   int max_query_points = 100'000;
   std::int64_t max_grid_cells = 50'000'000;  // per QueryGrid call
-  int grid_chunk_cells = 65'536;          // cells per GridChunk (~1 MiB with every field)
+  int grid_chunk_cells = 65'536;             // cells per GridChunk (~1 MiB with every field)
   // How long a PushScan or a PushScans stream waits for room in a full ingest queue before it
   // answers RESOURCE_EXHAUSTED.
   double queue_wait_seconds = 5.0;
@@ -57,8 +57,9 @@ class MapService final : public v1::MapService::Service {
   void Attach(MapInstance* instance);
   int active_streams() const { return active_streams_.load(); }
 
-  grpc::Status PushScans(grpc::ServerContext* context,
-                         grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) override;
+  grpc::Status PushScans(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) override;
   grpc::Status PushScan(grpc::ServerContext* context, const v1::PushScanRequest* request,
                         v1::PushScanResponse* response) override;
   grpc::Status QueryPoints(grpc::ServerContext* context, const v1::QueryPointsRequest* request,
@@ -91,7 +92,8 @@ class MapService final : public v1::MapService::Service {
   absl::Status SubmitWithBackpressure(grpc::ServerContext* context, const v1::LaserScan& scan,
                                       IngestPipeline::Done done, std::uint64_t* ticket);
 
-  grpc::Status Allow(const grpc::ServerContext& context, Role needed, std::string_view method) const;
+  grpc::Status Allow(const grpc::ServerContext& context, Role needed,
+                     std::string_view method) const;
   // The idle-stream watchdog: streams register their context and touch it after every read.
   std::uint64_t RegisterStream(grpc::ServerContext* context);
   void TouchStream(std::uint64_t id);

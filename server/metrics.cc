@@ -1,10 +1,5 @@
 #include "metrics.h"
 
-#include <chrono>
-#include <exception>
-#include <mutex>
-#include <vector>
-
 #include <prometheus/collectable.h>
 #include <prometheus/counter.h>
 #include <prometheus/exposer.h>
@@ -13,29 +8,52 @@
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
 
+#include <chrono>
+#include <exception>
+#include <mutex>
+#include <vector>
+
 namespace gpmap::server {
 namespace {
 
 const char* CodeName(grpc::StatusCode code) {
   switch (code) {
-    case grpc::StatusCode::OK: return "OK";
-    case grpc::StatusCode::CANCELLED: return "CANCELLED";
-    case grpc::StatusCode::UNKNOWN: return "UNKNOWN";
-    case grpc::StatusCode::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
-    case grpc::StatusCode::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
-    case grpc::StatusCode::NOT_FOUND: return "NOT_FOUND";
-    case grpc::StatusCode::ALREADY_EXISTS: return "ALREADY_EXISTS";
-    case grpc::StatusCode::PERMISSION_DENIED: return "PERMISSION_DENIED";
-    case grpc::StatusCode::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
-    case grpc::StatusCode::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
-    case grpc::StatusCode::ABORTED: return "ABORTED";
-    case grpc::StatusCode::OUT_OF_RANGE: return "OUT_OF_RANGE";
-    case grpc::StatusCode::UNIMPLEMENTED: return "UNIMPLEMENTED";
-    case grpc::StatusCode::INTERNAL: return "INTERNAL";
-    case grpc::StatusCode::UNAVAILABLE: return "UNAVAILABLE";
-    case grpc::StatusCode::DATA_LOSS: return "DATA_LOSS";
-    case grpc::StatusCode::UNAUTHENTICATED: return "UNAUTHENTICATED";
-    default: return "UNKNOWN";
+    case grpc::StatusCode::OK:
+      return "OK";
+    case grpc::StatusCode::CANCELLED:
+      return "CANCELLED";
+    case grpc::StatusCode::UNKNOWN:
+      return "UNKNOWN";
+    case grpc::StatusCode::INVALID_ARGUMENT:
+      return "INVALID_ARGUMENT";
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return "DEADLINE_EXCEEDED";
+    case grpc::StatusCode::NOT_FOUND:
+      return "NOT_FOUND";
+    case grpc::StatusCode::ALREADY_EXISTS:
+      return "ALREADY_EXISTS";
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return "PERMISSION_DENIED";
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return "RESOURCE_EXHAUSTED";
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return "FAILED_PRECONDITION";
+    case grpc::StatusCode::ABORTED:
+      return "ABORTED";
+    case grpc::StatusCode::OUT_OF_RANGE:
+      return "OUT_OF_RANGE";
+    case grpc::StatusCode::UNIMPLEMENTED:
+      return "UNIMPLEMENTED";
+    case grpc::StatusCode::INTERNAL:
+      return "INTERNAL";
+    case grpc::StatusCode::UNAVAILABLE:
+      return "UNAVAILABLE";
+    case grpc::StatusCode::DATA_LOSS:
+      return "DATA_LOSS";
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return "UNAUTHENTICATED";
+    default:
+      return "UNKNOWN";
   }
 }
 
@@ -47,7 +65,9 @@ std::string MethodLabel(const std::string& method) {
 class CallInterceptor final : public grpc::experimental::Interceptor {
  public:
   CallInterceptor(ServerMetrics* metrics, const char* method)
-      : metrics_(metrics), method_(method ? method : ""), start_(std::chrono::steady_clock::now()) {}
+      : metrics_(metrics),
+        method_(method ? method : ""),
+        start_(std::chrono::steady_clock::now()) {}
   void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
     if (methods->QueryInterceptionHookPoint(
             grpc::experimental::InterceptionHookPoints::PRE_SEND_STATUS)) {
@@ -103,51 +123,63 @@ class ServerMetrics::StatisticsCollector final : public prometheus::Collectable 
     using prometheus::MetricType;
     const std::optional<InstanceStatistics> stats = statistics_();
     std::vector<prometheus::MetricFamily> families;
-    families.push_back(Family("gpmap_ready", "1 once the map is recovered and served", MetricType::Gauge,
-                              stats.has_value() ? 1.0 : 0.0));
+    families.push_back(Family("gpmap_ready", "1 once the map is recovered and served",
+                              MetricType::Gauge, stats.has_value() ? 1.0 : 0.0));
     if (!stats) return families;
     const InstanceStatistics& s = *stats;
     const auto counter = MetricType::Counter;
     const auto gauge = MetricType::Gauge;
-    families.push_back(Family("gpmap_scans_ingested_total", "Scans inserted into the map", counter, s.map.scans));
-    families.push_back(Family("gpmap_scans_duplicate_total", "Re-sent scans recognised and not inserted again",
-                              counter, s.ingest.duplicates));
-    families.push_back(Family("gpmap_beams_ingested_total", "Laser beams used", counter, s.map.beams_used));
-    families.push_back(Family("gpmap_invalid_readings_total", "Readings that were NaN, infinite or too short",
-                              counter, s.map.invalid_readings));
-    families.push_back(Family("gpmap_candidates_total", "Observations offered to submaps", counter, s.map.candidates));
-    families.push_back(Family("gpmap_observations_kept", "Observations kept by active sampling", gauge,
-                              s.map.observations));
-    families.push_back(Family("gpmap_refused_full_total", "Candidates refused by full submaps at the deepest level",
-                              counter, s.map.refused_full));
+    families.push_back(
+        Family("gpmap_scans_ingested_total", "Scans inserted into the map", counter, s.map.scans));
+    families.push_back(Family("gpmap_scans_duplicate_total",
+                              "Re-sent scans recognised and not inserted again", counter,
+                              s.ingest.duplicates));
+    families.push_back(
+        Family("gpmap_beams_ingested_total", "Laser beams used", counter, s.map.beams_used));
+    families.push_back(Family("gpmap_invalid_readings_total",
+                              "Readings that were NaN, infinite or too short", counter,
+                              s.map.invalid_readings));
+    families.push_back(Family("gpmap_candidates_total", "Observations offered to submaps", counter,
+                              s.map.candidates));
+    families.push_back(Family("gpmap_observations_kept", "Observations kept by active sampling",
+                              gauge, s.map.observations));
+    families.push_back(Family("gpmap_refused_full_total",
+                              "Candidates refused by full submaps at the deepest level", counter,
+                              s.map.refused_full));
     families.push_back(Family("gpmap_submaps", "Submaps (quadtree leaves)", gauge, s.map.submaps));
-    families.push_back(Family("gpmap_ingest_queue_depth", "Scans waiting to be committed", gauge, s.queue_depth));
-    families.push_back(Family("gpmap_ingest_queue_capacity", "Capacity of the ingest queue", gauge, s.queue_capacity));
-    families.push_back(Family("gpmap_ingest_beams_per_second", "Beams ingested per second over the last minute",
-                              gauge, s.beams_per_second));
-    families.push_back(Family("gpmap_store_failures_total", "Batches the scan store could not commit", counter,
+    families.push_back(
+        Family("gpmap_ingest_queue_depth", "Scans waiting to be committed", gauge, s.queue_depth));
+    families.push_back(Family("gpmap_ingest_queue_capacity", "Capacity of the ingest queue", gauge,
+                              s.queue_capacity));
+    families.push_back(Family("gpmap_ingest_beams_per_second",
+                              "Beams ingested per second over the last minute", gauge,
+                              s.beams_per_second));
+    families.push_back(Family("gpmap_store_failures_total",
+                              "Batches the scan store could not commit", counter,
                               s.ingest.store_failures));
-    families.push_back(Family("gpmap_quarantined_scans", "Stored scans the map could not take (skipped)", gauge,
+    families.push_back(Family("gpmap_quarantined_scans",
+                              "Stored scans the map could not take (skipped)", gauge,
                               static_cast<double>(s.quarantined_scans)));
     families.push_back(Family("gpmap_map_insert_failures_total",
-                              "Committed scans this process could not insert (quarantined)", counter,
-                              s.ingest.map_failures));
+                              "Committed scans this process could not insert (quarantined)",
+                              counter, s.ingest.map_failures));
     families.push_back(Family("gpmap_active_scan_streams", "PushScans streams open now", gauge,
                               static_cast<double>(s.active_streams)));
-    families.push_back(Family("gpmap_resident_memory_bytes", "Resident memory of the process", gauge,
-                              static_cast<double>(s.resident_memory_bytes)));
+    families.push_back(Family("gpmap_resident_memory_bytes", "Resident memory of the process",
+                              gauge, static_cast<double>(s.resident_memory_bytes)));
     families.push_back(Family("gpmap_training_runs_total", "Training runs started", counter,
                               static_cast<double>(s.trainings_started)));
-    families.push_back(Family("gpmap_training_runs_succeeded_total", "Training runs that succeeded", counter,
-                              static_cast<double>(s.trainings_succeeded)));
+    families.push_back(Family("gpmap_training_runs_succeeded_total", "Training runs that succeeded",
+                              counter, static_cast<double>(s.trainings_succeeded)));
     families.push_back(Family("gpmap_snapshots_total", "Snapshots written", counter,
                               static_cast<double>(s.snapshots_written)));
-    families.push_back(Family("gpmap_snapshot_seconds_total", "Time spent writing snapshots", counter,
-                              s.snapshot_seconds_total));
-    families.push_back(Family("gpmap_last_snapshot_timestamp_seconds", "Unix time of the last snapshot (0: none)",
-                              gauge, s.last_snapshot_unix_seconds));
-    families.push_back(Family("gpmap_recovered_scans", "Scans replayed from the store at start", gauge,
-                              static_cast<double>(s.recovered_scans)));
+    families.push_back(Family("gpmap_snapshot_seconds_total", "Time spent writing snapshots",
+                              counter, s.snapshot_seconds_total));
+    families.push_back(Family("gpmap_last_snapshot_timestamp_seconds",
+                              "Unix time of the last snapshot (0: none)", gauge,
+                              s.last_snapshot_unix_seconds));
+    families.push_back(Family("gpmap_recovered_scans", "Scans replayed from the store at start",
+                              gauge, static_cast<double>(s.recovered_scans)));
     return families;
   }
 
@@ -170,11 +202,14 @@ ServerMetrics::ServerMetrics(std::function<std::optional<InstanceStatistics>()> 
 
 ServerMetrics::~ServerMetrics() = default;
 
-absl::Status ServerMetrics::Expose(const std::string& address, int threads, double read_timeout_seconds) {
+absl::Status ServerMetrics::Expose(const std::string& address, int threads,
+                                   double read_timeout_seconds) {
   // civetweb's options: request_timeout_ms bounds every network read and write.
   std::vector<std::string> options = {
-      "listening_ports", address, "num_threads", std::to_string(threads), "request_timeout_ms",
-      std::to_string(static_cast<long>(read_timeout_seconds * 1000.0)), "enable_keep_alive", "no"};
+      "listening_ports",    address,
+      "num_threads",        std::to_string(threads),
+      "request_timeout_ms", std::to_string(static_cast<long>(read_timeout_seconds * 1000.0)),
+      "enable_keep_alive",  "no"};
   try {
     exposer_ = std::make_unique<prometheus::Exposer>(std::move(options));
   } catch (const std::exception& error) {
@@ -191,7 +226,8 @@ int ServerMetrics::port() const {
   return ports.empty() ? 0 : ports.front();
 }
 
-std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface> ServerMetrics::InterceptorFactory() {
+std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
+ServerMetrics::InterceptorFactory() {
   return std::make_unique<CallInterceptorFactory>(this);
 }
 
@@ -205,7 +241,8 @@ void ServerMetrics::RecordCall(const std::string& method, grpc::StatusCode code,
 
 std::string ServerMetrics::Render() const {
   std::vector<prometheus::MetricFamily> families = registry_->Collect();
-  for (prometheus::MetricFamily& family : collector_->Collect()) families.push_back(std::move(family));
+  for (prometheus::MetricFamily& family : collector_->Collect())
+    families.push_back(std::move(family));
   return prometheus::TextSerializer().Serialize(families);
 }
 

@@ -13,12 +13,12 @@
 #ifndef GPMAP_SERVER_METRICS_H_
 #define GPMAP_SERVER_METRICS_H_
 
+#include <grpcpp/support/server_interceptor.h>
+
 #include <functional>
 #include <memory>
 #include <optional>
 #include <string>
-
-#include <grpcpp/support/server_interceptor.h>
 
 #include "absl/status/status.h"
 #include "map_instance.h"
@@ -45,7 +45,8 @@ class ServerMetrics {
   // Serves /metrics on host:port (port 0 picks one) with `threads` HTTP workers; a client that
   // sends nothing for `read_timeout_seconds` is dropped, so one slow client cannot hold the
   // scrapes. Errors: kUnavailable if it cannot bind.
-  absl::Status Expose(const std::string& address, int threads = 4, double read_timeout_seconds = 5.0);
+  absl::Status Expose(const std::string& address, int threads = 4,
+                      double read_timeout_seconds = 5.0);
   // The bound port, or 0 if not exposed.
   int port() const;
 

@@ -70,8 +70,7 @@ absl::StatusOr<std::unique_ptr<ScanStore>> ScanStore::Open(const std::string& pa
     if (absl::Status status = store->Execute(pragma); !status.ok()) return status;
   }
   if (absl::Status status = store->Execute(kSchema); !status.ok()) return status;
-  if (sqlite3_prepare_v2(db,
-                         "INSERT OR IGNORE INTO scans (source_id, seq, scan) VALUES (?, ?, ?);",
+  if (sqlite3_prepare_v2(db, "INSERT OR IGNORE INTO scans (source_id, seq, scan) VALUES (?, ?, ?);",
                          -1, &store->insert_, nullptr) != SQLITE_OK) {
     return store->Error("cannot prepare the insert of");
   }
@@ -92,8 +91,8 @@ absl::Status ScanStore::Append(const std::vector<const gpmap::v1::LaserScan*>& s
     const gpmap::v1::LaserScan& scan = *scans[i];
     scan.SerializeToString(&bytes);
     sqlite3_reset(insert_);
-    sqlite3_bind_text(insert_, 1, scan.source_id().data(), static_cast<int>(scan.source_id().size()),
-                      SQLITE_TRANSIENT);
+    sqlite3_bind_text(insert_, 1, scan.source_id().data(),
+                      static_cast<int>(scan.source_id().size()), SQLITE_TRANSIENT);
     sqlite3_bind_int64(insert_, 2, static_cast<sqlite3_int64>(scan.seq()));
     sqlite3_bind_blob(insert_, 3, bytes.data(), static_cast<int>(bytes.size()), SQLITE_TRANSIENT);
     if (sqlite3_step(insert_) != SQLITE_DONE) {
@@ -163,8 +162,9 @@ absl::Status ScanStore::ForEachAfter(
         unparsable) {
   std::unique_lock lock(mutex_);
   Statement query;
-  if (sqlite3_prepare_v2(db_, "SELECT row, scan, source_id, seq FROM scans WHERE row > ? ORDER BY row;", -1,
-                         &query.statement, nullptr) != SQLITE_OK) {
+  if (sqlite3_prepare_v2(db_,
+                         "SELECT row, scan, source_id, seq FROM scans WHERE row > ? ORDER BY row;",
+                         -1, &query.statement, nullptr) != SQLITE_OK) {
     return Error("cannot query");
   }
   sqlite3_bind_int64(query.statement, 1, after_row);
@@ -201,20 +201,22 @@ absl::Status ScanStore::ForEachAfter(
 absl::Status ScanStore::Quarantine(const QuarantinedScan& scan) {
   std::lock_guard lock(mutex_);
   Statement statement;
-  if (sqlite3_prepare_v2(db_,
-                         "INSERT OR IGNORE INTO quarantine (row, source_id, seq, reason, unix_seconds) "
-                         "VALUES (?, ?, ?, ?, ?);",
-                         -1, &statement.statement, nullptr) != SQLITE_OK) {
+  if (sqlite3_prepare_v2(
+          db_,
+          "INSERT OR IGNORE INTO quarantine (row, source_id, seq, reason, unix_seconds) "
+          "VALUES (?, ?, ?, ?, ?);",
+          -1, &statement.statement, nullptr) != SQLITE_OK) {
     return Error("cannot prepare a quarantine entry in");
   }
   sqlite3_bind_int64(statement.statement, 1, scan.row);
-  sqlite3_bind_text(statement.statement, 2, scan.source_id.data(), static_cast<int>(scan.source_id.size()),
-                    SQLITE_TRANSIENT);
+  sqlite3_bind_text(statement.statement, 2, scan.source_id.data(),
+                    static_cast<int>(scan.source_id.size()), SQLITE_TRANSIENT);
   sqlite3_bind_int64(statement.statement, 3, static_cast<sqlite3_int64>(scan.seq));
-  sqlite3_bind_text(statement.statement, 4, scan.reason.data(), static_cast<int>(scan.reason.size()),
-                    SQLITE_TRANSIENT);
+  sqlite3_bind_text(statement.statement, 4, scan.reason.data(),
+                    static_cast<int>(scan.reason.size()), SQLITE_TRANSIENT);
   sqlite3_bind_double(statement.statement, 5, scan.unix_seconds);
-  if (sqlite3_step(statement.statement) != SQLITE_DONE) return Error("cannot write a quarantine entry to");
+  if (sqlite3_step(statement.statement) != SQLITE_DONE)
+    return Error("cannot write a quarantine entry to");
   return absl::OkStatus();
 }
 
@@ -263,7 +265,8 @@ absl::Status ScanStore::PutMetadata(const std::string& key, const std::string& v
                          &statement.statement, nullptr) != SQLITE_OK) {
     return Error("cannot prepare a metadata write to");
   }
-  sqlite3_bind_text(statement.statement, 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
+  sqlite3_bind_text(statement.statement, 1, key.data(), static_cast<int>(key.size()),
+                    SQLITE_TRANSIENT);
   sqlite3_bind_blob(statement.statement, 2, value.data(), static_cast<int>(value.size()),
                     SQLITE_TRANSIENT);
   if (sqlite3_step(statement.statement) != SQLITE_DONE) return Error("cannot write metadata to");

@@ -34,9 +34,8 @@ absl::StatusOr<TrainingRun> TrainingJob::Start(TrainingOptions options) {
   runs_.push_back(run);
   if (runs_.size() > kRememberedRuns) runs_.pop_front();
   cancel_ = false;
-  thread_ = std::thread([this, options = std::move(options), id = run.id]() mutable {
-    Run(std::move(options), id);
-  });
+  thread_ = std::thread(
+      [this, options = std::move(options), id = run.id]() mutable { Run(std::move(options), id); });
   return run;
 }
 
@@ -103,8 +102,8 @@ absl::StatusOr<TrainingRun> TrainingJob::Get(std::uint64_t id, double wait_secon
     return nullptr;
   };
   if (find() == nullptr) {
-    return absl::NotFoundError("no training with id " + std::to_string(id) +
-                               " (the latest is " + std::to_string(runs_.back().id) + ")");
+    return absl::NotFoundError("no training with id " + std::to_string(id) + " (the latest is " +
+                               std::to_string(runs_.back().id) + ")");
   }
   if (wait_seconds > 0.0) {
     finished_.wait_for(lock, std::chrono::duration<double>(wait_seconds), [&] {
@@ -113,7 +112,8 @@ absl::StatusOr<TrainingRun> TrainingJob::Get(std::uint64_t id, double wait_secon
     });
   }
   const TrainingRun* run = find();
-  if (run == nullptr) return absl::NotFoundError("training " + std::to_string(id) + " was forgotten");
+  if (run == nullptr)
+    return absl::NotFoundError("training " + std::to_string(id) + " was forgotten");
   return *run;
 }
 

@@ -22,7 +22,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "gpmap/occupancy_map.h"
+#include "gpmap/map/occupancy_map.h"
 
 namespace gpmap::server {
 
@@ -31,9 +31,9 @@ enum class TrainingState { kRunning, kSucceeded, kFailed };
 struct TrainingRun {
   std::uint64_t id = 0;  // from 1
   TrainingState state = TrainingState::kRunning;
-  std::string stage;       // the last stage reported (see TrainingOptions::progress)
-  double progress = 0.0;   // fraction of that stage
-  std::string error;       // when kFailed ("training was cancelled" after Cancel())
+  std::string stage;      // the last stage reported (see TrainingOptions::progress)
+  double progress = 0.0;  // fraction of that stage
+  std::string error;      // when kFailed ("training was cancelled" after Cancel())
   MapHyperparameters before;
   MapHyperparameters after;                  // when kSucceeded
   std::vector<std::string> parameter_names;  // of the GP hyperparameters

@@ -1,7 +1,7 @@
 include(GoogleTest)
 find_package(SQLite3 REQUIRED)
 
-# One executable per module of core/, mirroring core/src.
+# One executable per part of core/ (tests/core mirrors the sources of core/gp, io, map, sim).
 function(gpmap_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE gpmap::core GTest::gtest_main TBB::tbb)
@@ -47,7 +47,7 @@ gpmap_test(scan_limits_test core/scan_limits_test.cc)
 target_link_libraries(occupancy_map_test PRIVATE gpmap_evaluation)
 gpmap_test(map_snapshot_test core/map_snapshot_test.cc)
 gpmap_test(map_config_test core/map_config_test.cc)
-target_link_libraries(map_config_test PRIVATE gpmap::config)
+target_link_libraries(map_config_test PRIVATE gpmap::map)
 gpmap_test(gpmap_replay_test tools/gpmap_replay_test.cc)
 target_compile_definitions(gpmap_replay_test PRIVATE GPMAP_REPLAY_BINARY="$<TARGET_FILE:gpmap-replay>")
 add_dependencies(gpmap_replay_test gpmap-replay)
@@ -120,4 +120,15 @@ else()
   add_test(NAME RosBridgeTest.SkippedWithoutRos
            COMMAND sh -c "echo 'skipped: ROS 1 is not installed (ros-core, libroscpp-dev, librosbag-dev, ...); scripts/install-dependencies.sh installs it'; exit 77")
   set_tests_properties(RosBridgeTest.SkippedWithoutRos PROPERTIES SKIP_RETURN_CODE 77)
+endif()
+
+# Every C++ source as clang-format makes it (docs/conventions.md); clang-format comes with the
+# dependencies (scripts/install-dependencies.sh).
+find_program(GPMAP_CLANG_FORMAT NAMES clang-format clang-format-14)
+if(GPMAP_CLANG_FORMAT)
+  add_test(NAME FormattingTest.EveryCppSourceIsClangFormatted
+           COMMAND ${CMAKE_COMMAND} -E env CLANG_FORMAT=${GPMAP_CLANG_FORMAT}
+                   bash ${PROJECT_SOURCE_DIR}/scripts/check-format.sh)
+else()
+  message(WARNING "clang-format not found: the formatting test is left out")
 endif()

@@ -4,12 +4,11 @@
 #ifndef GPMAP_TESTS_TEMPORARY_DIRECTORY_H_
 #define GPMAP_TESTS_TEMPORARY_DIRECTORY_H_
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <string>
-
-#include <gtest/gtest.h>
 
 namespace gpmap::testing {
 

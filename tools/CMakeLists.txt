@@ -1,4 +1,4 @@
-# Command-line tools: over libgpmap_core in-process, and gpmapctl over libgpmap_client.
+# Command-line tools: over the engine (gpmap::core) in-process, and gpmapctl over libgpmap_client.
 add_executable(gpmap-gp gpmap_gp.cc)
 target_link_libraries(gpmap-gp PRIVATE gpmap::core CLI11::CLI11)
 
@@ -9,7 +9,7 @@ add_executable(gpmap-sim gpmap_sim.cc)
 target_link_libraries(gpmap-sim PRIVATE gpmap::core CLI11::CLI11)
 
 add_executable(gpmap-replay gpmap_replay.cc)
-target_link_libraries(gpmap-replay PRIVATE gpmap::core gpmap::config CLI11::CLI11)
+target_link_libraries(gpmap-replay PRIVATE gpmap::core gpmap::map CLI11::CLI11)
 
 add_executable(gpmapctl gpmapctl.cc)
 target_link_libraries(gpmapctl PRIVATE gpmap::client gpmap::conversions CLI11::CLI11)

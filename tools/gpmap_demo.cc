@@ -9,21 +9,20 @@
 // variance map as PNG files and prints a JSON summary, including accuracy against the truth.
 //
 // This is the project's main job until the daemon exists.
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-
-#include "gpmap/active_sampling.h"
-#include "gpmap/gaussian_process.h"
-#include "gpmap/image.h"
-#include "gpmap/learning.h"
-#include "gpmap/probabilistic_least_squares.h"
-#include "gpmap/sensor_model.h"
-#include "gpmap/simulator.h"
+#include "gpmap/gp/active_sampling.h"
+#include "gpmap/gp/gaussian_process.h"
+#include "gpmap/gp/learning.h"
+#include "gpmap/gp/probabilistic_least_squares.h"
+#include "gpmap/io/image.h"
+#include "gpmap/map/sensor_model.h"
+#include "gpmap/sim/simulator.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"gpmap-demo: the thesis's simulated mapping experiment, written as PNG pictures"};
@@ -31,11 +30,18 @@ int main(int argc, char** argv) {
   int poses = 50, beams = 6, grid = 200;
   double threshold = 2.0, noise = 0.01;
   app.add_option("--out-dir", out_dir, "where the pictures go")->capture_default_str();
-  app.add_option("--poses", poses, "scans along the path")->capture_default_str()->check(CLI::PositiveNumber);
-  app.add_option("--beams", beams, "beams per scan")->capture_default_str()->check(CLI::Range(2, 1000));
-  app.add_option("--threshold", threshold, "active sampling KL threshold (0 keeps all)")->capture_default_str();
+  app.add_option("--poses", poses, "scans along the path")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--beams", beams, "beams per scan")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 1000));
+  app.add_option("--threshold", threshold, "active sampling KL threshold (0 keeps all)")
+      ->capture_default_str();
   app.add_option("--noise", noise, "GP noise variance")->capture_default_str();
-  app.add_option("--grid", grid, "query grid cells per side")->capture_default_str()->check(CLI::Range(2, 4000));
+  app.add_option("--grid", grid, "query grid cells per side")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 4000));
   CLI11_PARSE(app, argc, argv);
 
   const gpmap::SimulatedWorld world = gpmap::SimulatedWorld::ThesisRoom();
@@ -61,7 +67,8 @@ int main(int argc, char** argv) {
   options.noise_variance = noise;
   gpmap::GaussianProcess gp(gpmap::MakeThesisMappingKernel(2), options);
   gpmap::ActiveSamplingSummary sampling;
-  if (absl::Status status = gpmap::AddWithActiveSampling(&gp, measurements, {.threshold = threshold}, &sampling);
+  if (absl::Status status =
+          gpmap::AddWithActiveSampling(&gp, measurements, {.threshold = threshold}, &sampling);
       !status.ok()) {
     std::cerr << "gpmap-demo: " << status << "\n";
     return 1;
@@ -73,7 +80,8 @@ int main(int argc, char** argv) {
   gpmap::Observations queries(2);
   const double cell = 10.0 / grid;
   for (int y = 0; y < grid; ++y) {
-    for (int x = 0; x < grid; ++x) queries.AddPoint(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell), 0.0);
+    for (int x = 0; x < grid; ++x)
+      queries.AddPoint(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell), 0.0);
   }
   const gpmap::Prediction prediction = gp.Predict(queries);
   const Eigen::VectorXd p = gpmap::ProbitProbability(prediction, calibration);
@@ -89,7 +97,8 @@ int main(int argc, char** argv) {
       const bool classified = p[i] >= 0.9 || p[i] <= 0.1;
       if (classified) {
         ++confident;
-        const bool truth = world.IsOccupied(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell), 0.75 * cell + 0.1);
+        const bool truth = world.IsOccupied(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell),
+                                            0.75 * cell + 0.1);
         correct += (p[i] >= 0.9) == truth ? 1 : 0;
       }
     }
@@ -109,9 +118,11 @@ int main(int argc, char** argv) {
   std::cout << "{\"measurements\":" << measurements.size() << ",\"kept\":" << sampling.kept
             << ",\"alpha\":" << calibration.alpha << ",\"beta\":" << calibration.beta
             << ",\"loo\":\"" << loo.termination << "\""
-            << ",\"grid\":" << grid << ",\"classified_fraction\":" << 1.0 * confident / (grid * grid)
+            << ",\"grid\":" << grid
+            << ",\"classified_fraction\":" << 1.0 * confident / (grid * grid)
             << ",\"classified_correct\":" << (confident ? 1.0 * correct / confident : 0.0)
-            << ",\"fit_seconds\":" << seconds(start, learned) << ",\"query_seconds\":" << seconds(learned, queried)
-            << ",\"map_png\":\"" << classified_path << "\",\"variance_png\":\"" << variance_path << "\"}\n";
+            << ",\"fit_seconds\":" << seconds(start, learned)
+            << ",\"query_seconds\":" << seconds(learned, queried) << ",\"map_png\":\""
+            << classified_path << "\",\"variance_png\":\"" << variance_path << "\"}\n";
   return 0;
 }

@@ -9,6 +9,7 @@
 // "label,p_0,...,p_{C-1}" for multiclass, whose training targets are integer classes 0..C-1)
 // and prints a one-line JSON summary. Exit codes: 0 success, 2 bad command line or input,
 // 1 numerical failure (factorisation or optimisation).
+#include <CLI/CLI.hpp>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -17,16 +18,14 @@
 #include <sstream>
 #include <string>
 
-#include <CLI/CLI.hpp>
-
-#include "gpmap/gaussian_process.h"
-#include "gpmap/kernel_spec.h"
-#include "gpmap/laplace_classifier.h"
-#include "gpmap/learning.h"
-#include "gpmap/multiclass.h"
-#include "gpmap/observation_csv.h"
-#include "gpmap/one_versus_rest.h"
-#include "gpmap/probabilistic_least_squares.h"
+#include "gpmap/gp/gaussian_process.h"
+#include "gpmap/gp/kernel_spec.h"
+#include "gpmap/gp/laplace_classifier.h"
+#include "gpmap/gp/learning.h"
+#include "gpmap/gp/multiclass.h"
+#include "gpmap/gp/one_versus_rest.h"
+#include "gpmap/gp/probabilistic_least_squares.h"
+#include "gpmap/io/observation_csv.h"
 
 namespace {
 
@@ -45,7 +44,7 @@ struct Settings {
   // classify
   std::string method = "plsc";  // plsc | laplace
   // multiclass
-  std::string calibration = "loo";  // loo | none
+  std::string calibration = "loo";         // loo | none
   std::string multiclass_method = "reid";  // reid | one-vs-rest
   std::string likelihood = "probit";
   double alpha = 1.0, beta = 0.0;
@@ -56,13 +55,22 @@ std::string JsonString(const std::string& text) {
   out << '"';
   for (char c : text) {
     switch (c) {
-      case '"': out << "\\\""; break;
-      case '\\': out << "\\\\"; break;
-      case '\n': out << "\\n"; break;
-      case '\t': out << "\\t"; break;
+      case '"':
+        out << "\\\"";
+        break;
+      case '\\':
+        out << "\\\\";
+        break;
+      case '\n':
+        out << "\\n";
+        break;
+      case '\t':
+        out << "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(c) < 0x20) {
-          out << "\\u" << std::hex << std::setw(4) << std::setfill('0') << static_cast<int>(c) << std::dec;
+          out << "\\u" << std::hex << std::setw(4) << std::setfill('0') << static_cast<int>(c)
+              << std::dec;
         } else {
           out << c;
         }
@@ -112,7 +120,8 @@ std::string SummaryJson(const gpmap::OptimizerSummary& summary,
   for (size_t i = 0; i < summary.at_bounds.size(); ++i) {
     const int index = summary.at_bounds[i];
     out << (i ? "," : "")
-        << JsonString(index < static_cast<int>(names.size()) ? names[index] : std::to_string(index));
+        << JsonString(index < static_cast<int>(names.size()) ? names[index]
+                                                             : std::to_string(index));
   }
   out << "]}";
   return out.str();
@@ -199,37 +208,43 @@ bool WriteClassRows(const std::string& path, const gpmap::MulticlassPrediction& 
 // C binary Laplace classifiers (logistic), class against the rest, each learning its own kernel
 // parameters by the Laplace evidence with a derivative-free search (--optimizer, default
 // neldermead here).
-int RunOneVersusRest(const Settings& settings, const gpmap::Kernel& kernel, const Eigen::MatrixXd& train_points,
-                     const std::vector<int>& labels, int classes, const Eigen::MatrixXd& test_points) {
+int RunOneVersusRest(const Settings& settings, const gpmap::Kernel& kernel,
+                     const Eigen::MatrixXd& train_points, const std::vector<int>& labels,
+                     int classes, const Eigen::MatrixXd& test_points) {
   auto classifier = gpmap::OneVersusRestClassifier::Create(kernel, classes);
   if (!classifier.ok()) return Fail(kExitBadInput, std::string(classifier.status().message()));
   if (absl::Status status = classifier->Fit(train_points, labels); !status.ok()) {
     return Fail(kExitFailure, std::string(status.message()));
   }
   std::ostringstream json;
-  json << "{\"command\":\"multiclass\",\"method\":\"one-vs-rest\",\"dimension\":" << train_points.rows()
-       << ",\"train\":" << train_points.cols() << ",\"test\":" << test_points.cols() << ",\"classes\":" << classes;
+  json << "{\"command\":\"multiclass\",\"method\":\"one-vs-rest\",\"dimension\":"
+       << train_points.rows() << ",\"train\":" << train_points.cols()
+       << ",\"test\":" << test_points.cols() << ",\"classes\":" << classes;
   if (settings.optimize == "lml") {
     Settings search = settings;
     if (search.optimizer == "lbfgs") search.optimizer = "neldermead";
     std::string error;
-    gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(search, classifier->hyperparameters(), 0, &error);
+    gpmap::OptimizerOptions optimizer =
+        MakeOptimizerOptions(search, classifier->hyperparameters(), 0, &error);
     if (!error.empty()) return Fail(kExitBadInput, error);
-    absl::StatusOr<std::vector<gpmap::OptimizerSummary>> summaries = classifier->LearnHyperparameters(optimizer);
+    absl::StatusOr<std::vector<gpmap::OptimizerSummary>> summaries =
+        classifier->LearnHyperparameters(optimizer);
     if (!summaries.ok()) return Fail(kExitBadInput, std::string(summaries.status().message()));
     json << ",\"optimizer\":[";
     const std::vector<std::string> names = kernel.ParameterNames();
-    for (size_t c = 0; c < summaries->size(); ++c) json << (c ? "," : "") << SummaryJson((*summaries)[c], names);
+    for (size_t c = 0; c < summaries->size(); ++c)
+      json << (c ? "," : "") << SummaryJson((*summaries)[c], names);
     json << "]";
   } else if (settings.optimize != "none") {
     return Fail(kExitBadInput, "multiclass: --optimize must be none or lml");
   }
   absl::StatusOr<gpmap::MulticlassPrediction> prediction = classifier->Predict(test_points);
   if (!prediction.ok()) return Fail(kExitFailure, "prediction failed");
-  if (!WriteClassRows(settings.out, *prediction)) return Fail(kExitBadInput, "cannot write " + settings.out);
-  json << ",\"log_marginal_likelihood\":" << JsonNumber(classifier->ApproximateLogMarginalLikelihood())
-       << ",\"hyperparameters\":" << ParametersJson(classifier->HyperparameterNames(), classifier->hyperparameters())
-       << "}";
+  if (!WriteClassRows(settings.out, *prediction))
+    return Fail(kExitBadInput, "cannot write " + settings.out);
+  json << ",\"log_marginal_likelihood\":"
+       << JsonNumber(classifier->ApproximateLogMarginalLikelihood()) << ",\"hyperparameters\":"
+       << ParametersJson(classifier->HyperparameterNames(), classifier->hyperparameters()) << "}";
   std::cout << json.str() << std::endl;
   return 0;
 }
@@ -237,7 +252,8 @@ int RunOneVersusRest(const Settings& settings, const gpmap::Kernel& kernel, cons
 // Reid's multi-class GP (thesis 2.7.1): one kernel structure, its parameters learned per class.
 int RunMulticlass(const Settings& settings) {
   Inputs inputs;
-  if (std::string error = LoadInputs(settings, &inputs); !error.empty()) return Fail(kExitBadInput, error);
+  if (std::string error = LoadInputs(settings, &inputs); !error.empty())
+    return Fail(kExitBadInput, error);
   const int dimension = inputs.train.dimension();
   const gpmap::Observations& train = inputs.train;
   const gpmap::Observations& test = inputs.test;
@@ -246,26 +262,32 @@ int RunMulticlass(const Settings& settings) {
                       Eigen::MatrixXd* points) -> std::string {
     points->resize(observations.dimension(), observations.size());
     for (int i = 0; i < observations.size(); ++i) {
-      if (observations.is_segment(i)) return name + ": multiclass takes point rows only (row " + std::to_string(i + 1) + ")";
-      points->col(i) = Eigen::Map<const Eigen::VectorXd>(observations.start(i), observations.dimension());
+      if (observations.is_segment(i))
+        return name + ": multiclass takes point rows only (row " + std::to_string(i + 1) + ")";
+      points->col(i) =
+          Eigen::Map<const Eigen::VectorXd>(observations.start(i), observations.dimension());
     }
     return "";
   };
   Eigen::MatrixXd train_points, test_points;
-  if (std::string error = points_of(train, settings.train, &train_points); !error.empty()) return Fail(kExitBadInput, error);
-  if (std::string error = points_of(test, settings.test, &test_points); !error.empty()) return Fail(kExitBadInput, error);
+  if (std::string error = points_of(train, settings.train, &train_points); !error.empty())
+    return Fail(kExitBadInput, error);
+  if (std::string error = points_of(test, settings.test, &test_points); !error.empty())
+    return Fail(kExitBadInput, error);
   std::vector<int> labels(train.size());
   int classes = 0;
   for (int i = 0; i < train.size(); ++i) {
     const double target = train.target(i);
     if (!(target >= 0) || target != std::floor(target) || target > 1000) {
-      return Fail(kExitBadInput, settings.train + ": multiclass needs integer classes 0, 1, ... (row " +
-                                     std::to_string(i + 1) + " has " + std::to_string(target) + ")");
+      return Fail(kExitBadInput,
+                  settings.train + ": multiclass needs integer classes 0, 1, ... (row " +
+                      std::to_string(i + 1) + " has " + std::to_string(target) + ")");
     }
     labels[i] = static_cast<int>(target);
     classes = std::max(classes, labels[i] + 1);
   }
-  if (classes < 2) return Fail(kExitBadInput, settings.train + ": multiclass needs at least two classes");
+  if (classes < 2)
+    return Fail(kExitBadInput, settings.train + ": multiclass needs at least two classes");
   if (settings.multiclass_method == "one-vs-rest") {
     return RunOneVersusRest(settings, *kernel, train_points, labels, classes, test_points);
   }
@@ -288,12 +310,14 @@ int RunMulticlass(const Settings& settings) {
        << ",\"test\":" << test.size() << ",\"classes\":" << classes;
   if (settings.optimize == "lml") {
     std::string error;
-    gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(settings, gp->hyperparameters(), 0, &error);
+    gpmap::OptimizerOptions optimizer =
+        MakeOptimizerOptions(settings, gp->hyperparameters(), 0, &error);
     if (!error.empty()) return Fail(kExitBadInput, error);
     absl::StatusOr<gpmap::OptimizerSummary> summary = gpmap::LearnHyperparameters(&*gp, optimizer);
     if (!summary.ok() || summary->x.size() != gp->num_hyperparameters()) {
       return Fail(kExitFailure, "optimisation failed: " +
-                                    (summary.ok() ? summary->termination : std::string(summary.status().message())));
+                                    (summary.ok() ? summary->termination
+                                                  : std::string(summary.status().message())));
     }
     json << ",\"optimizer\":" << SummaryJson(*summary, gp->HyperparameterNames());
   } else if (settings.optimize != "none") {
@@ -302,18 +326,20 @@ int RunMulticlass(const Settings& settings) {
   auto likelihood = gp->LogMarginalLikelihood();
   auto prediction = gp->Predict(test_points);
   if (!likelihood.ok() || !prediction.ok()) return Fail(kExitFailure, "prediction failed");
-  if (!WriteClassRows(settings.out, *prediction)) return Fail(kExitBadInput, "cannot write " + settings.out);
+  if (!WriteClassRows(settings.out, *prediction))
+    return Fail(kExitBadInput, "cannot write " + settings.out);
   json << ",\"log_marginal_likelihood\":" << JsonNumber(*likelihood)
        << ",\"calibration\":" << JsonString(settings.calibration)
-       << ",\"softmax_scale\":" << JsonNumber(gp->softmax_scale())
-       << ",\"hyperparameters\":" << ParametersJson(gp->HyperparameterNames(), gp->hyperparameters()) << "}";
+       << ",\"softmax_scale\":" << JsonNumber(gp->softmax_scale()) << ",\"hyperparameters\":"
+       << ParametersJson(gp->HyperparameterNames(), gp->hyperparameters()) << "}";
   std::cout << json.str() << std::endl;
   return 0;
 }
 
 int Run(const std::string& command, const Settings& settings) {
   Inputs inputs;
-  if (std::string error = LoadInputs(settings, &inputs); !error.empty()) return Fail(kExitBadInput, error);
+  if (std::string error = LoadInputs(settings, &inputs); !error.empty())
+    return Fail(kExitBadInput, error);
   const int dimension = inputs.train.dimension();
   const gpmap::Observations& train = inputs.train;
   const gpmap::Observations& test = inputs.test;
@@ -352,8 +378,8 @@ int Run(const std::string& command, const Settings& settings) {
       gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(settings, start, 0, &error);
       if (!error.empty()) return Fail(kExitBadInput, error);
       using Algorithm = gpmap::OptimizerAlgorithm;
-      if (optimizer.algorithm != Algorithm::kNelderMead && optimizer.algorithm != Algorithm::kDirect &&
-          optimizer.algorithm != Algorithm::kCrs) {
+      if (optimizer.algorithm != Algorithm::kNelderMead &&
+          optimizer.algorithm != Algorithm::kDirect && optimizer.algorithm != Algorithm::kCrs) {
         return Fail(kExitBadInput,
                     "--method laplace --optimize lml needs a derivative-free --optimizer "
                     "(neldermead, direct or crs)");
@@ -382,16 +408,19 @@ int Run(const std::string& command, const Settings& settings) {
     }
     const gpmap::Prediction latent = classifier.PredictLatent(test);
     const Eigen::VectorXd p = classifier.Probability(test);
-    if (!WriteRows(settings.out, latent, &p)) return Fail(kExitFailure, "cannot write " + settings.out);
+    if (!WriteRows(settings.out, latent, &p))
+      return Fail(kExitFailure, "cannot write " + settings.out);
     json << ",\"method\":\"laplace\",\"likelihood\":" << JsonString(settings.likelihood)
          << ",\"kernel\":" << JsonString(classifier.kernel().Describe())
-         << ",\"log_marginal_likelihood\":" << JsonNumber(classifier.ApproximateLogMarginalLikelihood())
+         << ",\"log_marginal_likelihood\":"
+         << JsonNumber(classifier.ApproximateLogMarginalLikelihood())
          << ",\"newton_iterations\":" << classifier.iterations();
     if (!optimizer_json.empty()) json << ",\"optimizer\":" << optimizer_json;
     std::cout << json.str() << ",\"out\":" << JsonString(settings.out) << "}\n";
     return 0;
   }
-  if (classify && settings.method != "plsc") return Fail(kExitBadInput, "--method must be plsc or laplace");
+  if (classify && settings.method != "plsc")
+    return Fail(kExitBadInput, "--method must be plsc or laplace");
 
   gpmap::GaussianProcessOptions options;
   options.noise_variance = settings.noise;
@@ -489,10 +518,11 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   Settings settings;
   auto add_common = [&](CLI::App* sub) {
-    sub->add_option("--kernel", settings.kernel,
-                    "kernel expression, e.g. 'matern3(ell=1.15,sf2=2.31)+matern3(ell=1.72,sf2=1.44)'; "
-                    "names linear, matern1, matern3, matern5, nn, poly, rq, se, sparse; + and *; "
-                    "ell=[a,b] for ARD")
+    sub->add_option(
+           "--kernel", settings.kernel,
+           "kernel expression, e.g. 'matern3(ell=1.15,sf2=2.31)+matern3(ell=1.72,sf2=1.44)'; "
+           "names linear, matern1, matern3, matern5, nn, poly, rq, se, sparse; + and *; "
+           "ell=[a,b] for ARD")
         ->capture_default_str();
     sub->add_option("--noise", settings.noise, "noise variance")->capture_default_str();
     sub->add_option("--mean", settings.mean, "constant prior mean")->capture_default_str();
@@ -521,16 +551,19 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   classify->add_option("--likelihood", settings.likelihood, "laplace: probit or logistic")
       ->capture_default_str();
-  classify->add_option("--alpha", settings.alpha, "plsc: probit scale (start value when optimising)")
+  classify
+      ->add_option("--alpha", settings.alpha, "plsc: probit scale (start value when optimising)")
       ->capture_default_str();
   classify->add_option("--beta", settings.beta, "plsc: probit shift (start value when optimising)")
       ->capture_default_str();
   CLI::App* multiclass = app.add_subcommand(
-      "multiclass", "Reid's multi-class GP (thesis 2.7.1), integer classes: writes label,p_0,...,p_{C-1}");
+      "multiclass",
+      "Reid's multi-class GP (thesis 2.7.1), integer classes: writes label,p_0,...,p_{C-1}");
   add_common(multiclass);
   multiclass
-      ->add_option("--method", settings.multiclass_method,
-                   "reid: Reid's multi-class GP (default); one-vs-rest: C binary Laplace classifiers")
+      ->add_option(
+          "--method", settings.multiclass_method,
+          "reid: Reid's multi-class GP (default); one-vs-rest: C binary Laplace classifiers")
       ->check(CLI::IsMember({"reid", "one-vs-rest"}));
   multiclass
       ->add_option("--calibration", settings.calibration,

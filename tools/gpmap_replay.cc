@@ -7,6 +7,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -16,13 +17,11 @@
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-
-#include "gpmap/carmen_log.h"
-#include "gpmap/image.h"
-#include "gpmap/map_config.h"
-#include "gpmap/map_server_format.h"
-#include "gpmap/occupancy_map.h"
+#include "gpmap/io/carmen_log.h"
+#include "gpmap/io/image.h"
+#include "gpmap/io/map_server_format.h"
+#include "gpmap/map/map_config.h"
+#include "gpmap/map/occupancy_map.h"
 #include "hyperparameter_names.h"
 #include "points_file.h"
 #include "progress_bar.h"
@@ -57,17 +56,20 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_path, "YAML config with a map: section (see map_config.h)");
   app.add_option("--query-points", query_path, "lines 'x y [label]' to query after the replay");
   app.add_option("--out", out_path, "where query results go: lines 'p mean var', same order");
-  app.add_option("--grid-png", grid_png, "classified map picture (occupied red, free blue, unknown green)");
+  app.add_option("--grid-png", grid_png,
+                 "classified map picture (occupied red, free blue, unknown green)");
   app.add_option("--variance-png", variance_png, "latent variance picture");
   app.add_option("--grid-pgm", grid_pgm, "map_server PGM (+ YAML beside it)");
-  app.add_option("--resolution", resolution, "grid resolution in metres")->capture_default_str()
+  app.add_option("--resolution", resolution, "grid resolution in metres")
+      ->capture_default_str()
       ->check(CLI::PositiveNumber);
   app.add_flag("--train", train, "learn hyperparameters after the replay (then refactorise)");
   app.add_option("--train-after", train_after,
                  "learn hyperparameters once this many scans are in, then continue")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--train-sample", train_sample, "observations sampled for training")
-      ->capture_default_str()->check(CLI::Range(2, 1000000));
+      ->capture_default_str()
+      ->check(CLI::Range(2, 1000000));
   app.add_option("--max-scans", max_scans, "replay only the first N scans (0: all)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--save-snapshot", snapshot_path, "write the map snapshot here at the end");
@@ -130,7 +132,8 @@ int main(int argc, char** argv) {
     const double start = Now();
     auto inserted = map.Insert((*scans)[s]);
     const double elapsed = Now() - start;
-    if (!inserted.ok()) return Fail("scan " + std::to_string(s) + ": " + std::string(inserted.status().message()));
+    if (!inserted.ok())
+      return Fail("scan " + std::to_string(s) + ": " + std::string(inserted.status().message()));
     ingest_seconds += elapsed;
     beams += inserted->beams_used;
     window_beams += inserted->beams_used;
@@ -188,15 +191,19 @@ int main(int argc, char** argv) {
     grid_seconds = Now() - start;
     if (!result.ok()) return Fail(std::string(result.status().message()));
     grid_cells = grid.cells();
-    const Eigen::Map<const Eigen::MatrixXd> probability(result->probability.data(), grid.width, grid.height);
-    const Eigen::Map<const Eigen::MatrixXd> variance(result->variance.data(), grid.width, grid.height);
+    const Eigen::Map<const Eigen::MatrixXd> probability(result->probability.data(), grid.width,
+                                                        grid.height);
+    const Eigen::Map<const Eigen::MatrixXd> variance(result->variance.data(), grid.width,
+                                                     grid.height);
     if (!grid_png.empty()) {
-      auto status = gpmap::WritePng(grid_png, gpmap::ClassifiedImage(probability, options.occupied_threshold,
-                                                                    1.0 - options.free_threshold));
+      auto status =
+          gpmap::WritePng(grid_png, gpmap::ClassifiedImage(probability, options.occupied_threshold,
+                                                           1.0 - options.free_threshold));
       if (!status.ok()) return Fail(std::string(status.message()));
     }
     if (!variance_png.empty()) {
-      auto status = gpmap::WritePng(variance_png, gpmap::VarianceImage(variance, variance.maxCoeff()));
+      auto status =
+          gpmap::WritePng(variance_png, gpmap::VarianceImage(variance, variance.maxCoeff()));
       if (!status.ok()) return Fail(std::string(status.message()));
     }
     if (!grid_pgm.empty()) {
@@ -236,7 +243,8 @@ int main(int argc, char** argv) {
        << ",\"hyperparameters\":{";
   // As a person reads them: the lengths and variances, not the logs the optimiser works in.
   for (size_t i = 0; i < names.size(); ++i) {
-    json << "\"" << gpmap::tools::ReadableHyperparameterName(names[i]) << "\":" << std::exp(h.gp[i]) << ",";
+    json << "\"" << gpmap::tools::ReadableHyperparameterName(names[i]) << "\":" << std::exp(h.gp[i])
+         << ",";
   }
   json << "\"alpha\":" << h.calibration.alpha << ",\"beta\":" << h.calibration.beta << "}}";
   std::cout << json.str() << std::endl;

@@ -6,17 +6,17 @@
 // Writes the scans as a CARMEN log (ROBOTLASER1 records) and, if asked, the ground-truth
 // occupancy raster as a map_server PGM + YAML pair (occupied black, free white). Prints a JSON
 // summary. Exit codes: 0 success, 2 bad arguments, 1 I/O failure.
+#include <CLI/CLI.hpp>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
 
-#include <CLI/CLI.hpp>
-
-#include "gpmap/map_server_format.h"
-#include "gpmap/simulator.h"
+#include "gpmap/io/map_server_format.h"
+#include "gpmap/sim/simulator.h"
 
 int main(int argc, char** argv) {
-  CLI::App app{"gpmap-sim: simulated laser scans of the thesis's room, as a CARMEN log with ground truth"};
+  CLI::App app{
+      "gpmap-sim: simulated laser scans of the thesis's room, as a CARMEN log with ground truth"};
   std::string log_path, truth_path;
   int poses = 50;
   gpmap::SimulatedLaser laser;
@@ -24,11 +24,15 @@ int main(int argc, char** argv) {
   double resolution = 0.05;
   app.add_option("--log", log_path, "CARMEN log to write")->required();
   app.add_option("--truth", truth_path, "ground-truth PGM to write (a .yaml is written beside it)");
-  app.add_option("--poses", poses, "scans along the loop")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--poses", poses, "scans along the loop")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_option("--beams", laser.beams, "beams per scan, spread over 180 degrees")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
-  app.add_option("--range-max", laser.range_max, "laser range (metres)")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--range-max", laser.range_max, "laser range (metres)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_option("--noise", laser.range_noise, "range noise standard deviation (metres)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
@@ -68,7 +72,8 @@ int main(int argc, char** argv) {
     metadata.resolution = resolution;
     metadata.origin_x = bounds[0];
     metadata.origin_y = bounds[1];
-    const std::string yaml_path = std::filesystem::path(truth_path).replace_extension(".yaml").string();
+    const std::string yaml_path =
+        std::filesystem::path(truth_path).replace_extension(".yaml").string();
     if (absl::Status status = gpmap::WriteMapServerFiles(
             gpmap::TruthRaster(world, bounds[0], bounds[1], resolution, columns, rows), metadata,
             truth_path, yaml_path);

@@ -16,6 +16,7 @@
 // "gpmapctl: COMMAND: CODE: message"; results go to stdout.
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -28,13 +29,11 @@
 #include <thread>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-
 #include "conversions.h"
-#include "gpmap/carmen_log.h"
-#include "gpmap/image.h"
-#include "gpmap/map_server_format.h"
-#include "gpmap/occupancy_map.h"
+#include "gpmap/io/carmen_log.h"
+#include "gpmap/io/image.h"
+#include "gpmap/io/map_server_format.h"
+#include "gpmap/map/occupancy_map.h"
 #include "gpmap_client.h"
 #include "hyperparameter_names.h"
 #include "points_file.h"
@@ -52,7 +51,8 @@ constexpr int kUsage = 2;
 constexpr int kUnreachable = 3;
 
 int Fail(const std::string& command, const absl::Status& status) {
-  std::cerr << "gpmapctl: " << command << ": " << absl::StatusCodeToString(status.code()) << ": " << status.message() << "\n";
+  std::cerr << "gpmapctl: " << command << ": " << absl::StatusCodeToString(status.code()) << ": "
+            << status.message() << "\n";
   const bool unreachable = status.code() == absl::StatusCode::kUnavailable ||
                            status.code() == absl::StatusCode::kDeadlineExceeded;
   return unreachable ? kUnreachable : kServerError;
@@ -67,15 +67,16 @@ int Usage(const std::string& command, const std::string& message) {
 // variances); an operator reads and writes them as they are: exp() of the wire's values.
 void PrintHyperparameters(const gpmap::v1::Hyperparameters& h) {
   std::map<std::string, double> sorted;
-  for (const auto& [name, value] : h.gp()) sorted[gpmap::tools::ReadableHyperparameterName(name)] = value;
+  for (const auto& [name, value] : h.gp())
+    sorted[gpmap::tools::ReadableHyperparameterName(name)] = value;
   for (const auto& [name, value] : sorted) std::printf("%s %.17g\n", name.c_str(), std::exp(value));
   std::printf("alpha %.17g\nbeta %.17g\n", h.alpha(), h.beta());
 }
 
 // Where push takes its scans from.
 struct PushSource {
-  std::string log;          // a CARMEN log, or
-  std::string bag;          // a rosbag (needs the ROS build)
+  std::string log;  // a CARMEN log, or
+  std::string bag;  // a rosbag (needs the ROS build)
   std::string topic = "/scan";
   std::string odometry_topic;  // empty: poses from /tf
   std::string fixed_frame = "map";
@@ -91,14 +92,19 @@ absl::StatusOr<std::vector<gpmap::v1::LaserScan>> LoadScans(const PushSource& so
     read.odometry_topic = source.odometry_topic;
     read.fixed_frame = source.fixed_frame;
     read.source_id = source.source_id;
-    absl::StatusOr<gpmap::ros_bridge::BagScans> bag = gpmap::ros_bridge::ReadBagScans(source.bag, read);
+    absl::StatusOr<gpmap::ros_bridge::BagScans> bag =
+        gpmap::ros_bridge::ReadBagScans(source.bag, read);
     if (!bag.ok()) return bag.status();
-    std::fprintf(stderr, "gpmapctl: push: %s: %lld LaserScan messages, %lld without a transform and %lld out of order (dropped)\n",
+    std::fprintf(stderr,
+                 "gpmapctl: push: %s: %lld LaserScan messages, %lld without a transform and %lld "
+                 "out of order (dropped)\n",
                  source.bag.c_str(), static_cast<long long>(bag->laser_messages),
-                 static_cast<long long>(bag->dropped_no_transform), static_cast<long long>(bag->dropped_out_of_order));
+                 static_cast<long long>(bag->dropped_no_transform),
+                 static_cast<long long>(bag->dropped_out_of_order));
     return std::move(bag->scans);
 #else
-    return absl::UnimplementedError("this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
+    return absl::UnimplementedError(
+        "this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
 #endif
   }
   gpmap::CarmenReadOptions read;
@@ -123,25 +129,30 @@ int Push(MapClient& client, const PushSource& source, double rate, long max_scan
   const auto start = std::chrono::steady_clock::now();
   for (long s = 0; s < total; ++s) {
     if (rate > 0.0) {
-      std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                                std::chrono::duration<double>(s / rate)));
+      std::this_thread::sleep_until(start +
+                                    std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                        std::chrono::duration<double>(s / rate)));
     }
-    if (absl::Status status = stream->Write(std::move((*scans)[s])); !status.ok()) return Fail("push", status);
+    if (absl::Status status = stream->Write(std::move((*scans)[s])); !status.ok())
+      return Fail("push", status);
     bar.Update(s + 1, std::to_string(stream->acknowledged()) + " acknowledged");
   }
   const absl::Status finished = stream->Finish();
   if (!finished.ok()) return Fail("push", finished);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("pushed %ld scans in %.1f s (%.0f scans/s): %llu acknowledged, %llu already stored, durable seq %llu, %d reconnects\n",
-              total, seconds, total / std::max(seconds, 1e-9),
-              static_cast<unsigned long long>(stream->acknowledged()),
-              static_cast<unsigned long long>(stream->duplicates()),
-              static_cast<unsigned long long>(stream->durable_seq().value_or(0)), stream->reconnects());
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf(
+      "pushed %ld scans in %.1f s (%.0f scans/s): %llu acknowledged, %llu already stored, durable "
+      "seq %llu, %d reconnects\n",
+      total, seconds, total / std::max(seconds, 1e-9),
+      static_cast<unsigned long long>(stream->acknowledged()),
+      static_cast<unsigned long long>(stream->duplicates()),
+      static_cast<unsigned long long>(stream->durable_seq().value_or(0)), stream->reconnects());
   return 0;
 }
 
-int Train(MapClient& client, bool wait, int sample_size, const std::string& optimizer, int max_evaluations,
-          double timeout) {
+int Train(MapClient& client, bool wait, int sample_size, const std::string& optimizer,
+          int max_evaluations, double timeout) {
   gpmap::v1::StartTrainingRequest request;
   request.set_sample_size(static_cast<std::uint32_t>(sample_size));
   request.set_optimizer(optimizer);
@@ -151,23 +162,26 @@ int Train(MapClient& client, bool wait, int sample_size, const std::string& opti
   std::printf("training %llu started\n", static_cast<unsigned long long>(started->training_id()));
   if (!wait) return 0;
   gpmap::tools::ProgressBar bar("train", 100);
-  absl::StatusOr<gpmap::v1::TrainingStatus> status =
-      client.WaitForTraining(started->training_id(), timeout, [&](const gpmap::v1::TrainingStatus& s) {
-        bar.Update(s.state() == gpmap::v1::TRAINING_STATE_RUNNING ? static_cast<long>(99 * s.progress()) : 100,
+  absl::StatusOr<gpmap::v1::TrainingStatus> status = client.WaitForTraining(
+      started->training_id(), timeout, [&](const gpmap::v1::TrainingStatus& s) {
+        bar.Update(s.state() == gpmap::v1::TRAINING_STATE_RUNNING
+                       ? static_cast<long>(99 * s.progress())
+                       : 100,
                    s.stage());
       });
   if (!status.ok()) return Fail("train", status.status());
   if (status->state() != gpmap::v1::TRAINING_STATE_SUCCEEDED) {
     return Fail("train", absl::FailedPreconditionError("training failed: " + status->error()));
   }
-  std::printf("training %llu succeeded in %.1f s\n", static_cast<unsigned long long>(status->training_id()),
-              status->seconds());
+  std::printf("training %llu succeeded in %.1f s\n",
+              static_cast<unsigned long long>(status->training_id()), status->seconds());
   PrintHyperparameters(status->after());
   if (status->length_scale_tiles() > 0) {
     std::printf("local length scales learned in %u tiles\n", status->length_scale_tiles());
   }
   for (const std::string& name : status->at_bounds()) {
-    std::fprintf(stderr, "gpmapctl: train: note: %s ended on a bound of the optimiser\n", name.c_str());
+    std::fprintf(stderr, "gpmapctl: train: note: %s ended on a bound of the optimiser\n",
+                 name.c_str());
   }
   return 0;
 }
@@ -194,8 +208,8 @@ int Query(MapClient& client, const std::string& points_path, const std::string& 
     if (!answer.ok()) return Fail("query", answer.status());
     const int classes = static_cast<int>(answer->num_classes());
     for (int i = 0; i < answer->probability_size(); ++i) {
-      std::snprintf(buffer, sizeof buffer, "%.9g %.9g %.9g", answer->probability(i), answer->mean(i),
-                    answer->variance(i));
+      std::snprintf(buffer, sizeof buffer, "%.9g %.9g %.9g", answer->probability(i),
+                    answer->mean(i), answer->variance(i));
       out << buffer;
       for (int c = 0; with_classes && c < classes; ++c) {
         std::snprintf(buffer, sizeof buffer, " %.6g", answer->class_probabilities(i * classes + c));
@@ -215,14 +229,15 @@ int Grid(MapClient& client, const std::string& bbox, double resolution, const st
   if (!bbox.empty()) {
     char c1, c2, c3;
     std::istringstream fields(bbox);
-    if (!(fields >> x0 >> c1 >> y0 >> c2 >> x1 >> c3 >> y1) || c1 != ',' || c2 != ',' || c3 != ',' ||
-        !(x1 > x0) || !(y1 > y0)) {
+    if (!(fields >> x0 >> c1 >> y0 >> c2 >> x1 >> c3 >> y1) || c1 != ',' || c2 != ',' ||
+        c3 != ',' || !(x1 > x0) || !(y1 > y0)) {
       return Usage("grid", "--bbox must be X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0, got " + bbox);
     }
   } else {
     absl::StatusOr<gpmap::v1::GetBoundsResponse> bounds = client.GetBounds();
     if (!bounds.ok()) return Fail("grid", bounds.status());
-    if (bounds->empty()) return Fail("grid", absl::FailedPreconditionError("the map is empty; give --bbox"));
+    if (bounds->empty())
+      return Fail("grid", absl::FailedPreconditionError("the map is empty; give --bbox"));
     x0 = bounds->min_x();
     y0 = bounds->min_y();
     x1 = bounds->max_x();
@@ -243,11 +258,13 @@ int Grid(MapClient& client, const std::string& bbox, double resolution, const st
   if (!grid.ok()) return Fail("grid", grid.status());
   Eigen::MatrixXd probability(spec.width, spec.height), variance;
   for (int y = 0; y < spec.height; ++y) {
-    for (int x = 0; x < spec.width; ++x) probability(x, y) = grid->probability[static_cast<size_t>(y) * spec.width + x];
+    for (int x = 0; x < spec.width; ++x)
+      probability(x, y) = grid->probability[static_cast<size_t>(y) * spec.width + x];
   }
   absl::Status written;
   if (png) {
-    written = gpmap::WritePng(out_path, gpmap::ClassifiedImage(probability, occupied_threshold, 1.0 - free_threshold));
+    written = gpmap::WritePng(
+        out_path, gpmap::ClassifiedImage(probability, occupied_threshold, 1.0 - free_threshold));
   } else {
     gpmap::MapServerMetadata metadata;
     metadata.resolution = spec.resolution;
@@ -262,13 +279,14 @@ int Grid(MapClient& client, const std::string& bbox, double resolution, const st
   if (!variance_path.empty()) {
     variance.resize(spec.width, spec.height);
     for (int y = 0; y < spec.height; ++y) {
-      for (int x = 0; x < spec.width; ++x) variance(x, y) = grid->variance[static_cast<size_t>(y) * spec.width + x];
+      for (int x = 0; x < spec.width; ++x)
+        variance(x, y) = grid->variance[static_cast<size_t>(y) * spec.width + x];
     }
     written = gpmap::WritePng(variance_path, gpmap::VarianceImage(variance, variance.maxCoeff()));
     if (!written.ok()) return Usage("grid", std::string(written.message()));
   }
-  std::printf("wrote %s (%d x %d cells at %g m, origin %.3f %.3f)\n", out_path.c_str(), spec.width, spec.height,
-              spec.resolution, spec.min_x, spec.min_y);
+  std::printf("wrote %s (%d x %d cells at %g m, origin %.3f %.3f)\n", out_path.c_str(), spec.width,
+              spec.height, spec.resolution, spec.min_x, spec.min_y);
   return 0;
 }
 
@@ -277,22 +295,27 @@ int Stats(MapClient& client) {
   if (!stats.ok()) return Fail("stats", stats.status());
   const gpmap::v1::Stats& s = *stats;
   std::printf(
-      "scans %llu\nscans_duplicate %llu\nbeams_used %llu\ninvalid_readings %llu\nno_return_readings %llu\n"
+      "scans %llu\nscans_duplicate %llu\nbeams_used %llu\ninvalid_readings "
+      "%llu\nno_return_readings %llu\n"
       "candidates %llu\nobservations %llu\nrefused_full %llu\nsubmaps %u\ningest_queue_depth %u\n"
-      "ingest_queue_capacity %u\ningest_beams_per_second %.1f\nresident_memory_bytes %llu\ntrainings %llu\n"
-      "trainings_succeeded %llu\nsnapshots %llu\nlast_snapshot_unix_seconds %.3f\nrecovered_scans %llu\n"
+      "ingest_queue_capacity %u\ningest_beams_per_second %.1f\nresident_memory_bytes "
+      "%llu\ntrainings %llu\n"
+      "trainings_succeeded %llu\nsnapshots %llu\nlast_snapshot_unix_seconds %.3f\nrecovered_scans "
+      "%llu\n"
       "quarantined_scans %llu\nmap_insert_failures %llu\nactive_streams %u\n",
-      (unsigned long long)s.scans(), (unsigned long long)s.scans_duplicate(), (unsigned long long)s.beams_used(),
-      (unsigned long long)s.invalid_readings(), (unsigned long long)s.no_return_readings(),
-      (unsigned long long)s.candidates(), (unsigned long long)s.observations(),
-      (unsigned long long)s.refused_full(), s.submaps(), s.ingest_queue_depth(), s.ingest_queue_capacity(),
-      s.ingest_beams_per_second(), (unsigned long long)s.resident_memory_bytes(),
-      (unsigned long long)s.trainings(), (unsigned long long)s.trainings_succeeded(),
-      (unsigned long long)s.snapshots(), s.last_snapshot_unix_seconds(), (unsigned long long)s.recovered_scans(),
-      (unsigned long long)s.quarantined_scans(), (unsigned long long)s.map_insert_failures(), s.active_streams());
+      (unsigned long long)s.scans(), (unsigned long long)s.scans_duplicate(),
+      (unsigned long long)s.beams_used(), (unsigned long long)s.invalid_readings(),
+      (unsigned long long)s.no_return_readings(), (unsigned long long)s.candidates(),
+      (unsigned long long)s.observations(), (unsigned long long)s.refused_full(), s.submaps(),
+      s.ingest_queue_depth(), s.ingest_queue_capacity(), s.ingest_beams_per_second(),
+      (unsigned long long)s.resident_memory_bytes(), (unsigned long long)s.trainings(),
+      (unsigned long long)s.trainings_succeeded(), (unsigned long long)s.snapshots(),
+      s.last_snapshot_unix_seconds(), (unsigned long long)s.recovered_scans(),
+      (unsigned long long)s.quarantined_scans(), (unsigned long long)s.map_insert_failures(),
+      s.active_streams());
   for (const gpmap::v1::QuarantinedScan& entry : s.recent_quarantined()) {
-    std::printf("quarantined %s %llu %s\n", entry.source_id().c_str(), (unsigned long long)entry.seq(),
-                entry.reason().c_str());
+    std::printf("quarantined %s %llu %s\n", entry.source_id().c_str(),
+                (unsigned long long)entry.seq(), entry.reason().c_str());
   }
   return 0;
 }
@@ -325,13 +348,16 @@ int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments
       wanted.set_beta(value);
     } else if (wanted.gp().count(name) || wanted.gp().count("log_" + name)) {
       if (!(value > 0.0) || !std::isfinite(value)) {
-        return Usage("hyperparameters", name + " must be positive and finite (lengths in metres, variances)");
+        return Usage("hyperparameters",
+                     name + " must be positive and finite (lengths in metres, variances)");
       }
       (*wanted.mutable_gp())[wanted.gp().count(name) ? name : "log_" + name] = std::log(value);
     } else {
       std::string known = "alpha, beta";
-      for (const auto& [key, unused] : wanted.gp()) known += ", " + gpmap::tools::ReadableHyperparameterName(key);
-      return Usage("hyperparameters", "unknown hyperparameter " + name + " (the map has " + known + ")");
+      for (const auto& [key, unused] : wanted.gp())
+        known += ", " + gpmap::tools::ReadableHyperparameterName(key);
+      return Usage("hyperparameters",
+                   "unknown hyperparameter " + name + " (the map has " + known + ")");
     }
   }
   absl::StatusOr<gpmap::v1::Hyperparameters> set = client.SetHyperparameters(wanted);
@@ -345,42 +371,66 @@ int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments
 int main(int argc, char** argv) {
   CLI::App app{"gpmapctl: talk to a gpmapd map server"};
   app.require_subcommand(1);
-  std::string server = std::getenv("GPMAP_SERVER") ? std::getenv("GPMAP_SERVER") : "127.0.0.1:50051";
+  std::string server =
+      std::getenv("GPMAP_SERVER") ? std::getenv("GPMAP_SERVER") : "127.0.0.1:50051";
   double timeout = 30.0;
-  app.add_option("--server", server, "gpmapd's host:port (default $GPMAP_SERVER or 127.0.0.1:50051)");
+  app.add_option("--server", server,
+                 "gpmapd's host:port (default $GPMAP_SERVER or 127.0.0.1:50051)");
   app.add_option("--timeout", timeout, "seconds per call attempt; push: without an acknowledgement")
       ->check(CLI::PositiveNumber);
   gpmap::client::TlsFiles tls;
   std::string token_file;
-  auto* tls_ca = app.add_option("--tls-ca", tls.ca_file, "TLS: the CA certificate (PEM) that signed gpmapd's")
-                     ->check(CLI::ExistingFile);
-  auto* tls_cert = app.add_option("--tls-cert", tls.cert_file, "mutual TLS: this client's certificate (PEM)")
-                       ->check(CLI::ExistingFile)->needs(tls_ca);
-  auto* tls_key = app.add_option("--tls-key", tls.key_file, "mutual TLS: this client's private key (PEM)")
-                      ->check(CLI::ExistingFile)->needs(tls_ca);
+  auto* tls_ca =
+      app.add_option("--tls-ca", tls.ca_file, "TLS: the CA certificate (PEM) that signed gpmapd's")
+          ->check(CLI::ExistingFile);
+  auto* tls_cert =
+      app.add_option("--tls-cert", tls.cert_file, "mutual TLS: this client's certificate (PEM)")
+          ->check(CLI::ExistingFile)
+          ->needs(tls_ca);
+  auto* tls_key =
+      app.add_option("--tls-key", tls.key_file, "mutual TLS: this client's private key (PEM)")
+          ->check(CLI::ExistingFile)
+          ->needs(tls_ca);
   tls_cert->needs(tls_key);
   tls_key->needs(tls_cert);
-  app.add_option("--token-file", token_file, "bearer token for gpmapd's auth (default: $GPMAP_TOKEN)")
+  app.add_option("--token-file", token_file,
+                 "bearer token for gpmapd's auth (default: $GPMAP_TOKEN)")
       ->check(CLI::ExistingFile);
-  app.footer("Exit codes: 0 success, 1 server error or not serving, 2 usage or input file, 3 server unreachable.");
+  app.footer(
+      "Exit codes: 0 success, 1 server error or not serving, 2 usage or input file, 3 server "
+      "unreachable.");
 
-  auto* health = app.add_subcommand("health", "print SERVING or NOT_SERVING (exit 1 if not serving)");
+  auto* health =
+      app.add_subcommand("health", "print SERVING or NOT_SERVING (exit 1 if not serving)");
   PushSource source;
   double rate = 0.0;
   long max_scans = 0;
   bool from_tf = false;
-  auto* push = app.add_subcommand("push", "stream a CARMEN log's or a rosbag's scans (resends after reconnects)");
-  auto* log_option = push->add_option("--log", source.log, "CARMEN log (.log or .log.gz)")->check(CLI::ExistingFile);
-  auto* bag_option = push->add_option("--bag", source.bag, "rosbag with sensor_msgs/LaserScan messages")->check(CLI::ExistingFile);
+  auto* push = app.add_subcommand(
+      "push", "stream a CARMEN log's or a rosbag's scans (resends after reconnects)");
+  auto* log_option = push->add_option("--log", source.log, "CARMEN log (.log or .log.gz)")
+                         ->check(CLI::ExistingFile);
+  auto* bag_option =
+      push->add_option("--bag", source.bag, "rosbag with sensor_msgs/LaserScan messages")
+          ->check(CLI::ExistingFile);
   log_option->excludes(bag_option);
-  push->add_option("--topic", source.topic, "--bag: the LaserScan topic (default /scan)")->needs(bag_option);
-  auto* tf_flag = push->add_flag("--tf", from_tf, "--bag: poses from the bag's /tf and /tf_static (the default)")->needs(bag_option);
-  push->add_option("--odom", source.odometry_topic, "--bag: poses from this nav_msgs/Odometry topic instead")
-      ->needs(bag_option)->excludes(tf_flag);
-  push->add_option("--fixed-frame", source.fixed_frame, "--bag: the map frame of the poses (default map)")->needs(bag_option);
+  push->add_option("--topic", source.topic, "--bag: the LaserScan topic (default /scan)")
+      ->needs(bag_option);
+  auto* tf_flag = push->add_flag("--tf", from_tf,
+                                 "--bag: poses from the bag's /tf and /tf_static (the default)")
+                      ->needs(bag_option);
+  push->add_option("--odom", source.odometry_topic,
+                   "--bag: poses from this nav_msgs/Odometry topic instead")
+      ->needs(bag_option)
+      ->excludes(tf_flag);
+  push->add_option("--fixed-frame", source.fixed_frame,
+                   "--bag: the map frame of the poses (default map)")
+      ->needs(bag_option);
   push->add_option("--source-id", source.source_id, "the robot's source_id (default robot)");
-  push->add_option("--rate", rate, "scans per second; 0 = as fast as the server takes them")->check(CLI::NonNegativeNumber);
-  push->add_option("--max-scans", max_scans, "push only the first N scans")->check(CLI::NonNegativeNumber);
+  push->add_option("--rate", rate, "scans per second; 0 = as fast as the server takes them")
+      ->check(CLI::NonNegativeNumber);
+  push->add_option("--max-scans", max_scans, "push only the first N scans")
+      ->check(CLI::NonNegativeNumber);
   bool wait = false;
   int sample_size = 0, max_evaluations = 0;
   std::string optimizer;
@@ -393,21 +443,26 @@ int main(int argc, char** argv) {
   train->add_option("--wait-timeout", train_timeout, "give up waiting after this many seconds");
   std::string points_path, out_path;
   int max_points = 50000;
-  auto* query = app.add_subcommand("query", "occupancy at points: lines 'x y' in, 'p mean var' out");
+  auto* query =
+      app.add_subcommand("query", "occupancy at points: lines 'x y' in, 'p mean var' out");
   query->add_option("--points", points_path, "input file")->required();
   query->add_option("--out", out_path, "output file")->required();
   query->add_option("--batch", max_points, "points per request")->check(CLI::PositiveNumber);
   bool with_classes = false;
-  query->add_flag("--classes", with_classes,
-                  "also P(class c | occupied) for c = 1..N after 'p mean var' (maps with map.classes)");
+  query->add_flag(
+      "--classes", with_classes,
+      "also P(class c | occupied) for c = 1..N after 'p mean var' (maps with map.classes)");
   std::string bbox, grid_out, variance_out;
   double resolution = 0.1, occupied_threshold = 0.7, free_threshold = 0.3;
-  auto* grid = app.add_subcommand("grid", "write the map over a box as PNG (classes) or PGM + map_server YAML");
+  auto* grid = app.add_subcommand(
+      "grid", "write the map over a box as PNG (classes) or PGM + map_server YAML");
   grid->add_option("--bbox", bbox, "X0,Y0,X1,Y1 in metres (default: the map's bounds)");
   grid->add_option("--resolution", resolution, "metres per cell")->check(CLI::PositiveNumber);
-  grid->add_option("--out", grid_out, "FILE.png or FILE.pgm (FILE.yaml is written beside a PGM)")->required();
+  grid->add_option("--out", grid_out, "FILE.png or FILE.pgm (FILE.yaml is written beside a PGM)")
+      ->required();
   grid->add_option("--variance-out", variance_out, "also a PNG of the latent variance");
-  grid->add_option("--occupied-threshold", occupied_threshold, "p at or above: occupied (picture, YAML)");
+  grid->add_option("--occupied-threshold", occupied_threshold,
+                   "p at or above: occupied (picture, YAML)");
   grid->add_option("--free-threshold", free_threshold, "p at or below: free (picture, YAML)");
   auto* stats = app.add_subcommand("stats", "counters, queue depth, memory");
   auto* snapshot = app.add_subcommand("snapshot", "write a snapshot of the map now");
@@ -415,8 +470,8 @@ int main(int argc, char** argv) {
   auto* reset = app.add_subcommand("reset", "drop every observation and stored scan");
   reset->add_flag("--yes", yes, "confirm");
   std::vector<std::string> hyper_arguments;
-  auto* hyper = app.add_subcommand("hyperparameters",
-                                   "get, or set NAME=VALUE ... (lengths in metres and variances, not logs)");
+  auto* hyper = app.add_subcommand(
+      "hyperparameters", "get, or set NAME=VALUE ... (lengths in metres and variances, not logs)");
   hyper->add_option("arguments", hyper_arguments, "get | set NAME=VALUE ...");
   try {
     app.parse(argc, argv);
@@ -427,7 +482,8 @@ int main(int argc, char** argv) {
   gpmap::client::ClientOptions options;
   options.deadline_seconds = timeout;
   if (!tls.ca_file.empty()) {
-    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials = gpmap::client::ChannelCredentialsFor(tls);
+    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials =
+        gpmap::client::ChannelCredentialsFor(tls);
     if (!credentials.ok()) return Usage("tls", std::string(credentials.status().message()));
     options.credentials = *credentials;
   }
@@ -450,13 +506,16 @@ int main(int argc, char** argv) {
     return *serving ? 0 : kServerError;
   }
   if (push->parsed()) {
-    if (source.log.empty() && source.bag.empty()) return Usage("push", "give --log FILE or --bag FILE");
+    if (source.log.empty() && source.bag.empty())
+      return Usage("push", "give --log FILE or --bag FILE");
     return Push(client, source, rate, max_scans, timeout);
   }
-  if (train->parsed()) return Train(client, wait, sample_size, optimizer, max_evaluations, train_timeout);
+  if (train->parsed())
+    return Train(client, wait, sample_size, optimizer, max_evaluations, train_timeout);
   if (query->parsed()) return Query(client, points_path, out_path, max_points, with_classes);
   if (grid->parsed()) {
-    return Grid(client, bbox, resolution, grid_out, variance_out, occupied_threshold, free_threshold);
+    return Grid(client, bbox, resolution, grid_out, variance_out, occupied_threshold,
+                free_threshold);
   }
   if (stats->parsed()) return Stats(client);
   if (snapshot->parsed()) {

@@ -22,7 +22,8 @@ class ProgressBar {
     if (done < total_ && now - last_ < 0.1) return;
     last_ = now;
     const int width = 30;
-    const int filled = total_ > 0 ? static_cast<int>(width * std::min(done, total_) / total_) : width;
+    const int filled =
+        total_ > 0 ? static_cast<int>(width * std::min(done, total_) / total_) : width;
     std::fprintf(stderr, "\r%s [%s%s] %ld/%ld %s\033[K", label_.c_str(),
                  std::string(filled, '#').c_str(), std::string(width - filled, '.').c_str(), done,
                  total_, detail.c_str());

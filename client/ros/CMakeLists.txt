@@ -52,7 +52,7 @@ add_executable(gpmap_ros_bridge gpmap_ros_bridge.cc)
 set_target_properties(gpmap_ros_bridge PROPERTIES CXX_STANDARD 17)
 target_link_libraries(gpmap_ros_bridge PRIVATE gpmap::ros)
 
-# CARMEN logs to rosbags: reads the log with libgpmap_core (C++20), writes through bag_scans.h.
+# CARMEN logs to rosbags: reads the log with gpmap::io (C++20), writes through bag_scans.h.
 add_executable(gpmap-carmen-to-bag carmen_to_bag.cc)
 target_link_libraries(gpmap-carmen-to-bag PRIVATE gpmap::ros gpmap::core gpmap::conversions CLI11::CLI11)
 

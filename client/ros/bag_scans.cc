@@ -1,8 +1,5 @@
 #include "bag_scans.h"
 
-#include <filesystem>
-#include <limits>
-
 #include <geometry_msgs/TransformStamped.h>
 #include <nav_msgs/Odometry.h>
 #include <rosbag/bag.h>
@@ -11,6 +8,9 @@
 #include <tf2/buffer_core.h>
 #include <tf2/exceptions.h>
 #include <tf2_msgs/TFMessage.h>
+
+#include <filesystem>
+#include <limits>
 
 #include "ros_conversions.h"
 
@@ -69,10 +69,12 @@ absl::StatusOr<BagScans> ReadBagScans(const std::string& path, const BagReadOpti
       }
       previous = scan->header.stamp;
       have_previous = true;
-      result.scans.push_back(ScanToProto(*scan, PoseFromTransform(pose.transform), options.source_id));
+      result.scans.push_back(
+          ScanToProto(*scan, PoseFromTransform(pose.transform), options.source_id));
     }
     if (result.laser_messages == 0) {
-      return absl::InvalidArgumentError(path + ": no sensor_msgs/LaserScan message on " + options.scan_topic);
+      return absl::InvalidArgumentError(path + ": no sensor_msgs/LaserScan message on " +
+                                        options.scan_topic);
     }
     return result;
   } catch (const rosbag::BagException& error) {
@@ -85,7 +87,8 @@ absl::Status WriteScansToBag(const std::vector<v1::LaserScan>& scans, const std:
   double previous = 0.0;
   for (size_t i = 0; i < scans.size(); ++i) {
     if (!(scans[i].timestamp() > previous)) {
-      return absl::InvalidArgumentError("scan " + std::to_string(i) + ": timestamps must be positive and increasing");
+      return absl::InvalidArgumentError("scan " + std::to_string(i) +
+                                        ": timestamps must be positive and increasing");
     }
     previous = scans[i].timestamp();
   }

@@ -12,15 +12,14 @@
 // `rosbag play` plays it as a laser would, not all at once. Ranges and angles are
 // float32, as in any LaserScan. Exit codes: 0 done, 1 runtime failure, 2 bad command line or
 // log.
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-
 #include "bag_scans.h"
 #include "conversions.h"
-#include "gpmap/carmen_log.h"
+#include "gpmap/io/carmen_log.h"
 
 int main(int argc, char** argv) {
   CLI::App app("gpmap-carmen-to-bag: a CARMEN laser log as a rosbag (LaserScan + tf + odometry)");
@@ -29,21 +28,26 @@ int main(int argc, char** argv) {
   gpmap::ros_bridge::BagWriteOptions options;
   app.add_option("--log", log, "CARMEN log (plain or .gz)")->required();
   app.add_option("--out", out, "the bag to write")->required();
-  app.add_option("--max-scans", max_scans, "only the first N scans (0: all)")->capture_default_str();
+  app.add_option("--max-scans", max_scans, "only the first N scans (0: all)")
+      ->capture_default_str();
   app.add_option("--scan-topic", options.scan_topic)->capture_default_str();
   app.add_option("--fixed-frame", options.fixed_frame)->capture_default_str();
   app.add_option("--laser-frame", options.laser_frame)->capture_default_str();
-  app.add_option("--odom-topic", options.odometry_topic, "nav_msgs/Odometry topic (\"\": none)")->capture_default_str();
+  app.add_option("--odom-topic", options.odometry_topic, "nav_msgs/Odometry topic (\"\": none)")
+      ->capture_default_str();
   double rate = 10.0;
   bool restamp = false;
   app.add_option("--rate", rate, "scans per second for a log without usable timestamps")
-      ->capture_default_str()->check(CLI::PositiveNumber);
-  app.add_flag("--restamp", restamp, "stamp every scan at --rate even where the log's timestamps are usable");
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_flag("--restamp", restamp,
+               "stamp every scan at --rate even where the log's timestamps are usable");
   CLI11_PARSE(app, argc, argv);
 
   absl::StatusOr<std::vector<gpmap::LaserScan>> scans = gpmap::ReadCarmenLog(log);
   if (!scans.ok()) {
-    std::fprintf(stderr, "gpmap-carmen-to-bag: %s\n", std::string(scans.status().message()).c_str());
+    std::fprintf(stderr, "gpmap-carmen-to-bag: %s\n",
+                 std::string(scans.status().message()).c_str());
     return 2;
   }
   const size_t count = max_scans > 0 ? std::min<size_t>(max_scans, scans->size()) : scans->size();
@@ -74,11 +78,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (usable) {
-    std::printf("wrote %zu scans to %s with the log's timestamps (%d moved to keep them increasing)\n", count,
-                out.c_str(), moved);
+    std::printf(
+        "wrote %zu scans to %s with the log's timestamps (%d moved to keep them increasing)\n",
+        count, out.c_str(), moved);
   } else {
-    std::printf("wrote %zu scans to %s stamped at %g Hz (the log's timestamps are %s)\n", count, out.c_str(), rate,
-                restamp ? "ignored" : "not positive and increasing");
+    std::printf("wrote %zu scans to %s stamped at %g Hz (the log's timestamps are %s)\n", count,
+                out.c_str(), rate, restamp ? "ignored" : "not positive and increasing");
   }
   return 0;
 }

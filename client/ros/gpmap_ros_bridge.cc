@@ -16,12 +16,22 @@
 // is dropped and counted), so ROS callbacks never wait for the network; one sender thread does
 // the tf lookups (bounded wait) and writes the stream; one publisher thread queries the grid at
 // publish_rate; services run on the spinner's threads.
+#include <nav_msgs/MapMetaData.h>
+#include <nav_msgs/OccupancyGrid.h>
+#include <ros/ros.h>
+#include <sensor_msgs/LaserScan.h>
+#include <std_srvs/Trigger.h>
+#include <tf2/exceptions.h>
+#include <tf2_msgs/TFMessage.h>
+#include <tf2_ros/buffer.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
 #include <deque>
 #include <map>
 #include <memory>
@@ -29,17 +39,6 @@
 #include <sstream>
 #include <string>
 #include <thread>
-
-#include <nav_msgs/MapMetaData.h>
-#include <nav_msgs/OccupancyGrid.h>
-#include <ros/ros.h>
-#include <sensor_msgs/LaserScan.h>
-#include <std_srvs/Trigger.h>
-#include <cstdlib>
-
-#include <tf2/exceptions.h>
-#include <tf2_ros/buffer.h>
-#include <tf2_msgs/TFMessage.h>
 
 #include "gpmap_client.h"
 #include "ros_conversions.h"
@@ -50,15 +49,15 @@ namespace {
 struct BridgeParameters {
   std::string gpmapd = "127.0.0.1:50051";
   std::string scan_topic = "scan";
-  std::string frame_id = "map";  // the fixed frame: scans' poses and the published grids
-  std::string source_id;         // default: the node's name
-  double max_range = 0.0;        // > 0: readings at or beyond it count as no return
+  std::string frame_id = "map";    // the fixed frame: scans' poses and the published grids
+  std::string source_id;           // default: the node's name
+  double max_range = 0.0;          // > 0: readings at or beyond it count as no return
   double transform_timeout = 0.2;  // seconds to wait for a scan's transform
   double tf_cache_time = 60.0;     // seconds of transforms kept (tf2's default is 10)
-  int queue_size = 200;            // scans between the callback and the stream, and ROS's scan queue
-  int tf_queue_size = 2000;        // ROS's queue of /tf (and /tf_static) messages
-  double resolution = 0.05;        // of the published grids, metres
-  double publish_rate = 0.5;       // Hz; 0: publish only when asked (~publish service)
+  int queue_size = 200;       // scans between the callback and the stream, and ROS's scan queue
+  int tf_queue_size = 2000;   // ROS's queue of /tf (and /tf_static) messages
+  double resolution = 0.05;   // of the published grids, metres
+  double publish_rate = 0.5;  // Hz; 0: publish only when asked (~publish service)
   int max_grid_cells = 4'000'000;  // a larger map is published at a coarser resolution
   double unknown_variance_fraction = 0.95;
   bool publish_variance = true;
@@ -133,9 +132,11 @@ class Bridge {
     map_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map", 1, /*latch=*/true);
     metadata_publisher_ = node.advertise<nav_msgs::MapMetaData>("map_metadata", 1, /*latch=*/true);
     if (parameters_.publish_variance) {
-      variance_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map_variance", 1, /*latch=*/true);
+      variance_publisher_ =
+          node.advertise<nav_msgs::OccupancyGrid>("map_variance", 1, /*latch=*/true);
     }
-    subscriber_ = node.subscribe(parameters_.scan_topic, parameters_.queue_size, &Bridge::OnScan, this);
+    subscriber_ =
+        node.subscribe(parameters_.scan_topic, parameters_.queue_size, &Bridge::OnScan, this);
     services_.push_back(private_node.advertiseService("train", &Bridge::Train, this));
     services_.push_back(private_node.advertiseService("snapshot", &Bridge::Snapshot, this));
     services_.push_back(private_node.advertiseService("reset", &Bridge::Reset, this));
@@ -156,7 +157,8 @@ class Bridge {
     // A few seconds for what was written to be acknowledged; then the writer abandons the rest
     // (gpmapd would have them again from the robot's next run only if they are replayed).
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
-    while (writer_->acknowledged() < writer_->written() && std::chrono::steady_clock::now() < deadline) {
+    while (writer_->acknowledged() < writer_->written() &&
+           std::chrono::steady_clock::now() < deadline) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     if (writer_->acknowledged() < writer_->written()) {
@@ -196,14 +198,17 @@ class Bridge {
       if (!first) {
         if (scan->header.seq > last->second + 1) {
           dropped_in_transport_ += scan->header.seq - last->second - 1;
-          ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: ROS dropped %u scans before the bridge saw them "
-                                 "(raise ~queue_size)", scan->header.seq - last->second - 1);
+          ROS_WARN_THROTTLE(5.0,
+                            "gpmap_ros_bridge: ROS dropped %u scans before the bridge saw them "
+                            "(raise ~queue_size)",
+                            scan->header.seq - last->second - 1);
         }
         last->second = scan->header.seq;
       }
       if (static_cast<int>(queue_.size()) >= parameters_.queue_size) {
         ++dropped_queue_full_;
-        ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: scan queue full (%d); dropping scans", parameters_.queue_size);
+        ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: scan queue full (%d); dropping scans",
+                          parameters_.queue_size);
         return;
       }
       queue_.push_back(scan);
@@ -223,28 +228,31 @@ class Bridge {
       }
       if (have_last_stamp_ && scan->header.stamp <= last_stamp_) {
         ++dropped_out_of_order_;
-        ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: scan stamped %.6f is not after the previous one; dropped",
-                          scan->header.stamp.toSec());
+        ROS_WARN_THROTTLE(
+            5.0, "gpmap_ros_bridge: scan stamped %.6f is not after the previous one; dropped",
+            scan->header.stamp.toSec());
         continue;
       }
       geometry_msgs::TransformStamped pose;
       try {
-        pose = tf_buffer_.lookupTransform(parameters_.frame_id, scan->header.frame_id, scan->header.stamp,
+        pose = tf_buffer_.lookupTransform(parameters_.frame_id, scan->header.frame_id,
+                                          scan->header.stamp,
                                           ros::Duration(parameters_.transform_timeout));
       } catch (const tf2::TransformException& error) {
         ++dropped_no_transform_;
         ROS_WARN_THROTTLE(5.0, "gpmap_ros_bridge: no transform %s <- %s at %.6f: %s; dropped",
-                          parameters_.frame_id.c_str(), scan->header.frame_id.c_str(), scan->header.stamp.toSec(),
-                          error.what());
+                          parameters_.frame_id.c_str(), scan->header.frame_id.c_str(),
+                          scan->header.stamp.toSec(), error.what());
         continue;
       }
       last_stamp_ = scan->header.stamp;
       have_last_stamp_ = true;
-      v1::LaserScan wire =
-          ScanToProto(*scan, PoseFromTransform(pose.transform), parameters_.source_id, parameters_.max_range);
+      v1::LaserScan wire = ScanToProto(*scan, PoseFromTransform(pose.transform),
+                                       parameters_.source_id, parameters_.max_range);
       // While the stream's window is full (gpmapd away or slow) wait here, not inside Write(),
       // so that shutdown is never stuck; meanwhile the queue fills and the callback drops.
-      while (writer_->written() - writer_->acknowledged() >= static_cast<std::uint64_t>(kStreamWindow)) {
+      while (writer_->written() - writer_->acknowledged() >=
+             static_cast<std::uint64_t>(kStreamWindow)) {
         {
           std::lock_guard lock(mutex_);
           if (stopping_) return;
@@ -253,7 +261,8 @@ class Bridge {
       }
       if (absl::Status status = writer_->Write(std::move(wire)); !status.ok()) {
         ++refused_;
-        ROS_ERROR_THROTTLE(5.0, "gpmap_ros_bridge: gpmapd refused a scan: %s", std::string(status.message()).c_str());
+        ROS_ERROR_THROTTLE(5.0, "gpmap_ros_bridge: gpmapd refused a scan: %s",
+                           std::string(status.message()).c_str());
         // A refused scan ends the stream (the server's answer is permanent): open a new one.
         std::lock_guard lock(writer_mutex_);
         writer_ = OpenStream();
@@ -279,7 +288,8 @@ class Bridge {
         publish_requested_ = false;
       }
       std::string error;
-      if (!Publish(&error)) ROS_WARN_THROTTLE(10.0, "gpmap_ros_bridge: no map published: %s", error.c_str());
+      if (!Publish(&error))
+        ROS_WARN_THROTTLE(10.0, "gpmap_ros_bridge: no map published: %s", error.c_str());
       {
         std::lock_guard lock(mutex_);
         ++publish_rounds_;
@@ -300,8 +310,10 @@ class Bridge {
       return false;
     }
     double resolution = parameters_.resolution;
-    const double width_m = bounds->max_x() - bounds->min_x(), height_m = bounds->max_y() - bounds->min_y();
-    while ((std::ceil(width_m / resolution) + 1) * (std::ceil(height_m / resolution) + 1) > parameters_.max_grid_cells) {
+    const double width_m = bounds->max_x() - bounds->min_x(),
+                 height_m = bounds->max_y() - bounds->min_y();
+    while ((std::ceil(width_m / resolution) + 1) * (std::ceil(height_m / resolution) + 1) >
+           parameters_.max_grid_cells) {
       resolution *= 2.0;
     }
     v1::QueryGridRequest request;
@@ -310,8 +322,10 @@ class Bridge {
     spec.set_min_x(std::floor(bounds->min_x() / resolution) * resolution);
     spec.set_min_y(std::floor(bounds->min_y() / resolution) * resolution);
     spec.set_resolution(resolution);
-    spec.set_width(static_cast<std::uint32_t>(std::ceil((bounds->max_x() - spec.min_x()) / resolution)) + 1);
-    spec.set_height(static_cast<std::uint32_t>(std::ceil((bounds->max_y() - spec.min_y()) / resolution)) + 1);
+    spec.set_width(
+        static_cast<std::uint32_t>(std::ceil((bounds->max_x() - spec.min_x()) / resolution)) + 1);
+    spec.set_height(
+        static_cast<std::uint32_t>(std::ceil((bounds->max_y() - spec.min_y()) / resolution)) + 1);
     request.set_with_variance(true);
     absl::StatusOr<client::Grid> grid = client_.QueryGrid(request);
     if (!grid.ok()) {
@@ -325,17 +339,20 @@ class Bridge {
     point->set_y(bounds->max_y() + 1e6);
     absl::StatusOr<v1::QueryPointsResponse> prior = client_.QueryPoints(far);
     if (!prior.ok() || prior->variance_size() != 1) {
-      *error = prior.ok() ? "no prior variance in the answer" : std::string(prior.status().message());
+      *error =
+          prior.ok() ? "no prior variance in the answer" : std::string(prior.status().message());
       return false;
     }
     const ros::Time now = ros::Time::now();
-    nav_msgs::OccupancyGrid map = ToOccupancyGrid(*grid, GridLayer::kProbability, prior->variance(0),
-                                                  parameters_.unknown_variance_fraction, parameters_.frame_id, now);
+    nav_msgs::OccupancyGrid map =
+        ToOccupancyGrid(*grid, GridLayer::kProbability, prior->variance(0),
+                        parameters_.unknown_variance_fraction, parameters_.frame_id, now);
     metadata_publisher_.publish(map.info);
     map_publisher_.publish(map);
     if (parameters_.publish_variance) {
       variance_publisher_.publish(ToOccupancyGrid(*grid, GridLayer::kVariance, prior->variance(0),
-                                                  parameters_.unknown_variance_fraction, parameters_.frame_id, now));
+                                                  parameters_.unknown_variance_fraction,
+                                                  parameters_.frame_id, now));
     }
     ++published_;
     return true;
@@ -344,8 +361,9 @@ class Bridge {
   bool Train(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& response) {
     absl::StatusOr<v1::TrainingStatus> started = client_.StartTraining(v1::StartTrainingRequest());
     response.success = started.ok();
-    response.message = started.ok() ? "training " + std::to_string(started->training_id()) + " started"
-                                    : std::string(started.status().message());
+    response.message = started.ok()
+                           ? "training " + std::to_string(started->training_id()) + " started"
+                           : std::string(started.status().message());
     return true;
   }
 
@@ -369,7 +387,8 @@ class Bridge {
     const std::uint64_t round = publish_rounds_;
     publish_requested_ = true;
     changed_.notify_all();
-    changed_.wait_for(lock, std::chrono::seconds(60), [&] { return stopping_ || publish_rounds_ > round; });
+    changed_.wait_for(lock, std::chrono::seconds(60),
+                      [&] { return stopping_ || publish_rounds_ > round; });
     response.success = publish_rounds_ > round;
     response.message = "published " + std::to_string(published_.load()) + " grids";
     return true;
@@ -382,8 +401,8 @@ class Bridge {
     {
       std::lock_guard lock(mutex_);
       queued = queue_.size();
-      out << "dropped_queue_full=" << dropped_queue_full_ << "\ndropped_in_transport=" << dropped_in_transport_
-          << "\n";
+      out << "dropped_queue_full=" << dropped_queue_full_
+          << "\ndropped_in_transport=" << dropped_in_transport_ << "\n";
     }
     absl::StatusOr<bool> serving = client_.Health();
     std::uint64_t acknowledged, duplicates;
@@ -396,9 +415,11 @@ class Bridge {
     }
     out << "received=" << received_.load() << "\nqueued=" << queued << "\nsent=" << sent_.load()
         << "\nacknowledged=" << acknowledged << "\nduplicates=" << duplicates
-        << "\nreconnects=" << reconnects << "\ndropped_no_transform=" << dropped_no_transform_.load()
-        << "\ndropped_out_of_order=" << dropped_out_of_order_.load() << "\nrefused=" << refused_.load()
-        << "\npublished=" << published_.load() << "\ntransforms_received=" << transforms_received_.load()
+        << "\nreconnects=" << reconnects
+        << "\ndropped_no_transform=" << dropped_no_transform_.load()
+        << "\ndropped_out_of_order=" << dropped_out_of_order_.load()
+        << "\nrefused=" << refused_.load() << "\npublished=" << published_.load()
+        << "\ntransforms_received=" << transforms_received_.load()
         << "\ngpmapd_serving=" << (serving.ok() && *serving ? 1 : 0) << "\n";
     response.success = true;
     response.message = out.str();
@@ -426,10 +447,10 @@ class Bridge {
   bool stopping_ = false;                               // guarded by mutex_
   bool publish_requested_ = false;                      // guarded by mutex_
   std::uint64_t publish_rounds_ = 0;                    // guarded by mutex_
-  ros::Time last_stamp_;  // sender thread only
+  ros::Time last_stamp_;                                // sender thread only
   bool have_last_stamp_ = false;
-  std::atomic<std::int64_t> received_{0}, sent_{0}, dropped_no_transform_{0}, dropped_out_of_order_{0},
-      refused_{0}, published_{0}, transforms_received_{0};
+  std::atomic<std::int64_t> received_{0}, sent_{0}, dropped_no_transform_{0},
+      dropped_out_of_order_{0}, refused_{0}, published_{0}, transforms_received_{0};
   std::thread sender_, publisher_;
 };
 
@@ -446,7 +467,8 @@ int main(int argc, char** argv) {
            parameters.scan_topic.c_str(), parameters.gpmapd.c_str(), parameters.source_id.c_str(),
            parameters.frame_id.c_str(), parameters.resolution,
            parameters.publish_rate > 0 ? 1.0 / parameters.publish_rate : 0.0);
-  absl::StatusOr<gpmap::client::ClientOptions> client_options = gpmap::ros_bridge::BridgeClientOptions(parameters);
+  absl::StatusOr<gpmap::client::ClientOptions> client_options =
+      gpmap::ros_bridge::BridgeClientOptions(parameters);
   if (!client_options.ok()) {
     ROS_FATAL("gpmap_ros_bridge: %s", std::string(client_options.status().message()).c_str());
     return 1;

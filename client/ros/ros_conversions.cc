@@ -36,7 +36,8 @@ v1::LaserScan ScanToProto(const sensor_msgs::LaserScan& scan, const v1::Pose2D& 
   out.set_angle_min(scan.angle_min);
   out.set_angle_increment(scan.angle_increment);
   out.set_range_min(scan.range_min);
-  out.set_range_max(max_range > 0.0 ? std::min<float>(scan.range_max, static_cast<float>(max_range)) : scan.range_max);
+  out.set_range_max(max_range > 0.0 ? std::min<float>(scan.range_max, static_cast<float>(max_range))
+                                    : scan.range_max);
   out.mutable_ranges()->Add(scan.ranges.begin(), scan.ranges.end());
   return out;
 }
@@ -47,16 +48,17 @@ sensor_msgs::LaserScan ScanFromProto(const v1::LaserScan& scan, const std::strin
   out.header.stamp = ros::Time(scan.timestamp());
   out.angle_min = scan.angle_min();
   out.angle_increment = scan.angle_increment();
-  out.angle_max = scan.angle_min() + scan.angle_increment() * static_cast<float>(std::max(0, scan.ranges_size() - 1));
+  out.angle_max = scan.angle_min() +
+                  scan.angle_increment() * static_cast<float>(std::max(0, scan.ranges_size() - 1));
   out.range_min = scan.range_min();
   out.range_max = scan.range_max();
   out.ranges.assign(scan.ranges().begin(), scan.ranges().end());
   return out;
 }
 
-nav_msgs::OccupancyGrid ToOccupancyGrid(const client::Grid& grid, GridLayer layer, double prior_variance,
-                                        double unknown_variance_fraction, const std::string& frame_id,
-                                        const ros::Time& stamp) {
+nav_msgs::OccupancyGrid ToOccupancyGrid(const client::Grid& grid, GridLayer layer,
+                                        double prior_variance, double unknown_variance_fraction,
+                                        const std::string& frame_id, const ros::Time& stamp) {
   nav_msgs::OccupancyGrid out;
   out.header.frame_id = frame_id;
   out.header.stamp = stamp;
@@ -76,7 +78,8 @@ nav_msgs::OccupancyGrid ToOccupancyGrid(const client::Grid& grid, GridLayer laye
       out.data[i] = -1;
       continue;
     }
-    const double value = layer == GridLayer::kProbability ? grid.probability[i] : variance / prior_variance;
+    const double value =
+        layer == GridLayer::kProbability ? grid.probability[i] : variance / prior_variance;
     out.data[i] = static_cast<std::int8_t>(std::clamp(std::lround(100.0 * value), 0L, 100L));
   }
   return out;

@@ -6,12 +6,12 @@
 #ifndef GPMAP_CLIENT_ROS_ROS_CONVERSIONS_H_
 #define GPMAP_CLIENT_ROS_ROS_CONVERSIONS_H_
 
-#include <cstdint>
-#include <string>
-
 #include <geometry_msgs/Transform.h>
 #include <nav_msgs/OccupancyGrid.h>
 #include <sensor_msgs/LaserScan.h>
+
+#include <cstdint>
+#include <string>
 
 #include "gpmap/v1/map_service.pb.h"
 #include "gpmap_client.h"
@@ -38,9 +38,9 @@ enum class GridLayer { kProbability, kVariance };
 // Either way -1 where the cell is unknown: its latent variance is at least
 // unknown_variance_fraction of the prior variance (nothing observed near it). The grid must
 // have been queried with variance.
-nav_msgs::OccupancyGrid ToOccupancyGrid(const client::Grid& grid, GridLayer layer, double prior_variance,
-                                        double unknown_variance_fraction, const std::string& frame_id,
-                                        const ros::Time& stamp);
+nav_msgs::OccupancyGrid ToOccupancyGrid(const client::Grid& grid, GridLayer layer,
+                                        double prior_variance, double unknown_variance_fraction,
+                                        const std::string& frame_id, const ros::Time& stamp);
 
 }  // namespace gpmap::ros_bridge
 

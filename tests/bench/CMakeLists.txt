@@ -4,7 +4,7 @@
 add_executable(core_benchmark core_benchmark.cc)
 target_link_libraries(core_benchmark PRIVATE gpmap::core benchmark::benchmark TBB::tbb)
 
-# The held-out-beam protocol (DESIGN.md section 5), shared by the comparison programs and tested
+# The held-out-beam protocol (docs/evaluation.md), shared by the comparison programs and tested
 # in tests/bench/evaluation_test.cc.
 # (tests/CMakeLists.txt defines it first when the tests are built: occupancy_map_test uses it.)
 if(NOT TARGET gpmap_evaluation)
@@ -17,7 +17,7 @@ find_package(octomap CONFIG QUIET)
 if(octomap_FOUND)
   add_executable(compare_maps compare_maps.cc)
   target_include_directories(compare_maps PRIVATE ${OCTOMAP_INCLUDE_DIRS})
-  target_link_libraries(compare_maps PRIVATE gpmap_evaluation gpmap::config CLI11::CLI11
+  target_link_libraries(compare_maps PRIVATE gpmap_evaluation gpmap::map CLI11::CLI11
                         ${OCTOMAP_LIBRARIES})
 else()
   message(STATUS "liboctomap-dev not found: compare_maps is not built")

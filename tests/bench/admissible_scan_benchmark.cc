@@ -11,8 +11,8 @@
 #include <cmath>
 #include <fstream>
 
-#include "gpmap/occupancy_map.h"
-#include "gpmap/simulator.h"
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/sim/simulator.h"
 
 namespace {
 

@@ -1,9 +1,10 @@
-// The held-out-beam comparison of DESIGN.md section 5: gpmap and OctoMap fed the same training
+// The held-out-beam comparison of docs/evaluation.md: gpmap and OctoMap fed the same training
 // scans of each shared dataset, queried at the same held-out test points, in one run. Prints a
 // Markdown table: AUC, NLL, ingest beams/s, query points/s, peak RSS.
 //
 //   compare_maps [--data DIR] [--seed N] [--dataset NAME]... [--config FILE]
-//                [--train-after N] [--retrain-at-end] [--usable-range R] [--no-octomap] [--no-gpmap]
+//                [--train-after N] [--retrain-at-end] [--usable-range R] [--no-octomap]
+//                [--no-gpmap]
 //                [--no-synthetic | --synthetic-only]
 //
 // gpmap: the map of --config (defaults otherwise), fed the training scans in order as the
@@ -23,22 +24,21 @@
 // beam crossed or ended in. Both maps see no-return readings the same way (--usable-range).
 //
 // Peak RSS is the process's high-water mark so far, so rows are in run order: OctoMap first.
+#include <octomap/octomap.h>
 #include <sys/resource.h>
 
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-#include <octomap/octomap.h>
-
 #include "evaluation.h"
-#include "gpmap/carmen_log.h"
-#include "gpmap/map_config.h"
-#include "gpmap/occupancy_map.h"
-#include "gpmap/simulator.h"
+#include "gpmap/io/carmen_log.h"
+#include "gpmap/map/map_config.h"
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/sim/simulator.h"
 
 namespace {
 
@@ -128,8 +128,9 @@ absl::Status Ingest(gpmap::OccupancyMap& map, const std::vector<gpmap::LaserScan
 absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
                              const std::vector<int>& train,
                              const std::vector<gpmap::evaluation::TestPoint>& points,
-                             const std::vector<int>& labels, const gpmap::OccupancyMapOptions& options,
-                             int train_after, bool retrain_at_end) {
+                             const std::vector<int>& labels,
+                             const gpmap::OccupancyMapOptions& options, int train_after,
+                             bool retrain_at_end) {
   Row row;
   row.method = "gpmap";
   auto created = gpmap::OccupancyMap::Create(options);
@@ -141,7 +142,8 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
   long beams_first = 0, beams_rest = 0;
   double seconds_first = 0, seconds_rest = 0, train_seconds = 0;
   std::string trained = "untrained (configured hyperparameters)";
-  if (auto status = Ingest(map, scans, {train.begin(), train.begin() + first}, &beams_first, &seconds_first);
+  if (auto status =
+          Ingest(map, scans, {train.begin(), train.begin() + first}, &beams_first, &seconds_first);
       !status.ok()) {
     return status;
   }
@@ -164,7 +166,8 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
                   h.calibration.beta);
     trained += buffer;
   }
-  if (auto status = Ingest(map, scans, {train.begin() + first, train.end()}, &beams_rest, &seconds_rest);
+  if (auto status =
+          Ingest(map, scans, {train.begin() + first, train.end()}, &beams_rest, &seconds_rest);
       !status.ok()) {
     return status;
   }
@@ -180,7 +183,8 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
     auto summary = map.Train(again);
     if (!summary.ok()) return summary.status();
     char buffer[200];
-    std::snprintf(buffer, sizeof(buffer), "; retrained at the end in %.1f s: alpha=%.3g beta=%.3g, %d length-scale fields",
+    std::snprintf(buffer, sizeof(buffer),
+                  "; retrained at the end in %.1f s: alpha=%.3g beta=%.3g, %d length-scale fields",
                   Since(start), summary->after.calibration.alpha, summary->after.calibration.beta,
                   summary->length_scale_tiles);
     fields = buffer;
@@ -196,9 +200,10 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
   row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
   const gpmap::MapStatistics stats = map.Statistics();
   char more[200];
-  std::snprintf(more, sizeof(more), "; kept %lld of %lld candidates in %d submaps (%lld refused full)",
-                static_cast<long long>(stats.observations), static_cast<long long>(stats.candidates),
-                stats.submaps, static_cast<long long>(stats.refused_full));
+  std::snprintf(
+      more, sizeof(more), "; kept %lld of %lld candidates in %d submaps (%lld refused full)",
+      static_cast<long long>(stats.observations), static_cast<long long>(stats.candidates),
+      stats.submaps, static_cast<long long>(stats.refused_full));
   row.note = trained + more + fields;
   row.peak_mb = PeakRssMegabytes();
   return row;
@@ -217,8 +222,8 @@ std::vector<gpmap::LaserScan> Thinned(const std::vector<gpmap::LaserScan>& scans
   return out;
 }
 
-// Protocol 2 of DESIGN.md section 5: the simulator's room, scored against its true raster at
-// the centres of the 0.05 m cells that some beam crossed or ended in.
+// The ground-truth protocol of docs/evaluation.md: the simulator's room, scored against its true
+// raster at the centres of the 0.05 m cells that some beam crossed or ended in.
 std::vector<gpmap::evaluation::TestPoint> ObservedTruth(const gpmap::SimulatedWorld& world,
                                                         const std::vector<gpmap::LaserScan>& scans,
                                                         double resolution) {
@@ -246,8 +251,8 @@ std::vector<gpmap::evaluation::TestPoint> ObservedTruth(const gpmap::SimulatedWo
   for (int j = 0; j < cells; ++j) {
     for (int i = 0; i < cells; ++i) {
       if (!seen(i, j)) continue;
-      points.push_back({min + (i + 0.5) * resolution, min + (j + 0.5) * resolution,
-                        truth(i, j) > 0.5 ? 1 : 0});
+      points.push_back(
+          {min + (i + 0.5) * resolution, min + (j + 0.5) * resolution, truth(i, j) > 0.5 ? 1 : 0});
     }
   }
   return points;
@@ -270,7 +275,8 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "split seed")->capture_default_str();
   app.add_option("--config", config, "gpmap YAML config (map: section)");
   app.add_option("--train-after", train_after,
-                 "train the map's hyperparameters after this many scans (0: never)")->capture_default_str();
+                 "train the map's hyperparameters after this many scans (0: never)")
+      ->capture_default_str();
   app.add_flag("--retrain-at-end", retrain_at_end,
                "after the last scan, learn the calibration (and non-stationary fields) again");
   app.add_option("--usable-range", usable_range, "free space for no-return readings (0: drop)")
@@ -292,7 +298,9 @@ int main(int argc, char** argv) {
   }
   options.sensor.usable_range = usable_range;
 
-  std::printf("| dataset | method | train scans | test points | AUC | NLL | ingest beams/s | query points/s | peak RSS MB | notes |\n");
+  std::printf(
+      "| dataset | method | train scans | test points | AUC | NLL | ingest beams/s | query "
+      "points/s | peak RSS MB | notes |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
   if (synthetic_only) datasets.clear();
   for (const std::string& name : datasets) {
@@ -318,7 +326,8 @@ int main(int argc, char** argv) {
       }
     }
     if (!no_gpmap) {
-      auto row = RunGpmap(*scans, split.train, points, labels, options, train_after, retrain_at_end);
+      auto row =
+          RunGpmap(*scans, split.train, points, labels, options, train_after, retrain_at_end);
       if (!row.ok()) {
         std::fprintf(stderr, "compare_maps: gpmap on %s: %s\n", name.c_str(),
                      std::string(row.status().message()).c_str());
@@ -353,7 +362,8 @@ int main(int argc, char** argv) {
       }
     }
     if (!no_gpmap) {
-      auto row = RunGpmap(scans, all, points, labels, options, std::min(train_after, 50), retrain_at_end);
+      auto row =
+          RunGpmap(scans, all, points, labels, options, std::min(train_after, 50), retrain_at_end);
       if (!row.ok()) {
         std::fprintf(stderr, "compare_maps: gpmap on the room: %s\n",
                      std::string(row.status().message()).c_str());

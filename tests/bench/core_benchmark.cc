@@ -1,15 +1,15 @@
 // Benchmarks of the GP core: covariance assembly for points and segments, incremental Cholesky
 // against refactorising, batch prediction, and one log marginal likelihood with its gradient.
+#include <benchmark/benchmark.h>
+
+#include <Eigen/Cholesky>
 #include <cmath>
 #include <random>
 
-#include <Eigen/Cholesky>
-#include <benchmark/benchmark.h>
-
-#include "gpmap/gaussian_process.h"
-#include "gpmap/multiclass.h"
-#include "gpmap/non_stationary_kernel.h"
-#include "gpmap/observation_covariance.h"
+#include "gpmap/gp/gaussian_process.h"
+#include "gpmap/gp/multiclass.h"
+#include "gpmap/gp/non_stationary_kernel.h"
+#include "gpmap/gp/observation_covariance.h"
 
 namespace gpmap {
 namespace {
@@ -47,7 +47,8 @@ void BM_AssemblePoints(benchmark::State& state) {
   auto kernel = MakeThesisMappingKernel(2);
   ObservationCovariance covariance(*kernel);
   for (auto _ : state) benchmark::DoNotOptimize(covariance.Matrix(points));
-  state.counters["entries/s"] = benchmark::Counter(0.5 * n * (n + 1), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["entries/s"] =
+      benchmark::Counter(0.5 * n * (n + 1), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_AssemblePoints)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 
@@ -58,7 +59,8 @@ void BM_AssemblePointSegment(benchmark::State& state) {
   auto kernel = MakeMatern3(2, 1.0, 1.0);
   ObservationCovariance covariance(*kernel);
   for (auto _ : state) benchmark::DoNotOptimize(covariance.Cross(points, segments));
-  state.counters["entries/s"] = benchmark::Counter(1.0 * n * n, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["entries/s"] =
+      benchmark::Counter(1.0 * n * n, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_AssemblePointSegment)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 
@@ -67,15 +69,23 @@ BENCHMARK(BM_AssemblePointSegment)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchma
 void BM_AssembleSegmentSegment(benchmark::State& state, bool squared_exponential) {
   const int n = static_cast<int>(state.range(0));
   const Observations segments = RandomSegments(n, 4);
-  auto kernel = squared_exponential ? MakeSquaredExponential(2, 1.0, 1.0) : MakeMatern3(2, 1.0, 1.0);
+  auto kernel =
+      squared_exponential ? MakeSquaredExponential(2, 1.0, 1.0) : MakeMatern3(2, 1.0, 1.0);
   ObservationCovariance covariance(*kernel);
   for (auto _ : state) benchmark::DoNotOptimize(covariance.Matrix(segments));
-  state.counters["entries/s"] = benchmark::Counter(0.5 * n * (n + 1), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["entries/s"] =
+      benchmark::Counter(0.5 * n * (n + 1), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, se_closed_form, true)
-    ->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+    ->Arg(500)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_AssembleSegmentSegment, matern3, false)
-    ->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+    ->Arg(500)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond);
 
 // Appending k (default 100) observations to a model of n, against refactorising all n + 100 from
 // scratch.
@@ -97,7 +107,10 @@ void BM_CholeskyAppend100(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_CholeskyAppend100)
-    ->Args({500, 100})->Args({2000, 100})->Args({5000, 100})->Args({2000, 1})
+    ->Args({500, 100})
+    ->Args({2000, 100})
+    ->Args({5000, 100})
+    ->Args({2000, 1})
     ->Unit(benchmark::kMillisecond);
 
 void BM_RefactorAll(benchmark::State& state) {
@@ -167,8 +180,14 @@ void BM_FactorOnly(benchmark::State& state, bool append) {
     }
   }
 }
-BENCHMARK_CAPTURE(BM_FactorOnly, append_100, true)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_FactorOnly, full_refactor, false)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_FactorOnly, append_100, true)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_FactorOnly, full_refactor, false)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond);
 
 // Mean and variance at 10,000 query points; the triangular solve is n^2 m flops.
 void BM_PredictBatch10000(benchmark::State& state) {
@@ -179,7 +198,8 @@ void BM_PredictBatch10000(benchmark::State& state) {
   const Observations queries = RandomPoints(m, 9);
   for (auto _ : state) benchmark::DoNotOptimize(gp.Predict(queries).variance.data());
   state.counters["points/s"] = benchmark::Counter(m, benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["trsm_flops/s"] = benchmark::Counter(1.0 * n * n * m, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["trsm_flops/s"] =
+      benchmark::Counter(1.0 * n * n * m, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_PredictBatch10000)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
 
@@ -197,7 +217,8 @@ void BM_TriangularSolve(benchmark::State& state) {
     l.triangularView<Eigen::Lower>().solveInPlace(v);
     benchmark::DoNotOptimize(v.data());
   }
-  state.counters["flops/s"] = benchmark::Counter(1.0 * n * n * m, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["flops/s"] =
+      benchmark::Counter(1.0 * n * n * m, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_TriangularSolve)->Arg(2000)->Unit(benchmark::kMillisecond);
 
@@ -208,7 +229,11 @@ void BM_LogMarginalLikelihoodAndGradient(benchmark::State& state) {
   Eigen::VectorXd gradient;
   for (auto _ : state) benchmark::DoNotOptimize(gp.LogMarginalLikelihood(&gradient));
 }
-BENCHMARK(BM_LogMarginalLikelihoodAndGradient)->Arg(500)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LogMarginalLikelihoodAndGradient)
+    ->Arg(500)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond);
 
 // Section 2.6-2.7 models against the stationary binary GP at the same n (points only, one
 // Matern 3): fit (assemble + factorise), then the marginal likelihood with its gradient.
@@ -222,7 +247,8 @@ std::unique_ptr<Kernel> MakeNonStationary(int support_points) {
   process.log_lengths = Eigen::VectorXd::Zero(support_points);
   process.kernel = MakeSquaredExponential(2, 5.0, 1.0);
   auto base = MakeMatern3(2, 1.0, 1.0);
-  return std::move(*NonStationaryKernel::Create(static_cast<const StationaryKernel&>(*base), std::move(process)));
+  return std::move(*NonStationaryKernel::Create(static_cast<const StationaryKernel&>(*base),
+                                                std::move(process)));
 }
 
 void BM_FitStationaryMatern3(benchmark::State& state) {
@@ -241,11 +267,15 @@ void BM_FitNonStationaryMatern3(benchmark::State& state) {
     if (!gp.Fit(points).ok()) state.SkipWithError("fit failed");
   }
 }
-BENCHMARK(BM_FitNonStationaryMatern3)->Args({500, 25})->Args({1000, 25})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FitNonStationaryMatern3)
+    ->Args({500, 25})
+    ->Args({1000, 25})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_GradientStationaryMatern3(benchmark::State& state) {
   GaussianProcess gp(MakeMatern3(2, 1.0, 1.0));
-  if (!gp.Fit(RandomPoints(static_cast<int>(state.range(0)), 11)).ok()) state.SkipWithError("fit failed");
+  if (!gp.Fit(RandomPoints(static_cast<int>(state.range(0)), 11)).ok())
+    state.SkipWithError("fit failed");
   Eigen::VectorXd gradient;
   for (auto _ : state) benchmark::DoNotOptimize(gp.LogMarginalLikelihood(&gradient));
 }
@@ -253,11 +283,15 @@ BENCHMARK(BM_GradientStationaryMatern3)->Arg(500)->Arg(1000)->Unit(benchmark::kM
 
 void BM_GradientNonStationaryMatern3(benchmark::State& state) {
   GaussianProcess gp(MakeNonStationary(static_cast<int>(state.range(1))));
-  if (!gp.Fit(RandomPoints(static_cast<int>(state.range(0)), 11)).ok()) state.SkipWithError("fit failed");
+  if (!gp.Fit(RandomPoints(static_cast<int>(state.range(0)), 11)).ok())
+    state.SkipWithError("fit failed");
   Eigen::VectorXd gradient;
   for (auto _ : state) benchmark::DoNotOptimize(gp.LogMarginalLikelihood(&gradient));
 }
-BENCHMARK(BM_GradientNonStationaryMatern3)->Args({500, 25})->Args({1000, 25})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_GradientNonStationaryMatern3)
+    ->Args({500, 25})
+    ->Args({1000, 25})
+    ->Unit(benchmark::kMillisecond);
 
 // Three classes at n points against the binary GP at the same n.
 void ThreeClassPoints(int n, Eigen::MatrixXd* inputs, std::vector<int>* labels) {

@@ -71,7 +71,8 @@ double RocAuc(const std::vector<double>& scores, const std::vector<int>& labels)
   }
   const size_t negatives = n - positives;
   if (positives == 0 || negatives == 0) return 0.5;
-  return (positive_rank_sum - 0.5 * positives * (positives + 1.0)) / (static_cast<double>(positives) * negatives);
+  return (positive_rank_sum - 0.5 * positives * (positives + 1.0)) /
+         (static_cast<double>(positives) * negatives);
 }
 
 double MeanNegativeLogLikelihood(const std::vector<double>& probabilities,

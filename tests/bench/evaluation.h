@@ -1,4 +1,4 @@
-// The held-out-beam protocol of DESIGN.md section 5 (Ramos & Ott's, for Hilbert maps) and its
+// The held-out-beam protocol of docs/evaluation.md (Ramos & Ott's, for Hilbert maps) and its
 // scores, shared by the comparison programs in tests/bench/.
 //
 //   split   hold out ~10 % of the scans as blocks of 40 consecutive scans at random starts
@@ -13,7 +13,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "gpmap/laser_scan.h"
+#include "gpmap/io/laser_scan.h"
 
 namespace gpmap::evaluation {
 

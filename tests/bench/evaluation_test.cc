@@ -1,10 +1,10 @@
 // The held-out protocol: split shape, test points on their beams, and AUC against brute force.
 #include "evaluation.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 namespace gpmap::evaluation {
 namespace {

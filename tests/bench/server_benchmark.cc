@@ -6,6 +6,8 @@
 //   3. query latency (QueryPoints of 1,000 points, QueryGrid of 100 x 100 cells) idle and
 //      while a robot streams the log, p50 / p99 / max.
 // Prints a table; tests/bench/README.md quotes it. Usage: server_benchmark [--scans N]
+#include <grpcpp/grpcpp.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -15,11 +17,9 @@
 #include <thread>
 #include <vector>
 
-#include <grpcpp/grpcpp.h>
-
 #include "conversions.h"
-#include "gpmap/carmen_log.h"
-#include "gpmap/simulator.h"
+#include "gpmap/io/carmen_log.h"
+#include "gpmap/sim/simulator.h"
 #include "gpmap_client.h"
 #include "map_instance.h"
 #include "map_service.h"
@@ -28,14 +28,17 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double Seconds(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+double Seconds(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
 
 struct Latencies {
   std::vector<double> milliseconds;
   double Percentile(double q) {
     if (milliseconds.empty()) return 0.0;
     std::sort(milliseconds.begin(), milliseconds.end());
-    return milliseconds[std::min(milliseconds.size() - 1, static_cast<size_t>(q * milliseconds.size()))];
+    return milliseconds[std::min(milliseconds.size() - 1,
+                                 static_cast<size_t>(q * milliseconds.size()))];
   }
 };
 
@@ -50,8 +53,8 @@ std::vector<gpmap::LaserScan> LoadScans(int limit, std::string* name) {
   *name = "simulated room (180 beams)";
   gpmap::SimulatedLaser laser;
   laser.beams = 180;
-  return gpmap::SimulateScans(gpmap::SimulatedWorld::ThesisRoom(), gpmap::ThesisTrajectory(limit > 0 ? limit : 900),
-                              laser, 1);
+  return gpmap::SimulateScans(gpmap::SimulatedWorld::ThesisRoom(),
+                              gpmap::ThesisTrajectory(limit > 0 ? limit : 900), laser, 1);
 }
 
 // Streams `scans` as source `source`; returns seconds.
@@ -67,8 +70,8 @@ double Stream(gpmap::client::MapClient& client, const std::vector<gpmap::v1::Las
   return Seconds(start);
 }
 
-void MeasureQueries(gpmap::client::MapClient& client, const gpmap::MapBounds& bounds, double seconds,
-                    Latencies* points, Latencies* grid) {
+void MeasureQueries(gpmap::client::MapClient& client, const gpmap::MapBounds& bounds,
+                    double seconds, Latencies* points, Latencies* grid) {
   gpmap::v1::QueryPointsRequest request;
   for (int i = 0; i < 1000; ++i) {
     gpmap::v1::Point2D* point = request.add_points();
@@ -113,8 +116,8 @@ int main(int argc, char** argv) {
   const double in_process = Seconds(start);
 
   // 2. Through gRPC, the store and the pipeline.
-  const std::filesystem::path directory =
-      std::filesystem::temp_directory_path() / ("gpmap_server_benchmark_" + std::to_string(::getpid()));
+  const std::filesystem::path directory = std::filesystem::temp_directory_path() /
+                                          ("gpmap_server_benchmark_" + std::to_string(::getpid()));
   gpmap::server::MapInstanceOptions options;
   options.data_directory = directory.string();
   options.snapshot_interval_seconds = 0;
@@ -147,12 +150,14 @@ int main(int argc, char** argv) {
 
   std::printf("scans: %zu of %s, %ld beams\n", scans.size(), name.c_str(), beams);
   std::printf("| path | scans/s | beams/s |\n|---|---|---|\n");
-  std::printf("| in-process OccupancyMap::Insert | %.0f | %.3g |\n", scans.size() / in_process, beams / in_process);
-  std::printf("| gRPC stream -> SQLite commit -> map (loopback) | %.0f | %.3g |\n", scans.size() / network,
-              beams / network);
+  std::printf("| in-process OccupancyMap::Insert | %.0f | %.3g |\n", scans.size() / in_process,
+              beams / in_process);
+  std::printf("| gRPC stream -> SQLite commit -> map (loopback) | %.0f | %.3g |\n",
+              scans.size() / network, beams / network);
   std::printf("| second robot, while queries run | %.0f | %.3g |\n", scans.size() / busy_stream,
               beams / busy_stream);
-  std::printf("\n| query | while | calls | p50 ms | p99 ms | max ms |\n|---|---|---|---|---|---|\n");
+  std::printf(
+      "\n| query | while | calls | p50 ms | p99 ms | max ms |\n|---|---|---|---|---|---|\n");
   auto row = [](const char* query, const char* when, Latencies& l) {
     const size_t calls = l.milliseconds.size();
     std::printf("| %s | %s | %zu | %.2f | %.2f | %.2f |\n", query, when, calls, l.Percentile(0.5),

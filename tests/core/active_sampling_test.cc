@@ -1,11 +1,11 @@
 // Active sampling (thesis algorithm 2, fig 4.1): far fewer observations kept, nearly the same
 // inferred function; and the KL divergence of eq 4.10 against its closed form.
-#include "gpmap/active_sampling.h"
+#include "gpmap/gp/active_sampling.h"
+
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 namespace gpmap {
 namespace {

@@ -1,12 +1,12 @@
 // CARMEN logs: record parsing, errors that name the line, and the three shared datasets.
-#include "gpmap/carmen_log.h"
+#include "gpmap/io/carmen_log.h"
+
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 namespace gpmap {
 namespace {
@@ -17,7 +17,8 @@ TEST(CarmenLogTest, ParsesFlaserRecords) {
   LaserScan scan;
   bool is_scan = false;
   ASSERT_TRUE(ParseCarmenLine("FLASER 4 1.5 2.0 81.83 3.25 0.5 -1.0 0.3 9 9 9 12.5 host 12.5", {},
-                              &scan, &is_scan).ok());
+                              &scan, &is_scan)
+                  .ok());
   ASSERT_TRUE(is_scan);
   ASSERT_EQ(scan.ranges.size(), 4u);
   EXPECT_DOUBLE_EQ(scan.ranges[2], 81.83);
@@ -51,8 +52,8 @@ TEST(CarmenLogTest, ParsesRobotLaserRecords) {
 }
 
 TEST(CarmenLogTest, IgnoresOtherRecordsAndNamesTheLineOfABadOne) {
-  const std::filesystem::path path =
-      std::filesystem::temp_directory_path() / ("carmen_test_" + std::to_string(::getpid()) + ".log");
+  const std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                     ("carmen_test_" + std::to_string(::getpid()) + ".log");
   {
     std::ofstream log(path);
     log << "# comment\nODOM 0 0 0 0 0 0 0.1 h 0.1\n"
@@ -62,7 +63,8 @@ TEST(CarmenLogTest, IgnoresOtherRecordsAndNamesTheLineOfABadOne) {
   const auto scans = ReadCarmenLog(path.string());
   ASSERT_FALSE(scans.ok());
   EXPECT_EQ(scans.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(scans.status().message().find(path.string() + ":5:"), std::string::npos) << scans.status();
+  EXPECT_NE(scans.status().message().find(path.string() + ":5:"), std::string::npos)
+      << scans.status();
   EXPECT_NE(scans.status().message().find("'x'"), std::string::npos) << scans.status();
   {
     std::ofstream log(path);
@@ -88,9 +90,9 @@ TEST(CarmenLogTest, ReadsTheSharedDatasets) {
     size_t scans;
     size_t beams;
   };
-  for (const Expected& e : {Expected{"intel.gfs.log.gz", 910, 180},
-                            Expected{"fr079-complete.gfs.log.gz", 4791, 360},
-                            Expected{"csail.corrected.log.gz", 406, 361}}) {
+  for (const Expected& e :
+       {Expected{"intel.gfs.log.gz", 910, 180}, Expected{"fr079-complete.gfs.log.gz", 4791, 360},
+        Expected{"csail.corrected.log.gz", 406, 361}}) {
     const auto scans = ReadCarmenLog(DataFile(e.file));
     ASSERT_TRUE(scans.ok()) << scans.status();
     ASSERT_EQ(scans->size(), e.scans) << e.file;

@@ -2,14 +2,14 @@
 // class probabilities from the multi-class GP against a closed-form expectation of which class
 // is near, NaN far from any labelled hit, serialisation, bad input; and through the map:
 // labelled scans of the simulated room, held-out hits classified, CheckScan, snapshots, Reset.
-#include "gpmap/class_layer.h"
-
-#include <cmath>
+#include "gpmap/map/class_layer.h"
 
 #include <gtest/gtest.h>
 
-#include "gpmap/occupancy_map.h"
-#include "gpmap/simulator.h"
+#include <cmath>
+
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/sim/simulator.h"
 
 namespace gpmap {
 namespace {
@@ -79,13 +79,15 @@ TEST(ClassLayerTest, ThinsHitsAndAnswersTheNearestClass) {
 std::vector<LaserScan> LabelledScans(int poses, std::uint64_t seed) {
   SimulatedLaser laser;
   laser.beams = 90;
-  std::vector<LaserScan> scans = SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed);
+  std::vector<LaserScan> scans =
+      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed);
   for (LaserScan& scan : scans) {
     scan.beam_classes.assign(scan.ranges.size(), 0);
     for (size_t i = 0; i < scan.ranges.size(); ++i) {
       const double angle = scan.pose.theta + scan.angle_min + i * scan.angle_increment;
       const double x = scan.pose.x + scan.ranges[i] * std::cos(angle);
-      if (std::isfinite(scan.ranges[i]) && scan.ranges[i] < scan.range_max) scan.beam_classes[i] = x < 5.0 ? 1 : 2;
+      if (std::isfinite(scan.ranges[i]) && scan.ranges[i] < scan.range_max)
+        scan.beam_classes[i] = x < 5.0 ? 1 : 2;
     }
   }
   return scans;
@@ -104,14 +106,16 @@ TEST(ClassLayerTest, TheMapClassifiesHeldOutHitsOfLabelledScans) {
     for (size_t i = 0; i < scan.ranges.size(); i += 3) {
       if (scan.beam_classes[i] == 0) continue;
       const double angle = scan.pose.theta + scan.angle_min + i * scan.angle_increment;
-      const double x = scan.pose.x + scan.ranges[i] * std::cos(angle), y = scan.pose.y + scan.ranges[i] * std::sin(angle);
+      const double x = scan.pose.x + scan.ranges[i] * std::cos(angle),
+                   y = scan.pose.y + scan.ranges[i] * std::sin(angle);
       if (std::abs(x - 5.0) < 0.5) continue;
       xy.push_back(x);
       xy.push_back(y);
       truth.push_back(scan.beam_classes[i] - 1);
     }
   }
-  const Eigen::Map<const Eigen::Matrix2Xd> points(xy.data(), 2, static_cast<Eigen::Index>(truth.size()));
+  const Eigen::Map<const Eigen::Matrix2Xd> points(xy.data(), 2,
+                                                  static_cast<Eigen::Index>(truth.size()));
   auto p = map->ClassProbabilities(points);
   ASSERT_TRUE(p.ok()) << p.status();
   int right = 0, known = 0;

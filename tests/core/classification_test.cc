@@ -1,15 +1,15 @@
 // Classification: PLSC's closed-form LOO against brute-force refits and finite differences;
 // Laplace's mode; and the thesis's three-Gaussian comparison (section 5.1.1).
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numbers>
 #include <random>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/laplace_classifier.h"
-#include "gpmap/learning.h"
-#include "gpmap/normal.h"
-#include "gpmap/probabilistic_least_squares.h"
+#include "gpmap/gp/laplace_classifier.h"
+#include "gpmap/gp/learning.h"
+#include "gpmap/gp/normal.h"
+#include "gpmap/gp/probabilistic_least_squares.h"
 
 namespace gpmap {
 namespace {
@@ -151,9 +151,7 @@ TEST(LaplaceClassifierTest, RejectsLabelsOtherThanPlusMinusOne) {
 // Thesis section 5.1.1: p(C1 | x) = (p1 + p3) / (p1 + p2 + p3), p1 = N(-3, 0.5), p2 = N(2, 0.6),
 // p3 = N(4, 0.8) (standard deviations), the same number of samples from each.
 TEST(ClassificationTest, ThreeGaussiansGiveCalibratedProbabilities) {
-  auto density = [](double x, double mean, double sd) {
-    return NormalPdf((x - mean) / sd) / sd;
-  };
+  auto density = [](double x, double mean, double sd) { return NormalPdf((x - mean) / sd) / sd; };
   auto truth = [&](double x) {
     const double p1 = density(x, -3, 0.5), p2 = density(x, 2, 0.6), p3 = density(x, 4, 0.8);
     return (p1 + p3) / (p1 + p2 + p3);

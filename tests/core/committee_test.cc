@@ -1,12 +1,12 @@
 // Bayesian committee machines: thesis example 4.1 (full BCM equals a single GP on all data,
 // slim BCM close) and the prior correction for any signal variance.
-#include "gpmap/committee.h"
+#include "gpmap/gp/committee.h"
 
-#include <cmath>
-#include <random>
+#include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
-#include <gtest/gtest.h>
+#include <cmath>
+#include <random>
 
 namespace gpmap {
 namespace {
@@ -95,8 +95,7 @@ TEST(CommitteeTest, ExpertsThatKnowNothingFuseToThePriorForAnySignalVariance) {
       EXPECT_LT((fused.variance - prior_variance).cwiseAbs().maxCoeff(), 1e-12 * sf2);
       EXPECT_LT((fused.mean - prior_mean).cwiseAbs().maxCoeff(), 1e-12);
     }
-    const absl::StatusOr<Prediction> full =
-        FuseFull(experts, ignorant.covariance, prior_mean);
+    const absl::StatusOr<Prediction> full = FuseFull(experts, ignorant.covariance, prior_mean);
     ASSERT_TRUE(full.ok());
     EXPECT_LT((full->variance - prior_variance).cwiseAbs().maxCoeff(), 1e-12 * sf2);
     EXPECT_LT((full->mean - prior_mean).cwiseAbs().maxCoeff(), 1e-12);
@@ -120,11 +119,15 @@ TEST(CommitteeTest, OneInformedExpertAmongIgnorantOnesIsReturnedUnchanged) {
   // Robust BCM: ignorant experts get weight log(sf2 / sf2) / 2 = 0.
   const Prediction robust =
       FuseDiagonal({informed, ignorant, ignorant}, prior_variance, CommitteeKind::kRobust);
-  const Eigen::Array2d beta = 0.5 * (prior_variance.array().log() - informed.variance.array().log());
+  const Eigen::Array2d beta =
+      0.5 * (prior_variance.array().log() - informed.variance.array().log());
   const Eigen::Array2d precision = beta / informed.variance.array() + (1 - beta) / sf2;
   EXPECT_LT((robust.variance.array() - precision.inverse()).abs().maxCoeff(), 1e-12);
-  EXPECT_LT((robust.mean.array() - beta * informed.mean.array() / informed.variance.array() /
-                                       precision).abs().maxCoeff(), 1e-12);
+  EXPECT_LT(
+      (robust.mean.array() - beta * informed.mean.array() / informed.variance.array() / precision)
+          .abs()
+          .maxCoeff(),
+      1e-12);
 }
 
 TEST(CommitteeTest, FullBcmRejectsMissingCovariances) {

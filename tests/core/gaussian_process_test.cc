@@ -1,14 +1,14 @@
 // GaussianProcess: the incremental path against a brute-force dense solve, LML gradients against
 // finite differences, jitter on singular input, and integral observations (thesis fig 2.7).
-#include "gpmap/gaussian_process.h"
+#include "gpmap/gp/gaussian_process.h"
 
-#include <cmath>
-#include <numbers>
-#include <random>
+#include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
-#include <gtest/gtest.h>
+#include <cmath>
+#include <numbers>
+#include <random>
 
 namespace gpmap {
 namespace {

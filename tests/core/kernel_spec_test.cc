@@ -1,5 +1,5 @@
 // Kernel expressions: parsing, round trips through Describe(), and error messages.
-#include "gpmap/kernel_spec.h"
+#include "gpmap/gp/kernel_spec.h"
 
 #include <gtest/gtest.h>
 
@@ -11,22 +11,24 @@ TEST(KernelSpecTest, ParsesTheThesisMappingKernel) {
   ASSERT_TRUE(kernel.ok()) << kernel.status();
   auto reference = MakeThesisMappingKernel(2);
   const Eigen::Vector2d a(0.3, -0.2), b(1.4, 0.9);
-  EXPECT_DOUBLE_EQ((*kernel)->Evaluate(a.data(), b.data()), reference->Evaluate(a.data(), b.data()));
+  EXPECT_DOUBLE_EQ((*kernel)->Evaluate(a.data(), b.data()),
+                   reference->Evaluate(a.data(), b.data()));
 }
 
 TEST(KernelSpecTest, EveryKernelRoundTripsThroughDescribe) {
-  const char* specs[] = {
-      "linear(ell=2,sf2=0.5)",      "matern1(ell=0.5)",         "matern3(ell=[0.5,2],sf2=3)",
-      "matern5(L=[2,0.3,1])",       "nn(ell=1.5,sf2=2,sb2=0.4)", "poly(ell=3,sf2=1,degree=3)",
-      "rq(ell=1,sf2=2,alpha=0.5)",  "se(ell=0.7)",              "sparse(ell=2.5,sf2=1.2)",
-      "se(ell=1)*(matern3(ell=2)+linear(ell=4))"};
+  const char* specs[] = {"linear(ell=2,sf2=0.5)",      "matern1(ell=0.5)",
+                         "matern3(ell=[0.5,2],sf2=3)", "matern5(L=[2,0.3,1])",
+                         "nn(ell=1.5,sf2=2,sb2=0.4)",  "poly(ell=3,sf2=1,degree=3)",
+                         "rq(ell=1,sf2=2,alpha=0.5)",  "se(ell=0.7)",
+                         "sparse(ell=2.5,sf2=1.2)",    "se(ell=1)*(matern3(ell=2)+linear(ell=4))"};
   const Eigen::Vector2d a(0.3, -0.2), b(1.4, 0.9);
   for (const char* spec : specs) {
     auto kernel = ParseKernelSpec(spec, 2);
     ASSERT_TRUE(kernel.ok()) << spec << ": " << kernel.status();
     auto again = ParseKernelSpec((*kernel)->Describe(), 2);
     ASSERT_TRUE(again.ok()) << (*kernel)->Describe() << ": " << again.status();
-    EXPECT_NEAR((*kernel)->Evaluate(a.data(), b.data()), (*again)->Evaluate(a.data(), b.data()), 1e-12)
+    EXPECT_NEAR((*kernel)->Evaluate(a.data(), b.data()), (*again)->Evaluate(a.data(), b.data()),
+                1e-12)
         << spec;
     EXPECT_EQ((*kernel)->num_parameters(), (*again)->num_parameters());
   }

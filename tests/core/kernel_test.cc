@@ -1,15 +1,15 @@
 // Kernels: values against closed forms, gradients against central finite differences.
-#include "gpmap/kernel.h"
+#include "gpmap/gp/kernel.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <functional>
 #include <memory>
 #include <numbers>
 #include <random>
 #include <string>
-
-#include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
 
 namespace gpmap {
 namespace {
@@ -30,9 +30,9 @@ LengthScale Full2() {
 
 std::vector<NamedKernel> AllKernels() {
   std::vector<NamedKernel> kernels;
-  const Profile profiles[] = {Profile::kMatern1, Profile::kMatern3, Profile::kMatern5,
-                              Profile::kSquaredExponential, Profile::kRationalQuadratic,
-                              Profile::kSparse};
+  const Profile profiles[] = {Profile::kMatern1,           Profile::kMatern3,
+                              Profile::kMatern5,           Profile::kSquaredExponential,
+                              Profile::kRationalQuadratic, Profile::kSparse};
   const char* names[] = {"matern1", "matern3", "matern5", "se", "rq", "sparse"};
   for (int p = 0; p < 6; ++p) {
     const Profile profile = profiles[p];
@@ -133,7 +133,8 @@ TEST_P(KernelGradientTest, GramMatrixIsPositiveSemidefinite) {
   for (int i = 0; i < n; ++i) points.col(i) << coordinate(random), coordinate(random);
   Eigen::MatrixXd gram(n, n);
   for (int i = 0; i < n; ++i) {
-    for (int j = 0; j < n; ++j) gram(i, j) = kernel->Evaluate(points.col(i).data(), points.col(j).data());
+    for (int j = 0; j < n; ++j)
+      gram(i, j) = kernel->Evaluate(points.col(i).data(), points.col(j).data());
   }
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> solver(gram);
   EXPECT_GT(solver.eigenvalues().minCoeff(), -1e-9 * solver.eigenvalues().maxCoeff());
@@ -174,9 +175,9 @@ TEST(KernelTest, SparseKernelIsExactlyZeroBeyondItsLengthScale) {
 }
 
 TEST(KernelTest, NegligibleDistanceIsWhereTheKernelFallsBelowRounding) {
-  const Profile profiles[] = {Profile::kMatern1, Profile::kMatern3, Profile::kMatern5,
-                              Profile::kSquaredExponential, Profile::kRationalQuadratic,
-                              Profile::kSparse};
+  const Profile profiles[] = {Profile::kMatern1,           Profile::kMatern3,
+                              Profile::kMatern5,           Profile::kSquaredExponential,
+                              Profile::kRationalQuadratic, Profile::kSparse};
   for (Profile profile : profiles) {
     // ARD: the cutoff must respect the longest length scale.
     StationaryKernel kernel(profile, 2.5, LengthScale::Ard(Eigen::Vector2d(0.4, 1.3)), 3.0);
@@ -191,12 +192,13 @@ TEST(KernelTest, NegligibleDistanceIsWhereTheKernelFallsBelowRounding) {
       EXPECT_GT(kernel.Evaluate(a.data(), third.data()), 1e-17 * 2.5) << kernel.Describe();
     }
   }
-  EXPECT_FALSE(std::isfinite(MakeSum(MakeMatern3(2, 1, 1),
-                                     std::make_unique<DotProductKernel>(
-                                         Form::kLinear, 1.0, LengthScale::Isotropic(2, 1.0)))
-                                 ->NegligibleDistance()));
-  EXPECT_NEAR(MakeProduct(MakeMatern3(2, 1, 1), MakeSquaredExponential(2, 1, 1))->NegligibleDistance(),
-              MakeSquaredExponential(2, 1, 1)->NegligibleDistance(), 1e-12);
+  EXPECT_FALSE(std::isfinite(
+      MakeSum(MakeMatern3(2, 1, 1), std::make_unique<DotProductKernel>(
+                                        Form::kLinear, 1.0, LengthScale::Isotropic(2, 1.0)))
+          ->NegligibleDistance()));
+  EXPECT_NEAR(
+      MakeProduct(MakeMatern3(2, 1, 1), MakeSquaredExponential(2, 1, 1))->NegligibleDistance(),
+      MakeSquaredExponential(2, 1, 1)->NegligibleDistance(), 1e-12);
 }
 
 TEST(KernelTest, DotProductKernelsMatchTheirDefinitions) {

@@ -1,12 +1,12 @@
 // Hyperparameter learning: the thesis's 1D regression experiment (fig 2.5, table 2.1), NLopt
 // local and global minimisers, bounds reporting, and simulated annealing escaping the local
 // optimum a local method falls into (figs 3.3-3.4).
-#include "gpmap/learning.h"
+#include "gpmap/gp/learning.h"
+
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 namespace gpmap {
 namespace {
@@ -19,7 +19,9 @@ struct Dataset {
 };
 
 Dataset Figure25Data() {
-  auto f = [](double x) { return std::sin(1.3 * x) * std::exp(-0.01 * x * x) + 0.2 * std::cos(3.0 * x); };
+  auto f = [](double x) {
+    return std::sin(1.3 * x) * std::exp(-0.01 * x * x) + 0.2 * std::cos(3.0 * x);
+  };
   Dataset data;
   std::mt19937 random(25);
   std::uniform_real_distribution<double> position(-10, 10);

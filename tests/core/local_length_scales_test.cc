@@ -1,21 +1,23 @@
 // Per-tile length-scale fields of a non-stationary map: a zero field is the stationary kernel,
 // and the tile objective's value and fast gradient agree with the general eq 2.67 objective
 // (NonStationaryObjective over a GaussianProcess) and with finite differences.
-#include "gpmap/local_length_scales.h"
+#include "gpmap/map/local_length_scales.h"
+
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/gaussian_process.h"
-#include "gpmap/kernel.h"
-#include "gpmap/observation.h"
+#include "gpmap/gp/gaussian_process.h"
+#include "gpmap/gp/kernel.h"
+#include "gpmap/gp/observation.h"
 
 namespace gpmap {
 namespace {
 
-const StationaryKernel& AsStationary(const Kernel& kernel) { return static_cast<const StationaryKernel&>(kernel); }
+const StationaryKernel& AsStationary(const Kernel& kernel) {
+  return static_cast<const StationaryKernel&>(kernel);
+}
 
 // Occupancy-like points in the tile [2, 4] x [-2, 0]: a wall along x = 3 (+1), free elsewhere.
 Observations TileObservations(int n, std::uint32_t seed) {
@@ -43,7 +45,8 @@ TEST(LocalLengthScalesTest, ZeroOffsetsGiveTheStationaryKernel) {
   std::mt19937 random(3);
   std::uniform_real_distribution<double> uniform(-1.0, 5.0);
   for (int t = 0; t < 100; ++t) {
-    const double a[2] = {uniform(random), uniform(random) - 3.0}, b[2] = {uniform(random), uniform(random) - 3.0};
+    const double a[2] = {uniform(random), uniform(random) - 3.0},
+                 b[2] = {uniform(random), uniform(random) - 3.0};
     EXPECT_NEAR((*kernel)->Evaluate(a, b), base->Evaluate(a, b), 1e-12);
     EXPECT_NEAR((*kernel)->LocalLength(a), 0.9, 1e-12);
   }
@@ -53,9 +56,11 @@ TEST(LocalLengthScalesTest, ZeroOffsetsGiveTheStationaryKernel) {
 }
 
 TEST(LocalLengthScalesTest, RefusesAnisotropicBases) {
-  StationaryKernel ard(StationaryKernel::Profile::kMatern3, 1.0, LengthScale::Ard(Eigen::Vector2d(0.5, 1.0)));
-  EXPECT_EQ(MakeTileKernel(ard, NonStationaryMapOptions(), 0, 0, 2, Eigen::VectorXd()).status().code(),
-            absl::StatusCode::kInvalidArgument);
+  StationaryKernel ard(StationaryKernel::Profile::kMatern3, 1.0,
+                       LengthScale::Ard(Eigen::Vector2d(0.5, 1.0)));
+  EXPECT_EQ(
+      MakeTileKernel(ard, NonStationaryMapOptions(), 0, 0, 2, Eigen::VectorXd()).status().code(),
+      absl::StatusCode::kInvalidArgument);
   NonStationaryMapOptions bad;
   bad.max_observations = 10;
   EXPECT_FALSE(bad.Validate().ok());
@@ -69,8 +74,8 @@ TEST(LocalLengthScalesTest, ObjectiveMatchesTheGeneralEquation267AndFiniteDiffer
     const double noise = 0.05;
     const Observations observations = TileObservations(60, 7);
     const double mu = std::log(stationary.length_scale().ShortestLength());
-    TileLengthScaleObjective objective(stationary, TileLengthScaleProcess(options, 2.0, -2.0, 2.0, mu, {}),
-                                       observations, noise);
+    TileLengthScaleObjective objective(
+        stationary, TileLengthScaleProcess(options, 2.0, -2.0, 2.0, mu, {}), observations, noise);
     ASSERT_EQ(objective.dimension(), 9);
     const Eigen::VectorXd offsets = Eigen::VectorXd::Random(9) * 0.7;
 
@@ -97,7 +102,8 @@ TEST(LocalLengthScalesTest, ObjectiveMatchesTheGeneralEquation267AndFiniteDiffer
       Eigen::VectorXd plus = offsets, minus = offsets;
       plus[k] += h;
       minus[k] -= h;
-      const double numeric = (objective.Evaluate(plus, nullptr) - objective.Evaluate(minus, nullptr)) / (2 * h);
+      const double numeric =
+          (objective.Evaluate(plus, nullptr) - objective.Evaluate(minus, nullptr)) / (2 * h);
       EXPECT_NEAR(gradient[k], numeric, 1e-5 * std::max(1.0, std::abs(numeric))) << k;
     }
   }

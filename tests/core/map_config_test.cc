@@ -1,6 +1,6 @@
 // The YAML map: section: every key reaches OccupancyMapOptions, typos and wrong types are
 // errors that name the key and line.
-#include "gpmap/map_config.h"
+#include "gpmap/map/map_config.h"
 
 #include <gtest/gtest.h>
 
@@ -85,10 +85,13 @@ map:
   EXPECT_FALSE(OccupancyMapOptions{}.non_stationary.enabled);
   auto typo = ParseMapConfig("map:\n  non_stationary:\n    enable: true\n");
   ASSERT_FALSE(typo.ok());
-  EXPECT_NE(typo.status().message().find("map.non_stationary.enable"), std::string::npos) << typo.status();
-  auto segments = ParseMapConfig("map:\n  free_space: segments\n  non_stationary: {enabled: true}\n");
+  EXPECT_NE(typo.status().message().find("map.non_stationary.enable"), std::string::npos)
+      << typo.status();
+  auto segments =
+      ParseMapConfig("map:\n  free_space: segments\n  non_stationary: {enabled: true}\n");
   ASSERT_FALSE(segments.ok());
-  EXPECT_NE(segments.status().message().find("free_space: points"), std::string::npos) << segments.status();
+  EXPECT_NE(segments.status().message().find("free_space: points"), std::string::npos)
+      << segments.status();
 }
 
 TEST(MapConfigTest, AbsentKeysKeepTheDefaults) {
@@ -108,7 +111,8 @@ TEST(MapConfigTest, ErrorsNameTheKeyAndLine) {
   EXPECT_NE(nested.status().message().find("map.sensor.range"), std::string::npos);
   auto type = ParseMapConfig("map:\n  max_observations: lots\n");
   ASSERT_FALSE(type.ok());
-  EXPECT_NE(type.status().message().find("max_observations: expected an integer"), std::string::npos)
+  EXPECT_NE(type.status().message().find("max_observations: expected an integer"),
+            std::string::npos)
       << type.status();
   auto value = ParseMapConfig("map: {fusion: median}\n");
   EXPECT_NE(value.status().message().find("median"), std::string::npos);

@@ -1,13 +1,13 @@
 // map_server output: PGM bytes and YAML fields as ROS map_server reads them.
-#include "gpmap/map_server_format.h"
+#include "gpmap/io/map_server_format.h"
+
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <sstream>
-
-#include <gtest/gtest.h>
 
 namespace gpmap {
 namespace {
@@ -23,8 +23,8 @@ TEST(MapServerFormatTest, WritesPgmAndYamlThatRoundTripTheProbabilities) {
   const std::filesystem::path directory =
       std::filesystem::temp_directory_path() / ("map_server_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(directory);
-  Eigen::MatrixXd p(3, 2);  // 3 columns (x), 2 rows (y)
-  p << 0.0, 1.0,   //
+  Eigen::MatrixXd p(3, 2);                            // 3 columns (x), 2 rows (y)
+  p << 0.0, 1.0,                                      //
       0.5, std::numeric_limits<double>::quiet_NaN(),  //
       0.8, 0.2;
   MapServerMetadata metadata;
@@ -32,12 +32,15 @@ TEST(MapServerFormatTest, WritesPgmAndYamlThatRoundTripTheProbabilities) {
   metadata.origin_x = -1.5;
   metadata.origin_y = 2.0;
   ASSERT_TRUE(WriteMapServerFiles(p, metadata, (directory / "map.pgm").string(),
-                                  (directory / "map.yaml").string()).ok());
+                                  (directory / "map.yaml").string())
+                  .ok());
   const std::string pgm = ReadAll(directory / "map.pgm");
   const std::string header = "P5\n3 2\n255\n";
   ASSERT_EQ(pgm.substr(0, header.size()), header);
   ASSERT_EQ(pgm.size(), header.size() + 6);
-  auto pixel = [&](int x, int row) { return static_cast<unsigned char>(pgm[header.size() + row * 3 + x]); };
+  auto pixel = [&](int x, int row) {
+    return static_cast<unsigned char>(pgm[header.size() + row * 3 + x]);
+  };
   // Top row is y = 1.
   EXPECT_EQ(pixel(0, 0), 0);    // p = 1: occupied, black
   EXPECT_EQ(pixel(1, 0), 205);  // unknown
@@ -60,17 +63,21 @@ TEST(MapServerFormatTest, WritesPgmAndYamlThatRoundTripTheProbabilities) {
 
 TEST(MapServerFormatTest, RejectsBadInput) {
   MapServerMetadata metadata;
-  EXPECT_EQ(WriteMapServerFiles(Eigen::MatrixXd(0, 0), metadata, "/tmp/x.pgm", "/tmp/x.yaml").code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      WriteMapServerFiles(Eigen::MatrixXd(0, 0), metadata, "/tmp/x.pgm", "/tmp/x.yaml").code(),
+      absl::StatusCode::kInvalidArgument);
   metadata.resolution = 0;
-  EXPECT_EQ(WriteMapServerFiles(Eigen::MatrixXd::Zero(2, 2), metadata, "/tmp/x.pgm", "/tmp/x.yaml").code(),
+  EXPECT_EQ(WriteMapServerFiles(Eigen::MatrixXd::Zero(2, 2), metadata, "/tmp/x.pgm", "/tmp/x.yaml")
+                .code(),
             absl::StatusCode::kInvalidArgument);
   MapServerMetadata swapped;
   swapped.free_threshold = 0.9;
-  EXPECT_EQ(WriteMapServerFiles(Eigen::MatrixXd::Zero(2, 2), swapped, "/tmp/x.pgm", "/tmp/x.yaml").code(),
-            absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(WriteMapServerFiles(Eigen::MatrixXd::Zero(2, 2), MapServerMetadata{}, "/nonexistent/dir/x.pgm",
-                                "/nonexistent/dir/x.yaml").code(),
+  EXPECT_EQ(
+      WriteMapServerFiles(Eigen::MatrixXd::Zero(2, 2), swapped, "/tmp/x.pgm", "/tmp/x.yaml").code(),
+      absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(WriteMapServerFiles(Eigen::MatrixXd::Zero(2, 2), MapServerMetadata{},
+                                "/nonexistent/dir/x.pgm", "/nonexistent/dir/x.yaml")
+                .code(),
             absl::StatusCode::kInternal);
 }
 

@@ -1,15 +1,14 @@
 // Map snapshots: save -> load -> save is the same bytes, the loaded map answers as the original
 // and goes on as it would have; corrupt, truncated or future snapshots are refused by name.
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/occupancy_map.h"
-#include "gpmap/simulator.h"
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/sim/simulator.h"
 
 namespace gpmap {
 namespace {
@@ -22,7 +21,7 @@ std::vector<LaserScan> Scans(int poses, std::uint64_t seed) {
 
 std::unique_ptr<OccupancyMap> BuiltMap() {
   OccupancyMapOptions options;
-  options.submap.max_observations = 60;  // force quadtree splits
+  options.submap.max_observations = 60;   // force quadtree splits
   options.training_reservoir_scans = 10;  // and reservoir replacements
   auto map = OccupancyMap::Create(options);
   EXPECT_TRUE(map.ok());
@@ -70,7 +69,8 @@ TEST(MapSnapshotTest, RefusesDamagedSnapshotsByName) {
   const std::string bytes = BuiltMap()->SerializeSnapshot();
   std::string flipped = bytes;
   flipped[bytes.size() / 2] ^= 0x20;
-  EXPECT_EQ(OccupancyMap::DeserializeSnapshot(flipped).status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(OccupancyMap::DeserializeSnapshot(flipped).status().code(),
+            absl::StatusCode::kDataLoss);
   EXPECT_EQ(OccupancyMap::DeserializeSnapshot(bytes.substr(0, bytes.size() - 9)).status().code(),
             absl::StatusCode::kDataLoss);
   EXPECT_EQ(OccupancyMap::DeserializeSnapshot("not a snapshot").status().code(),
@@ -83,8 +83,8 @@ TEST(MapSnapshotTest, RefusesDamagedSnapshotsByName) {
 }
 
 TEST(MapSnapshotTest, SavesAtomicallyAndLoadsFromFiles) {
-  const std::filesystem::path directory =
-      std::filesystem::temp_directory_path() / ("gpmap_snapshot_test_" + std::to_string(::getpid()));
+  const std::filesystem::path directory = std::filesystem::temp_directory_path() /
+                                          ("gpmap_snapshot_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(directory);
   auto map = BuiltMap();
   const std::string path = (directory / "map.gpmap").string();

@@ -1,20 +1,20 @@
 // Reid's multi-class GP (thesis 2.7.1): the covariance of eq 2.73-2.76 against a closed form,
 // the gradient of eq 2.80 against finite differences, a three-class world whose classes need
 // their own length scales, and the rings-and-circles experiment of section 5.1.2.
-#include "gpmap/multiclass.h"
+#include "gpmap/gp/multiclass.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
 #include <array>
 #include <cmath>
 #include <limits>
 #include <random>
 
-#include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
-
-#include "gpmap/kernel.h"
-#include "gpmap/laplace_classifier.h"
-#include "gpmap/one_versus_rest.h"
-#include "gpmap/optimizer.h"
+#include "gpmap/gp/kernel.h"
+#include "gpmap/gp/laplace_classifier.h"
+#include "gpmap/gp/one_versus_rest.h"
+#include "gpmap/gp/optimizer.h"
 
 namespace gpmap {
 namespace {
@@ -46,7 +46,8 @@ double Accuracy(const MulticlassGaussianProcess& gp, const Labelled& test) {
   auto prediction = gp.Predict(test.points);
   EXPECT_TRUE(prediction.ok());
   int right = 0;
-  for (size_t i = 0; i < test.labels.size(); ++i) right += prediction->label[i] == test.labels[i] ? 1 : 0;
+  for (size_t i = 0; i < test.labels.size(); ++i)
+    right += prediction->label[i] == test.labels[i] ? 1 : 0;
   return static_cast<double>(right) / test.labels.size();
 }
 
@@ -54,7 +55,8 @@ MulticlassGaussianProcess ThreeClassGp(const std::vector<double>& ells) {
   auto gp = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 1.0, 1.0), 3);
   EXPECT_TRUE(gp.ok());
   Eigen::VectorXd x(6);
-  for (int c = 0; c < 3; ++c) x.segment(2 * c, 2) << std::log(1.0 + c), std::log(ells[c]);  // sf2, ell
+  for (int c = 0; c < 3; ++c)
+    x.segment(2 * c, 2) << std::log(1.0 + c), std::log(ells[c]);  // sf2, ell
   EXPECT_TRUE(gp->SetHyperparameters(x).ok());
   return std::move(*gp);
 }
@@ -84,7 +86,9 @@ TEST(MulticlassTest, RegressionUnfittedAndFittedGpsCopyAndMoveWithoutReadingAnUn
   const Eigen::MatrixXd point = Eigen::MatrixXd::Zero(2, 1);
   EXPECT_EQ(moved.Predict(point).status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(assigned.Predict(point).status().code(), absl::StatusCode::kFailedPrecondition);
-  const Labelled data = Sample(30, 4.0, 3, [](double x, double) { return x < 1.3 ? 0 : x < 2.6 ? 1 : 2; });
+  const Labelled data = Sample(30, 4.0, 3, [](double x, double) {
+    return x < 1.3 ? 0 : x < 2.6 ? 1 : 2;
+  });
   ASSERT_TRUE(moved.Fit(data.points, data.labels).ok());
   MulticlassGaussianProcess fitted_copy = moved;
   MulticlassGaussianProcess fitted_moved = std::move(fitted_copy);
@@ -98,7 +102,8 @@ TEST(MulticlassTest, RegressionUnfittedAndFittedGpsCopyAndMoveWithoutReadingAnUn
 TEST(MulticlassTest, CovarianceIsEq273PlusTheDiagonalDominanceCorrection) {
   MulticlassGaussianProcess gp = ThreeClassGp({0.5, 1.0, 2.0});
   EXPECT_EQ(gp.HyperparameterNames()[3], "class1.ell");
-  const Labelled data = Sample(40, 4.0, 1, [](double x, double y) { return static_cast<int>(x + y) % 3; });
+  const Labelled data =
+      Sample(40, 4.0, 1, [](double x, double y) { return static_cast<int>(x + y) % 3; });
   ASSERT_TRUE(gp.Fit(data.points, data.labels).ok());
   const std::vector<int>& labels = gp.sorted_labels();
   EXPECT_TRUE(std::is_sorted(labels.begin(), labels.end()));  // eq 2.68
@@ -126,7 +131,8 @@ TEST(MulticlassTest, CovarianceIsEq273PlusTheDiagonalDominanceCorrection) {
 
 TEST(MulticlassTest, GradientMatchesFiniteDifferences) {
   MulticlassGaussianProcess gp = ThreeClassGp({0.7, 1.3, 0.4});
-  const Labelled data = Sample(30, 3.0, 2, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
+  const Labelled data =
+      Sample(30, 3.0, 2, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
   ASSERT_TRUE(gp.Fit(data.points, data.labels).ok());
   Eigen::VectorXd gradient;
   auto value = gp.LogMarginalLikelihood(&gradient);
@@ -142,7 +148,8 @@ TEST(MulticlassTest, GradientMatchesFiniteDifferences) {
     const double f_up = *gp.LogMarginalLikelihood();
     ASSERT_TRUE(gp.SetHyperparameters(down).ok());
     const double f_down = *gp.LogMarginalLikelihood();
-    EXPECT_NEAR(gradient[k], (f_up - f_down) / (2 * h), 1e-5 * std::max(1.0, std::abs(gradient[k]))) << k;
+    EXPECT_NEAR(gradient[k], (f_up - f_down) / (2 * h), 1e-5 * std::max(1.0, std::abs(gradient[k])))
+        << k;
   }
 }
 
@@ -166,9 +173,9 @@ TEST(MulticlassTest, ThreeClassesLearnTheirOwnLengthScales) {
   ASSERT_TRUE(gp.SetHyperparameters(summary.x).ok());
   const double accuracy_after = Accuracy(gp, test);
   const double objective_after = *gp.LogMarginalLikelihood();
-  std::printf("accuracy %.3f -> %.3f, eq 2.80 %.1f -> %.1f, ell = %.2f %.2f %.2f\n", accuracy_before,
-              accuracy_after, objective_before, objective_after, std::exp(summary.x[1]), std::exp(summary.x[3]),
-              std::exp(summary.x[5]));
+  std::printf("accuracy %.3f -> %.3f, eq 2.80 %.1f -> %.1f, ell = %.2f %.2f %.2f\n",
+              accuracy_before, accuracy_after, objective_before, objective_after,
+              std::exp(summary.x[1]), std::exp(summary.x[3]), std::exp(summary.x[5]));
   EXPECT_GT(objective_after, objective_before);
   EXPECT_GT(accuracy_after, accuracy_before);
   EXPECT_GT(accuracy_after, 0.85);
@@ -203,14 +210,16 @@ TEST(MulticlassTest, RingsAndCirclesOfSection512) {
   };
   const Labelled train = Sample(900, 20.0, 5, truth, hole);
   const Labelled sampled_area = Sample(2000, 20.0, 6, truth, hole);
-  const Labelled circle_middle = Sample(200, 20.0, 7, truth, [](double x, double y) { return std::hypot(x - 15, y - 5) >= 1.2; });
-  const Labelled ring_middle = Sample(200, 20.0, 8, truth, [](double x, double y) { return std::hypot(x - 15, y - 15) >= 1.2; });
+  const Labelled circle_middle = Sample(
+      200, 20.0, 7, truth, [](double x, double y) { return std::hypot(x - 15, y - 5) >= 1.2; });
+  const Labelled ring_middle = Sample(
+      200, 20.0, 8, truth, [](double x, double y) { return std::hypot(x - 15, y - 15) >= 1.2; });
   auto evaluate = [&](MulticlassGaussianProcess& gp, const char* what) {
     const double sampled = Accuracy(gp, sampled_area);
     const double circle = Accuracy(gp, circle_middle);  // truth: circle
     const double ring = Accuracy(gp, ring_middle);      // truth: ground
-    std::printf("%s: sampled area %.3f, unsampled circle middle %.3f, unsampled ring middle %.3f\n", what, sampled,
-                circle, ring);
+    std::printf("%s: sampled area %.3f, unsampled circle middle %.3f, unsampled ring middle %.3f\n",
+                what, sampled, circle, ring);
     return std::array<double, 3>{sampled, circle, ring};
   };
 
@@ -241,7 +250,8 @@ TEST(MulticlassTest, RingsAndCirclesOfSection512) {
 // the matrix of eq 2.75 (its diagonal included) restricted to them.
 TEST(MulticlassTest, LeaveOneOutLatentEqualsTheRefitWithoutThePoint) {
   MulticlassGaussianProcess gp = ThreeClassGp({0.7, 1.3, 0.4});
-  const Labelled data = Sample(25, 3.0, 9, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
+  const Labelled data =
+      Sample(25, 3.0, 9, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
   ASSERT_TRUE(gp.Fit(data.points, data.labels).ok());
   absl::StatusOr<Eigen::MatrixXd> latent = gp.LeaveOneOutLatent();
   ASSERT_TRUE(latent.ok());
@@ -271,9 +281,11 @@ TEST(MulticlassTest, LeaveOneOutLatentEqualsTheRefitWithoutThePoint) {
 // every label of eq 2.78 as it was, and makes the probabilities the softmax of s x the latents;
 // kNone is eq 2.78 itself.
 TEST(MulticlassTest, SoftmaxTemperatureMinimisesTheLeaveOneOutCostAndKeepsTheLabels) {
-  const Labelled data = Sample(120, 4.0, 10, [](double x, double y) { return static_cast<int>(x + 0.5 * y) % 3; });
+  const Labelled data =
+      Sample(120, 4.0, 10, [](double x, double y) { return static_cast<int>(x + 0.5 * y) % 3; });
   const Labelled test = Sample(300, 4.0, 11, [](double, double) { return 0; });
-  auto plain = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 1.0, 0.6), 3, MulticlassCalibration::kNone);
+  auto plain = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 1.0, 0.6), 3,
+                                                 MulticlassCalibration::kNone);
   auto calibrated = MulticlassGaussianProcess::Create(*MakeSquaredExponential(2, 1.0, 0.6), 3);
   ASSERT_TRUE(plain.ok() && calibrated.ok());
   ASSERT_TRUE(plain->Fit(data.points, data.labels).ok());
@@ -290,7 +302,8 @@ TEST(MulticlassTest, SoftmaxTemperatureMinimisesTheLeaveOneOutCostAndKeepsTheLab
       const Eigen::ArrayXd z = scale * latent.row(i).transpose().array();
       const Eigen::ArrayXd log_p = z - (z.maxCoeff() + std::log((z - z.maxCoeff()).exp().sum()));
       for (int c = 0; c < 3; ++c) {
-        const double target = ((calibrated->sorted_labels()[i] == c ? n : 0) + 1.0 / 3.0) / (n + 1.0);
+        const double target =
+            ((calibrated->sorted_labels()[i] == c ? n : 0) + 1.0 / 3.0) / (n + 1.0);
         total -= target * log_p[c];
       }
     }
@@ -332,7 +345,7 @@ TEST(MulticlassTest, LengthScaleFloorIsTheMedianSpacingOnLengthScalesOnly) {
   ASSERT_EQ(floor->size(), 6);
   for (int c = 0; c < 3; ++c) {
     EXPECT_EQ((*floor)[2 * c], -std::numeric_limits<double>::infinity());  // sf2
-    EXPECT_NEAR((*floor)[2 * c + 1], std::log(0.2), 1e-12);                 // ell
+    EXPECT_NEAR((*floor)[2 * c + 1], std::log(0.2), 1e-12);                // ell
   }
 }
 
@@ -362,12 +375,14 @@ TEST(MulticlassTest, LearningKeepsLengthScalesAtOrAboveTheFloor) {
 // One-vs-rest: each class's probability is its binary Laplace classifier's, normalised; the
 // label is the most probable class.
 TEST(MulticlassTest, OneVersusRestNormalisesTheBinaryLaplaceProbabilities) {
-  const Labelled data = Sample(60, 3.0, 13, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
+  const Labelled data =
+      Sample(60, 3.0, 13, [](double x, double y) { return x < 1.0 ? 0 : (y < 1.5 ? 1 : 2); });
   const Labelled test = Sample(50, 3.0, 14, [](double, double) { return 0; });
   auto kernel = MakeSquaredExponential(2, 1.0, 0.8);
   auto classifier = OneVersusRestClassifier::Create(*kernel, 3);
   ASSERT_TRUE(classifier.ok());
-  EXPECT_EQ(classifier->Predict(test.points).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(classifier->Predict(test.points).status().code(),
+            absl::StatusCode::kFailedPrecondition);
   ASSERT_TRUE(classifier->Fit(data.points, data.labels).ok());
   auto prediction = classifier->Predict(test.points);
   ASSERT_TRUE(prediction.ok());
@@ -378,7 +393,8 @@ TEST(MulticlassTest, OneVersusRestNormalisesTheBinaryLaplaceProbabilities) {
   logistic.likelihood = Likelihood::kLogistic;
   for (int c = 0; c < 3; ++c) {
     Observations one_class(2);
-    for (int i = 0; i < 60; ++i) one_class.AddPoint(data.points.col(i).data(), data.labels[i] == c ? 1.0 : -1.0);
+    for (int i = 0; i < 60; ++i)
+      one_class.AddPoint(data.points.col(i).data(), data.labels[i] == c ? 1.0 : -1.0);
     LaplaceClassifier laplace(kernel->Clone(), logistic);
     ASSERT_TRUE(laplace.Fit(one_class).ok());
     binary.row(c) = laplace.Probability(queries).transpose();
@@ -391,7 +407,8 @@ TEST(MulticlassTest, OneVersusRestNormalisesTheBinaryLaplaceProbabilities) {
     EXPECT_EQ(prediction->label[q], best);
   }
   // A gradient-based search is refused: the Laplace evidence has no gradient here.
-  EXPECT_EQ(classifier->LearnHyperparameters(OptimizerOptions{}).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(classifier->LearnHyperparameters(OptimizerOptions{}).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

@@ -2,23 +2,24 @@
 // the length scale is constant, positive semi-definite matrices, kernel and eq 2.67 gradients
 // against finite differences, and a 1D function whose smoothness changes (flat, a step, then
 // wiggles) where it beats the best stationary GP in held-out error and marginal likelihood.
-#include "gpmap/non_stationary_kernel.h"
+#include "gpmap/gp/non_stationary_kernel.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <random>
 
-#include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
-
-#include "gpmap/kernel.h"
-#include "gpmap/learning.h"
-#include "gpmap/observation.h"
-#include "gpmap/optimizer.h"
+#include "gpmap/gp/kernel.h"
+#include "gpmap/gp/learning.h"
+#include "gpmap/gp/observation.h"
+#include "gpmap/gp/optimizer.h"
 
 namespace gpmap {
 namespace {
 
-std::unique_ptr<NonStationaryKernel> MakeKernel(const StationaryKernel& base, const Eigen::MatrixXd& support,
+std::unique_ptr<NonStationaryKernel> MakeKernel(const StationaryKernel& base,
+                                                const Eigen::MatrixXd& support,
                                                 const Eigen::VectorXd& lambda, double mean,
                                                 double process_length = 1.5) {
   LengthScaleProcess process;
@@ -32,18 +33,22 @@ std::unique_ptr<NonStationaryKernel> MakeKernel(const StationaryKernel& base, co
   return std::move(*kernel);
 }
 
-const StationaryKernel& AsStationary(const Kernel& kernel) { return static_cast<const StationaryKernel&>(kernel); }
+const StationaryKernel& AsStationary(const Kernel& kernel) {
+  return static_cast<const StationaryKernel&>(kernel);
+}
 
 TEST(NonStationaryKernelTest, ConstantLengthScaleIsTheStationaryKernel) {
   auto base = MakeMatern3(2, 1.0, 1.7);
   Eigen::MatrixXd support = Eigen::MatrixXd::Random(2, 5) * 3.0;
   const double ell = 0.8;
-  auto kernel = MakeKernel(AsStationary(*base), support, Eigen::VectorXd::Constant(5, std::log(ell)), std::log(ell));
+  auto kernel = MakeKernel(AsStationary(*base), support,
+                           Eigen::VectorXd::Constant(5, std::log(ell)), std::log(ell));
   auto reference = MakeMatern3(2, ell, 1.7);
   std::mt19937 random(1);
   std::uniform_real_distribution<double> uniform(-4, 4);
   for (int t = 0; t < 50; ++t) {
-    const double a[2] = {uniform(random), uniform(random)}, b[2] = {uniform(random), uniform(random)};
+    const double a[2] = {uniform(random), uniform(random)},
+                 b[2] = {uniform(random), uniform(random)};
     EXPECT_NEAR(kernel->Evaluate(a, b), reference->Evaluate(a, b), 1e-12);
     EXPECT_NEAR(kernel->LocalLength(a), ell, 1e-12);
   }
@@ -61,7 +66,8 @@ TEST(NonStationaryKernelTest, MatricesArePositiveSemiDefiniteAndGradientsMatchFi
     const Eigen::MatrixXd points = Eigen::MatrixXd::Random(2, 40) * 3.0;
     Eigen::MatrixXd k(40, 40);
     for (int i = 0; i < 40; ++i) {
-      for (int j = 0; j < 40; ++j) k(i, j) = kernel->Evaluate(points.col(i).data(), points.col(j).data());
+      for (int j = 0; j < 40; ++j)
+        k(i, j) = kernel->Evaluate(points.col(i).data(), points.col(j).data());
     }
     EXPECT_LT((k - k.transpose()).cwiseAbs().maxCoeff(), 1e-14);
     Eigen::MatrixXd block = Eigen::MatrixXd::Zero(40, 40);
@@ -78,7 +84,8 @@ TEST(NonStationaryKernelTest, MatricesArePositiveSemiDefiniteAndGradientsMatchFi
       moved->AddBlock(points, other, rectangle);
       for (int i = 0; i < 40; ++i) {
         for (int j = 0; j < 13; ++j) {
-          EXPECT_NEAR(rectangle(i, j), 1.0 + moved->Evaluate(points.col(i).data(), other.col(j).data()), 1e-13);
+          EXPECT_NEAR(rectangle(i, j),
+                      1.0 + moved->Evaluate(points.col(i).data(), other.col(j).data()), 1e-13);
         }
       }
     }
@@ -98,14 +105,17 @@ TEST(NonStationaryKernelTest, MatricesArePositiveSemiDefiniteAndGradientsMatchFi
         kernel->SetParameters(down);
         const double f_down = kernel->Evaluate(a, b);
         kernel->SetParameters(x0);
-        EXPECT_NEAR(gradient[p], (f_up - f_down) / 2e-6, 1e-7) << base->Describe() << " parameter " << p;
+        EXPECT_NEAR(gradient[p], (f_up - f_down) / 2e-6, 1e-7)
+            << base->Describe() << " parameter " << p;
       }
     }
   }
 }
 
 // f: flat until 4, a unit step at 4, flat until 6, then wiggles of period 0.8.
-double Function(double x) { return x < 4 ? 0.0 : (x < 6 ? 1.0 : 1.0 + 0.5 * std::sin(7.85 * (x - 6))); }
+double Function(double x) {
+  return x < 4 ? 0.0 : (x < 6 ? 1.0 : 1.0 + 0.5 * std::sin(7.85 * (x - 6)));
+}
 
 struct Data {
   Observations train{1}, test{1};
@@ -132,7 +142,8 @@ Data MakeData() {
 double HeldOutRmse(const GaussianProcess& gp, const Data& data) {
   const Prediction prediction = gp.Predict(data.test);
   double sum = 0.0;
-  for (size_t i = 0; i < data.truth.size(); ++i) sum += std::pow(prediction.mean[i] - data.truth[i], 2);
+  for (size_t i = 0; i < data.truth.size(); ++i)
+    sum += std::pow(prediction.mean[i] - data.truth[i], 2);
   return std::sqrt(sum / data.truth.size());
 }
 
@@ -143,8 +154,10 @@ TEST(NonStationaryKernelTest, Eq267GradientMatchesFiniteDifferences) {
   for (int k = 0; k < 8; ++k) support(0, k) = 10.0 * k / 7.0;
   GaussianProcessOptions options;
   options.noise_variance = 0.01;
-  GaussianProcess gp(MakeKernel(AsStationary(*base), support, Eigen::VectorXd::Random(8) * 0.5 - Eigen::VectorXd::Constant(8, 1.0), -1.0),
-                     options);
+  GaussianProcess gp(
+      MakeKernel(AsStationary(*base), support,
+                 Eigen::VectorXd::Random(8) * 0.5 - Eigen::VectorXd::Constant(8, 1.0), -1.0),
+      options);
   ASSERT_TRUE(gp.Fit(data.train).ok());
   NonStationaryObjective objective(&gp);
   const Eigen::VectorXd x0 = gp.GetHyperparameters();
@@ -154,14 +167,15 @@ TEST(NonStationaryKernelTest, Eq267GradientMatchesFiniteDifferences) {
     Eigen::VectorXd up = x0, down = x0;
     up[p] += 1e-5;
     down[p] -= 1e-5;
-    const double numeric = (objective.Evaluate(up, nullptr) - objective.Evaluate(down, nullptr)) / 2e-5;
+    const double numeric =
+        (objective.Evaluate(up, nullptr) - objective.Evaluate(down, nullptr)) / 2e-5;
     EXPECT_NEAR(gradient[p], numeric, 1e-4 * std::max(1.0, std::abs(numeric))) << p;
   }
 }
 
 TEST(NonStationaryKernelTest, BeatsTheBestStationaryGpWhereSmoothnessChanges) {
   const double kProcessLength = 0.7;  // of GP_l; 0.5 and 1.0 give the same error (measured)
-  const int kEvaluations = 300;        // 800 changes nothing
+  const int kEvaluations = 300;       // 800 changes nothing
   const Data data = MakeData();
   // The best stationary Matern 3: marginal likelihood with restarts.
   GaussianProcessOptions options;
@@ -184,7 +198,8 @@ TEST(NonStationaryKernelTest, BeatsTheBestStationaryGpWhereSmoothnessChanges) {
   for (int k = 0; k < 21; ++k) support(0, k) = 0.5 * k;
   auto base = MakeMatern3(1, 1.0, std::exp(fitted.x[0]));
   options.noise_variance = std::exp(fitted.x[2]);
-  GaussianProcess adaptive(MakeKernel(AsStationary(*base), support, Eigen::VectorXd::Constant(21, std::log(stationary_ell)),
+  GaussianProcess adaptive(MakeKernel(AsStationary(*base), support,
+                                      Eigen::VectorXd::Constant(21, std::log(stationary_ell)),
                                       std::log(stationary_ell), kProcessLength),
                            options);
   ASSERT_TRUE(adaptive.Fit(data.train).ok());
@@ -200,9 +215,11 @@ TEST(NonStationaryKernelTest, BeatsTheBestStationaryGpWhereSmoothnessChanges) {
   const double adaptive_lml = adaptive.LogMarginalLikelihood();
   const auto& kernel = static_cast<const NonStationaryKernel&>(adaptive.kernel());
   const double flat_x = 2.0, wiggle_x = 8.0;
-  std::printf("stationary ell %.3f: RMSE %.4f, log p(y) %.1f; non-stationary: RMSE %.4f, log p(y) %.1f, "
-              "ell(2) %.3f, ell(8) %.3f\n", stationary_ell, stationary_rmse, stationary_lml, adaptive_rmse,
-              adaptive_lml, kernel.LocalLength(&flat_x), kernel.LocalLength(&wiggle_x));
+  std::printf(
+      "stationary ell %.3f: RMSE %.4f, log p(y) %.1f; non-stationary: RMSE %.4f, log p(y) %.1f, "
+      "ell(2) %.3f, ell(8) %.3f\n",
+      stationary_ell, stationary_rmse, stationary_lml, adaptive_rmse, adaptive_lml,
+      kernel.LocalLength(&flat_x), kernel.LocalLength(&wiggle_x));
   // Measured: RMSE 0.0520 against 0.0564 (most of what is left is the step itself, which no
   // smooth GP follows), log p(y) 132.0 against 98.2, ell 3.3 on the flat part and 0.49 in the
   // wiggles against 0.53 everywhere.

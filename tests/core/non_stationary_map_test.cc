@@ -4,15 +4,15 @@
 // submap then answers exactly as a GaussianProcess with that tile's NonStationaryKernel built
 // independently (the brute-force reference), that hyperparameter changes keep the fields and
 // snapshots carry them.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/gaussian_process.h"
-#include "gpmap/local_length_scales.h"
-#include "gpmap/occupancy_map.h"
-#include "gpmap/simulator.h"
+#include "gpmap/gp/gaussian_process.h"
+#include "gpmap/map/local_length_scales.h"
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/sim/simulator.h"
 
 namespace gpmap {
 namespace {
@@ -41,7 +41,8 @@ TEST(NonStationaryMapTest, RefusesWhatItCannotModel) {
   options.kernel = std::string(kThesisMappingKernelSpec);  // a sum of two kernels
   auto summed = OccupancyMap::Create(options);
   ASSERT_FALSE(summed.ok());
-  EXPECT_NE(summed.status().message().find("single isotropic stationary"), std::string::npos) << summed.status();
+  EXPECT_NE(summed.status().message().find("single isotropic stationary"), std::string::npos)
+      << summed.status();
   options.kernel = "matern3(ell=[0.5,1],sf2=2)";
   EXPECT_EQ(OccupancyMap::Create(options).status().code(), absl::StatusCode::kInvalidArgument);
   options = NonStationaryOptions();
@@ -97,14 +98,17 @@ TEST(NonStationaryMapTest, LearnedTileAnswersAsItsNonStationaryGaussianProcess) 
   EXPECT_EQ(fields[0].tile_x, 0);
   EXPECT_EQ(fields[0].tile_y, 0);
   ASSERT_EQ(fields[0].log_offsets.size(), 9);
-  EXPECT_LE(fields[0].log_offsets.cwiseAbs().maxCoeff(), options.non_stationary.max_log_offset + 1e-12);
+  EXPECT_LE(fields[0].log_offsets.cwiseAbs().maxCoeff(),
+            options.non_stationary.max_log_offset + 1e-12);
   EXPECT_GT(fields[0].log_offsets.cwiseAbs().maxCoeff(), 0.05) << "the field stayed stationary";
 
   // The reference: the tile's kernel built from the public pieces, a GP over the same data.
   const MapHyperparameters h = map->hyperparameters();
-  StationaryKernel stationary(StationaryKernel::Profile::kMatern3, 1.0, LengthScale::Isotropic(2, 1.0));
+  StationaryKernel stationary(StationaryKernel::Profile::kMatern3, 1.0,
+                              LengthScale::Isotropic(2, 1.0));
   stationary.SetParameters(h.gp.head(2));
-  auto kernel = MakeTileKernel(stationary, options.non_stationary, 0.0, 0.0, 2.0, fields[0].log_offsets);
+  auto kernel =
+      MakeTileKernel(stationary, options.non_stationary, 0.0, 0.0, 2.0, fields[0].log_offsets);
   ASSERT_TRUE(kernel.ok());
   GaussianProcessOptions gp_options;
   gp_options.noise_variance = std::exp(h.gp[2]);
@@ -129,7 +133,9 @@ TEST(NonStationaryMapTest, LearnedTileAnswersAsItsNonStationaryGaussianProcess) 
   auto lengths = map->LocalLengthScales(points);
   ASSERT_TRUE(lengths.ok());
   for (int q = 0; q < points.cols(); ++q) {
-    EXPECT_NEAR((*lengths)[q], static_cast<const NonStationaryKernel&>(reference.kernel()).LocalLength(points.col(q).data()),
+    EXPECT_NEAR((*lengths)[q],
+                static_cast<const NonStationaryKernel&>(reference.kernel())
+                    .LocalLength(points.col(q).data()),
                 1e-12);
   }
   {

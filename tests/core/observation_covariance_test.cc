@@ -1,13 +1,13 @@
 // Point/segment covariances: quadrature against the SE closed forms and against an independent
 // adaptive-Simpson reference, and gradients against finite differences.
-#include "gpmap/observation_covariance.h"
+#include "gpmap/gp/observation_covariance.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <functional>
 #include <random>
-
-#include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
 
 namespace gpmap {
 namespace {
@@ -33,8 +33,8 @@ double Integrate(const std::function<double(double)>& f, double tolerance) {
   for (int piece = 0; piece < 16; ++piece) {
     const double a = piece / 16.0, b = (piece + 1) / 16.0;
     const double fa = f(a), fm = f(0.5 * (a + b)), fb = f(b);
-    sum += AdaptiveSimpson(f, a, b, fa, fm, fb, (b - a) / 6 * (fa + 4 * fm + fb), tolerance / 16,
-                           40);
+    sum +=
+        AdaptiveSimpson(f, a, b, fa, fm, fb, (b - a) / 6 * (fa + 4 * fm + fb), tolerance / 16, 40);
   }
   return sum;
 }
@@ -45,18 +45,19 @@ Eigen::Vector2d Along(const Eigen::Vector2d& s, const Eigen::Vector2d& e, double
 
 double ReferencePointSegment(const Kernel& k, const Eigen::Vector2d& p, const Eigen::Vector2d& s,
                              const Eigen::Vector2d& e) {
-  return Integrate([&](double t) {
-    const Eigen::Vector2d x = Along(s, e, t);
-    return k.Evaluate(p.data(), x.data());
-  }, 1e-13);
+  return Integrate(
+      [&](double t) {
+        const Eigen::Vector2d x = Along(s, e, t);
+        return k.Evaluate(p.data(), x.data());
+      },
+      1e-13);
 }
 
 double ReferenceSegmentSegment(const Kernel& k, const Eigen::Vector2d& s1,
                                const Eigen::Vector2d& e1, const Eigen::Vector2d& s2,
                                const Eigen::Vector2d& e2) {
-  return Integrate([&](double u) {
-    return ReferencePointSegment(k, Along(s1, e1, u), s2, e2);
-  }, 1e-11);
+  return Integrate([&](double u) { return ReferencePointSegment(k, Along(s1, e1, u), s2, e2); },
+                   1e-11);
 }
 
 // Central finite difference of covariance.Matrix(all) in kernel parameter q.
@@ -216,14 +217,15 @@ TEST(ObservationCovarianceTest, TabulatedMaternAgreesWithQuadratureAndItsGradien
   kernels.push_back(MakeMatern3(2, 0.7, 1.3));
   // Length scales chosen so that no quadrature order sits exactly on an integer boundary (the
   // order is piecewise constant in ell, so finite differences across a change would jump).
-  kernels.push_back(std::make_unique<StationaryKernel>(StationaryKernel::Profile::kMatern5, 0.8,
-                                                       LengthScale::Ard(Eigen::Vector2d(0.61, 1.7))));
+  kernels.push_back(std::make_unique<StationaryKernel>(
+      StationaryKernel::Profile::kMatern5, 0.8, LengthScale::Ard(Eigen::Vector2d(0.61, 1.7))));
   kernels.push_back(std::make_unique<StationaryKernel>(StationaryKernel::Profile::kMatern3, 2.0,
                                                        LengthScale::Full(factor)));
   Geometry g = MakeGeometry();
   Observations all = g.points;
   all.Append(g.segments);
-  all.AddSegment(Eigen::Vector2d(0.2, 0.1), Eigen::Vector2d(0.25, 0.12), -1.0);  // short: quadrature
+  all.AddSegment(Eigen::Vector2d(0.2, 0.1), Eigen::Vector2d(0.25, 0.12),
+                 -1.0);  // short: quadrature
   QuadratureOptions quadrature_only;
   quadrature_only.use_closed_forms = false;
   quadrature_only.nodes_per_length_scale = 30;
@@ -282,8 +284,10 @@ TEST(ObservationCovarianceTest, QuadratureOrderFollowsLengthOverLengthScale) {
   standard.use_closed_forms = false;
   ObservationCovariance coarse_covariance(*kernel, coarse);
   ObservationCovariance default_covariance(*kernel, standard);
-  const double coarse_error = std::abs(coarse_covariance.Evaluate(observations, 0, observations, 1) - reference);
-  const double default_error = std::abs(default_covariance.Evaluate(observations, 0, observations, 1) - reference);
+  const double coarse_error =
+      std::abs(coarse_covariance.Evaluate(observations, 0, observations, 1) - reference);
+  const double default_error =
+      std::abs(default_covariance.Evaluate(observations, 0, observations, 1) - reference);
   EXPECT_LT(default_error, 1e-6 * reference);
   EXPECT_GT(coarse_error, 10 * default_error);
 }

@@ -1,19 +1,19 @@
 // OccupancyMap: tiling, BCM queries against hand-built submaps, the probit and classes, grid
 // queries, splitting, hyperparameters, training, concurrency, and the thesis's simulated
 // experiment (section 5.3.1).
-#include "gpmap/occupancy_map.h"
+#include "gpmap/map/occupancy_map.h"
+
+#include <gtest/gtest.h>
 
 #include <atomic>
 #include <cmath>
 #include <thread>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/active_sampling.h"
-#include "gpmap/kernel_spec.h"
-#include "gpmap/normal.h"
-#include "gpmap/simulator.h"
 #include "bench/evaluation.h"
+#include "gpmap/gp/active_sampling.h"
+#include "gpmap/gp/kernel_spec.h"
+#include "gpmap/gp/normal.h"
+#include "gpmap/sim/simulator.h"
 
 namespace gpmap {
 namespace {
@@ -105,10 +105,9 @@ TEST(OccupancyMapTest, InsideOneTileItIsExactlyThatTilesGaussianProcess) {
 struct TwoTiles {
   Observations all{2}, left{2}, right{2};
   GaussianProcess a, b;
-  TwoTiles()
-      : a(std::move(*ParseKernelSpec("matern3(ell=0.5,sf2=1)", 2)), NoiseOption()), b(a) {
+  TwoTiles() : a(std::move(*ParseKernelSpec("matern3(ell=0.5,sf2=1)", 2)), NoiseOption()), b(a) {
     for (int i = 0; i < 10; ++i) {
-      const double p[2] = {1.6 + 0.03 * i, 0.5 + 0.1 * i};   // tile (0, 0)
+      const double p[2] = {1.6 + 0.03 * i, 0.5 + 0.1 * i};    // tile (0, 0)
       const double q[2] = {2.05 + 0.03 * i, 0.55 + 0.1 * i};  // tile (1, 0)
       all.AddPoint(p, 1.0);
       all.AddPoint(q, -1.0);

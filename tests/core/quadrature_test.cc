@@ -1,9 +1,9 @@
 // Clenshaw-Curtis rules: exactness on polynomials and convergence on smooth functions.
-#include "gpmap/quadrature.h"
-
-#include <cmath>
+#include "gpmap/gp/quadrature.h"
 
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 namespace gpmap {
 namespace {

@@ -7,8 +7,8 @@
 #include <limits>
 #include <random>
 
-#include "gpmap/occupancy_map.h"
-#include "gpmap/sensor_model.h"
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/map/sensor_model.h"
 
 namespace gpmap {
 namespace {

@@ -1,12 +1,12 @@
 // SensorModel: free segments and hits from scans, no-return handling, invalid readings,
 // stride and movement gating.
-#include "gpmap/sensor_model.h"
+#include "gpmap/map/sensor_model.h"
+
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
 #include <numbers>
-
-#include <gtest/gtest.h>
 
 namespace gpmap {
 namespace {

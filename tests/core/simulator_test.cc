@@ -1,14 +1,14 @@
 // Simulator: ray casting against hand-computed distances, scans through a CARMEN log round
 // trip, and the ground-truth raster.
-#include "gpmap/simulator.h"
+#include "gpmap/sim/simulator.h"
+
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <numbers>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/carmen_log.h"
+#include "gpmap/io/carmen_log.h"
 
 namespace gpmap {
 namespace {
@@ -17,7 +17,7 @@ TEST(SimulatorTest, RaysHitWallsAndDiscsWhereGeometrySays) {
   SimulatedWorld world;
   world.AddBox(0, 0, 10, 10);
   world.AddDisc({5, 5}, 1.0);
-  EXPECT_NEAR(world.Cast({2, 5}, {1, 0}), 2.0, 1e-12);  // to the disc's left edge at x = 4
+  EXPECT_NEAR(world.Cast({2, 5}, {1, 0}), 2.0, 1e-12);   // to the disc's left edge at x = 4
   EXPECT_NEAR(world.Cast({2, 5}, {-1, 0}), 2.0, 1e-12);  // to the wall at x = 0
   const Eigen::Vector2d diagonal = Eigen::Vector2d(1, 1).normalized();
   EXPECT_NEAR(world.Cast({1, 1}, diagonal), std::sqrt(2.0) * (5 - 1) - 1.0, 1e-12);
@@ -41,11 +41,12 @@ TEST(SimulatorTest, ScansRoundTripThroughACarmenLog) {
   EXPECT_NEAR(first.angle_increment, std::numbers::pi / 5, 1e-15);
   for (int b = 0; b < 6; ++b) {
     const double angle = first.pose.theta + first.angle_min + b * first.angle_increment;
-    const double cast = world.Cast({first.pose.x, first.pose.y}, {std::cos(angle), std::sin(angle)});
+    const double cast =
+        world.Cast({first.pose.x, first.pose.y}, {std::cos(angle), std::sin(angle)});
     EXPECT_NEAR(first.ranges[b], std::min(cast, laser.range_max), 1e-12);
   }
-  const std::filesystem::path path =
-      std::filesystem::temp_directory_path() / ("simulator_test_" + std::to_string(::getpid()) + ".log");
+  const std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                     ("simulator_test_" + std::to_string(::getpid()) + ".log");
   ASSERT_TRUE(WriteCarmenLog(path.string(), scans).ok());
   const auto read = ReadCarmenLog(path.string());
   ASSERT_TRUE(read.ok()) << read.status();
@@ -86,11 +87,11 @@ TEST(SimulatorTest, TruthRasterMarksTheSurfaces) {
   const SimulatedWorld world = SimulatedWorld::ThesisRoom();
   // Cells of 0.1 m centred on multiples of 0.1 m, so that the walls run through cell centres.
   const Eigen::MatrixXd truth = TruthRaster(world, -0.05, -0.05, 0.1, 101, 101);
-  EXPECT_EQ(truth(0, 50), 1.0);    // the wall x = 0
-  EXPECT_EQ(truth(50, 50), 0.0);   // open floor
-  EXPECT_EQ(truth(60, 25), 1.0);   // the left side of the box at x = 6, y in [2, 3.2]
-  EXPECT_EQ(truth(66, 25), 0.0);   // inside that box, away from its walls
-  EXPECT_EQ(truth(24, 30), 1.0);   // the disc of radius 0.6 around (3, 3) at x = 2.4
+  EXPECT_EQ(truth(0, 50), 1.0);   // the wall x = 0
+  EXPECT_EQ(truth(50, 50), 0.0);  // open floor
+  EXPECT_EQ(truth(60, 25), 1.0);  // the left side of the box at x = 6, y in [2, 3.2]
+  EXPECT_EQ(truth(66, 25), 0.0);  // inside that box, away from its walls
+  EXPECT_EQ(truth(24, 30), 1.0);  // the disc of radius 0.6 around (3, 3) at x = 2.4
   const double share = truth.sum() / truth.size();
   EXPECT_GT(share, 0.05);
   EXPECT_LT(share, 0.2);

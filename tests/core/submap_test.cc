@@ -1,13 +1,13 @@
 // Submap: batched active sampling keeps exactly what offering one by one keeps (thesis
 // algorithm 2 through AddWithActiveSampling), and the size bound holds.
-#include "gpmap/submap.h"
-
-#include <random>
+#include "gpmap/map/submap.h"
 
 #include <gtest/gtest.h>
 
-#include "gpmap/active_sampling.h"
-#include "gpmap/kernel.h"
+#include <random>
+
+#include "gpmap/gp/active_sampling.h"
+#include "gpmap/gp/kernel.h"
 
 namespace gpmap {
 namespace {
@@ -42,7 +42,8 @@ void ExpectSameAsSequential(bool with_segments, double threshold) {
   for (std::uint64_t batch = 0; batch < 3; ++batch) {
     const Observations candidates = Candidates(120, 11 + batch, with_segments);
     ActiveSamplingSummary expected;
-    ASSERT_TRUE(AddWithActiveSampling(&sequential, candidates, {.threshold = threshold}, &expected).ok());
+    ASSERT_TRUE(
+        AddWithActiveSampling(&sequential, candidates, {.threshold = threshold}, &expected).ok());
     OfferSummary got;
     ASSERT_TRUE(submap.Offer(candidates, &got).ok());
     EXPECT_EQ(got.offered, expected.offered);
@@ -73,9 +74,7 @@ TEST(SubmapTest, BatchedActiveSamplingKeepsWhatSequentialOffersKeepWithSegments)
   ExpectSameAsSequential(true, 2.0);
 }
 
-TEST(SubmapTest, BatchedActiveSamplingMatchesAtALowThreshold) {
-  ExpectSameAsSequential(true, 0.5);
-}
+TEST(SubmapTest, BatchedActiveSamplingMatchesAtALowThreshold) { ExpectSameAsSequential(true, 0.5); }
 
 TEST(SubmapTest, ThresholdZeroKeepsEverything) {
   Submap submap(Prototype(), {.kl_threshold = 0.0, .max_observations = 1000});

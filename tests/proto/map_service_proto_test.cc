@@ -1,9 +1,9 @@
 // The gpmap.v1 API as compiled: the service's methods and their streaming kinds, and the scan
 // message's wire shape (field numbers are the contract with deployed clients: changing one
 // breaks them, so this test fails first).
-#include <type_traits>
-
 #include <gtest/gtest.h>
+
+#include <type_traits>
 
 #include "gpmap/v1/map_service.grpc.pb.h"
 #include "gpmap/v1/map_service.pb.h"
@@ -24,12 +24,18 @@ TEST(MapServiceProtoTest, TheServiceHasItsMethodsWithTheirStreamingKinds) {
     bool client_streaming, server_streaming;
   };
   const Expected expected[] = {
-      {"PushScans", true, true},           {"PushScan", false, false},
-      {"QueryPoints", false, false},       {"QueryGrid", false, true},
-      {"GetBounds", false, false},         {"ListSubmaps", false, false},
-      {"StartTraining", false, false},     {"GetTraining", false, false},
-      {"GetHyperparameters", false, false}, {"SetHyperparameters", false, false},
-      {"GetStats", false, false},          {"Snapshot", false, false},
+      {"PushScans", true, true},
+      {"PushScan", false, false},
+      {"QueryPoints", false, false},
+      {"QueryGrid", false, true},
+      {"GetBounds", false, false},
+      {"ListSubmaps", false, false},
+      {"StartTraining", false, false},
+      {"GetTraining", false, false},
+      {"GetHyperparameters", false, false},
+      {"SetHyperparameters", false, false},
+      {"GetStats", false, false},
+      {"Snapshot", false, false},
       {"Reset", false, false},
   };
   EXPECT_EQ(service->method_count(), static_cast<int>(std::size(expected)));
@@ -66,7 +72,7 @@ TEST(MapServiceProtoTest, AScanRoundTripsAndKeepsItsFieldNumbers) {
   EXPECT_LT(bytes.size(), 300u * 4 + 100);
   const google::protobuf::Descriptor* d = gpmap::v1::LaserScan::descriptor();
   const std::pair<const char*, int> numbers[] = {
-      {"source_id", 1}, {"seq", 2},       {"timestamp", 3},       {"pose", 4},  {"angle_min", 5},
+      {"source_id", 1},       {"seq", 2},       {"timestamp", 3}, {"pose", 4},  {"angle_min", 5},
       {"angle_increment", 6}, {"range_min", 7}, {"range_max", 8}, {"ranges", 9}};
   for (const auto& [name, number] : numbers) {
     ASSERT_NE(d->FindFieldByName(name), nullptr) << name;

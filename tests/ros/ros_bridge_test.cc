@@ -15,10 +15,17 @@
 // C++17 (ROS 1's headers). Skipped by CMake, with a message, where ROS is not installed.
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
+#include <nav_msgs/OccupancyGrid.h>
 #include <netinet/in.h>
+#include <ros/ros.h>
+#include <rosbag/bag.h>
+#include <sensor_msgs/LaserScan.h>
 #include <signal.h>
+#include <std_srvs/Trigger.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
+#include <tf2_msgs/TFMessage.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -35,17 +42,9 @@
 #include <thread>
 #include <vector>
 
-#include <gtest/gtest.h>
-#include <nav_msgs/OccupancyGrid.h>
-#include <ros/ros.h>
-#include <rosbag/bag.h>
-#include <sensor_msgs/LaserScan.h>
-#include <std_srvs/Trigger.h>
-#include <tf2_msgs/TFMessage.h>
-
 #include "bag_scans.h"
 #include "daemon_process.h"
-#include "gpmap/carmen_log.h"
+#include "gpmap/io/carmen_log.h"
 #include "gpmap_client.h"
 #include "ros_conversions.h"
 #include "tools/run_tool.h"
@@ -97,7 +96,8 @@ class ChildProcess {
   }
   // Waits for the process to exit by itself (up to `seconds`); its exit code or -1.
   int Wait(double seconds) {
-    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                             std::chrono::duration<double>(seconds));
     int status = 0;
     while (pid_ > 0 && ::waitpid(pid_, &status, WNOHANG) == 0) {
       if (Clock::now() > deadline) return -1;
@@ -135,7 +135,8 @@ int FreePort() {
 }
 
 bool WaitFor(const std::function<bool()>& condition, double seconds) {
-  const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                           std::chrono::duration<double>(seconds));
   while (!condition()) {
     if (Clock::now() > deadline) return false;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -148,15 +149,17 @@ class RosEnvironment : public ::testing::Environment {
  public:
   static RosEnvironment* instance;
   void SetUp() override {
-    folder_ = std::filesystem::temp_directory_path() / ("gpmap_ros_test_" + std::to_string(::getpid()));
+    folder_ =
+        std::filesystem::temp_directory_path() / ("gpmap_ros_test_" + std::to_string(::getpid()));
     std::filesystem::create_directories(folder_);
     const int port = FreePort();
     ::setenv("ROS_MASTER_URI", ("http://127.0.0.1:" + std::to_string(port)).c_str(), 1);
     ::setenv("ROS_HOSTNAME", "127.0.0.1", 1);
     ::setenv("ROS_HOME", folder_.c_str(), 1);
     ::setenv("ROS_LOG_DIR", (folder_ / "log").c_str(), 1);
-    roscore_ = std::make_unique<ChildProcess>(std::vector<std::string>{"roscore", "-p", std::to_string(port)},
-                                              (folder_ / "roscore.log").string());
+    roscore_ = std::make_unique<ChildProcess>(
+        std::vector<std::string>{"roscore", "-p", std::to_string(port)},
+        (folder_ / "roscore.log").string());
     int argc = 1;
     char name[] = "gpmap_ros_bridge_test";
     char* argv[] = {name, nullptr};
@@ -184,12 +187,14 @@ RosEnvironment* RosEnvironment::instance = nullptr;
 class RosBridgeTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    directory_ = RosEnvironment::instance->folder() / ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    directory_ = RosEnvironment::instance->folder() /
+                 ::testing::UnitTest::GetInstance()->current_test_info()->name();
     std::filesystem::create_directories(directory_);
   }
   std::string File(const std::string& name) const { return (directory_ / name).string(); }
 
-  std::unique_ptr<testing::DaemonProcess> StartDaemon(int port = 0, std::vector<std::string> extra = {}) {
+  std::unique_ptr<testing::DaemonProcess> StartDaemon(int port = 0,
+                                                      std::vector<std::string> extra = {}) {
     auto daemon = std::make_unique<testing::DaemonProcess>(directory_ / "gpmapd", std::move(extra));
     std::filesystem::create_directories(directory_ / "gpmapd");
     std::string error;
@@ -198,11 +203,13 @@ class RosBridgeTest : public ::testing::Test {
   }
 
   // The bridge as a process; `parameters` are private parameters (name -> value).
-  std::unique_ptr<ChildProcess> StartBridge(const std::string& node_name, const std::map<std::string, std::string>& parameters) {
+  std::unique_ptr<ChildProcess> StartBridge(const std::string& node_name,
+                                            const std::map<std::string, std::string>& parameters) {
     std::vector<std::string> arguments = {GPMAP_ROS_BRIDGE_BINARY, "__name:=" + node_name};
     for (const auto& [name, value] : parameters) arguments.push_back("_" + name + ":=" + value);
     auto bridge = std::make_unique<ChildProcess>(arguments, File(node_name + ".log"));
-    EXPECT_TRUE(ros::service::waitForService("/" + node_name + "/status", ros::Duration(30.0))) << bridge->Log();
+    EXPECT_TRUE(ros::service::waitForService("/" + node_name + "/status", ros::Duration(30.0)))
+        << bridge->Log();
     return bridge;
   }
 
@@ -215,7 +222,8 @@ class RosBridgeTest : public ::testing::Test {
     std::string line;
     while (std::getline(lines, line)) {
       const size_t equals = line.find('=');
-      if (equals != std::string::npos) counters[line.substr(0, equals)] = std::stoll(line.substr(equals + 1));
+      if (equals != std::string::npos)
+        counters[line.substr(0, equals)] = std::stoll(line.substr(equals + 1));
     }
     return counters;
   }
@@ -225,7 +233,8 @@ class RosBridgeTest : public ::testing::Test {
 
 TEST_F(RosBridgeTest, ConvertedLogReadsBackAsTheLogByTransformsAndByOdometry) {
   const std::string bag = File("intel.bag");
-  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY, "--log " + kIntelLog + " --out " + bag + " --max-scans 200");
+  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY,
+                                    "--log " + kIntelLog + " --out " + bag + " --max-scans 200");
   ASSERT_EQ(converted.exit_code, 0) << converted.output;
   absl::StatusOr<std::vector<LaserScan>> log = ReadCarmenLog(kIntelLog);
   ASSERT_TRUE(log.ok());
@@ -247,7 +256,8 @@ TEST_F(RosBridgeTest, ConvertedLogReadsBackAsTheLogByTransformsAndByOdometry) {
       const v1::LaserScan& scan = read->scans[s];
       EXPECT_EQ(scan.source_id(), "robot");
       ASSERT_EQ(scan.ranges_size(), static_cast<int>(original.ranges.size()));
-      for (int b = 0; b < scan.ranges_size(); ++b) EXPECT_EQ(scan.ranges(b), static_cast<float>(original.ranges[b]));
+      for (int b = 0; b < scan.ranges_size(); ++b)
+        EXPECT_EQ(scan.ranges(b), static_cast<float>(original.ranges[b]));
       EXPECT_EQ(scan.angle_min(), static_cast<float>(original.angle_min));
       EXPECT_EQ(scan.angle_increment(), static_cast<float>(original.angle_increment));
       EXPECT_EQ(scan.range_max(), static_cast<float>(original.range_max));
@@ -264,7 +274,14 @@ TEST_F(RosBridgeTest, ConvertedLogReadsBackAsTheLogByTransformsAndByOdometry) {
     }
   }
   EXPECT_EQ(ReadBagScans(File("missing.bag")).status().code(), absl::StatusCode::kNotFound);
-  EXPECT_EQ(ReadBagScans(bag, [] { BagReadOptions o; o.scan_topic = "/laser"; return o; }()).status().code(),
+  EXPECT_EQ(ReadBagScans(bag,
+                         [] {
+                           BagReadOptions o;
+                           o.scan_topic = "/laser";
+                           return o;
+                         }())
+                .status()
+                .code(),
             absl::StatusCode::kInvalidArgument);
 }
 
@@ -272,25 +289,33 @@ TEST_F(RosBridgeTest, ConvertedLogReadsBackAsTheLogByTransformsAndByOdometry) {
 // (seq is the stamp), and the map holds the bag's 200 scans once.
 TEST_F(RosBridgeTest, GpmapctlPushesABagAndAReplayOfItStoresNothingTwice) {
   const std::string bag = File("intel.bag");
-  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY, "--log " + kIntelLog + " --out " + bag + " --max-scans 200");
+  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY,
+                                    "--log " + kIntelLog + " --out " + bag + " --max-scans 200");
   ASSERT_EQ(converted.exit_code, 0) << converted.output;
   auto daemon = StartDaemon();
   const std::string server = "--server " + daemon->address() + " ";
-  auto first = testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --topic /scan --tf");
+  auto first =
+      testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --topic /scan --tf");
   ASSERT_EQ(first.exit_code, 0) << first.output;
-  EXPECT_NE(first.output.find("200 LaserScan messages, 0 without a transform and 0 out of order"), std::string::npos)
+  EXPECT_NE(first.output.find("200 LaserScan messages, 0 without a transform and 0 out of order"),
+            std::string::npos)
       << first.output;
-  EXPECT_NE(first.output.find("200 acknowledged, 0 already stored"), std::string::npos) << first.output;
+  EXPECT_NE(first.output.find("200 acknowledged, 0 already stored"), std::string::npos)
+      << first.output;
   auto again = testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --odom /odom");
   ASSERT_EQ(again.exit_code, 0) << again.output;
-  EXPECT_NE(again.output.find("200 acknowledged, 200 already stored"), std::string::npos) << again.output;
+  EXPECT_NE(again.output.find("200 acknowledged, 200 already stored"), std::string::npos)
+      << again.output;
   client::MapClient client(daemon->address());
   auto stats = client.GetStats();
   ASSERT_TRUE(stats.ok());
   EXPECT_EQ(stats->scans(), 200u);
-  auto wrong_topic = testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --topic /laser");
+  auto wrong_topic =
+      testing::RunTool(GPMAPCTL_BINARY, server + "push --bag " + bag + " --topic /laser");
   EXPECT_EQ(wrong_topic.exit_code, 2) << wrong_topic.output;
-  EXPECT_NE(wrong_topic.output.find("no sensor_msgs/LaserScan message on /laser"), std::string::npos) << wrong_topic.output;
+  EXPECT_NE(wrong_topic.output.find("no sensor_msgs/LaserScan message on /laser"),
+            std::string::npos)
+      << wrong_topic.output;
 }
 
 TEST_F(RosBridgeTest, BagScansWithoutTransformsOrOutOfOrderAreDroppedAndCounted) {
@@ -320,11 +345,12 @@ TEST_F(RosBridgeTest, BagScansWithoutTransformsOrOutOfOrderAreDroppedAndCounted)
       bag.write("/tf", ros::Time(k), tf);
     }
     // Recorded in this order; the one stamped 1.5 arrived after the one stamped 2.5.
-    const std::vector<std::pair<double, double>> received_and_stamp = {{1.0, 1.0}, {2.0, 2.0}, {2.5, 2.5},
-                                                                       {2.6, 1.5}, {3.0, 3.0}, {4.0, 4.0}};
-    for (const auto& [received, stamp] : received_and_stamp) bag.write("/scan", ros::Time(received), scan_at(stamp, "laser"));
-    bag.write("/scan", ros::Time(5.0), scan_at(5.0, "camera"));    // no transform to that frame
-    bag.write("/scan", ros::Time(11.0), scan_at(11.0, "laser"));   // after the last transform
+    const std::vector<std::pair<double, double>> received_and_stamp = {
+        {1.0, 1.0}, {2.0, 2.0}, {2.5, 2.5}, {2.6, 1.5}, {3.0, 3.0}, {4.0, 4.0}};
+    for (const auto& [received, stamp] : received_and_stamp)
+      bag.write("/scan", ros::Time(received), scan_at(stamp, "laser"));
+    bag.write("/scan", ros::Time(5.0), scan_at(5.0, "camera"));   // no transform to that frame
+    bag.write("/scan", ros::Time(11.0), scan_at(11.0, "laser"));  // after the last transform
     bag.write("/scan", ros::Time(12.0), scan_at(12.0, "laser"));
   }
   absl::StatusOr<BagScans> read = ReadBagScans(path);
@@ -348,7 +374,8 @@ TEST_F(RosBridgeTest, OccupancyGridValuesFollowTheProbabilityAndTheUnknownRule) 
   grid.probability = {0.0f, 0.254f, 0.5f, 0.996f, 1.0f, 0.5f};
   grid.variance = {0.1f, 1.0f, 1.95f, 0.0f, 0.5f, 2.0f};
   const double prior = 2.0, fraction = 0.95;
-  const nav_msgs::OccupancyGrid map = ToOccupancyGrid(grid, GridLayer::kProbability, prior, fraction, "map", ros::Time(7));
+  const nav_msgs::OccupancyGrid map =
+      ToOccupancyGrid(grid, GridLayer::kProbability, prior, fraction, "map", ros::Time(7));
   EXPECT_EQ(map.header.frame_id, "map");
   EXPECT_EQ(map.info.width, 3u);
   EXPECT_EQ(map.info.height, 2u);
@@ -357,19 +384,23 @@ TEST_F(RosBridgeTest, OccupancyGridValuesFollowTheProbabilityAndTheUnknownRule) 
   EXPECT_EQ(map.info.origin.position.y, 2.0);
   EXPECT_EQ(map.info.origin.orientation.w, 1.0);
   // 1.95 and 2.0 are at least 0.95 of the prior 2: nothing observed there.
-  EXPECT_EQ(std::vector<int>(map.data.begin(), map.data.end()), (std::vector<int>{0, 25, -1, 100, 100, -1}));
-  const nav_msgs::OccupancyGrid variance = ToOccupancyGrid(grid, GridLayer::kVariance, prior, fraction, "map", ros::Time(7));
-  EXPECT_EQ(std::vector<int>(variance.data.begin(), variance.data.end()), (std::vector<int>{5, 50, -1, 0, 25, -1}));
+  EXPECT_EQ(std::vector<int>(map.data.begin(), map.data.end()),
+            (std::vector<int>{0, 25, -1, 100, 100, -1}));
+  const nav_msgs::OccupancyGrid variance =
+      ToOccupancyGrid(grid, GridLayer::kVariance, prior, fraction, "map", ros::Time(7));
+  EXPECT_EQ(std::vector<int>(variance.data.begin(), variance.data.end()),
+            (std::vector<int>{5, 50, -1, 0, 25, -1}));
 }
 
 // The latest message of a latched grid topic.
 class GridListener {
  public:
   explicit GridListener(const std::string& topic) {
-    subscriber_ = handle_.subscribe<nav_msgs::OccupancyGrid>(topic, 1, [this](const nav_msgs::OccupancyGrid::ConstPtr& grid) {
-      std::lock_guard lock(mutex_);
-      latest_ = grid;
-    });
+    subscriber_ = handle_.subscribe<nav_msgs::OccupancyGrid>(
+        topic, 1, [this](const nav_msgs::OccupancyGrid::ConstPtr& grid) {
+          std::lock_guard lock(mutex_);
+          latest_ = grid;
+        });
   }
   nav_msgs::OccupancyGrid::ConstPtr latest() {
     std::lock_guard lock(mutex_);
@@ -409,11 +440,14 @@ std::vector<int> ReadPgm(const std::string& path, int* width, int* height) {
 
 TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapctlsGrid) {
   const std::string bag = File("intel.bag");
-  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY, "--log " + kIntelLog + " --out " + bag + " --max-scans 300");
+  auto converted = testing::RunTool(GPMAP_CARMEN_TO_BAG_BINARY,
+                                    "--log " + kIntelLog + " --out " + bag + " --max-scans 300");
   ASSERT_EQ(converted.exit_code, 0) << converted.output;
   auto daemon = StartDaemon();
-  auto bridge = StartBridge("bridge_intel", {{"gpmapd", daemon->address()}, {"publish_rate", "0"},
-                                             {"resolution", "0.1"}, {"transform_timeout", "1.0"},
+  auto bridge = StartBridge("bridge_intel", {{"gpmapd", daemon->address()},
+                                             {"publish_rate", "0"},
+                                             {"resolution", "0.1"},
+                                             {"transform_timeout", "1.0"},
                                              {"queue_size", "1000"}});
   GridListener map_listener("/map"), variance_listener("/map_variance");
   // -d: time for the bridge to connect to every advertised topic before the first message.
@@ -422,10 +456,13 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   // bridge's stream reconnects and resends, gpmapd recovers, and every scan is stored once.
   {
     client::MapClient first(daemon->address());
-    ASSERT_TRUE(WaitFor([&] {
-      auto stats = first.GetStats();
-      return stats.ok() && stats->scans() >= 100;
-    }, 60.0)) << bridge->Log();
+    ASSERT_TRUE(WaitFor(
+        [&] {
+          auto stats = first.GetStats();
+          return stats.ok() && stats->scans() >= 100;
+        },
+        60.0))
+        << bridge->Log();
   }
   const int port = daemon->port();
   daemon->KillNow();
@@ -433,10 +470,13 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   daemon = StartDaemon(port);
   ASSERT_EQ(play.Wait(120.0), 0) << play.Log();
   client::MapClient client(daemon->address());
-  ASSERT_TRUE(WaitFor([&] {
-    auto stats = client.GetStats();
-    return stats.ok() && stats->scans() == 300;
-  }, 60.0)) << bridge->Log();
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        auto stats = client.GetStats();
+        return stats.ok() && stats->scans() == 300;
+      },
+      60.0))
+      << bridge->Log();
   std::map<std::string, long long> status = BridgeStatus("bridge_intel");
   EXPECT_EQ(status["received"], 300);
   EXPECT_EQ(status["sent"], 300);
@@ -459,17 +499,21 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
     for (int i = 0; i < 400; ++i) out << -12.0 + 0.061 * i << " " << -5.0 + 0.037 * i << "\n";
   }
   const std::string server = "--server " + daemon->address() + " ";
-  auto query = testing::RunTool(GPMAPCTL_BINARY, server + "query --points " + points + " --out " + File("daemon.txt"));
+  auto query = testing::RunTool(
+      GPMAPCTL_BINARY, server + "query --points " + points + " --out " + File("daemon.txt"));
   ASSERT_EQ(query.exit_code, 0) << query.output;
-  auto replay = testing::RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog + " --max-scans 300 --query-points " + points +
-                                                          " --out " + File("replay.txt"));
+  auto replay = testing::RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog +
+                                                          " --max-scans 300 --query-points " +
+                                                          points + " --out " + File("replay.txt"));
   ASSERT_EQ(replay.exit_code, 0) << replay.output;
-  const std::vector<double> daemon_p = ReadFirstColumn(File("daemon.txt")), replay_p = ReadFirstColumn(File("replay.txt"));
+  const std::vector<double> daemon_p = ReadFirstColumn(File("daemon.txt")),
+                            replay_p = ReadFirstColumn(File("replay.txt"));
   ASSERT_EQ(daemon_p.size(), 400u);
   ASSERT_EQ(replay_p.size(), 400u);
   // As gpmapctl push against gpmap-replay (gpmapd_test).
   double worst = 0.0;
-  for (size_t i = 0; i < daemon_p.size(); ++i) worst = std::max(worst, std::abs(daemon_p[i] - replay_p[i]));
+  for (size_t i = 0; i < daemon_p.size(); ++i)
+    worst = std::max(worst, std::abs(daemon_p[i] - replay_p[i]));
   std::printf("bridge vs replay: max |dp| %.3g\n", worst);
   for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-9) << i;
 
@@ -489,8 +533,10 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   std::ostringstream bbox;
   bbox.precision(17);
   bbox << map->info.origin.position.x << "," << map->info.origin.position.y << ","
-       << map->info.origin.position.x + width * 0.1 << "," << map->info.origin.position.y + height * 0.1;
-  auto grid = testing::RunTool(GPMAPCTL_BINARY, server + "grid --bbox " + bbox.str() + " --resolution 0.1 --out " + File("map.pgm"));
+       << map->info.origin.position.x + width * 0.1 << ","
+       << map->info.origin.position.y + height * 0.1;
+  auto grid = testing::RunTool(GPMAPCTL_BINARY, server + "grid --bbox " + bbox.str() +
+                                                    " --resolution 0.1 --out " + File("map.pgm"));
   ASSERT_EQ(grid.exit_code, 0) << grid.output;
   int pgm_width = 0, pgm_height = 0;
   const std::vector<int> pgm = ReadPgm(File("map.pgm"), &pgm_width, &pgm_height);
@@ -517,17 +563,21 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   EXPECT_EQ(bridge->Stop(), 0) << bridge->Log();
 }
 
-TEST_F(RosBridgeTest, MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCountedAndNothingDoubles) {
+TEST_F(RosBridgeTest,
+       MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCountedAndNothingDoubles) {
   auto daemon = StartDaemon();
   const std::string address = daemon->address();
   const int port = daemon->port();
-  auto bridge = StartBridge("bridge_faults", {{"gpmapd", address}, {"publish_rate", "0"},
-                                              {"transform_timeout", "0.3"}, {"queue_size", "1000"}});
+  auto bridge = StartBridge("bridge_faults", {{"gpmapd", address},
+                                              {"publish_rate", "0"},
+                                              {"transform_timeout", "0.3"},
+                                              {"queue_size", "1000"}});
   ros::NodeHandle handle;
   ros::Publisher scans = handle.advertise<sensor_msgs::LaserScan>("/scan", 1000);
   ros::Publisher transforms = handle.advertise<tf2_msgs::TFMessage>("/tf", 1000);
   // Both connections up before the first message, or the first transforms could be lost.
-  ASSERT_TRUE(WaitFor([&] { return scans.getNumSubscribers() > 0 && transforms.getNumSubscribers() > 0; }, 30.0));
+  ASSERT_TRUE(WaitFor(
+      [&] { return scans.getNumSubscribers() > 0 && transforms.getNumSubscribers() > 0; }, 30.0));
   const ros::Time start = ros::Time::now();
   auto stamp_of = [&](int k) { return start + ros::Duration(0.1 * k); };
   auto publish = [&](int k, const std::string& frame, bool with_transform) {
@@ -561,8 +611,8 @@ TEST_F(RosBridgeTest, MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCount
     return stats.ok() ? static_cast<long long>(stats->scans()) : -1LL;
   };
   for (int k = 0; k < 20; ++k) publish(k, "laser", true);
-  for (int k : {5, 10, 19}) publish(k, "laser", true);              // not after the previous scan
-  for (int k = 20; k < 24; ++k) publish(k, "nowhere", false);      // no transform ever
+  for (int k : {5, 10, 19}) publish(k, "laser", true);         // not after the previous scan
+  for (int k = 20; k < 24; ++k) publish(k, "nowhere", false);  // no transform ever
   ASSERT_TRUE(WaitFor([&] { return stored() == 20; }, 30.0)) << bridge->Log();
 
   // gpmapd dies; the robot goes on; gpmapd comes back on the same port.
@@ -572,10 +622,13 @@ TEST_F(RosBridgeTest, MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCount
   auto restarted = StartDaemon(port);
   for (int k = 44; k < 54; ++k) publish(k, "laser", true);
   client::MapClient again(address);
-  ASSERT_TRUE(WaitFor([&] {
-    auto stats = again.GetStats();
-    return stats.ok() && stats->scans() == 50;
-  }, 60.0)) << bridge->Log();
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        auto stats = again.GetStats();
+        return stats.ok() && stats->scans() == 50;
+      },
+      60.0))
+      << bridge->Log();
   std::this_thread::sleep_for(std::chrono::seconds(1));
   auto stats = again.GetStats();
   ASSERT_TRUE(stats.ok());
@@ -598,7 +651,8 @@ TEST_F(RosBridgeTest, MissingTransformsOutOfOrderStampsAndAGpmapdRestartAreCount
 // queue sizes.
 TEST_F(RosBridgeTest, EveryScanOfABagPlayedAtItsTimingOrFasterIsStoredOrCounted) {
   const std::string simulated_log = File("simulated.log"), log = File("zero_stamps.log");
-  auto simulated = testing::RunTool(GPMAP_SIM_BINARY, "--log " + simulated_log + " --poses 40 --beams 90");
+  auto simulated =
+      testing::RunTool(GPMAP_SIM_BINARY, "--log " + simulated_log + " --poses 40 --beams 90");
   ASSERT_EQ(simulated.exit_code, 0) << simulated.output;
   {
     // Every record's timestamps (before and after the host name) set to 0, as in logs whose
@@ -631,12 +685,14 @@ TEST_F(RosBridgeTest, EveryScanOfABagPlayedAtItsTimingOrFasterIsStoredOrCounted)
   long long stored_before = 0;
   for (const char* speed : {"1", "5"}) {
     const std::string node = std::string("bridge_timing_") + speed;
-    auto bridge = StartBridge(node, {{"gpmapd", daemon->address()}, {"publish_rate", "0"},
-                                     {"source_id", node}});
+    auto bridge = StartBridge(
+        node, {{"gpmapd", daemon->address()}, {"publish_rate", "0"}, {"source_id", node}});
     const auto started = std::chrono::steady_clock::now();
-    ChildProcess play({"rosbag", "play", "-q", "-d", "2", "-r", speed, bag}, File(node + "_play.log"));
+    ChildProcess play({"rosbag", "play", "-q", "-d", "2", "-r", speed, bag},
+                      File(node + "_play.log"));
     ASSERT_EQ(play.Wait(120.0), 0) << play.Log();
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     EXPECT_GT(seconds, 2.0 + 3.9 / std::stod(speed) * 0.9) << "the bag did not play at its timing";
     std::map<std::string, long long> status;
     auto accounted = [&] {
@@ -663,23 +719,27 @@ TEST_F(RosBridgeTest, EveryScanOfABagPlayedAtItsTimingOrFasterIsStoredOrCounted)
 }
 
 TEST_F(RosBridgeTest, TheBridgeStreamsOverTlsWithAWriteToken) {
-  ASSERT_EQ(std::system(("bash " + std::string(GPMAP_SOURCE_DIR) + "/scripts/make-test-ca.sh " + File("pki") +
-                         " > /dev/null")
+  ASSERT_EQ(std::system(("bash " + std::string(GPMAP_SOURCE_DIR) + "/scripts/make-test-ca.sh " +
+                         File("pki") + " > /dev/null")
                             .c_str()),
             0);
   const std::string write_token = "bridge-write-token-4e7f1a2b3c";
   const std::string admin_token = "bridge-admin-token-9d8c7b6a5f";
   std::ofstream(File("tokens")) << "write " << write_token << "\nadmin " << admin_token << "\n";
   std::ofstream(File("bridge.token")) << write_token << "\n";
-  std::ofstream(File("gpmapd.yaml")) << "tls:\n  cert_file: " << File("pki/server.pem") << "\n  key_file: "
-                                     << File("pki/server.key") << "\nauth:\n  tokens_file: " << File("tokens") << "\n";
+  std::ofstream(File("gpmapd.yaml")) << "tls:\n  cert_file: " << File("pki/server.pem")
+                                     << "\n  key_file: " << File("pki/server.key")
+                                     << "\nauth:\n  tokens_file: " << File("tokens") << "\n";
   auto daemon = StartDaemon(0, {"--config", File("gpmapd.yaml")});
-  auto bridge = StartBridge("bridge_tls", {{"gpmapd", daemon->address()}, {"publish_rate", "0"},
-                                           {"tls_ca", File("pki/ca.pem")}, {"token_file", File("bridge.token")}});
+  auto bridge = StartBridge("bridge_tls", {{"gpmapd", daemon->address()},
+                                           {"publish_rate", "0"},
+                                           {"tls_ca", File("pki/ca.pem")},
+                                           {"token_file", File("bridge.token")}});
   ros::NodeHandle handle;
   ros::Publisher scans = handle.advertise<sensor_msgs::LaserScan>("/scan", 100);
   ros::Publisher transforms = handle.advertise<tf2_msgs::TFMessage>("/tf", 100);
-  ASSERT_TRUE(WaitFor([&] { return scans.getNumSubscribers() > 0 && transforms.getNumSubscribers() > 0; }, 30.0));
+  ASSERT_TRUE(WaitFor(
+      [&] { return scans.getNumSubscribers() > 0 && transforms.getNumSubscribers() > 0; }, 30.0));
   const ros::Time start = ros::Time::now();
   for (int k = 0; k < 10; ++k) {
     geometry_msgs::TransformStamped transform;
@@ -709,10 +769,13 @@ TEST_F(RosBridgeTest, TheBridgeStreamsOverTlsWithAWriteToken) {
   options.credentials = *client::ChannelCredentialsFor(files);
   options.token = admin_token;
   client::MapClient admin(daemon->address(), options);
-  ASSERT_TRUE(WaitFor([&] {
-    auto stats = admin.GetStats();
-    return stats.ok() && stats->scans() == 10;
-  }, 30.0)) << bridge->Log();
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        auto stats = admin.GetStats();
+        return stats.ok() && stats->scans() == 10;
+      },
+      30.0))
+      << bridge->Log();
   std::map<std::string, long long> status = BridgeStatus("bridge_tls");
   EXPECT_EQ(status["acknowledged"], 10);
   EXPECT_EQ(status["gpmapd_serving"], 1);

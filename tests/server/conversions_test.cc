@@ -2,9 +2,9 @@
 // INVALID_ARGUMENT with a readable message, status codes map one to one, hyperparameters by name.
 #include "conversions.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 namespace gpmap::server {
 namespace {

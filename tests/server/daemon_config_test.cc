@@ -22,9 +22,12 @@ TEST(DaemonConfigTest, TheReferenceParsesBackToTheDefaults) {
   EXPECT_EQ(parsed->instance.training.sample_size, defaults.instance.training.sample_size);
   EXPECT_EQ(parsed->instance.training.max_alpha, defaults.instance.training.max_alpha);
   EXPECT_EQ(parsed->instance.map.kernel, defaults.instance.map.kernel);
-  EXPECT_NEAR(parsed->instance.map.calibration.alpha, defaults.instance.map.calibration.alpha, 1e-6);
-  EXPECT_EQ(parsed->instance.map.submap.max_observations, defaults.instance.map.submap.max_observations);
-  EXPECT_EQ(parsed->instance.map.sensor.free_end_margin, defaults.instance.map.sensor.free_end_margin);
+  EXPECT_NEAR(parsed->instance.map.calibration.alpha, defaults.instance.map.calibration.alpha,
+              1e-6);
+  EXPECT_EQ(parsed->instance.map.submap.max_observations,
+            defaults.instance.map.submap.max_observations);
+  EXPECT_EQ(parsed->instance.map.sensor.free_end_margin,
+            defaults.instance.map.sensor.free_end_margin);
 }
 
 TEST(DaemonConfigTest, ReadsEverySection) {
@@ -89,8 +92,8 @@ TEST(DaemonConfigTest, ListensBeyondLoopbackOnlyWithTlsAndTokensOrInsecure) {
                               "unix:/run/gpmap.sock", "ipv4:127.0.0.1:7"}) {
     EXPECT_TRUE(IsLoopbackAddress(address)) << address;
   }
-  for (const char* address : {"0.0.0.0:50051", "[::]:50051", "192.168.1.4:50051", "gpmap.example:443",
-                              "128.0.0.1:1"}) {
+  for (const char* address :
+       {"0.0.0.0:50051", "[::]:50051", "192.168.1.4:50051", "gpmap.example:443", "128.0.0.1:1"}) {
     EXPECT_FALSE(IsLoopbackAddress(address)) << address;
   }
   auto plain = ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\n");
@@ -101,15 +104,18 @@ TEST(DaemonConfigTest, ListensBeyondLoopbackOnlyWithTlsAndTokensOrInsecure) {
   auto tls_only = ParseDaemonConfig(
       "server:\n  listen: 0.0.0.0:50051\ntls:\n  cert_file: c.pem\n  key_file: k.pem\n");
   EXPECT_FALSE(tls_only.ok());
-  auto tokens_only = ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\nauth:\n  tokens_file: t\n");
+  auto tokens_only =
+      ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\nauth:\n  tokens_file: t\n");
   EXPECT_FALSE(tokens_only.ok());
-  EXPECT_TRUE(ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\ntls:\n  cert_file: c.pem\n  key_file: "
-                                "k.pem\nauth:\n  tokens_file: t\n")
-                  .ok());
+  EXPECT_TRUE(
+      ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\ntls:\n  cert_file: c.pem\n  key_file: "
+                        "k.pem\nauth:\n  tokens_file: t\n")
+          .ok());
   EXPECT_TRUE(ParseDaemonConfig("server:\n  listen: 0.0.0.0:50051\n  insecure: true\n").ok());
   auto half = ParseDaemonConfig("tls:\n  cert_file: c.pem\n");
   ASSERT_FALSE(half.ok());
-  EXPECT_NE(half.status().message().find("tls.cert_file and tls.key_file go together"), std::string::npos);
+  EXPECT_NE(half.status().message().find("tls.cert_file and tls.key_file go together"),
+            std::string::npos);
 }
 
 TEST(DaemonConfigTest, TheDeploymentConfigParsesWithTlsAndTokensOn) {
@@ -127,11 +133,13 @@ TEST(DaemonConfigTest, RefusesWhatItDoesNotKnow) {
     auto parsed = ParseDaemonConfig(yaml);
     ASSERT_FALSE(parsed.ok()) << yaml;
     EXPECT_EQ(parsed.status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_NE(parsed.status().message().find(words), std::string::npos) << parsed.status().message();
+    EXPECT_NE(parsed.status().message().find(words), std::string::npos)
+        << parsed.status().message();
   };
   expect_error("servr:\n  listen: x\n", "unknown key servr at line 1");
   expect_error("server:\n  listen: a:1\n  prot: 3\n", "unknown key server.prot at line 3");
-  expect_error("server:\n  ingest_queue_capacity: many\n", "server.ingest_queue_capacity: expected an integer");
+  expect_error("server:\n  ingest_queue_capacity: many\n",
+               "server.ingest_queue_capacity: expected an integer");
   expect_error("server:\n  ingest_queue_capacity: 0\n", "queue_capacity must be >= 1");
   expect_error("server:\n  log_level: loud\n", "server.log_level");
   expect_error("training:\n  optimizer: newton\n", "training.optimizer");
@@ -141,7 +149,8 @@ TEST(DaemonConfigTest, RefusesWhatItDoesNotKnow) {
   expect_error("tls:\n  cert: x\n", "unknown key tls.cert at line 2");
   expect_error("auth:\n  tokens: x\n", "unknown key auth.tokens at line 2");
   expect_error("server:\n  max_streams: 0\n", "server.max_streams must be >= 1");
-  EXPECT_EQ(LoadDaemonConfig("/nonexistent/gpmapd.yaml").status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(LoadDaemonConfig("/nonexistent/gpmapd.yaml").status().code(),
+            absl::StatusCode::kNotFound);
 }
 
 }  // namespace

@@ -27,7 +27,8 @@ class DaemonProcess {
  public:
   // `directory` holds the data directory (data/, unless `data_directory` names another), the
   // port files and the log.
-  explicit DaemonProcess(std::filesystem::path directory, std::vector<std::string> extra_arguments = {},
+  explicit DaemonProcess(std::filesystem::path directory,
+                         std::vector<std::string> extra_arguments = {},
                          std::filesystem::path data_directory = {})
       : directory_(std::move(directory)),
         extra_arguments_(std::move(extra_arguments)),
@@ -47,11 +48,16 @@ class DaemonProcess {
     std::filesystem::remove(port_file);
     std::filesystem::remove(metrics_port_file);
     std::vector<std::string> arguments = {GPMAPD_BINARY,
-                                          "--listen", "127.0.0.1:" + std::to_string(port),
-                                          "--data-dir", data_directory_.string(),
-                                          "--metrics-listen", "127.0.0.1:0",
-                                          "--port-file", port_file,
-                                          "--metrics-port-file", metrics_port_file};
+                                          "--listen",
+                                          "127.0.0.1:" + std::to_string(port),
+                                          "--data-dir",
+                                          data_directory_.string(),
+                                          "--metrics-listen",
+                                          "127.0.0.1:0",
+                                          "--port-file",
+                                          port_file,
+                                          "--metrics-port-file",
+                                          metrics_port_file};
     arguments.insert(arguments.end(), extra_arguments_.begin(), extra_arguments_.end());
     pid_ = ::fork();
     if (pid_ == 0) {
@@ -144,7 +150,8 @@ inline std::string HttpGet(int port, const std::string& path) {
   std::string response;
   char buffer[4096];
   ssize_t n;
-  while ((n = ::recv(fd, buffer, sizeof buffer, 0)) > 0) response.append(buffer, static_cast<size_t>(n));
+  while ((n = ::recv(fd, buffer, sizeof buffer, 0)) > 0)
+    response.append(buffer, static_cast<size_t>(n));
   ::close(fd);
   const size_t body = response.find("\r\n\r\n");
   return body == std::string::npos ? "" : response.substr(body + 4);

@@ -3,23 +3,22 @@
 // every kind gets its code and leaves the map alone; kill -9 mid-stream loses no acknowledged
 // scan and the resending stream doubles none; the restarted map answers as before; concurrent
 // pushers, queriers and a training run; SIGTERM while streaming; health, metrics, reflection.
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 
 #include <atomic>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <thread>
 
-#include <gtest/gtest.h>
-
 #include "conversions.h"
 #include "daemon_process.h"
-#include "gpmap/simulator.h"
+#include "gpmap/sim/simulator.h"
 #include "gpmap_client.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
 #include "temporary_directory.h"
@@ -35,10 +34,12 @@ using testing::RunTool;
 
 const std::string kIntelLog = std::string(GPMAP_SHARED_DATA_DIR) + "/intel.gfs.log.gz";
 
-std::vector<v1::LaserScan> SimulatedScans(const std::string& source, int poses, std::uint64_t seed) {
+std::vector<v1::LaserScan> SimulatedScans(const std::string& source, int poses,
+                                          std::uint64_t seed) {
   SimulatedLaser laser;
   laser.beams = 180;
-  std::vector<LaserScan> scans = SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed);
+  std::vector<LaserScan> scans =
+      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed);
   std::vector<v1::LaserScan> wire(scans.size());
   for (size_t i = 0; i < scans.size(); ++i) {
     scans[i].source_id = source;
@@ -78,7 +79,8 @@ class GpmapdTest : public ::testing::Test {
   }
   // Starts gpmapd and, unless told not to, waits until it is SERVING (it writes its port file
   // before it has recovered its map, and answers UNAVAILABLE until then).
-  std::unique_ptr<DaemonProcess> StartDaemon(int port = 0, bool with_config = false, bool wait_serving = true) {
+  std::unique_ptr<DaemonProcess> StartDaemon(int port = 0, bool with_config = false,
+                                             bool wait_serving = true) {
     std::vector<std::string> extra;
     if (with_config) extra = {"--config", directory_.File("gpmapd.yaml")};
     auto daemon = std::make_unique<DaemonProcess>(directory_.path(), extra);
@@ -112,10 +114,12 @@ TEST_F(GpmapdTest, PushedLogAnswersAsGpmapReplay) {
     std::ofstream out(points);
     for (int i = 0; i < 400; ++i) out << -12.0 + 0.061 * i << " " << -5.0 + 0.037 * i << "\n";
   }
-  auto query = RunTool(GPMAPCTL_BINARY, server + "query --points " + points + " --out " + directory_.File("daemon.txt"));
+  auto query = RunTool(GPMAPCTL_BINARY, server + "query --points " + points + " --out " +
+                                            directory_.File("daemon.txt"));
   ASSERT_EQ(query.exit_code, 0) << query.output;
-  auto replay = RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog + " --max-scans 300 --query-points " + points +
-                                                 " --out " + directory_.File("replay.txt"));
+  auto replay =
+      RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog + " --max-scans 300 --query-points " +
+                                       points + " --out " + directory_.File("replay.txt"));
   ASSERT_EQ(replay.exit_code, 0) << replay.output;
   const std::vector<double> daemon_p = ReadColumns(directory_.File("daemon.txt"), 0);
   const std::vector<double> replay_p = ReadColumns(directory_.File("replay.txt"), 0);
@@ -128,13 +132,16 @@ TEST_F(GpmapdTest, PushedLogAnswersAsGpmapReplay) {
   const std::vector<double> replay_mean = ReadColumns(directory_.File("replay.txt"), 1);
   for (size_t i = 0; i < daemon_p.size(); ++i) {
     EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-9) << i;
-    EXPECT_NEAR(daemon_mean[i], replay_mean[i], 1e-9 * std::max(1.0, std::abs(replay_mean[i]))) << i;
+    EXPECT_NEAR(daemon_mean[i], replay_mean[i], 1e-9 * std::max(1.0, std::abs(replay_mean[i])))
+        << i;
   }
 
-  auto png = RunTool(GPMAPCTL_BINARY, server + "grid --resolution 0.1 --out " + directory_.File("map.png"));
+  auto png = RunTool(GPMAPCTL_BINARY,
+                     server + "grid --resolution 0.1 --out " + directory_.File("map.png"));
   ASSERT_EQ(png.exit_code, 0) << png.output;
   EXPECT_GT(std::filesystem::file_size(directory_.File("map.png")), 1000u);
-  auto pgm = RunTool(GPMAPCTL_BINARY, server + "grid --bbox -5,-5,5,5 --resolution 0.1 --out " + directory_.File("map.pgm"));
+  auto pgm = RunTool(GPMAPCTL_BINARY, server + "grid --bbox -5,-5,5,5 --resolution 0.1 --out " +
+                                          directory_.File("map.pgm"));
   ASSERT_EQ(pgm.exit_code, 0) << pgm.output;
   EXPECT_NE(pgm.output.find("100 x 100 cells"), std::string::npos) << pgm.output;
   std::ifstream yaml(directory_.File("map.yaml"));
@@ -163,7 +170,8 @@ TEST_F(GpmapdTest, BadInputGetsItsCodeAndLeavesTheMapUnchanged) {
   auto expect_invalid = [&](v1::LaserScan scan, const std::string& words) {
     absl::StatusOr<v1::PushScanResponse> pushed = client.PushScan(scan);
     EXPECT_EQ(pushed.status().code(), absl::StatusCode::kInvalidArgument) << words;
-    EXPECT_NE(pushed.status().message().find(words), std::string::npos) << pushed.status().message();
+    EXPECT_NE(pushed.status().message().find(words), std::string::npos)
+        << pushed.status().message();
   };
   v1::LaserScan scan = scans[1];
   scan.mutable_pose()->set_theta(std::nan(""));
@@ -220,18 +228,22 @@ TEST_F(GpmapdTest, BadInputGetsItsCodeAndLeavesTheMapUnchanged) {
   ASSERT_TRUE(current.ok());
   v1::Hyperparameters negative_alpha = *current;
   negative_alpha.set_alpha(-1.0);
-  EXPECT_EQ(client.SetHyperparameters(negative_alpha).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client.SetHyperparameters(negative_alpha).status().code(),
+            absl::StatusCode::kInvalidArgument);
   v1::StartTrainingRequest bad_optimizer;
   bad_optimizer.set_optimizer("newton");
-  EXPECT_EQ(client.StartTraining(bad_optimizer).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client.StartTraining(bad_optimizer).status().code(),
+            absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(client.GetTraining(42).status().code(), absl::StatusCode::kNotFound);
   v1::ResetRequest unconfirmed;
   v1::ResetResponse reset;
   grpc::ClientContext context;
-  EXPECT_EQ(client.stub().Reset(&context, unconfirmed, &reset).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(client.stub().Reset(&context, unconfirmed, &reset).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
   auto usage = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " reset");
   EXPECT_EQ(usage.exit_code, 2) << usage.output;
-  auto missing = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " query --points /nonexistent --out x");
+  auto missing = RunTool(GPMAPCTL_BINARY,
+                         "--server " + daemon->address() + " query --points /nonexistent --out x");
   EXPECT_EQ(missing.exit_code, 2) << missing.output;
 
   // The map is as it was (plus the one good scan of the stream), and the daemon still serves.
@@ -281,7 +293,8 @@ TEST_F(GpmapdTest, KillNineMidStreamLosesNoAcknowledgedScanAndDoublesNone) {
   EXPECT_GE(acknowledged_at_kill, 300u);
   EXPECT_LT(acknowledged_at_kill, scans.size());
   ASSERT_NE(restarted, nullptr);
-  if (!probed_while_replaying) std::printf("note: the replay ended before the first health check\n");
+  if (!probed_while_replaying)
+    std::printf("note: the replay ended before the first health check\n");
   MapClient probe(restarted->address());
   WaitServing(probe);
   ASSERT_TRUE(stream->Finish().ok());
@@ -325,8 +338,10 @@ TEST_F(GpmapdTest, RestartedAfterKillNineAnswersAsBefore) {
   ASSERT_EQ(after->probability.size(), before->probability.size());
   double largest = 0.0;
   for (size_t i = 0; i < before->probability.size(); ++i) {
-    largest = std::max(largest, static_cast<double>(std::abs(after->probability[i] - before->probability[i])));
-    largest = std::max(largest, static_cast<double>(std::abs(after->variance[i] - before->variance[i])));
+    largest = std::max(
+        largest, static_cast<double>(std::abs(after->probability[i] - before->probability[i])));
+    largest =
+        std::max(largest, static_cast<double>(std::abs(after->variance[i] - before->variance[i])));
   }
   EXPECT_LT(largest, 1e-6);
   EXPECT_EQ(again.GetStats()->scans(), scans.size());
@@ -343,7 +358,8 @@ TEST_F(GpmapdTest, ConcurrentPushersQueriersAndTraining) {
   std::vector<std::thread> pushers;
   for (int robot = 0; robot < 3; ++robot) {
     pushers.emplace_back([&, robot] {
-      const std::vector<v1::LaserScan> scans = SimulatedScans("robot" + std::to_string(robot), 150, 10 + robot);
+      const std::vector<v1::LaserScan> scans =
+          SimulatedScans("robot" + std::to_string(robot), 150, 10 + robot);
       auto stream = client.OpenScanStream({.max_unacknowledged = 32});
       for (const v1::LaserScan& scan : scans) {
         if (!stream->Write(scan).ok()) ++failures;
@@ -444,11 +460,16 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   nan_point.add_points()->set_x(std::nan(""));
   EXPECT_FALSE(client.QueryPoints(nan_point).ok());
   const std::string metrics = testing::HttpGet(daemon->metrics_port(), "/metrics");
-  EXPECT_NE(metrics.find("gpmap_grpc_server_handled_total{grpc_code=\"OK\",grpc_method=\"gpmap.v1.MapService/GetStats\"} 1"),
-            std::string::npos) << metrics;
-  EXPECT_NE(metrics.find("grpc_code=\"INVALID_ARGUMENT\",grpc_method=\"gpmap.v1.MapService/QueryPoints\"} 1"),
-            std::string::npos);
-  EXPECT_NE(metrics.find("gpmap_grpc_server_handling_seconds_count{grpc_method=\"gpmap.v1.MapService/GetStats\"} 1"),
+  EXPECT_NE(metrics.find("gpmap_grpc_server_handled_total{grpc_code=\"OK\",grpc_method=\"gpmap.v1."
+                         "MapService/GetStats\"} 1"),
+            std::string::npos)
+      << metrics;
+  EXPECT_NE(
+      metrics.find(
+          "grpc_code=\"INVALID_ARGUMENT\",grpc_method=\"gpmap.v1.MapService/QueryPoints\"} 1"),
+      std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_grpc_server_handling_seconds_count{grpc_method=\"gpmap.v1."
+                         "MapService/GetStats\"} 1"),
             std::string::npos);
   EXPECT_NE(metrics.find("gpmap_ready 1"), std::string::npos);
   EXPECT_NE(metrics.find("gpmap_ingest_queue_capacity 1024"), std::string::npos);
@@ -464,7 +485,8 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   grpc::reflection::v1alpha::ServerReflectionResponse response;
   ASSERT_TRUE(exchange->Read(&response));
   std::vector<std::string> services;
-  for (const auto& service : response.list_services_response().service()) services.push_back(service.name());
+  for (const auto& service : response.list_services_response().service())
+    services.push_back(service.name());
   EXPECT_NE(std::find(services.begin(), services.end(), "gpmap.v1.MapService"), services.end());
   EXPECT_NE(std::find(services.begin(), services.end(), "grpc.health.v1.Health"), services.end());
   while (exchange->Read(&response)) {
@@ -489,7 +511,8 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_NEAR(value(get.output, "0.ell"), 1.1524, 1e-12) << get.output;
   EXPECT_NEAR(value(get.output, "noise_variance"), 0.01, 1e-14) << get.output;
   EXPECT_EQ(get.output.find("log_"), std::string::npos) << get.output;
-  auto lengths = RunTool(GPMAPCTL_BINARY, server + "hyperparameters set 0.ell=0.8 noise_variance=0.02");
+  auto lengths =
+      RunTool(GPMAPCTL_BINARY, server + "hyperparameters set 0.ell=0.8 noise_variance=0.02");
   EXPECT_EQ(lengths.exit_code, 0) << lengths.output;
   EXPECT_NEAR(value(lengths.output, "0.ell"), 0.8, 1e-12) << lengths.output;
   EXPECT_NEAR(value(lengths.output, "noise_variance"), 0.02, 1e-14) << lengths.output;
@@ -520,8 +543,10 @@ TEST_F(GpmapdTest, PushToAServerThatIsGoneGivesUpAfterTheTimeout) {
   const std::string address = daemon->address();
   daemon->KillNow();
   const auto start = std::chrono::steady_clock::now();
-  auto push = RunTool(GPMAPCTL_BINARY, "--server " + address + " --timeout 2 push --log " + kIntelLog + " --max-scans 5");
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  auto push = RunTool(GPMAPCTL_BINARY, "--server " + address + " --timeout 2 push --log " +
+                                           kIntelLog + " --max-scans 5");
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   EXPECT_EQ(push.exit_code, 3) << push.output;
   EXPECT_NE(push.output.find("no acknowledgement for 2 s"), std::string::npos) << push.output;
   EXPECT_LT(seconds, 20.0);  // gpmapctl reads the log first; before the fix it waited 60 s
@@ -565,8 +590,10 @@ TEST_F(GpmapdTest, LabelledScansGiveClassProbabilities) {
     std::ofstream points(directory_.File("class_points.txt"));
     points << "0.3 5.0\n9.7 5.0\n";
   }
-  auto query = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " query --classes --points " +
-                                            directory_.File("class_points.txt") + " --out " + directory_.File("classes.txt"));
+  auto query =
+      RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " query --classes --points " +
+                                   directory_.File("class_points.txt") + " --out " +
+                                   directory_.File("classes.txt"));
   ASSERT_EQ(query.exit_code, 0) << query.output;
   std::ifstream lines(directory_.File("classes.txt"));
   double p, mean, variance, class1, class2;
@@ -594,7 +621,8 @@ TEST_F(GpmapdTest, ClientRetriesIdempotentCallsUntilTheServerIsBack) {
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     restarted = StartDaemon(port);
   });
-  const absl::StatusOr<v1::PushScanResponse> pushed = client.PushScan(SimulatedScans("robot", 1, 5)[0]);
+  const absl::StatusOr<v1::PushScanResponse> pushed =
+      client.PushScan(SimulatedScans("robot", 1, 5)[0]);
   restart.join();
   ASSERT_TRUE(pushed.ok()) << pushed.status();
   EXPECT_TRUE(pushed->inserted());

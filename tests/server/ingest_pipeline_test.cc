@@ -3,6 +3,8 @@
 // scans; recovery from the store rebuilds the same map.
 #include "ingest_pipeline.h"
 
+#include <gtest/gtest.h>
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -10,11 +12,8 @@
 #include <future>
 #include <thread>
 
-#include <gtest/gtest.h>
-#include <sqlite3.h>
-
 #include "conversions.h"
-#include "gpmap/simulator.h"
+#include "gpmap/sim/simulator.h"
 #include "temporary_directory.h"
 
 namespace gpmap::server {
@@ -24,7 +23,8 @@ std::vector<v1::LaserScan> WireScans(const std::string& source, int poses, std::
   SimulatedLaser laser;
   laser.beams = 60;
   std::vector<v1::LaserScan> out;
-  for (LaserScan scan : SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed)) {
+  for (LaserScan scan :
+       SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed)) {
     scan.source_id = source;
     scan.seq = out.size();
     out.emplace_back();
@@ -54,12 +54,14 @@ TEST_F(IngestPipelineTest, AcknowledgesOnlyCommittedScansFromConcurrentRobots) {
       const std::uint64_t seq = scan.seq();
       ScanStore* store = store_.get();
       for (;;) {
-        const absl::Status status = pipeline.Submit(scan, [&, seq, source, store](const absl::Status& s, bool inserted) {
-          // At acknowledgement time the scan is in the store.
-          auto durable = store->DurableSeq(source);
-          if (!s.ok() || !inserted || !durable.ok() || !durable->has_value() || **durable < seq) ++failures;
-          ++acked;
-        });
+        const absl::Status status =
+            pipeline.Submit(scan, [&, seq, source, store](const absl::Status& s, bool inserted) {
+              // At acknowledgement time the scan is in the store.
+              auto durable = store->DurableSeq(source);
+              if (!s.ok() || !inserted || !durable.ok() || !durable->has_value() || **durable < seq)
+                ++failures;
+              ++acked;
+            });
         if (status.ok()) break;
         ASSERT_EQ(status.code(), absl::StatusCode::kResourceExhausted) << status;
         std::this_thread::yield();
@@ -84,11 +86,14 @@ TEST_F(IngestPipelineTest, ResentScansAreAcknowledgedButNotInsertedTwice) {
   std::mutex mutex;
   for (int round = 0; round < 2; ++round) {
     for (const auto& scan : scans) {
-      ASSERT_TRUE(pipeline.Submit(scan, [&](const absl::Status& s, bool inserted) {
-        EXPECT_TRUE(s.ok());
-        std::lock_guard lock(mutex);
-        inserted_flags.push_back(inserted);
-      }).ok());
+      ASSERT_TRUE(pipeline
+                      .Submit(scan,
+                              [&](const absl::Status& s, bool inserted) {
+                                EXPECT_TRUE(s.ok());
+                                std::lock_guard lock(mutex);
+                                inserted_flags.push_back(inserted);
+                              })
+                      .ok());
     }
   }
   pipeline.Drain();
@@ -102,7 +107,8 @@ TEST_F(IngestPipelineTest, AFullQueueRefusesAndDrainingFinishesTheQueue) {
   IngestPipeline pipeline(store_.get(), map_.get(), {.queue_capacity = 3, .start_paused = true});
   const auto scans = WireScans("robot", 5, 2);
   std::atomic<int> acked{0};
-  for (int i = 0; i < 3; ++i) ASSERT_TRUE(pipeline.Submit(scans[i], [&](auto&, bool) { ++acked; }).ok());
+  for (int i = 0; i < 3; ++i)
+    ASSERT_TRUE(pipeline.Submit(scans[i], [&](auto&, bool) { ++acked; }).ok());
   const absl::Status full = pipeline.Submit(scans[3], [&](auto&, bool) { ++acked; });
   EXPECT_EQ(full.code(), absl::StatusCode::kResourceExhausted);
   EXPECT_EQ(pipeline.depth(), 3);
@@ -149,17 +155,20 @@ TEST_F(IngestPipelineTest, RecoveryQuarantinesStoredScansTheMapCannotTakeAndGoes
   v1::LaserScan empty = scans[4];
   empty.clear_ranges();
   std::vector<bool> inserted;
-  ASSERT_TRUE(store_->Append({&scans[0], &scans[1], &far, &scans[3], &empty, &scans[5]}, &inserted).ok());
+  ASSERT_TRUE(
+      store_->Append({&scans[0], &scans[1], &far, &scans[3], &empty, &scans[5]}, &inserted).ok());
   {
     sqlite3* db = nullptr;
     ASSERT_EQ(sqlite3_open(directory_.File("scans.sqlite").c_str(), &db), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(db, "UPDATE scans SET scan = x'ffffffff0a' WHERE row = 4;", nullptr, nullptr, nullptr),
+    ASSERT_EQ(sqlite3_exec(db, "UPDATE scans SET scan = x'ffffffff0a' WHERE row = 4;", nullptr,
+                           nullptr, nullptr),
               SQLITE_OK);
     sqlite3_close(db);
   }
   std::int64_t quarantined = -1;
   int replayed = 0;
-  auto last = IngestPipeline::Recover(*store_, *map_, 0, [&](std::int64_t) { ++replayed; }, &quarantined);
+  auto last = IngestPipeline::Recover(
+      *store_, *map_, 0, [&](std::int64_t) { ++replayed; }, &quarantined);
   ASSERT_TRUE(last.ok()) << last.status();
   EXPECT_EQ(*last, 6);
   EXPECT_EQ(replayed, 6);

@@ -4,15 +4,14 @@
 // the map, re-sends not doubled.
 #include "map_service.h"
 
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
 
-#include <grpcpp/grpcpp.h>
-#include <gtest/gtest.h>
-
 #include "conversions.h"
-#include "gpmap/simulator.h"
+#include "gpmap/sim/simulator.h"
 #include "temporary_directory.h"
 
 namespace gpmap::server {
@@ -52,8 +51,8 @@ class MapServiceTest : public ::testing::Test {
     server_ = builder.BuildAndStart();
     ASSERT_NE(server_, nullptr);
     ASSERT_GT(port, 0);
-    stub_ = v1::MapService::NewStub(
-        grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+    stub_ = v1::MapService::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
+                                                        grpc::InsecureChannelCredentials()));
   }
   void TearDown() override {
     server_->Shutdown();
@@ -221,7 +220,8 @@ TEST_F(MapServiceTest, BadInputIsRefusedByCodeAndLeavesTheMapUnchanged) {
   // Beam classes on a map without classes; class probabilities from it.
   v1::PushScanRequest labelled = good;
   labelled.mutable_scan()->set_seq(7);
-  for (int i = 0; i < labelled.scan().ranges_size(); ++i) labelled.mutable_scan()->add_beam_classes(1);
+  for (int i = 0; i < labelled.scan().ranges_size(); ++i)
+    labelled.mutable_scan()->add_beam_classes(1);
   expect_code(labelled, grpc::StatusCode::INVALID_ARGUMENT);
   v1::QueryPointsRequest with_classes;
   with_classes.add_points()->set_x(1.0);
@@ -332,7 +332,9 @@ TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) 
   EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::StartTraining, bad, &started).error_code(),
             grpc::StatusCode::INVALID_ARGUMENT);
   // On an empty map the run starts and fails with a reason.
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::StartTraining, v1::StartTrainingRequest{}, &started).ok());
+  ASSERT_TRUE(
+      Call(stub_.get(), &v1::MapService::Stub::StartTraining, v1::StartTrainingRequest{}, &started)
+          .ok());
   v1::GetTrainingRequest wait;
   wait.set_wait_seconds(60);
   ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetTraining, wait, &status).ok());
@@ -353,7 +355,8 @@ TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) 
   EXPECT_NE(status.after().alpha(), status.before().alpha());
   EXPECT_EQ(map_->hyperparameters().calibration.alpha, status.after().alpha());
   v1::Stats stats;
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats).ok());
+  ASSERT_TRUE(
+      Call(stub_.get(), &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats).ok());
   EXPECT_EQ(stats.trainings(), 2u);
   EXPECT_EQ(stats.trainings_succeeded(), 1u);
   EXPECT_GE(stats.snapshots(), 1u);  // every hyperparameter change is snapshotted
@@ -367,7 +370,8 @@ TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) 
   EXPECT_EQ((*reopened)->map().hyperparameters().calibration.alpha, status.after().alpha());
   auto again = (*reopened)->map().Query(ProbePoints());
   ASSERT_TRUE(again.ok());
-  for (int i = 0; i < 60; ++i) EXPECT_NEAR(again->probability[i], answer->probability[i], 1e-9) << i;
+  for (int i = 0; i < 60; ++i)
+    EXPECT_NEAR(again->probability[i], answer->probability[i], 1e-9) << i;
 }
 
 // A snapshot, more scans, then a crash that loses the final snapshot: the reopened instance
@@ -376,7 +380,8 @@ TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
   const std::vector<LaserScan> scans = Scans(40);
   PushAll(stub_.get(), std::vector<LaserScan>(scans.begin(), scans.begin() + 25));
   v1::SnapshotResponse snapshot;
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::Snapshot, v1::SnapshotRequest{}, &snapshot).ok());
+  ASSERT_TRUE(
+      Call(stub_.get(), &v1::MapService::Stub::Snapshot, v1::SnapshotRequest{}, &snapshot).ok());
   EXPECT_TRUE(std::filesystem::exists(snapshot.path()));
   EXPECT_EQ(std::filesystem::file_size(snapshot.path()), snapshot.bytes());
   EXPECT_EQ(std::filesystem::path(snapshot.path()).filename(), SnapshotFileName(25));
@@ -416,8 +421,9 @@ TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {
   pipeline_->WaitIdle();
   ASSERT_TRUE(instance_->Snapshot().ok());
   v1::ResetResponse reset;
-  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::Reset, v1::ResetRequest{}, &reset).error_code(),
-            grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(
+      Call(stub_.get(), &v1::MapService::Stub::Reset, v1::ResetRequest{}, &reset).error_code(),
+      grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_EQ(map_->Statistics().scans, 10);
   v1::ResetRequest confirmed;
   confirmed.set_confirm(true);
@@ -476,10 +482,12 @@ TEST_F(NonStationaryMapServiceTest, TrainingLearnsFieldsThatARestartRecovers) {
   ASSERT_TRUE(reopened.ok()) << reopened.status();
   const std::vector<TileLengthScales> recovered = (*reopened)->map().LengthScaleFields();
   ASSERT_EQ(recovered.size(), fields.size());
-  for (size_t f = 0; f < fields.size(); ++f) EXPECT_EQ(recovered[f].log_offsets, fields[f].log_offsets);
+  for (size_t f = 0; f < fields.size(); ++f)
+    EXPECT_EQ(recovered[f].log_offsets, fields[f].log_offsets);
   auto again = (*reopened)->map().Query(ProbePoints());
   ASSERT_TRUE(again.ok());
-  for (int i = 0; i < 60; ++i) EXPECT_NEAR(again->probability[i], answer->probability[i], 1e-9) << i;
+  for (int i = 0; i < 60; ++i)
+    EXPECT_NEAR(again->probability[i], answer->probability[i], 1e-9) << i;
 }
 
 TEST(MapServiceStartingTest, AnswersUnavailableUntilAttached) {
@@ -493,7 +501,8 @@ TEST(MapServiceStartingTest, AnswersUnavailableUntilAttached) {
   auto stub = v1::MapService::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
   v1::Stats stats;
-  const grpc::Status status = Call(stub.get(), &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats);
+  const grpc::Status status =
+      Call(stub.get(), &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE);
   EXPECT_NE(status.error_message().find("starting"), std::string::npos);
   server->Shutdown();

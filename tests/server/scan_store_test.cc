@@ -2,6 +2,7 @@
 // commit order, metadata, and no acknowledged scan lost when the writer is killed with SIGKILL.
 #include "scan_store.h"
 
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -9,8 +10,6 @@
 #include <filesystem>
 #include <limits>
 #include <set>
-
-#include <gtest/gtest.h>
 
 #include "temporary_directory.h"
 
@@ -72,11 +71,15 @@ TEST_F(ScanStoreTest, SeqIsUnsignedEndToEnd) {
   ASSERT_TRUE((*store)->Append({&high, &low}, &inserted).ok());
   EXPECT_EQ(*(*store)->DurableSeq("other"), std::optional<std::uint64_t>((1ull << 63) + 5));
   std::vector<std::uint64_t> replayed;
-  ASSERT_TRUE((*store)->ForEachAfter(0, [&](std::int64_t, const gpmap::v1::LaserScan& scan) {
-    replayed.push_back(scan.seq());
-    return absl::OkStatus();
-  }).ok());
-  EXPECT_EQ(replayed, (std::vector<std::uint64_t>{7, kTop, 1ull << 63, (1ull << 63) + 5, 1ull << 62}));
+  ASSERT_TRUE((*store)
+                  ->ForEachAfter(0,
+                                 [&](std::int64_t, const gpmap::v1::LaserScan& scan) {
+                                   replayed.push_back(scan.seq());
+                                   return absl::OkStatus();
+                                 })
+                  .ok());
+  EXPECT_EQ(replayed,
+            (std::vector<std::uint64_t>{7, kTop, 1ull << 63, (1ull << 63) + 5, 1ull << 62}));
 }
 
 TEST_F(ScanStoreTest, QuarantineKeepsOneEntryPerRowNewestFirst) {
@@ -84,8 +87,12 @@ TEST_F(ScanStoreTest, QuarantineKeepsOneEntryPerRowNewestFirst) {
   ASSERT_TRUE(store.ok());
   EXPECT_EQ((*store)->CountQuarantined(), 0);
   ASSERT_TRUE((*store)->Quarantine({4, "robot", 9, "pose.x out of the extent", 100.0}).ok());
-  ASSERT_TRUE((*store)->Quarantine({4, "robot", 9, "again", 101.0}).ok());  // the first reason stays
-  ASSERT_TRUE((*store)->Quarantine({7, "other", std::numeric_limits<std::uint64_t>::max(), "bad", 102.0}).ok());
+  ASSERT_TRUE(
+      (*store)->Quarantine({4, "robot", 9, "again", 101.0}).ok());  // the first reason stays
+  ASSERT_TRUE(
+      (*store)
+          ->Quarantine({7, "other", std::numeric_limits<std::uint64_t>::max(), "bad", 102.0})
+          .ok());
   EXPECT_EQ((*store)->CountQuarantined(), 2);
   auto listed = (*store)->ListQuarantined(10);
   ASSERT_TRUE(listed.ok());
@@ -124,8 +131,9 @@ TEST_F(ScanStoreTest, PersistsAndReplaysInCommitOrder) {
                                    EXPECT_GT(row, previous);
                                    previous = row;
                                    EXPECT_EQ(scan.ranges_size(), 181);
-                                   EXPECT_EQ(scan.SerializeAsString(),
-                                             Scan(scan.source_id(), scan.seq()).SerializeAsString());
+                                   EXPECT_EQ(
+                                       scan.SerializeAsString(),
+                                       Scan(scan.source_id(), scan.seq()).SerializeAsString());
                                    seqs.push_back(scan.seq());
                                    return absl::OkStatus();
                                  })

@@ -17,7 +17,7 @@
 
 #include "conversions.h"
 #include "daemon_process.h"
-#include "gpmap/simulator.h"
+#include "gpmap/sim/simulator.h"
 #include "gpmap_client.h"
 #include "ingest_pipeline.h"
 #include "scan_store.h"

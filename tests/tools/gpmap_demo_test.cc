@@ -1,13 +1,12 @@
 // gpmap-demo end to end: it writes real PNG pictures and its map agrees with the simulated
 // room's ground truth.
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
-
-#include <gtest/gtest.h>
 
 namespace {
 

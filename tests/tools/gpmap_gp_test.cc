@@ -1,5 +1,6 @@
 // gpmap-gp end to end: runs the real binary on CSV files and compares its output with the
 // library's own results; checks exit codes and messages for bad input.
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 
 #include <cmath>
@@ -11,13 +12,11 @@
 #include <string>
 #include <vector>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/gaussian_process.h"
-#include "gpmap/kernel_spec.h"
-#include "gpmap/observation_csv.h"
-#include "gpmap/probabilistic_least_squares.h"
-#include "gpmap/multiclass.h"
+#include "gpmap/gp/gaussian_process.h"
+#include "gpmap/gp/kernel_spec.h"
+#include "gpmap/gp/multiclass.h"
+#include "gpmap/gp/probabilistic_least_squares.h"
+#include "gpmap/io/observation_csv.h"
 #include "temporary_directory.h"
 #include "tools/run_tool.h"
 
@@ -26,7 +25,9 @@ namespace {
 
 using Result = testing::ToolRun;
 
-Result RunTool(const std::string& arguments) { return testing::RunTool(GPMAP_GP_BINARY, arguments); }
+Result RunTool(const std::string& arguments) {
+  return testing::RunTool(GPMAP_GP_BINARY, arguments);
+}
 
 class GpmapGpTest : public ::testing::Test {
  protected:
@@ -42,7 +43,8 @@ class GpmapGpTest : public ::testing::Test {
     }
     train << "segment,-1,-1,1,1,0.2\n\n";
     labels << "segment,-3,0,-2.5,0,-1\n";
-    for (int i = 0; i < 12; ++i) test << "point," << coordinate(random) << "," << coordinate(random) << "\n";
+    for (int i = 0; i < 12; ++i)
+      test << "point," << coordinate(random) << "," << coordinate(random) << "\n";
     test << "segment,0,0,1,0\n";
   }
   std::string Path(const std::string& name) const { return directory_.File(name); }
@@ -64,8 +66,9 @@ class GpmapGpTest : public ::testing::Test {
 
 TEST_F(GpmapGpTest, RegressMatchesTheLibrary) {
   const std::string kernel = "matern3(ell=1.2,sf2=0.8)+se(ell=[0.5,2],sf2=0.1)";
-  const Result result = RunTool("regress --kernel '" + kernel + "' --noise 0.02 --train " +
-                            Path("train.csv") + " --test " + Path("test.csv") + " --out " + Path("out.csv"));
+  const Result result =
+      RunTool("regress --kernel '" + kernel + "' --noise 0.02 --train " + Path("train.csv") +
+              " --test " + Path("test.csv") + " --out " + Path("out.csv"));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   auto train = ReadObservationsCsvFile(Path("train.csv"), true);
   auto test = ReadObservationsCsvFile(Path("test.csv"), false, 2);
@@ -91,10 +94,12 @@ TEST_F(GpmapGpTest, RegressMatchesTheLibrary) {
 }
 
 TEST_F(GpmapGpTest, OptimizingRaisesTheMarginalLikelihood) {
-  const std::string common = "--kernel 'se(ell=3,sf2=0.1)' --noise 0.5 --train " + Path("train.csv") +
-                             " --test " + Path("test.csv") + " --out " + Path("out.csv");
+  const std::string common = "--kernel 'se(ell=3,sf2=0.1)' --noise 0.5 --train " +
+                             Path("train.csv") + " --test " + Path("test.csv") + " --out " +
+                             Path("out.csv");
   const Result fixed = RunTool("regress " + common);
-  const Result learned = RunTool("regress " + common + " --optimize lml --optimizer sa --max-evaluations 400");
+  const Result learned =
+      RunTool("regress " + common + " --optimize lml --optimizer sa --max-evaluations 400");
   ASSERT_EQ(fixed.exit_code, 0) << fixed.output;
   ASSERT_EQ(learned.exit_code, 0) << learned.output;
   auto lml = [](const std::string& json) {
@@ -106,8 +111,9 @@ TEST_F(GpmapGpTest, OptimizingRaisesTheMarginalLikelihood) {
 }
 
 TEST_F(GpmapGpTest, ClassifyWritesProbitProbabilities) {
-  const Result result = RunTool("classify --kernel 'matern3(ell=1)' --noise 0.2 --alpha 3 --beta 0.5 --train " +
-                            Path("labels.csv") + " --test " + Path("test.csv") + " --out " + Path("p.csv"));
+  const Result result =
+      RunTool("classify --kernel 'matern3(ell=1)' --noise 0.2 --alpha 3 --beta 0.5 --train " +
+              Path("labels.csv") + " --test " + Path("test.csv") + " --out " + Path("p.csv"));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   auto train = ReadObservationsCsvFile(Path("labels.csv"), true);
   auto test = ReadObservationsCsvFile(Path("test.csv"), false, 2);
@@ -122,8 +128,9 @@ TEST_F(GpmapGpTest, ClassifyWritesProbitProbabilities) {
     ASSERT_EQ(rows[i].size(), 3u);
     EXPECT_NEAR(rows[i][2], p[i], 1e-9);
   }
-  const Result laplace = RunTool("classify --method laplace --likelihood logistic --kernel 'se(ell=1,sf2=4)' --train " +
-                             Path("labels.csv") + " --test " + Path("test.csv") + " --out " + Path("l.csv"));
+  const Result laplace = RunTool(
+      "classify --method laplace --likelihood logistic --kernel 'se(ell=1,sf2=4)' --train " +
+      Path("labels.csv") + " --test " + Path("test.csv") + " --out " + Path("l.csv"));
   ASSERT_EQ(laplace.exit_code, 0) << laplace.output;
   for (const auto& row : ReadRows("l.csv")) {
     EXPECT_GE(row[2], 0.0);
@@ -134,7 +141,9 @@ TEST_F(GpmapGpTest, ClassifyWritesProbitProbabilities) {
 // Three classes (a disc, a corner, the rest) in the tool's CSV with an integer class column:
 // the rows are "label,p_0,p_1,p_2" and equal the library's prediction; held-out accuracy.
 TEST_F(GpmapGpTest, MulticlassWritesLabelsAndClassProbabilities) {
-  auto truth = [](double x, double y) { return std::hypot(x + 1, y + 1) < 1.2 ? 1 : (x > 1 && y > 1 ? 2 : 0); };
+  auto truth = [](double x, double y) {
+    return std::hypot(x + 1, y + 1) < 1.2 ? 1 : (x > 1 && y > 1 ? 2 : 0);
+  };
   std::mt19937 random(4);
   std::uniform_real_distribution<double> coordinate(-3, 3);
   std::vector<int> test_labels;
@@ -150,8 +159,9 @@ TEST_F(GpmapGpTest, MulticlassWritesLabelsAndClassProbabilities) {
       test_labels.push_back(truth(x, y));
     }
   }
-  const Result result = RunTool("multiclass --kernel 'se(ell=0.7,sf2=1)' --optimize lml --train " + Path("classes.csv") +
-                                " --test " + Path("class_test.csv") + " --out " + Path("classes_out.csv"));
+  const Result result = RunTool("multiclass --kernel 'se(ell=0.7,sf2=1)' --optimize lml --train " +
+                                Path("classes.csv") + " --test " + Path("class_test.csv") +
+                                " --out " + Path("classes_out.csv"));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_NE(result.output.find("\"classes\":3"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("\"class2.ell\""), std::string::npos) << result.output;
@@ -161,14 +171,15 @@ TEST_F(GpmapGpTest, MulticlassWritesLabelsAndClassProbabilities) {
   for (size_t i = 0; i < rows.size(); ++i) {
     ASSERT_EQ(rows[i].size(), 4u);
     EXPECT_NEAR(rows[i][1] + rows[i][2] + rows[i][3], 1.0, 1e-9);
-    const int best = static_cast<int>(std::max_element(rows[i].begin() + 1, rows[i].end()) - rows[i].begin() - 1);
+    const int best = static_cast<int>(std::max_element(rows[i].begin() + 1, rows[i].end()) -
+                                      rows[i].begin() - 1);
     EXPECT_EQ(static_cast<int>(rows[i][0]), best);
     right += best == test_labels[i] ? 1 : 0;
   }
   EXPECT_GT(right, 0.9 * rows.size());  // measured: 0.95
   // Without optimisation the rows equal the library's prediction at the given kernel.
-  ASSERT_EQ(RunTool("multiclass --kernel 'se(ell=0.7,sf2=1)' --train " + Path("classes.csv") + " --test " +
-                    Path("class_test.csv") + " --out " + Path("fixed.csv"))
+  ASSERT_EQ(RunTool("multiclass --kernel 'se(ell=0.7,sf2=1)' --train " + Path("classes.csv") +
+                    " --test " + Path("class_test.csv") + " --out " + Path("fixed.csv"))
                 .exit_code,
             0);
   auto train = ReadObservationsCsvFile(Path("classes.csv"), true);
@@ -195,16 +206,16 @@ TEST_F(GpmapGpTest, MulticlassWritesLabelsAndClassProbabilities) {
     std::ofstream one(Path("one.csv"));
     one << "point,0,0,0\npoint,1,1,0\n";
   }
-  const Result fraction = RunTool("multiclass --train " + Path("fraction.csv") + " --test " + Path("class_test.csv") +
-                                  " --out " + Path("x.csv"));
+  const Result fraction = RunTool("multiclass --train " + Path("fraction.csv") + " --test " +
+                                  Path("class_test.csv") + " --out " + Path("x.csv"));
   EXPECT_EQ(fraction.exit_code, 2);
   EXPECT_NE(fraction.output.find("integer classes"), std::string::npos) << fraction.output;
-  const Result single = RunTool("multiclass --train " + Path("one.csv") + " --test " + Path("class_test.csv") +
-                                " --out " + Path("x.csv"));
+  const Result single = RunTool("multiclass --train " + Path("one.csv") + " --test " +
+                                Path("class_test.csv") + " --out " + Path("x.csv"));
   EXPECT_EQ(single.exit_code, 2);
   EXPECT_NE(single.output.find("at least two classes"), std::string::npos) << single.output;
-  const Result segments = RunTool("multiclass --train " + Path("classes.csv") + " --test " + Path("test.csv") +
-                                  " --out " + Path("x.csv"));
+  const Result segments = RunTool("multiclass --train " + Path("classes.csv") + " --test " +
+                                  Path("test.csv") + " --out " + Path("x.csv"));
   EXPECT_EQ(segments.exit_code, 2);
   EXPECT_NE(segments.output.find("point rows only"), std::string::npos) << segments.output;
 }
@@ -214,28 +225,31 @@ TEST_F(GpmapGpTest, BadInputGetsAClearMessageAndExitCodeTwo) {
     std::ofstream bad(Path("bad.csv"));
     bad << "point,1,2,0.5\npoint,1,x,0.5\n";
   }
-  Result result = RunTool("regress --train " + Path("bad.csv") + " --test " + Path("test.csv") + " --out " + Path("o.csv"));
+  Result result = RunTool("regress --train " + Path("bad.csv") + " --test " + Path("test.csv") +
+                          " --out " + Path("o.csv"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("bad.csv:2:"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("'x'"), std::string::npos) << result.output;
 
   result = RunTool("regress --kernel 'matern4(ell=1)' --train " + Path("train.csv") + " --test " +
-               Path("test.csv") + " --out " + Path("o.csv"));
+                   Path("test.csv") + " --out " + Path("o.csv"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("unknown kernel 'matern4'"), std::string::npos) << result.output;
 
-  result = RunTool("classify --train " + Path("train.csv") + " --test " + Path("test.csv") + " --out " + Path("o.csv"));
+  result = RunTool("classify --train " + Path("train.csv") + " --test " + Path("test.csv") +
+                   " --out " + Path("o.csv"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("-1 or +1"), std::string::npos) << result.output;
 
-  result = RunTool("regress --train " + Path("missing.csv") + " --test " + Path("test.csv") + " --out " + Path("o.csv"));
+  result = RunTool("regress --train " + Path("missing.csv") + " --test " + Path("test.csv") +
+                   " --out " + Path("o.csv"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("cannot open"), std::string::npos) << result.output;
 
   result = RunTool("regress --train " + Path("train.csv"));
   EXPECT_EQ(result.exit_code, 2);
-  result = RunTool("regress --optimizer newton --optimize lml --train " + Path("train.csv") + " --test " +
-               Path("test.csv") + " --out " + Path("o.csv"));
+  result = RunTool("regress --optimizer newton --optimize lml --train " + Path("train.csv") +
+                   " --test " + Path("test.csv") + " --out " + Path("o.csv"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("unknown optimizer"), std::string::npos);
   EXPECT_EQ(RunTool("--help").exit_code, 0);

@@ -1,6 +1,7 @@
 // gpmap-replay end to end on a simulated CARMEN log: its JSON summary, its query output equal
 // to the engine run in-process on the same log, its pictures and map_server files, its
 // snapshot, and its exit codes.
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -10,11 +11,9 @@
 #include <sstream>
 #include <string>
 
-#include <gtest/gtest.h>
-
-#include "gpmap/carmen_log.h"
-#include "gpmap/occupancy_map.h"
-#include "gpmap/simulator.h"
+#include "gpmap/io/carmen_log.h"
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/sim/simulator.h"
 #include "tools/run_tool.h"
 
 namespace {
@@ -57,11 +56,10 @@ class GpmapReplayTest : public ::testing::Test {
 };
 
 TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
-  const ToolRun run = Execute("--log " + log_ + " --train --query-points " + points_ + " --out " +
-                          Path("out.txt") + " --grid-png " + Path("map.png") +
-                          " --variance-png " + Path("variance.png") + " --grid-pgm " +
-                          Path("map.pgm") + " --resolution 0.1 --save-snapshot " +
-                          Path("map.gpmap"));
+  const ToolRun run = Execute(
+      "--log " + log_ + " --train --query-points " + points_ + " --out " + Path("out.txt") +
+      " --grid-png " + Path("map.png") + " --variance-png " + Path("variance.png") +
+      " --grid-pgm " + Path("map.pgm") + " --resolution 0.1 --save-snapshot " + Path("map.gpmap"));
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_EQ(Field(run.output, "scans"), 40);
   EXPECT_EQ(Field(run.output, "query_points"), 51);

@@ -1,0 +1,51 @@
+// Bayesian committee machines: fusing the predictions of M GPs trained on disjoint data
+// (thesis section 4.4, eq 4.11, algorithm 3).
+//
+//   full BCM    cov = (-(M-1) K**^-1 + sum_i cov_i^-1)^-1,
+//               mean = cov (sum_i cov_i^-1 mean_i - (M-1) K**^-1 m**)        (joint over queries)
+//   slim BCM    the same per query point with variances only (section 4.4.2)
+//   robust BCM  Deisenroth & Ng 2015: expert i weighted by
+//               beta_i = 1/2 (log prior_var - log var_i), and the prior term by (1 - sum beta_i)
+//
+// The prior terms use the true prior (co)variance K** of the queries, whatever the kernel's
+// signal variance, and the prior mean m** (zero by default), so experts that know nothing fuse
+// back to the prior exactly. Pure functions; thread-safe.
+#ifndef GPMAP_GP_COMMITTEE_H_
+#define GPMAP_GP_COMMITTEE_H_
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "gpmap/gp/gaussian_process.h"
+
+namespace gpmap {
+
+enum class CommitteeKind { kSlim, kRobust };
+
+// One query point: fuses `count` experts' means and variances (arrays of `count`) against the
+// prior (prior_variance > 0, prior_mean). With count = 0 the result is the prior.
+struct FusedEstimate {
+  double mean = 0.0;
+  double variance = 0.0;
+};
+FusedEstimate FusePoint(const double* means, const double* variances, int count,
+                        double prior_variance, CommitteeKind kind, double prior_mean = 0.0);
+
+// Per-point fusion. Every expert's mean/variance has one entry per query; `prior_variance`
+// likewise (and `prior_mean`, if not empty).
+Prediction FuseDiagonal(const std::vector<Prediction>& experts,
+                        const Eigen::VectorXd& prior_variance, CommitteeKind kind,
+                        const Eigen::VectorXd& prior_mean = {});
+
+// Full BCM; every expert must carry its full covariance. Covariances that are numerically
+// singular (many close queries) are factorised with a diagonal jitter of at most 1e-6 times
+// their mean diagonal. Errors: kInvalidArgument on mismatched sizes, kFailedPrecondition if a
+// covariance cannot be factorised even so.
+absl::StatusOr<Prediction> FuseFull(const std::vector<Prediction>& experts,
+                                    const Eigen::MatrixXd& prior_covariance,
+                                    const Eigen::VectorXd& prior_mean = {});
+
+}  // namespace gpmap
+
+#endif  // GPMAP_GP_COMMITTEE_H_

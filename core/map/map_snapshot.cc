@@ -1,0 +1,476 @@
+// The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
+//
+//   "GPMAPSNP"            8 bytes
+//   version               u32 (kVersion = 4; versions 1 (without classes), 2 (without
+//                         length-scale fields) and 3 (without scan limits) are read too, with
+//                         the default limits; others are refused with kUnimplemented)
+//   payload size          u64
+//   payload               options, hyperparameters, counters, submaps (below)
+//   checksum              u32 CRC-32 (zlib) of the payload
+//
+// payload:
+//   options     the fields of OccupancyMapOptions in declaration order (strings as u32 length +
+//               bytes, enums and bools as u8, ints as i32)
+//   model       u32 count + f64 GP hyperparameters; f64 alpha, f64 beta
+//   fields      (version 3) u32 count, then per level-0 tile in key order: i32 x, i32 y, u32 m,
+//               m x f64 log-length offsets (local_length_scales.h)
+//   counters    7 x i64: scans, gated, beams used, invalid, no return, candidates, refused full
+//   submaps     u32 count, then per quadtree cell in key order: i32 level, i32 x, i32 y, u8 split
+//               (1: replaced by its children, holds no observations), observations
+//   reservoir   i64 scans seen, u64 generator state, u32 count, then count observation lists
+//   classes     (version 2) when options.classes.num_classes > 0: ClassLayer::Serialize()
+//
+// options (version 2) end with the class layer's: i32 num_classes, string kernel, f64
+// min_spacing, f64 margin, i32 max_points_per_tile; (version 3) then non_stationary's: u8
+// enabled, i32 support_per_side, f64 prior_variance, f64 correlation_length, f64
+// process_noise, f64 max_log_offset, i32 min_observations, i32 max_observations, i32
+// max_evaluations; (version 4) then the scan limits: f64 sensor.max_range, f64 max_extent, i32
+// max_beams_per_scan, i32 max_candidates_per_scan.
+//
+// observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
+// variance (-1 = the model's).
+//
+// Factors are not stored: loading refits every submap (O(n^3) each, in parallel).
+#include <fcntl.h>
+#include <tbb/parallel_for.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <bit>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "gpmap/io/durable_file.h"
+#include "gpmap/map/occupancy_map.h"
+#include "occupancy_map_internal.h"
+
+namespace gpmap {
+namespace {
+
+static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
+
+constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
+constexpr std::uint32_t kVersion = 4;
+
+class Writer {
+ public:
+  template <class T>
+  void Put(T value) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    const char* bytes = reinterpret_cast<const char*>(&value);
+    out_.append(bytes, sizeof(T));
+  }
+  void PutString(const std::string& s) {
+    Put<std::uint32_t>(static_cast<std::uint32_t>(s.size()));
+    out_.append(s);
+  }
+  std::string& bytes() { return out_; }
+
+ private:
+  std::string out_;
+};
+
+class Reader {
+ public:
+  explicit Reader(std::string_view in) : in_(in) {}
+  template <class T>
+  bool Get(T* value) {
+    if (in_.size() - position_ < sizeof(T)) return false;
+    std::memcpy(value, in_.data() + position_, sizeof(T));
+    position_ += sizeof(T);
+    return true;
+  }
+  bool GetString(std::string* s) {
+    std::uint32_t size;
+    if (!Get(&size) || in_.size() - position_ < size) return false;
+    s->assign(in_.data() + position_, size);
+    position_ += size;
+    return true;
+  }
+  bool done() const { return position_ == in_.size(); }
+  std::string_view rest() const { return in_.substr(position_); }
+  size_t remaining() const { return in_.size() - position_; }
+  void Skip(size_t bytes) { position_ += bytes; }
+
+ private:
+  std::string_view in_;
+  size_t position_ = 0;
+};
+
+void PutOptions(const OccupancyMapOptions& o, Writer* w) {
+  w->Put(o.sensor.free_end_margin);
+  w->Put(o.sensor.usable_range);
+  w->Put<std::int32_t>(o.sensor.beam_stride);
+  w->Put(o.sensor.min_travel);
+  w->PutString(o.kernel);
+  w->Put(o.noise_variance);
+  w->Put(o.calibration.alpha);
+  w->Put(o.calibration.beta);
+  w->Put(o.tile_size);
+  w->Put<std::int32_t>(o.max_split_depth);
+  w->Put(o.committee_margin);
+  w->Put<std::uint8_t>(static_cast<std::uint8_t>(o.free_space));
+  w->Put(o.free_point_spacing);
+  w->Put(o.max_segment_length);
+  w->Put(o.submap.kl_threshold);
+  w->Put<std::int32_t>(o.submap.max_observations);
+  w->Put<std::uint8_t>(static_cast<std::uint8_t>(o.fusion));
+  w->Put<std::int32_t>(o.max_full_fusion_points);
+  w->Put(o.occupied_threshold);
+  w->Put(o.free_threshold);
+  w->Put(o.quadrature.nodes_per_length_scale);
+  w->Put<std::int32_t>(o.quadrature.min_order);
+  w->Put<std::int32_t>(o.quadrature.max_order);
+  w->Put<std::uint8_t>(o.quadrature.use_closed_forms ? 1 : 0);
+  w->Put<std::int32_t>(o.training_reservoir_scans);
+  w->Put<std::int32_t>(o.classes.num_classes);
+  w->PutString(o.classes.kernel);
+  w->Put(o.classes.min_spacing);
+  w->Put(o.classes.margin);
+  w->Put<std::int32_t>(o.classes.max_points_per_tile);
+  const NonStationaryMapOptions& n = o.non_stationary;
+  w->Put<std::uint8_t>(n.enabled ? 1 : 0);
+  w->Put<std::int32_t>(n.support_per_side);
+  w->Put(n.prior_variance);
+  w->Put(n.correlation_length);
+  w->Put(n.process_noise);
+  w->Put(n.max_log_offset);
+  w->Put<std::int32_t>(n.min_observations);
+  w->Put<std::int32_t>(n.max_observations);
+  w->Put<std::int32_t>(n.max_evaluations);
+  w->Put(o.sensor.max_range);
+  w->Put(o.max_extent);
+  w->Put<std::int32_t>(o.max_beams_per_scan);
+  w->Put<std::int32_t>(o.max_candidates_per_scan);
+}
+
+void PutObservations(const Observations& o, Writer* w) {
+  w->Put<std::uint32_t>(static_cast<std::uint32_t>(o.size()));
+  for (int i = 0; i < o.size(); ++i) {
+    w->Put<std::uint8_t>(o.is_segment(i) ? 1 : 0);
+    w->Put(o.start(i)[0]);
+    w->Put(o.start(i)[1]);
+    w->Put(o.end(i)[0]);
+    w->Put(o.end(i)[1]);
+    w->Put(o.target(i));
+    w->Put(o.noise_variance(i));
+  }
+}
+
+// `reach`: no coordinate of a stored observation lies farther from the origin on either axis
+// (the map's extent plus the sensor's range); with `candidates`, no segment is shorter than
+// MakeCandidates() lets a submap's be.
+bool GetObservations(Reader* r, Observations* o, double reach, bool candidates) {
+  std::uint32_t n;
+  if (!r->Get(&n)) return false;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    std::uint8_t segment;
+    double s[2], e[2], target, noise;
+    if (!r->Get(&segment) || !r->Get(&s[0]) || !r->Get(&s[1]) || !r->Get(&e[0]) || !r->Get(&e[1]) ||
+        !r->Get(&target) || !r->Get(&noise)) {
+      return false;
+    }
+    // What no map could hold: a corrupt file that happens to pass the checksum.
+    if (!std::isfinite(s[0]) || !std::isfinite(s[1]) || !std::isfinite(e[0]) ||
+        !std::isfinite(e[1]) || !std::isfinite(target) ||
+        !(noise == -1.0 || (noise > 0.0 && std::isfinite(noise)))) {
+      return false;
+    }
+    if (std::max({std::abs(s[0]), std::abs(s[1]), std::abs(e[0]), std::abs(e[1])}) > reach)
+      return false;
+    if (candidates && segment && std::hypot(e[0] - s[0], e[1] - s[1]) <= 1e-10) return false;
+    if (segment)
+      o->AddSegment(s, e, target, noise);
+    else
+      o->AddPoint(s, target, noise);
+  }
+  return true;
+}
+
+bool GetOptions(Reader* r, std::uint32_t version, OccupancyMapOptions* o) {
+  std::int32_t stride, max_observations, max_full, min_order, max_order, depth;
+  std::uint8_t free_space, fusion, closed;
+  const bool ok =
+      r->Get(&o->sensor.free_end_margin) && r->Get(&o->sensor.usable_range) && r->Get(&stride) &&
+      r->Get(&o->sensor.min_travel) && r->GetString(&o->kernel) && r->Get(&o->noise_variance) &&
+      r->Get(&o->calibration.alpha) && r->Get(&o->calibration.beta) && r->Get(&o->tile_size) &&
+      r->Get(&depth) && r->Get(&o->committee_margin) && r->Get(&free_space) &&
+      r->Get(&o->free_point_spacing) && r->Get(&o->max_segment_length) &&
+      r->Get(&o->submap.kl_threshold) && r->Get(&max_observations) && r->Get(&fusion) &&
+      r->Get(&max_full) && r->Get(&o->occupied_threshold) && r->Get(&o->free_threshold) &&
+      r->Get(&o->quadrature.nodes_per_length_scale) && r->Get(&min_order) && r->Get(&max_order) &&
+      r->Get(&closed) && r->Get(&o->training_reservoir_scans);
+  if (!ok || free_space > 1 || fusion > 2) return false;
+  o->sensor.beam_stride = stride;
+  o->max_split_depth = depth;
+  o->free_space = static_cast<FreeSpaceModel>(free_space);
+  o->submap.max_observations = max_observations;
+  o->fusion = static_cast<FusionKind>(fusion);
+  o->max_full_fusion_points = max_full;
+  o->quadrature.min_order = min_order;
+  o->quadrature.max_order = max_order;
+  o->quadrature.use_closed_forms = closed != 0;
+  if (version >= 2) {
+    std::int32_t classes, max_points;
+    if (!r->Get(&classes) || !r->GetString(&o->classes.kernel) ||
+        !r->Get(&o->classes.min_spacing) || !r->Get(&o->classes.margin) || !r->Get(&max_points)) {
+      return false;
+    }
+    o->classes.num_classes = classes;
+    o->classes.max_points_per_tile = max_points;
+  }
+  if (version >= 3) {
+    NonStationaryMapOptions& n = o->non_stationary;
+    std::uint8_t enabled;
+    std::int32_t per_side, min_observations, max_observations, max_evaluations;
+    if (!r->Get(&enabled) || !r->Get(&per_side) || !r->Get(&n.prior_variance) ||
+        !r->Get(&n.correlation_length) || !r->Get(&n.process_noise) || !r->Get(&n.max_log_offset) ||
+        !r->Get(&min_observations) || !r->Get(&max_observations) || !r->Get(&max_evaluations)) {
+      return false;
+    }
+    n.enabled = enabled != 0;
+    n.support_per_side = per_side;
+    n.min_observations = min_observations;
+    n.max_observations = max_observations;
+    n.max_evaluations = max_evaluations;
+  }
+  if (version >= 4) {
+    std::int32_t max_beams, max_candidates;
+    if (!r->Get(&o->sensor.max_range) || !r->Get(&o->max_extent) || !r->Get(&max_beams) ||
+        !r->Get(&max_candidates)) {
+      return false;
+    }
+    o->max_beams_per_scan = max_beams;
+    o->max_candidates_per_scan = max_candidates;
+  }
+  return true;
+}
+
+std::uint32_t Checksum(std::string_view bytes) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  // zlib takes uInt lengths: feed large payloads in pieces.
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const size_t piece = std::min<size_t>(bytes.size() - done, 1u << 30);
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data() + done), static_cast<uInt>(piece));
+    done += piece;
+  }
+  return static_cast<std::uint32_t>(crc);
+}
+
+}  // namespace
+
+std::string OccupancyMap::SerializeSnapshot() const {
+  Writer payload;
+  PutOptions(options_, &payload);
+  const std::shared_ptr<const Model> model = CurrentModel();
+  const Eigen::VectorXd gp = model->prototype->GetHyperparameters();
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(gp.size()));
+  for (double v : gp) payload.Put(v);
+  payload.Put(model->calibration.alpha);
+  payload.Put(model->calibration.beta);
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(model->fields.size()));
+  for (const auto& [tile, field] : model->fields) {
+    payload.Put<std::int32_t>(tile.first);
+    payload.Put<std::int32_t>(tile.second);
+    payload.Put<std::uint32_t>(static_cast<std::uint32_t>(field.log_offsets.size()));
+    for (double v : field.log_offsets) payload.Put(v);
+  }
+  for (std::int64_t v : {scans_.load(), scans_gated_.load(), beams_used_.load(), invalid_.load(),
+                         no_return_.load(), candidates_.load(), refused_full_.load()}) {
+    payload.Put(v);
+  }
+  std::vector<std::shared_ptr<Tile>> tiles;  // leaves and split markers, in key order
+  {
+    std::shared_lock lock(index_mutex_);
+    for (const auto& [key, tile] : tiles_) tiles.push_back(tile);
+  }
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(tiles.size()));
+  for (const std::shared_ptr<Tile>& tile : tiles) {
+    std::shared_lock lock(tile->mutex);
+    const Observations& o = tile->submap.gp().observations();
+    payload.Put<std::int32_t>(tile->key.level);
+    payload.Put<std::int32_t>(tile->key.x);
+    payload.Put<std::int32_t>(tile->key.y);
+    payload.Put<std::uint8_t>(tile->split ? 1 : 0);
+    PutObservations(o, &payload);
+  }
+  {
+    std::lock_guard lock(reservoir_mutex_);
+    payload.Put<std::int64_t>(reservoir_seen_);
+    payload.Put<std::uint64_t>(reservoir_state_);
+    payload.Put<std::uint32_t>(static_cast<std::uint32_t>(reservoir_.size()));
+    for (const Observations& scan : reservoir_) PutObservations(scan, &payload);
+  }
+  if (class_layer_ != nullptr) class_layer_->Serialize(&payload.bytes());
+  Writer out;
+  out.bytes().append(kMagic, sizeof(kMagic));
+  out.Put(kVersion);
+  out.Put<std::uint64_t>(payload.bytes().size());
+  out.bytes().append(payload.bytes());
+  out.Put(Checksum(payload.bytes()));
+  return std::move(out.bytes());
+}
+
+absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
+    std::string_view bytes) {
+  if (bytes.size() < sizeof(kMagic) + 16 ||
+      std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
+    return absl::DataLossError("not a gpmap snapshot (bad magic or too short)");
+  }
+  Reader header(bytes.substr(sizeof(kMagic)));
+  std::uint32_t version;
+  std::uint64_t size;
+  header.Get(&version);
+  if (version < 1 || version > kVersion) {
+    return absl::UnimplementedError("snapshot version " + std::to_string(version) +
+                                    " is not supported (this build reads versions 1 to " +
+                                    std::to_string(kVersion) + ")");
+  }
+  header.Get(&size);
+  const size_t offset = sizeof(kMagic) + 12;
+  if (bytes.size() != offset + size + 4) {
+    return absl::DataLossError("snapshot is truncated or has trailing bytes");
+  }
+  const std::string_view payload = bytes.substr(offset, size);
+  std::uint32_t stored;
+  std::memcpy(&stored, bytes.data() + offset + size, 4);
+  if (stored != Checksum(payload)) return absl::DataLossError("snapshot checksum mismatch");
+
+  Reader r(payload);
+  OccupancyMapOptions options;
+  if (!GetOptions(&r, version, &options))
+    return absl::DataLossError("snapshot options are malformed");
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = Create(options);
+  if (!map.ok()) return map.status();
+  const double reach = options.max_extent + options.sensor.max_range;
+  std::uint32_t count;
+  if (!r.Get(&count) || count > 4096) return absl::DataLossError("snapshot model is malformed");
+  MapHyperparameters h;
+  h.gp.resize(count);
+  for (std::uint32_t i = 0; i < count; ++i) {
+    if (!r.Get(&h.gp[i])) return absl::DataLossError("snapshot model is truncated");
+  }
+  if (!r.Get(&h.calibration.alpha) || !r.Get(&h.calibration.beta)) {
+    return absl::DataLossError("snapshot model is truncated");
+  }
+  OccupancyMap& m = **map;
+  LengthScaleOffsets fields;
+  if (version >= 3) {
+    std::uint32_t field_count;
+    if (!r.Get(&field_count))
+      return absl::DataLossError("snapshot length-scale fields are truncated");
+    if (field_count > 0 && !options.non_stationary.enabled) {
+      return absl::DataLossError("snapshot has length-scale fields but its map is stationary");
+    }
+    // support_per_side is validated only when the option is enabled: 64 bits for its square.
+    const std::int64_t side = options.non_stationary.support_per_side;
+    const std::uint64_t per_tile = field_count > 0 ? static_cast<std::uint64_t>(side * side) : 0;
+    for (std::uint32_t f = 0; f < field_count; ++f) {
+      std::int32_t x, y;
+      std::uint32_t size;
+      if (!r.Get(&x) || !r.Get(&y) || !r.Get(&size))
+        return absl::DataLossError("snapshot length-scale field is truncated");
+      if (size != per_tile)
+        return absl::DataLossError("snapshot length-scale field has the wrong size");
+      Eigen::VectorXd offsets(size);
+      for (std::uint32_t k = 0; k < size; ++k) {
+        if (!r.Get(&offsets[k]))
+          return absl::DataLossError("snapshot length-scale field is truncated");
+      }
+      fields.emplace(std::pair<int, int>{x, y}, std::move(offsets));
+    }
+  }
+  if (absl::Status status = m.ApplyHyperparameters(h, &fields); !status.ok()) return status;
+  std::int64_t counters[7];
+  for (std::int64_t& c : counters) {
+    if (!r.Get(&c)) return absl::DataLossError("snapshot counters are truncated");
+  }
+  m.scans_ = counters[0];
+  m.scans_gated_ = counters[1];
+  m.beams_used_ = counters[2];
+  m.invalid_ = counters[3];
+  m.no_return_ = counters[4];
+  m.candidates_ = counters[5];
+  m.refused_full_ = counters[6];
+  std::uint32_t tiles;
+  if (!r.Get(&tiles)) return absl::DataLossError("snapshot submaps are truncated");
+  std::vector<std::pair<TileKey, Observations>> contents;
+  std::vector<bool> split;
+  contents.reserve(std::min<size_t>(tiles, r.remaining() / 17));  // each takes 17 bytes at least
+  for (std::uint32_t t = 0; t < tiles; ++t) {
+    std::int32_t level, x, y;
+    std::uint8_t is_split;
+    if (!r.Get(&level) || !r.Get(&x) || !r.Get(&y) || !r.Get(&is_split)) {
+      return absl::DataLossError("snapshot submap is truncated");
+    }
+    if (level < 0 || level > options.max_split_depth) {
+      return absl::DataLossError("snapshot submap has an impossible level");
+    }
+    split.push_back(is_split != 0);
+    Observations o(2);
+    if (!GetObservations(&r, &o, reach, true))
+      return absl::DataLossError("snapshot observations are truncated or not finite");
+    if (o.size() > options.submap.max_observations) {
+      return absl::DataLossError("snapshot submap holds more than max_observations");
+    }
+    contents.emplace_back(TileKey{level, x, y}, std::move(o));
+  }
+  std::uint32_t reservoir_count;
+  if (!r.Get(&m.reservoir_seen_) || !r.Get(&m.reservoir_state_) || !r.Get(&reservoir_count)) {
+    return absl::DataLossError("snapshot training reservoir is truncated");
+  }
+  if (reservoir_count > static_cast<std::uint32_t>(options.training_reservoir_scans)) {
+    return absl::DataLossError(
+        "snapshot training reservoir is larger than training_reservoir_scans");
+  }
+  for (std::uint32_t i = 0; i < reservoir_count; ++i) {
+    Observations scan(2);
+    if (!GetObservations(&r, &scan, reach, false)) {
+      return absl::DataLossError("snapshot training reservoir is truncated");
+    }
+    m.reservoir_.push_back(std::move(scan));
+  }
+  if (m.class_layer_ != nullptr) {
+    std::string_view rest = r.rest();
+    if (absl::Status status = m.class_layer_->Deserialize(&rest); !status.ok()) return status;
+    r.Skip(r.remaining() - rest.size());
+  }
+  if (!r.done()) return absl::DataLossError("snapshot has unread bytes");
+  std::vector<std::shared_ptr<Tile>> built(contents.size());
+  std::vector<absl::Status> statuses(contents.size());
+  const std::shared_ptr<const Model> model = m.CurrentModel();
+  tbb::parallel_for(0, static_cast<int>(contents.size()), [&](int t) {
+    Submap submap(model->PrototypeFor(contents[t].first), options.submap);
+    statuses[t] = submap.Load(contents[t].second);
+    built[t] = std::make_shared<Tile>(contents[t].first, std::move(submap));
+    built[t]->split = split[t];
+  });
+  for (const absl::Status& status : statuses) {
+    if (!status.ok()) return status;
+  }
+  std::unique_lock lock(m.index_mutex_);
+  for (std::shared_ptr<Tile>& tile : built) m.tiles_.emplace(tile->key, std::move(tile));
+  return map;
+}
+
+absl::Status OccupancyMap::SaveSnapshot(const std::string& path) const {
+  return WriteFileDurably(path, SerializeSnapshot());
+}
+
+absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::LoadSnapshot(const std::string& path) {
+  absl::StatusOr<std::string> bytes = ReadWholeFile(path);
+  if (!bytes.ok()) return bytes.status();
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = DeserializeSnapshot(*bytes);
+  if (!map.ok()) {
+    return absl::Status(map.status().code(), path + ": " + std::string(map.status().message()));
+  }
+  return map;
+}
+
+}  // namespace gpmap
