@@ -9,6 +9,27 @@
 
 namespace gpmap {
 
+absl::Status CheckLabelledInputs(const Eigen::MatrixXd& inputs, const std::vector<int>& labels,
+                                 int dimension, int num_classes) {
+  if (inputs.rows() != dimension) {
+    return absl::InvalidArgumentError("inputs have " + std::to_string(inputs.rows()) +
+                                      " rows; the kernel's dimension is " +
+                                      std::to_string(dimension));
+  }
+  if (inputs.cols() != static_cast<Eigen::Index>(labels.size())) {
+    return absl::InvalidArgumentError("one label per input column is needed");
+  }
+  if (labels.empty()) return absl::InvalidArgumentError("no data");
+  if (!inputs.allFinite()) return absl::InvalidArgumentError("inputs must be finite");
+  for (int label : labels) {
+    if (label < 0 || label >= num_classes) {
+      return absl::InvalidArgumentError("label " + std::to_string(label) + " outside [0, " +
+                                        std::to_string(num_classes) + ")");
+    }
+  }
+  return absl::OkStatus();
+}
+
 MulticlassGaussianProcess::MulticlassGaussianProcess(std::unique_ptr<Kernel> prototype,
                                                      int num_classes,
                                                      MulticlassCalibration calibration)
@@ -89,21 +110,9 @@ absl::Status MulticlassGaussianProcess::SetHyperparameters(const Eigen::VectorXd
 
 absl::Status MulticlassGaussianProcess::Fit(const Eigen::MatrixXd& inputs,
                                             const std::vector<int>& labels) {
-  if (inputs.rows() != dimension()) {
-    return absl::InvalidArgumentError("inputs have " + std::to_string(inputs.rows()) +
-                                      " rows; the kernel's dimension is " +
-                                      std::to_string(dimension()));
-  }
-  if (inputs.cols() != static_cast<Eigen::Index>(labels.size())) {
-    return absl::InvalidArgumentError("one label per input column is needed");
-  }
-  if (labels.empty()) return absl::InvalidArgumentError("no data");
-  if (!inputs.allFinite()) return absl::InvalidArgumentError("inputs must be finite");
-  for (int label : labels) {
-    if (label < 0 || label >= num_classes_) {
-      return absl::InvalidArgumentError("label " + std::to_string(label) + " outside [0, " +
-                                        std::to_string(num_classes_) + ")");
-    }
+  if (absl::Status status = CheckLabelledInputs(inputs, labels, dimension(), num_classes_);
+      !status.ok()) {
+    return status;
   }
   // Eq 2.68-2.69: grouped by class, stable inside a class.
   std::vector<int> order(labels.size());

@@ -49,21 +49,10 @@ std::vector<std::string> OneVersusRestClassifier::HyperparameterNames() const {
 
 absl::Status OneVersusRestClassifier::Fit(const Eigen::MatrixXd& inputs,
                                           const std::vector<int>& labels) {
-  if (inputs.rows() != prototype_->dimension()) {
-    return absl::InvalidArgumentError("inputs have " + std::to_string(inputs.rows()) +
-                                      " rows; the kernel's dimension is " +
-                                      std::to_string(prototype_->dimension()));
-  }
-  if (inputs.cols() != static_cast<Eigen::Index>(labels.size())) {
-    return absl::InvalidArgumentError("one label per input column is needed");
-  }
-  if (labels.empty()) return absl::InvalidArgumentError("no data");
-  if (!inputs.allFinite()) return absl::InvalidArgumentError("inputs must be finite");
-  for (int label : labels) {
-    if (label < 0 || label >= num_classes_) {
-      return absl::InvalidArgumentError("label " + std::to_string(label) + " outside [0, " +
-                                        std::to_string(num_classes_) + ")");
-    }
+  if (absl::Status status =
+          CheckLabelledInputs(inputs, labels, prototype_->dimension(), num_classes_);
+      !status.ok()) {
+    return status;
   }
   data_.clear();
   for (int c = 0; c < num_classes_; ++c) {

@@ -61,6 +61,12 @@ enum class MulticlassCalibration {
   kLeaveOneOut,  // softmax of s x the latent values, s by the leave-one-out log-likelihood
 };
 
+// The checks both multi-class classifiers make of their training data: `inputs` of `dimension`
+// rows, one label per column in [0, num_classes), finite, not empty. kInvalidArgument naming
+// what is wrong.
+absl::Status CheckLabelledInputs(const Eigen::MatrixXd& inputs, const std::vector<int>& labels,
+                                 int dimension, int num_classes);
+
 class MulticlassGaussianProcess {
  public:
   // Every class starts with `prototype`'s parameters. Errors: kInvalidArgument for fewer than
