@@ -52,14 +52,25 @@ target_link_libraries(gpmap_io PUBLIC gpmap::gp yaml-cpp PRIVATE PNG::PNG ZLIB::
 add_library(gpmap_map
   map/sensor_model.cc
   map/submap.cc
+  map/map_options.cc
+  map/tile_index.cc
+  map/candidates.cc
+  map/training_reservoir.cc
   map/occupancy_map.cc
+  map/map_queries.cc
+  map/map_training.cc
   map/map_snapshot.cc
   map/local_length_scales.cc
   map/class_layer.cc
   map/map_config.cc
 )
 add_library(gpmap::map ALIAS gpmap_map)
-target_link_libraries(gpmap_map PUBLIC gpmap::gp gpmap::io PRIVATE TBB::tbb ZLIB::ZLIB)
+target_link_libraries(gpmap_map PUBLIC gpmap::gp gpmap::io absl::synchronization
+  PRIVATE TBB::tbb ZLIB::ZLIB)
+# The map's locking rules are Abseil thread annotations; clang checks them (the fuzz build in
+# the test command compiles with clang).
+target_compile_options(gpmap_map PRIVATE
+  $<$<CXX_COMPILER_ID:Clang>:-Wthread-safety -Werror=thread-safety-analysis>)
 
 # sim: simulated worlds and lasers for tests, benchmarks and the demo.
 add_library(gpmap_sim sim/simulator.cc)

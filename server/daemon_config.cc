@@ -163,12 +163,12 @@ absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const Daem
       GPMAP_RETURN_IF_ERROR(training.Read("min_noise_variance", &options.min_noise_variance));
       GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
       GPMAP_RETURN_IF_ERROR(training.CheckUnknown());
-      if (!ParseOptimizerAlgorithm(optimizer, &options.optimizer.algorithm)) {
-        return absl::InvalidArgumentError(
-            "training.optimizer: expected lbfgs, slsqp, neldermead, "
-            "direct, crs, mlsl or sa, got " +
-            optimizer);
+      absl::StatusOr<OptimizerAlgorithm> algorithm = ParseOptimizerAlgorithm(optimizer);
+      if (!algorithm.ok()) {
+        return absl::InvalidArgumentError("training.optimizer: " +
+                                          std::string(algorithm.status().message()));
       }
+      options.optimizer.algorithm = *algorithm;
     }
     GPMAP_RETURN_IF_ERROR(top.CheckUnknown());
     absl::StatusOr<OccupancyMapOptions> map = ParseMapConfig(yaml, config.instance.map);
@@ -267,7 +267,7 @@ std::string DaemonConfigReference() {
   Line(&out, "training:", "defaults for StartTraining / gpmapctl train");
   Line(&out, "  sample_size: " + std::to_string(t.sample_size));
   Line(&out, "  max_per_submap: " + std::to_string(t.max_per_submap));
-  Line(&out, "  optimizer: " + OptimizerAlgorithmName(t.optimizer.algorithm),
+  Line(&out, std::string("  optimizer: ") + OptimizerAlgorithmName(t.optimizer.algorithm),
        "lbfgs slsqp neldermead direct crs mlsl sa");
   Line(&out, "  max_evaluations: " + std::to_string(t.optimizer.max_evaluations));
   Line(&out, "  learn_kernel: true", "summed marginal likelihood (eq 2.52)");

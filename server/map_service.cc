@@ -432,11 +432,13 @@ grpc::Status MapService::StartTraining(grpc::ServerContext* context,
                             std::to_string(request->max_evaluations()));
   }
   if (request->sample_size() > 0) options.sample_size = static_cast<int>(request->sample_size());
-  if (!request->optimizer().empty() &&
-      !ParseOptimizerAlgorithm(request->optimizer(), &options.optimizer.algorithm)) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "unknown optimizer \"" + request->optimizer() +
-                            "\"; expected lbfgs, slsqp, neldermead, direct, crs, mlsl or sa");
+  if (!request->optimizer().empty()) {
+    absl::StatusOr<OptimizerAlgorithm> algorithm = ParseOptimizerAlgorithm(request->optimizer());
+    if (!algorithm.ok()) {
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          "optimizer: " + std::string(algorithm.status().message()));
+    }
+    options.optimizer.algorithm = *algorithm;
   }
   if (request->has_learn_kernel()) options.learn_kernel = request->learn_kernel();
   if (request->has_learn_calibration()) options.learn_calibration = request->learn_calibration();

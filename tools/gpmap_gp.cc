@@ -116,7 +116,7 @@ std::string SummaryJson(const gpmap::OptimizerSummary& summary,
       << ",\"final_cost\":" << JsonNumber(summary.final_cost)
       << ",\"evaluations\":" << summary.evaluations
       << ",\"termination\":" << JsonString(summary.termination)
-      << ",\"success\":" << (summary.success ? "true" : "false") << ",\"at_bounds\":[";
+      << ",\"success\":" << (summary.IsSolutionUsable() ? "true" : "false") << ",\"at_bounds\":[";
   for (size_t i = 0; i < summary.at_bounds.size(); ++i) {
     const int index = summary.at_bounds[i];
     out << (i ? "," : "")
@@ -130,11 +130,13 @@ std::string SummaryJson(const gpmap::OptimizerSummary& summary,
 gpmap::OptimizerOptions MakeOptimizerOptions(const Settings& settings, const Eigen::VectorXd& start,
                                              int probit_parameters, std::string* error) {
   gpmap::OptimizerOptions options;
-  if (!gpmap::ParseOptimizerAlgorithm(settings.optimizer, &options.algorithm)) {
-    *error = "unknown optimizer '" + settings.optimizer +
-             "' (known: lbfgs, slsqp, neldermead, direct, crs, mlsl, sa)";
+  absl::StatusOr<gpmap::OptimizerAlgorithm> algorithm =
+      gpmap::ParseOptimizerAlgorithm(settings.optimizer);
+  if (!algorithm.ok()) {
+    *error = std::string(algorithm.status().message());
     return options;
   }
+  options.algorithm = *algorithm;
   // Bounds: GP hyperparameters within a factor e^7 (about 1000) of their start; alpha and beta
   // (the last probit_parameters entries) within generous fixed ranges.
   const int n = static_cast<int>(start.size());
@@ -395,7 +397,7 @@ int Run(const std::string& command, const Settings& settings) {
       const gpmap::OptimizerSummary summary = gpmap::Minimize(objective, start, optimizer);
       base->SetParameters(summary.x);
       optimizer_json = SummaryJson(summary, base->ParameterNames());
-      if (!summary.success) {
+      if (!summary.IsSolutionUsable()) {
         std::cout << json.str() << ",\"optimizer\":" << optimizer_json << "}\n";
         return Fail(kExitFailure, "optimisation failed: " + summary.termination);
       }
@@ -442,7 +444,7 @@ int Run(const std::string& command, const Settings& settings) {
         MakeOptimizerOptions(settings, gp.GetHyperparameters(), 0, &error);
     if (!error.empty()) return Fail(kExitBadInput, error);
     gpmap::OptimizerSummary summary = gpmap::LearnByMarginalLikelihood(&gp, optimizer);
-    optimizer_ok = summary.success;
+    optimizer_ok = summary.IsSolutionUsable();
     optimizer_json = SummaryJson(summary, names);
     if (classify && optimizer_ok) {
       Eigen::Vector2d start(calibration.alpha, calibration.beta);
@@ -451,7 +453,7 @@ int Run(const std::string& command, const Settings& settings) {
         probit.algorithm = gpmap::OptimizerAlgorithm::kLbfgs;
       }
       summary = gpmap::LearnByLeaveOneOut(&gp, &calibration, probit, true);
-      optimizer_ok = summary.success;
+      optimizer_ok = summary.IsSolutionUsable();
       optimizer_json += ",\"probit_optimizer\":" + SummaryJson(summary, {"alpha", "beta"});
     }
   } else if (settings.optimize == "loo") {
@@ -464,7 +466,7 @@ int Run(const std::string& command, const Settings& settings) {
       names.push_back("beta");
       const gpmap::OptimizerSummary summary =
           gpmap::LearnByLeaveOneOut(&gp, &calibration, optimizer, false);
-      optimizer_ok = summary.success;
+      optimizer_ok = summary.IsSolutionUsable();
       optimizer_json = SummaryJson(summary, names);
     } else {
       const gpmap::OptimizerOptions optimizer =
@@ -473,7 +475,7 @@ int Run(const std::string& command, const Settings& settings) {
       gpmap::GaussianLeaveOneOutObjective objective(&gp);
       const gpmap::OptimizerSummary summary =
           gpmap::Minimize(objective, gp.GetHyperparameters(), optimizer);
-      optimizer_ok = summary.success;
+      optimizer_ok = summary.IsSolutionUsable();
       optimizer_json = SummaryJson(summary, names);
     }
   } else if (settings.optimize != "none") {

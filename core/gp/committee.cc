@@ -6,6 +6,14 @@
 #include <cmath>
 
 namespace gpmap {
+const char* FusionKindName(FusionKind kind) {
+  return EnumNameOf<FusionKind>(kFusionKindNames, kind);
+}
+
+absl::StatusOr<FusionKind> ParseFusionKind(std::string_view name) {
+  return ParseEnumName<FusionKind>(kFusionKindNames, "fusion", name);
+}
+
 namespace {
 
 // Cholesky with escalating relative diagonal jitter, as in GaussianProcess: posterior
@@ -26,14 +34,14 @@ bool Factor(const Eigen::MatrixXd& matrix, Eigen::LLT<Eigen::MatrixXd>* llt) {
 }  // namespace
 
 FusedEstimate FusePoint(const double* means, const double* variances, int count,
-                        double prior_variance, CommitteeKind kind, double prior_mean) {
+                        double prior_variance, FusionKind kind, double prior_mean) {
   const double prior_precision = 1.0 / prior_variance;
   double precision = 0.0, weighted = 0.0, weight_sum = 0.0;
   for (int i = 0; i < count; ++i) {
     // Floor the expert variance so a (numerically) exact expert does not divide by zero.
     const double variance = std::max(variances[i], 1e-300);
     const double weight =
-        kind == CommitteeKind::kSlim ? 1.0 : 0.5 * (std::log(prior_variance) - std::log(variance));
+        kind != FusionKind::kRobust ? 1.0 : 0.5 * (std::log(prior_variance) - std::log(variance));
     precision += weight / variance;
     weighted += weight * means[i] / variance;
     weight_sum += weight;
@@ -48,7 +56,7 @@ FusedEstimate FusePoint(const double* means, const double* variances, int count,
 }
 
 Prediction FuseDiagonal(const std::vector<Prediction>& experts,
-                        const Eigen::VectorXd& prior_variance, CommitteeKind kind,
+                        const Eigen::VectorXd& prior_variance, FusionKind kind,
                         const Eigen::VectorXd& prior_mean) {
   const int m = static_cast<int>(prior_variance.size());
   const int count = static_cast<int>(experts.size());

@@ -334,9 +334,9 @@ absl::StatusOr<OptimizerSummary> LearnHyperparameters(MulticlassGaussianProcess*
   MulticlassLikelihoodObjective likelihood(gp);
   OptimizerSummary summary = Minimize(objective != nullptr ? *objective : likelihood,
                                       start.cwiseMax(options.lower_bounds), options);
-  const Eigen::VectorXd result = summary.x.size() == start.size() ? summary.x : start;
+  const Eigen::VectorXd result = summary.IsSolutionUsable() ? summary.x : start;
   if (absl::Status status = gp->SetHyperparameters(result); !status.ok()) {
-    summary.success = false;
+    summary.termination_type = OptimizerTermination::kFailed;
     summary.termination =
         "the learned hyperparameters cannot be fitted: " + std::string(status.message());
     if (!gp->SetHyperparameters(start).ok()) return status;

@@ -103,12 +103,12 @@ absl::StatusOr<std::vector<OptimizerSummary>> OneVersusRestClassifier::LearnHype
       return -classifier.ApproximateLogMarginalLikelihood();
     });
     OptimizerSummary summary = Minimize(evidence, kernels_[c]->GetParameters(), per_class);
-    if (summary.x.size() == p) {
+    if (summary.IsSolutionUsable()) {
       const Eigen::VectorXd previous = kernels_[c]->GetParameters();
       kernels_[c]->SetParameters(summary.x);
       if (!FitClass(c).ok()) {
         kernels_[c]->SetParameters(previous);
-        summary.success = false;
+        summary.termination_type = OptimizerTermination::kFailed;
         if (absl::Status status = FitClass(c); !status.ok()) return status;
       }
     }

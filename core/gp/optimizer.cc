@@ -99,9 +99,15 @@ Eigen::VectorXd Clamp(const Eigen::VectorXd& x, const OptimizerOptions& options)
   return clamped;
 }
 
-// One NLopt run; returns the termination text.
+// One NLopt run; returns the termination text. If `type` is not null it receives kBudgetSpent
+// when the evaluation budget (or a forced stop) ended the run, kFailed when NLopt failed, and
+// kConverged otherwise.
 std::string RunNlopt(Counted& counted, OptimizerAlgorithm algorithm, Eigen::VectorXd& x,
-                     const OptimizerOptions& options, int max_evaluations) {
+                     const OptimizerOptions& options, int max_evaluations,
+                     OptimizerTermination* type = nullptr) {
+  OptimizerTermination ignored;
+  if (type == nullptr) type = &ignored;
+  *type = OptimizerTermination::kConverged;
   const unsigned n = static_cast<unsigned>(x.size());
   try {
     nlopt::opt opt(NloptAlgorithm(algorithm), n);
@@ -122,12 +128,17 @@ std::string RunNlopt(Counted& counted, OptimizerAlgorithm algorithm, Eigen::Vect
     double cost = 0.0;
     const nlopt::result result = opt.optimize(point, cost);
     x = Eigen::Map<Eigen::VectorXd>(point.data(), n);
+    if (result == nlopt::MAXEVAL_REACHED || result == nlopt::MAXTIME_REACHED) {
+      *type = OptimizerTermination::kBudgetSpent;
+    }
     return ResultText(result);
   } catch (const nlopt::roundoff_limited&) {
     return "stopped by roundoff (converged as far as floating point allows)";
   } catch (const nlopt::forced_stop&) {
+    *type = OptimizerTermination::kBudgetSpent;
     return "forced stop";
   } catch (const std::exception& error) {
+    *type = OptimizerTermination::kFailed;
     return std::string("nlopt failure: ") + error.what();
   }
 }
@@ -180,37 +191,20 @@ OptimizerSummary Anneal(Counted& counted, const Eigen::VectorXd& start,
   summary.algorithm = "simulated annealing";
   summary.termination =
       "proposal budget spent (final temperature " + std::to_string(temperature) + ")";
-  summary.success = std::isfinite(best_cost) && best_cost < kFailureCost;
+  summary.termination_type = std::isfinite(best_cost) && best_cost < kFailureCost
+                                 ? OptimizerTermination::kBudgetSpent
+                                 : OptimizerTermination::kFailed;
   return summary;
 }
 
 }  // namespace
 
-constexpr std::pair<const char*, OptimizerAlgorithm> kAlgorithmNames[] = {
-    {"lbfgs", OptimizerAlgorithm::kLbfgs},
-    {"slsqp", OptimizerAlgorithm::kSlsqp},
-    {"neldermead", OptimizerAlgorithm::kNelderMead},
-    {"direct", OptimizerAlgorithm::kDirect},
-    {"crs", OptimizerAlgorithm::kCrs},
-    {"mlsl", OptimizerAlgorithm::kMlsl},
-    {"sa", OptimizerAlgorithm::kSimulatedAnnealing},
-};
-
-bool ParseOptimizerAlgorithm(const std::string& name, OptimizerAlgorithm* algorithm) {
-  for (const auto& [text, value] : kAlgorithmNames) {
-    if (name == text) {
-      *algorithm = value;
-      return true;
-    }
-  }
-  return false;
+absl::StatusOr<OptimizerAlgorithm> ParseOptimizerAlgorithm(std::string_view name) {
+  return ParseEnumName<OptimizerAlgorithm>(kOptimizerAlgorithmNames, "optimizer", name);
 }
 
-std::string OptimizerAlgorithmName(OptimizerAlgorithm algorithm) {
-  for (const auto& [text, value] : kAlgorithmNames) {
-    if (value == algorithm) return text;
-  }
-  return "?";
+const char* OptimizerAlgorithmName(OptimizerAlgorithm algorithm) {
+  return EnumNameOf<OptimizerAlgorithm>(kOptimizerAlgorithmNames, algorithm);
 }
 
 absl::Status OptimizerOptions::Validate(int dimension) const {
@@ -226,7 +220,7 @@ absl::Status OptimizerOptions::Validate(int dimension) const {
     return absl::InvalidArgumentError("a lower bound exceeds its upper bound");
   }
   if (IsGlobal(algorithm) && (!lower_bounds.size() || !upper_bounds.size())) {
-    return absl::InvalidArgumentError(OptimizerAlgorithmName(algorithm) +
+    return absl::InvalidArgumentError(std::string(OptimizerAlgorithmName(algorithm)) +
                                       " is a global method and needs lower and upper bounds");
   }
   if (max_evaluations < 1) return absl::InvalidArgumentError("max_evaluations must be >= 1");
@@ -284,6 +278,7 @@ OptimizerSummary Minimize(Objective& objective, const Eigen::VectorXd& start,
   Counted counted(&objective);
   Eigen::VectorXd x = Clamp(start, options);
   std::string termination;
+  OptimizerTermination type = OptimizerTermination::kConverged;
   if (options.algorithm == OptimizerAlgorithm::kSimulatedAnnealing) {
     // Half the budget anneals, the rest refines (thesis: annealing, then a local optimiser).
     const int proposals =
@@ -292,20 +287,23 @@ OptimizerSummary Minimize(Objective& objective, const Eigen::VectorXd& start,
     summary.initial_cost = annealed.initial_cost;
     x = annealed.x;
     termination = annealed.termination;
+    type = OptimizerTermination::kBudgetSpent;
     if (options.annealing.refine) {
       termination +=
           "; refined by lbfgs: " + RunNlopt(counted, OptimizerAlgorithm::kLbfgs, x, options,
-                                            options.max_evaluations - counted.evaluations);
+                                            options.max_evaluations - counted.evaluations, &type);
     }
   } else {
     summary.initial_cost = Call(counted, x, nullptr);
-    termination = RunNlopt(counted, options.algorithm, x, options, options.max_evaluations);
+    termination = RunNlopt(counted, options.algorithm, x, options, options.max_evaluations, &type);
     if (IsGlobal(options.algorithm) && options.algorithm != OptimizerAlgorithm::kMlsl) {
       // Polish the global result locally.
       Eigen::VectorXd polished = counted.best_x;
-      termination +=
-          "; polished by lbfgs: " + RunNlopt(counted, OptimizerAlgorithm::kLbfgs, polished, options,
-                                             std::max(20, options.max_evaluations / 4));
+      OptimizerTermination polish_type;
+      termination += "; polished by lbfgs: " +
+                     RunNlopt(counted, OptimizerAlgorithm::kLbfgs, polished, options,
+                              std::max(20, options.max_evaluations / 4), &polish_type);
+      if (polish_type == OptimizerTermination::kFailed) type = polish_type;
     }
   }
   std::mt19937_64 random(options.seed + 17);
@@ -330,8 +328,10 @@ OptimizerSummary Minimize(Objective& objective, const Eigen::VectorXd& start,
   summary.final_cost = counted.best_cost;
   summary.evaluations = counted.evaluations;
   summary.termination = termination;
-  summary.success = std::isfinite(summary.final_cost) && summary.final_cost < kFailureCost &&
-                    termination.find("nlopt failure") == std::string::npos;
+  if (!(std::isfinite(summary.final_cost) && summary.final_cost < kFailureCost)) {
+    type = OptimizerTermination::kFailed;
+  }
+  summary.termination_type = type;
   FillBounds(options, &summary);
   // Leave the objective at the returned point (objectives that hold state, such as a GP, then
   // match the summary).

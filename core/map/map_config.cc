@@ -46,13 +46,17 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
   GPMAP_RETURN_IF_ERROR(map.Read("max_extent", &options.max_extent));
   GPMAP_RETURN_IF_ERROR(map.Read("max_beams_per_scan", &options.max_beams_per_scan));
   GPMAP_RETURN_IF_ERROR(map.Read("max_candidates_per_scan", &options.max_candidates_per_scan));
-  if (!ParseFreeSpaceModel(free_space, &options.free_space)) {
-    return absl::InvalidArgumentError("map.free_space: expected points or segments, got " +
-                                      free_space);
+  absl::StatusOr<FreeSpaceModel> free_space_model = ParseFreeSpaceModel(free_space);
+  if (!free_space_model.ok()) {
+    return absl::InvalidArgumentError("map.free_space: " +
+                                      std::string(free_space_model.status().message()));
   }
-  if (!ParseFusionKind(fusion, &options.fusion)) {
-    return absl::InvalidArgumentError("map.fusion: expected slim, robust or full, got " + fusion);
+  options.free_space = *free_space_model;
+  absl::StatusOr<FusionKind> fusion_kind = ParseFusionKind(fusion);
+  if (!fusion_kind.ok()) {
+    return absl::InvalidArgumentError("map.fusion: " + std::string(fusion_kind.status().message()));
   }
+  options.fusion = *fusion_kind;
   if (const YAML::Node sensor_node = map.Child("sensor")) {
     if (!sensor_node.IsMap()) return absl::InvalidArgumentError("map.sensor: must be a mapping");
     YamlSection sensor(sensor_node, "map.sensor.");

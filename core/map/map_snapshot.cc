@@ -265,60 +265,148 @@ std::uint32_t Checksum(std::string_view bytes) {
 
 }  // namespace
 
-std::string OccupancyMap::SerializeSnapshot() const {
-  Writer payload;
-  PutOptions(options_, &payload);
-  const std::shared_ptr<const Model> model = CurrentModel();
-  const Eigen::VectorXd gp = model->prototype->GetHyperparameters();
-  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(gp.size()));
-  for (double v : gp) payload.Put(v);
-  payload.Put(model->calibration.alpha);
-  payload.Put(model->calibration.beta);
-  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(model->fields.size()));
-  for (const auto& [tile, field] : model->fields) {
-    payload.Put<std::int32_t>(tile.first);
-    payload.Put<std::int32_t>(tile.second);
-    payload.Put<std::uint32_t>(static_cast<std::uint32_t>(field.log_offsets.size()));
-    for (double v : field.log_offsets) payload.Put(v);
+namespace {
+
+using map_internal::LengthScaleOffsets;
+using map_internal::MapCounters;
+using map_internal::MapModel;
+using map_internal::MapState;
+using map_internal::Tile;
+using map_internal::TileKey;
+using map_internal::TrainingReservoir;
+
+void PutModel(const MapModel& model, Writer* payload) {
+  const Eigen::VectorXd gp = model.prototype->GetHyperparameters();
+  payload->Put<std::uint32_t>(static_cast<std::uint32_t>(gp.size()));
+  for (double v : gp) payload->Put(v);
+  payload->Put(model.calibration.alpha);
+  payload->Put(model.calibration.beta);
+  payload->Put<std::uint32_t>(static_cast<std::uint32_t>(model.fields.size()));
+  for (const auto& [tile, field] : model.fields) {
+    payload->Put<std::int32_t>(tile.first);
+    payload->Put<std::int32_t>(tile.second);
+    payload->Put<std::uint32_t>(static_cast<std::uint32_t>(field.log_offsets.size()));
+    for (double v : field.log_offsets) payload->Put(v);
   }
-  for (std::int64_t v : {scans_.load(), scans_gated_.load(), beams_used_.load(), invalid_.load(),
-                         no_return_.load(), candidates_.load(), refused_full_.load()}) {
-    payload.Put(v);
-  }
-  std::vector<std::shared_ptr<Tile>> tiles;  // leaves and split markers, in key order
-  {
-    std::shared_lock lock(index_mutex_);
-    for (const auto& [key, tile] : tiles_) tiles.push_back(tile);
-  }
-  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(tiles.size()));
-  for (const std::shared_ptr<Tile>& tile : tiles) {
-    std::shared_lock lock(tile->mutex);
-    const Observations& o = tile->submap.gp().observations();
-    payload.Put<std::int32_t>(tile->key.level);
-    payload.Put<std::int32_t>(tile->key.x);
-    payload.Put<std::int32_t>(tile->key.y);
-    payload.Put<std::uint8_t>(tile->split ? 1 : 0);
-    PutObservations(o, &payload);
-  }
-  {
-    std::lock_guard lock(reservoir_mutex_);
-    payload.Put<std::int64_t>(reservoir_seen_);
-    payload.Put<std::uint64_t>(reservoir_state_);
-    payload.Put<std::uint32_t>(static_cast<std::uint32_t>(reservoir_.size()));
-    for (const Observations& scan : reservoir_) PutObservations(scan, &payload);
-  }
-  if (class_layer_ != nullptr) class_layer_->Serialize(&payload.bytes());
-  Writer out;
-  out.bytes().append(kMagic, sizeof(kMagic));
-  out.Put(kVersion);
-  out.Put<std::uint64_t>(payload.bytes().size());
-  out.bytes().append(payload.bytes());
-  out.Put(Checksum(payload.bytes()));
-  return std::move(out.bytes());
 }
 
-absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
-    std::string_view bytes) {
+absl::Status GetHyperparameters(Reader* r, MapHyperparameters* h) {
+  std::uint32_t count;
+  if (!r->Get(&count) || count > 4096) return absl::DataLossError("snapshot model is malformed");
+  h->gp.resize(count);
+  for (std::uint32_t i = 0; i < count; ++i) {
+    if (!r->Get(&h->gp[i])) return absl::DataLossError("snapshot model is truncated");
+  }
+  if (!r->Get(&h->calibration.alpha) || !r->Get(&h->calibration.beta)) {
+    return absl::DataLossError("snapshot model is truncated");
+  }
+  return absl::OkStatus();
+}
+
+// Version 3 and later: the length-scale fields.
+absl::Status GetFields(Reader* r, const OccupancyMapOptions& options, LengthScaleOffsets* fields) {
+  std::uint32_t field_count;
+  if (!r->Get(&field_count))
+    return absl::DataLossError("snapshot length-scale fields are truncated");
+  if (field_count > 0 && !options.non_stationary.enabled) {
+    return absl::DataLossError("snapshot has length-scale fields but its map is stationary");
+  }
+  // support_per_side is validated only when the option is enabled: 64 bits for its square.
+  const std::int64_t side = options.non_stationary.support_per_side;
+  const std::uint64_t per_tile = field_count > 0 ? static_cast<std::uint64_t>(side * side) : 0;
+  for (std::uint32_t f = 0; f < field_count; ++f) {
+    std::int32_t x, y;
+    std::uint32_t size;
+    if (!r->Get(&x) || !r->Get(&y) || !r->Get(&size))
+      return absl::DataLossError("snapshot length-scale field is truncated");
+    if (size != per_tile)
+      return absl::DataLossError("snapshot length-scale field has the wrong size");
+    Eigen::VectorXd offsets(size);
+    for (std::uint32_t k = 0; k < size; ++k) {
+      if (!r->Get(&offsets[k]))
+        return absl::DataLossError("snapshot length-scale field is truncated");
+    }
+    fields->emplace(std::pair<int, int>{x, y}, std::move(offsets));
+  }
+  return absl::OkStatus();
+}
+
+// One stored quadtree cell: its key, whether it is a split marker, its observations.
+struct StoredCell {
+  TileKey key;
+  bool split = false;
+  Observations observations{2};
+};
+
+absl::StatusOr<std::vector<StoredCell>> GetCells(Reader* r, const OccupancyMapOptions& options) {
+  const double reach = options.max_extent + options.sensor.max_range;
+  std::uint32_t count;
+  if (!r->Get(&count)) return absl::DataLossError("snapshot submaps are truncated");
+  std::vector<StoredCell> cells;
+  cells.reserve(std::min<size_t>(count, r->remaining() / 17));  // each takes 17 bytes at least
+  for (std::uint32_t t = 0; t < count; ++t) {
+    std::int32_t level, x, y;
+    std::uint8_t is_split;
+    if (!r->Get(&level) || !r->Get(&x) || !r->Get(&y) || !r->Get(&is_split)) {
+      return absl::DataLossError("snapshot submap is truncated");
+    }
+    if (level < 0 || level > options.max_split_depth) {
+      return absl::DataLossError("snapshot submap has an impossible level");
+    }
+    StoredCell cell;
+    cell.key = {level, x, y};
+    cell.split = is_split != 0;
+    if (!GetObservations(r, &cell.observations, reach, true))
+      return absl::DataLossError("snapshot observations are truncated or not finite");
+    if (cell.observations.size() > options.submap.max_observations) {
+      return absl::DataLossError("snapshot submap holds more than max_observations");
+    }
+    cells.push_back(std::move(cell));
+  }
+  return cells;
+}
+
+absl::StatusOr<TrainingReservoir::State> GetReservoir(Reader* r,
+                                                      const OccupancyMapOptions& options) {
+  const double reach = options.max_extent + options.sensor.max_range;
+  TrainingReservoir::State reservoir;
+  std::uint32_t count;
+  if (!r->Get(&reservoir.seen) || !r->Get(&reservoir.generator) || !r->Get(&count)) {
+    return absl::DataLossError("snapshot training reservoir is truncated");
+  }
+  if (count > static_cast<std::uint32_t>(options.training_reservoir_scans)) {
+    return absl::DataLossError(
+        "snapshot training reservoir is larger than training_reservoir_scans");
+  }
+  for (std::uint32_t i = 0; i < count; ++i) {
+    Observations scan(2);
+    if (!GetObservations(r, &scan, reach, false)) {
+      return absl::DataLossError("snapshot training reservoir is truncated");
+    }
+    reservoir.scans.push_back(std::move(scan));
+  }
+  return reservoir;
+}
+
+// Factorises the stored cells under the map's model and puts them in its index.
+absl::Status RestoreCells(MapState& state, std::vector<StoredCell> cells) {
+  std::vector<std::shared_ptr<Tile>> built(cells.size());
+  std::vector<absl::Status> statuses(cells.size());
+  const std::shared_ptr<const MapModel> model = state.index.model();
+  tbb::parallel_for(0, static_cast<int>(cells.size()), [&](int t) {
+    Submap submap(model->PrototypeFor(cells[t].key), state.options.submap);
+    statuses[t] = submap.Load(cells[t].observations);
+    built[t] = std::make_shared<Tile>(cells[t].key, std::move(submap), cells[t].split);
+  });
+  for (const absl::Status& status : statuses) {
+    if (!status.ok()) return status;
+  }
+  state.index.Restore(std::move(built));
+  return absl::OkStatus();
+}
+
+// The snapshot's frame around a payload: magic, version, size, payload, checksum.
+absl::StatusOr<std::pair<std::uint32_t, std::string_view>> Unframe(std::string_view bytes) {
   if (bytes.size() < sizeof(kMagic) + 16 ||
       std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
     return absl::DataLossError("not a gpmap snapshot (bad magic or too short)");
@@ -341,121 +429,81 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   std::uint32_t stored;
   std::memcpy(&stored, bytes.data() + offset + size, 4);
   if (stored != Checksum(payload)) return absl::DataLossError("snapshot checksum mismatch");
+  return std::pair{version, payload};
+}
 
+}  // namespace
+
+std::string OccupancyMap::SerializeSnapshot() const {
+  const MapState& state = *state_;
+  Writer payload;
+  PutOptions(state.options, &payload);
+  PutModel(*state.index.model(), &payload);
+  for (std::int64_t v : state.counters.Load()) payload.Put(v);
+  const std::vector<std::shared_ptr<Tile>> cells = state.index.Cells();
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(cells.size()));
+  for (const std::shared_ptr<Tile>& tile : cells) {
+    absl::ReaderMutexLock lock(&tile->mutex);
+    payload.Put<std::int32_t>(tile->key.level);
+    payload.Put<std::int32_t>(tile->key.x);
+    payload.Put<std::int32_t>(tile->key.y);
+    payload.Put<std::uint8_t>(tile->split ? 1 : 0);
+    PutObservations(tile->submap.gp().observations(), &payload);
+  }
+  const TrainingReservoir::State reservoir = state.reservoir.Save();
+  payload.Put<std::int64_t>(reservoir.seen);
+  payload.Put<std::uint64_t>(reservoir.generator);
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(reservoir.scans.size()));
+  for (const Observations& scan : reservoir.scans) PutObservations(scan, &payload);
+  if (state.class_layer != nullptr) state.class_layer->Serialize(&payload.bytes());
+  Writer out;
+  out.bytes().append(kMagic, sizeof(kMagic));
+  out.Put(kVersion);
+  out.Put<std::uint64_t>(payload.bytes().size());
+  out.bytes().append(payload.bytes());
+  out.Put(Checksum(payload.bytes()));
+  return std::move(out.bytes());
+}
+
+absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
+    std::string_view bytes) {
+  absl::StatusOr<std::pair<std::uint32_t, std::string_view>> framed = Unframe(bytes);
+  if (!framed.ok()) return framed.status();
+  const auto [version, payload] = *framed;
   Reader r(payload);
   OccupancyMapOptions options;
   if (!GetOptions(&r, version, &options))
     return absl::DataLossError("snapshot options are malformed");
   absl::StatusOr<std::unique_ptr<OccupancyMap>> map = Create(options);
   if (!map.ok()) return map.status();
-  const double reach = options.max_extent + options.sensor.max_range;
-  std::uint32_t count;
-  if (!r.Get(&count) || count > 4096) return absl::DataLossError("snapshot model is malformed");
+  MapState& state = *(*map)->state_;
   MapHyperparameters h;
-  h.gp.resize(count);
-  for (std::uint32_t i = 0; i < count; ++i) {
-    if (!r.Get(&h.gp[i])) return absl::DataLossError("snapshot model is truncated");
-  }
-  if (!r.Get(&h.calibration.alpha) || !r.Get(&h.calibration.beta)) {
-    return absl::DataLossError("snapshot model is truncated");
-  }
-  OccupancyMap& m = **map;
+  if (absl::Status status = GetHyperparameters(&r, &h); !status.ok()) return status;
   LengthScaleOffsets fields;
   if (version >= 3) {
-    std::uint32_t field_count;
-    if (!r.Get(&field_count))
-      return absl::DataLossError("snapshot length-scale fields are truncated");
-    if (field_count > 0 && !options.non_stationary.enabled) {
-      return absl::DataLossError("snapshot has length-scale fields but its map is stationary");
-    }
-    // support_per_side is validated only when the option is enabled: 64 bits for its square.
-    const std::int64_t side = options.non_stationary.support_per_side;
-    const std::uint64_t per_tile = field_count > 0 ? static_cast<std::uint64_t>(side * side) : 0;
-    for (std::uint32_t f = 0; f < field_count; ++f) {
-      std::int32_t x, y;
-      std::uint32_t size;
-      if (!r.Get(&x) || !r.Get(&y) || !r.Get(&size))
-        return absl::DataLossError("snapshot length-scale field is truncated");
-      if (size != per_tile)
-        return absl::DataLossError("snapshot length-scale field has the wrong size");
-      Eigen::VectorXd offsets(size);
-      for (std::uint32_t k = 0; k < size; ++k) {
-        if (!r.Get(&offsets[k]))
-          return absl::DataLossError("snapshot length-scale field is truncated");
-      }
-      fields.emplace(std::pair<int, int>{x, y}, std::move(offsets));
-    }
+    if (absl::Status status = GetFields(&r, options, &fields); !status.ok()) return status;
   }
-  if (absl::Status status = m.ApplyHyperparameters(h, &fields); !status.ok()) return status;
-  std::int64_t counters[7];
+  {
+    absl::MutexLock writer(&state.writer_mutex);
+    if (absl::Status status = state.ApplyHyperparameters(h, &fields); !status.ok()) return status;
+  }
+  std::array<std::int64_t, MapCounters::kCount> counters;
   for (std::int64_t& c : counters) {
     if (!r.Get(&c)) return absl::DataLossError("snapshot counters are truncated");
   }
-  m.scans_ = counters[0];
-  m.scans_gated_ = counters[1];
-  m.beams_used_ = counters[2];
-  m.invalid_ = counters[3];
-  m.no_return_ = counters[4];
-  m.candidates_ = counters[5];
-  m.refused_full_ = counters[6];
-  std::uint32_t tiles;
-  if (!r.Get(&tiles)) return absl::DataLossError("snapshot submaps are truncated");
-  std::vector<std::pair<TileKey, Observations>> contents;
-  std::vector<bool> split;
-  contents.reserve(std::min<size_t>(tiles, r.remaining() / 17));  // each takes 17 bytes at least
-  for (std::uint32_t t = 0; t < tiles; ++t) {
-    std::int32_t level, x, y;
-    std::uint8_t is_split;
-    if (!r.Get(&level) || !r.Get(&x) || !r.Get(&y) || !r.Get(&is_split)) {
-      return absl::DataLossError("snapshot submap is truncated");
-    }
-    if (level < 0 || level > options.max_split_depth) {
-      return absl::DataLossError("snapshot submap has an impossible level");
-    }
-    split.push_back(is_split != 0);
-    Observations o(2);
-    if (!GetObservations(&r, &o, reach, true))
-      return absl::DataLossError("snapshot observations are truncated or not finite");
-    if (o.size() > options.submap.max_observations) {
-      return absl::DataLossError("snapshot submap holds more than max_observations");
-    }
-    contents.emplace_back(TileKey{level, x, y}, std::move(o));
-  }
-  std::uint32_t reservoir_count;
-  if (!r.Get(&m.reservoir_seen_) || !r.Get(&m.reservoir_state_) || !r.Get(&reservoir_count)) {
-    return absl::DataLossError("snapshot training reservoir is truncated");
-  }
-  if (reservoir_count > static_cast<std::uint32_t>(options.training_reservoir_scans)) {
-    return absl::DataLossError(
-        "snapshot training reservoir is larger than training_reservoir_scans");
-  }
-  for (std::uint32_t i = 0; i < reservoir_count; ++i) {
-    Observations scan(2);
-    if (!GetObservations(&r, &scan, reach, false)) {
-      return absl::DataLossError("snapshot training reservoir is truncated");
-    }
-    m.reservoir_.push_back(std::move(scan));
-  }
-  if (m.class_layer_ != nullptr) {
+  state.counters.Store(counters);
+  absl::StatusOr<std::vector<StoredCell>> cells = GetCells(&r, options);
+  if (!cells.ok()) return cells.status();
+  absl::StatusOr<TrainingReservoir::State> reservoir = GetReservoir(&r, options);
+  if (!reservoir.ok()) return reservoir.status();
+  state.reservoir.Restore(*std::move(reservoir));
+  if (state.class_layer != nullptr) {
     std::string_view rest = r.rest();
-    if (absl::Status status = m.class_layer_->Deserialize(&rest); !status.ok()) return status;
+    if (absl::Status status = state.class_layer->Deserialize(&rest); !status.ok()) return status;
     r.Skip(r.remaining() - rest.size());
   }
   if (!r.done()) return absl::DataLossError("snapshot has unread bytes");
-  std::vector<std::shared_ptr<Tile>> built(contents.size());
-  std::vector<absl::Status> statuses(contents.size());
-  const std::shared_ptr<const Model> model = m.CurrentModel();
-  tbb::parallel_for(0, static_cast<int>(contents.size()), [&](int t) {
-    Submap submap(model->PrototypeFor(contents[t].first), options.submap);
-    statuses[t] = submap.Load(contents[t].second);
-    built[t] = std::make_shared<Tile>(contents[t].first, std::move(submap));
-    built[t]->split = split[t];
-  });
-  for (const absl::Status& status : statuses) {
-    if (!status.ok()) return status;
-  }
-  std::unique_lock lock(m.index_mutex_);
-  for (std::shared_ptr<Tile>& tile : built) m.tiles_.emplace(tile->key, std::move(tile));
+  if (absl::Status status = RestoreCells(state, *std::move(cells)); !status.ok()) return status;
   return map;
 }
 

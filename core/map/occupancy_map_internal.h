@@ -1,46 +1,81 @@
-// Internal: the pieces of OccupancyMap shared by occupancy_map.cc and map_snapshot.cc.
+// Internal to the map module: MapState, the state behind OccupancyMap's public API (its pimpl),
+// shared by the files that implement it:
+//
+//   occupancy_map.cc   creation, insertion (scan -> sensor model -> candidates -> submaps),
+//                      hyperparameters, statistics, reset
+//   map_queries.cc     queries: collect the experts, predict, fuse (BCM), probit, classify
+//   map_training.cc    Train(): sample local GPs, kernel, length-scale fields, calibration,
+//                      classes, then publish
+//   map_snapshot.cc    the binary snapshot
+//   tile_index.*       the quadtree of submaps and the published model
+//   candidates.*       free beams as points or segments
+//   training_reservoir.*  the uniform sample of scans Train() learns from
+//
+// Locking: writer_mutex serialises mutations; the tile index and each tile have their own
+// reader/writer mutex, held briefly (tile_index.h); the reservoir and the class layer lock
+// themselves; counters are atomics. Lock order: writer_mutex, then the index's, then a tile's.
 #ifndef GPMAP_MAP_OCCUPANCY_MAP_INTERNAL_H_
 #define GPMAP_MAP_OCCUPANCY_MAP_INTERNAL_H_
 
+#include <array>
+#include <atomic>
+#include <cstdint>
 #include <map>
 #include <memory>
-#include <shared_mutex>
+#include <string>
+#include <unordered_map>
 #include <utility>
+#include <vector>
 
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 #include "gpmap/map/occupancy_map.h"
+#include "tile_index.h"
+#include "training_reservoir.h"
 
 namespace gpmap {
 
-// One tile's submap and the reader/writer lock that guards it.
-struct OccupancyMap::Tile {
-  Tile(TileKey k, Submap s) : key(k), submap(std::move(s)) {}
-  const TileKey key;
-  bool split = false;  // replaced by its four children; guarded by OccupancyMap::index_mutex_
-  mutable std::shared_mutex mutex;  // guards submap
-  Submap submap;
+namespace map_internal {
+
+// Level-0 tile (x, y) -> log-length offsets of its field.
+using LengthScaleOffsets = std::map<std::pair<int, int>, Eigen::VectorXd>;
+
+// The insertion counters of MapStatistics, in snapshot order.
+struct MapCounters {
+  static constexpr int kCount = 7;
+  std::atomic<std::int64_t> scans{0}, scans_gated{0}, beams_used{0}, invalid{0}, no_return{0},
+      candidates{0}, refused_full{0};
+
+  std::array<std::int64_t, kCount> Load() const;
+  void Store(const std::array<std::int64_t, kCount>& values);
 };
 
-// The shared hyperparameters, immutable once published: replaced as a whole.
-struct OccupancyMap::Model {
-  std::unique_ptr<GaussianProcess> prototype;  // no observations; kernel + noise
-  ProbitCalibration calibration;
-  // Non-stationary maps: per level-0 tile with a learned field, its offsets and a prototype
-  // with the tile's NonStationaryKernel (same noise as `prototype`).
-  struct Field {
-    Eigen::VectorXd log_offsets;
-    std::unique_ptr<GaussianProcess> prototype;
-  };
-  std::map<std::pair<int, int>, Field> fields;
+// OccupancyMap's state.
+struct MapState {
+  MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapModel> model);
 
-  // The prototype of the submaps of quadtree cell `key` (its level-0 tile's field, if any).
-  const GaussianProcess& PrototypeFor(const TileKey& key) const {
-    if (fields.empty()) return *prototype;
-    // Arithmetic shifts floor negative indices too (C++20).
-    auto it = fields.find({key.x >> key.level, key.y >> key.level});
-    return it == fields.end() ? *prototype : *it->second.prototype;
-  }
+  // Offers map-frame candidates to the leaves that hold them; full leaves split and pass what
+  // they refused to their children (occupancy_map.cc).
+  absl::StatusOr<OfferSummary> Offer(const Observations& candidates)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
+  // Publishes a new model and refactorises every submap with it; `fields` null keeps the
+  // current length-scale fields (occupancy_map.cc).
+  absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters,
+                                    const LengthScaleOffsets* fields = nullptr)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
+  // The training reservoir's scans as candidates, grouped by level-0 tile (map_training.cc).
+  std::map<TileKey, Observations> ReservoirByTile() const;
+
+  const OccupancyMapOptions options;
+  absl::Mutex writer_mutex;  // serialises Insert, SetHyperparameters, Train's last step, Reset
+  TileIndex index;
+  std::unordered_map<std::string, SensorModel> sensor_models ABSL_GUARDED_BY(writer_mutex);
+  TrainingReservoir reservoir;
+  MapCounters counters;
+  std::unique_ptr<ClassLayer> class_layer;  // null without classes; thread-safe itself
 };
 
+}  // namespace map_internal
 }  // namespace gpmap
 
 #endif  // GPMAP_MAP_OCCUPANCY_MAP_INTERNAL_H_

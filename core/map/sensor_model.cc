@@ -78,6 +78,10 @@ absl::StatusOr<ScanObservations> SensorModel::Convert(const LaserScan& scan) {
     }
     const double hit[2] = {origin[0] + range * c, origin[1] + range * s};
     result.observations.AddPoint(hit, 1.0);
+    if (!scan.beam_classes.empty() && scan.beam_classes[i] > 0) {
+      result.labelled_hit_xy.insert(result.labelled_hit_xy.end(), {hit[0], hit[1]});
+      result.labelled_hit_classes.push_back(scan.beam_classes[i] - 1);
+    }
     ++result.hits;
     ++result.beams_used;
   }

@@ -175,11 +175,11 @@ TEST(ClassificationTest, ThreeGaussiansGiveCalibratedProbabilities) {
   optimizer.lower_bounds = Eigen::VectorXd::Constant(3, -6.0);
   optimizer.upper_bounds = Eigen::VectorXd::Constant(3, 4.0);
   const OptimizerSummary ml = LearnByMarginalLikelihood(&gp, optimizer);
-  ASSERT_TRUE(ml.success) << ml.ToString();
+  ASSERT_TRUE(ml.IsSolutionUsable()) << ml.ToString();
   ProbitCalibration calibration;
   OptimizerOptions probit;
   const OptimizerSummary loo = LearnByLeaveOneOut(&gp, &calibration, probit, true);
-  ASSERT_TRUE(loo.success) << loo.ToString();
+  ASSERT_TRUE(loo.IsSolutionUsable()) << loo.ToString();
   EXPECT_LT(loo.final_cost, loo.initial_cost);
 
   // Laplace with the same kernel hyperparameters (thesis: "the same covariance

@@ -70,12 +70,11 @@ TEST(CommitteeTest, Example41FullBcmMatchesOneGpAndSlimIsClose) {
   const double full_error = (full->mean - reference.mean).squaredNorm() / reference.mean.size();
   EXPECT_LT(full_error, 1e-9);
 
-  const Prediction slim = FuseDiagonal(experts, prior_covariance.diagonal(), CommitteeKind::kSlim);
+  const Prediction slim = FuseDiagonal(experts, prior_covariance.diagonal(), FusionKind::kSlim);
   const double slim_error = (slim.mean - reference.mean).squaredNorm() / reference.mean.size();
   EXPECT_GT(slim_error, 1e-7);  // not exact ...
   EXPECT_LT(slim_error, 5e-2);  // ... but close
-  const Prediction robust =
-      FuseDiagonal(experts, prior_covariance.diagonal(), CommitteeKind::kRobust);
+  const Prediction robust = FuseDiagonal(experts, prior_covariance.diagonal(), FusionKind::kRobust);
   const double robust_error = (robust.mean - reference.mean).squaredNorm() / reference.mean.size();
   EXPECT_LT(robust_error, 5e-2);
   EXPECT_TRUE((robust.variance.array() > 0).all());
@@ -90,7 +89,7 @@ TEST(CommitteeTest, ExpertsThatKnowNothingFuseToThePriorForAnySignalVariance) {
     ignorant.variance = prior_variance;
     ignorant.covariance = Eigen::MatrixXd(prior_variance.asDiagonal());
     const std::vector<Prediction> experts(3, ignorant);
-    for (CommitteeKind kind : {CommitteeKind::kSlim, CommitteeKind::kRobust}) {
+    for (FusionKind kind : {FusionKind::kSlim, FusionKind::kRobust}) {
       const Prediction fused = FuseDiagonal(experts, prior_variance, kind, prior_mean);
       EXPECT_LT((fused.variance - prior_variance).cwiseAbs().maxCoeff(), 1e-12 * sf2);
       EXPECT_LT((fused.mean - prior_mean).cwiseAbs().maxCoeff(), 1e-12);
@@ -113,12 +112,12 @@ TEST(CommitteeTest, OneInformedExpertAmongIgnorantOnesIsReturnedUnchanged) {
   const Eigen::VectorXd prior_variance = Eigen::Vector2d::Constant(sf2);
   // Slim BCM: the ignorant experts' precision cancels against the prior correction.
   const Prediction slim =
-      FuseDiagonal({informed, ignorant, ignorant}, prior_variance, CommitteeKind::kSlim);
+      FuseDiagonal({informed, ignorant, ignorant}, prior_variance, FusionKind::kSlim);
   EXPECT_LT((slim.mean - informed.mean).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT((slim.variance - informed.variance).cwiseAbs().maxCoeff(), 1e-12);
   // Robust BCM: ignorant experts get weight log(sf2 / sf2) / 2 = 0.
   const Prediction robust =
-      FuseDiagonal({informed, ignorant, ignorant}, prior_variance, CommitteeKind::kRobust);
+      FuseDiagonal({informed, ignorant, ignorant}, prior_variance, FusionKind::kRobust);
   const Eigen::Array2d beta =
       0.5 * (prior_variance.array().log() - informed.variance.array().log());
   const Eigen::Array2d precision = beta / informed.variance.array() + (1 - beta) / sf2;

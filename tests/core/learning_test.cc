@@ -65,7 +65,7 @@ TEST(LearningTest, Figure25MiddleLengthScaleFitsBestAndLearningRaisesTheLikeliho
   optimizer.lower_bounds = Eigen::Vector3d(-5, -5, -10);  // log sf2, log ell, log noise
   optimizer.upper_bounds = Eigen::Vector3d(3, 3, 1);
   const OptimizerSummary summary = LearnByMarginalLikelihood(&learned, optimizer);
-  ASSERT_TRUE(summary.success) << summary.ToString();
+  ASSERT_TRUE(summary.IsSolutionUsable()) << summary.ToString();
   EXPECT_LT(summary.final_cost, summary.initial_cost);
   EXPECT_GT(summary.evaluations, 1);
   EXPECT_FALSE(summary.termination.empty());
@@ -98,7 +98,7 @@ TEST(OptimizerTest, LocalAndGlobalMethodsFindTheMinimumOfRosenbrock) {
     options.upper_bounds = Eigen::Vector2d(2, 3);
     options.max_evaluations = 3000;
     const OptimizerSummary summary = Minimize(rosenbrock, Eigen::Vector2d(-1.2, 1.0), options);
-    EXPECT_TRUE(summary.success) << summary.ToString();
+    EXPECT_TRUE(summary.IsSolutionUsable()) << summary.ToString();
     EXPECT_NEAR(summary.x[0], 1.0, 1e-3) << summary.ToString();
     EXPECT_NEAR(summary.x[1], 1.0, 2e-3) << summary.ToString();
     EXPECT_LE(summary.evaluations, 3000 + 3000 / 4 + 20);
@@ -148,12 +148,21 @@ TEST(OptimizerTest, InvalidOptionsAreReportedNotThrown) {
   OptimizerOptions options;
   options.algorithm = OptimizerAlgorithm::kDirect;  // global: needs bounds
   const OptimizerSummary summary = Minimize(flat, Eigen::VectorXd::Zero(1), options);
-  EXPECT_FALSE(summary.success);
+  EXPECT_FALSE(summary.IsSolutionUsable());
   EXPECT_NE(summary.termination.find("bounds"), std::string::npos);
-  OptimizerAlgorithm parsed;
-  EXPECT_TRUE(ParseOptimizerAlgorithm("sa", &parsed));
-  EXPECT_EQ(parsed, OptimizerAlgorithm::kSimulatedAnnealing);
-  EXPECT_FALSE(ParseOptimizerAlgorithm("newton", &parsed));
+  EXPECT_EQ(summary.termination_type, OptimizerTermination::kInvalidOptions);
+  absl::StatusOr<OptimizerAlgorithm> parsed = ParseOptimizerAlgorithm("sa");
+  ASSERT_TRUE(parsed.ok());
+  EXPECT_EQ(*parsed, OptimizerAlgorithm::kSimulatedAnnealing);
+  const absl::StatusOr<OptimizerAlgorithm> unknown = ParseOptimizerAlgorithm("newton");
+  EXPECT_EQ(unknown.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(unknown.status().message().find("'newton' (choices: lbfgs, slsqp, neldermead"),
+            std::string::npos)
+      << unknown.status();
+  for (const EnumName<OptimizerAlgorithm>& entry : kOptimizerAlgorithmNames) {
+    EXPECT_EQ(OptimizerAlgorithmName(*ParseOptimizerAlgorithm(entry.name)),
+              std::string(entry.name));
+  }
 }
 
 // Figs 3.3-3.4 in the form every GP practitioner meets: the marginal likelihood over

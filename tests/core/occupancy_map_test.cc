@@ -124,7 +124,7 @@ struct TwoTiles {
   }
 };
 
-void ExpectDiagonalFusion(FusionKind fusion, CommitteeKind kind) {
+void ExpectDiagonalFusion(FusionKind fusion, FusionKind kind) {
   OccupancyMapOptions options = SmallOptions();
   options.fusion = fusion;
   auto map = MakeMap(options);
@@ -151,11 +151,11 @@ void ExpectDiagonalFusion(FusionKind fusion, CommitteeKind kind) {
 }
 
 TEST(OccupancyMapTest, NearABorderTheTwoTilesAreFusedByTheSlimBcm) {
-  ExpectDiagonalFusion(FusionKind::kSlim, CommitteeKind::kSlim);
+  ExpectDiagonalFusion(FusionKind::kSlim, FusionKind::kSlim);
 }
 
 TEST(OccupancyMapTest, TheRobustBcmWeighsTheTilesByWhatTheyKnow) {
-  ExpectDiagonalFusion(FusionKind::kRobust, CommitteeKind::kRobust);
+  ExpectDiagonalFusion(FusionKind::kRobust, FusionKind::kRobust);
 }
 
 TEST(OccupancyMapTest, TheFullBcmFusesJointCovariances) {

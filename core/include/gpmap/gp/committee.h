@@ -14,14 +14,24 @@
 #define GPMAP_GP_COMMITTEE_H_
 
 #include <Eigen/Core>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "gpmap/gp/enum_names.h"
 #include "gpmap/gp/gaussian_process.h"
 
 namespace gpmap {
 
-enum class CommitteeKind { kSlim, kRobust };
+// Which committee fuses the experts. FusePoint() and FuseDiagonal() take any of them: for one
+// point with variances only, the full BCM is the slim one (beta_i = 1), so kFull fuses there as
+// kSlim does; FuseFull() is the joint form.
+enum class FusionKind { kSlim, kRobust, kFull };
+inline constexpr EnumName<FusionKind> kFusionKindNames[] = {
+    {FusionKind::kSlim, "slim"}, {FusionKind::kRobust, "robust"}, {FusionKind::kFull, "full"}};
+const char* FusionKindName(FusionKind kind);
+// "slim", "robust", "full"; errors list the choices.
+absl::StatusOr<FusionKind> ParseFusionKind(std::string_view name);
 
 // One query point: fuses `count` experts' means and variances (arrays of `count`) against the
 // prior (prior_variance > 0, prior_mean). With count = 0 the result is the prior.
@@ -30,12 +40,12 @@ struct FusedEstimate {
   double variance = 0.0;
 };
 FusedEstimate FusePoint(const double* means, const double* variances, int count,
-                        double prior_variance, CommitteeKind kind, double prior_mean = 0.0);
+                        double prior_variance, FusionKind kind, double prior_mean = 0.0);
 
 // Per-point fusion. Every expert's mean/variance has one entry per query; `prior_variance`
 // likewise (and `prior_mean`, if not empty).
 Prediction FuseDiagonal(const std::vector<Prediction>& experts,
-                        const Eigen::VectorXd& prior_variance, CommitteeKind kind,
+                        const Eigen::VectorXd& prior_variance, FusionKind kind,
                         const Eigen::VectorXd& prior_mean = {});
 
 // Full BCM; every expert must carry its full covariance. Covariances that are numerically

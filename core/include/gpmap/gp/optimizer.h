@@ -14,9 +14,12 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "gpmap/gp/enum_names.h"
 
 namespace gpmap {
 
@@ -54,9 +57,18 @@ enum class OptimizerAlgorithm {
   kSimulatedAnnealing,  // thesis algorithm 1, then L-BFGS refinement (see AnnealingOptions)
 };
 
-// Parses "lbfgs", "slsqp", "neldermead", "direct", "crs", "mlsl", "sa".
-bool ParseOptimizerAlgorithm(const std::string& name, OptimizerAlgorithm* algorithm);
-std::string OptimizerAlgorithmName(OptimizerAlgorithm algorithm);
+inline constexpr EnumName<OptimizerAlgorithm> kOptimizerAlgorithmNames[] = {
+    {OptimizerAlgorithm::kLbfgs, "lbfgs"},
+    {OptimizerAlgorithm::kSlsqp, "slsqp"},
+    {OptimizerAlgorithm::kNelderMead, "neldermead"},
+    {OptimizerAlgorithm::kDirect, "direct"},
+    {OptimizerAlgorithm::kCrs, "crs"},
+    {OptimizerAlgorithm::kMlsl, "mlsl"},
+    {OptimizerAlgorithm::kSimulatedAnnealing, "sa"},
+};
+// "lbfgs", "slsqp", "neldermead", "direct", "crs", "mlsl", "sa"; errors list the choices.
+absl::StatusOr<OptimizerAlgorithm> ParseOptimizerAlgorithm(std::string_view name);
+const char* OptimizerAlgorithmName(OptimizerAlgorithm algorithm);
 
 struct AnnealingOptions {
   // Starting temperature as a multiple of max(1, |initial cost|).
@@ -86,21 +98,34 @@ struct OptimizerOptions {
   absl::Status Validate(int dimension) const;
 };
 
+// Why a minimiser stopped, as Ceres' TerminationType: the first two leave a solution to use.
+enum class OptimizerTermination {
+  kConverged,       // a tolerance on the cost or the parameters was reached
+  kBudgetSpent,     // max_evaluations (or annealing's proposals) spent: x is the best point seen
+  kInvalidOptions,  // nothing ran (options or the start point were invalid); x is the start
+  kFailed,          // the objective never gave a usable cost, or NLopt failed
+};
+
 struct OptimizerSummary {
   Eigen::VectorXd x;
   double initial_cost = 0.0;
   double final_cost = 0.0;
   int evaluations = 0;
   std::string algorithm;
-  std::string termination;  // why it stopped, e.g. "relative tolerance reached"
+  OptimizerTermination termination_type = OptimizerTermination::kInvalidOptions;
+  std::string termination;  // why it stopped, in words, e.g. "relative tolerance reached"
   // Indices of parameters within 1e-6 of a bound at the end.
   std::vector<int> at_bounds;
-  bool success = false;
 
+  // x is a point the objective evaluated to a finite cost (converged or budget spent).
+  bool IsSolutionUsable() const {
+    return termination_type == OptimizerTermination::kConverged ||
+           termination_type == OptimizerTermination::kBudgetSpent;
+  }
   std::string ToString() const;
 };
 
-// Minimises `objective` from `start`. Invalid options give a summary with success = false and
+// Minimises `objective` from `start`. Invalid options give a summary with kInvalidOptions and
 // the reason in `termination`; nothing throws.
 OptimizerSummary Minimize(Objective& objective, const Eigen::VectorXd& start,
                           const OptimizerOptions& options);

@@ -45,17 +45,11 @@
 #define GPMAP_MAP_OCCUPANCY_MAP_H_
 
 #include <Eigen/Core>
-#include <atomic>
 #include <cstdint>
 #include <functional>
-#include <map>
 #include <memory>
-#include <mutex>
-#include <shared_mutex>
 #include <string>
 #include <string_view>
-#include <unordered_map>
-#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -67,69 +61,13 @@
 #include "gpmap/io/laser_scan.h"
 #include "gpmap/map/class_layer.h"
 #include "gpmap/map/local_length_scales.h"
+#include "gpmap/map/map_options.h"
 #include "gpmap/map/sensor_model.h"
 #include "gpmap/map/submap.h"
 
 namespace gpmap {
 
-enum class FreeSpaceModel { kPoints, kSegments };
-enum class FusionKind { kSlim, kRobust, kFull };
 enum class OccupancyClass : std::uint8_t { kFree = 0, kOccupied = 1, kUnknown = 2 };
-
-// The kernel of thesis table 5.1 in kernel_spec.h syntax.
-inline constexpr std::string_view kThesisMappingKernelSpec =
-    "matern3(ell=1.1524,sf2=2.3134)+matern3(ell=1.7172,sf2=1.4413)";
-
-struct OccupancyMapOptions {
-  SensorModelOptions sensor;
-  // Kernel expression (kernel_spec.h) over 2D; the thesis's table 5.1 by default.
-  std::string kernel{kThesisMappingKernelSpec};
-  double noise_variance = 0.01;
-  // Thesis section 5.3: alpha = 566.604, beta = -111.811.
-  ProbitCalibration calibration{566.604, -111.811};
-  double tile_size = 2.0;  // metres: side of a level-0 tile
-  // A submap that is full splits into four (a quadtree), at most this many times; at the
-  // deepest level it refuses further observations (counted in MapStatistics::refused_full).
-  int max_split_depth = 3;
-  // Metres, at most tile_size / 2: a query asks every submap whose square meets the square of
-  // this half-side around it.
-  double committee_margin = 0.125;
-  FreeSpaceModel free_space = FreeSpaceModel::kPoints;
-  double free_point_spacing = 0.5;  // kPoints: metres between free points along a beam
-  double max_segment_length = 1.0;  // kSegments: longer pieces are split evenly
-  SubmapOptions submap;
-  FusionKind fusion = FusionKind::kSlim;
-  int max_full_fusion_points = 2048;  // kFull fuses joint covariances: batches at most this big
-  // Classes: occupied if p >= occupied_threshold, free if p <= free_threshold, else unknown.
-  // The thesis used 0.9 / 0.1 on simulated data and 0.7 / 0.3 on real data.
-  double occupied_threshold = 0.7;
-  double free_threshold = 0.3;
-  QuadratureOptions quadrature;
-  // Train() learns from the observations of a uniform random sample (reservoir sampling) of
-  // this many inserted scans, before active sampling filtered them; 0 makes it sample the kept
-  // observations of the submaps instead.
-  int training_reservoir_scans = 200;
-  // What occupies a point, from beams with a class label (LaserScan::beam_classes): off unless
-  // classes.num_classes >= 2. See class_layer.h.
-  ClassLayerOptions classes;
-  // Local length scales per level-0 tile (see the file comment); off by default.
-  NonStationaryMapOptions non_stationary;
-  // What one scan may be (CheckScan), so that whatever passes inserts in bounded time and
-  // memory. Poses must lie within max_extent metres of the origin on both axes (a building,
-  // a campus or a city; beams reach at most sensor.max_range further); a scan may hold at most
-  // max_beams_per_scan readings (planar scanners have 100-4000) and make at most
-  // max_candidates_per_scan candidates (hits plus free points or pieces of free beams).
-  double max_extent = 1e6;
-  int max_beams_per_scan = 16'384;
-  int max_candidates_per_scan = 100'000;
-
-  absl::Status Validate() const;
-};
-
-const char* FreeSpaceModelName(FreeSpaceModel model);
-const char* FusionKindName(FusionKind kind);
-bool ParseFreeSpaceModel(std::string_view name, FreeSpaceModel* model);  // "points", "segments"
-bool ParseFusionKind(std::string_view name, FusionKind* kind);           // "slim", "robust", "full"
 
 struct MapHyperparameters {
   Eigen::VectorXd gp;  // kernel parameters (log space), then log noise variance
@@ -201,56 +139,6 @@ struct SubmapInfo {
   int observations = 0;
 };
 
-struct TrainingOptions {
-  // Observations sampled for learning: the candidates of the training reservoir (see
-  // OccupancyMapOptions::training_reservoir_scans) grouped by level-0 tile, whole tiles at
-  // random, at most max_per_submap from each, drawn at random inside a tile. Only tiles that
-  // hold both labels (at least 5 % of the rarer one) are used: where the occupancy does not
-  // change, a constant explains the data and the marginal likelihood drives the noise to zero.
-  // Each tile is one local GP of the summed marginal likelihood, as the map's submaps are.
-  int sample_size = 3000;
-  int max_per_submap = 250;
-  bool learn_kernel = true;       // maximise the summed marginal likelihood of the sampled submaps
-  bool learn_calibration = true;  // then alpha, beta by LOO-CV (eq 2.39) on the same sample
-  // Upper bound on alpha. Large alpha turns eq 2.37 into Phi((mu + beta/alpha) / sigma), which
-  // trusts the latent variance as the whole uncertainty; that variance only counts
-  // observations, not people walking by or pose error. LOO on the training data sometimes
-  // prefers that basin; new scans punish it (tests/bench/README.md).
-  double max_alpha = 20.0;
-  // Learn the noise variance too. The noise bounds how much one observation can change the
-  // GP's belief about itself (KL <= 1/2 log(1 + sf2 / noise) + a mean term), so it decides
-  // what active sampling keeps: learned values (0.01-0.06 on the shared datasets) need a
-  // threshold below the thesis's 2 (see SubmapOptions::kl_threshold).
-  bool learn_noise = true;
-  // With a class layer (OccupancyMapOptions::classes): its per-class kernel parameters by
-  // eq 2.80 on a uniform sample of at most class_sample labelled hits, each parameter within
-  // +-log_range of its start.
-  bool learn_classes = true;
-  int class_sample = 600;
-  // With options.non_stationary.enabled: after the kernel and before the calibration, the
-  // length-scale field of every level-0 tile by eq 2.67 on a sample of its reservoir
-  // candidates (its kept observations without a reservoir; NonStationaryMapOptions bounds the
-  // work), with sf2 and the noise as just learned, each from the tile's current field. The
-  // calibration is then learned with those fields.
-  bool learn_length_scales = true;
-  // Every log-space kernel hyperparameter stays within +-log_range of its start; a learned
-  // noise variance within [min_noise_variance, 1]. The floor keeps active sampling selective: a
-  // tiny noise makes every observation look informative, and the map keeps everything.
-  double min_noise_variance = 0.01;
-  double log_range = 4.0;
-  OptimizerOptions optimizer;  // bounds are set from log_range; algorithm etc. from here
-  std::uint64_t seed = 1;
-  // Called with a stage name and its fraction done, from the training thread: "sampled",
-  // "kernel" and "calibration" (fraction = objective evaluations / max_evaluations while
-  // running, 1 at the end), "length_scales" (fraction of tiles done), "refactor".
-  std::function<void(std::string_view stage, double fraction)> progress;
-  // Polled between objective evaluations; once it returns true, the optimisers are steered to
-  // stop (a flat objective) and Train() returns kCancelled without changing the map.
-  std::function<bool()> cancelled;
-
-  absl::Status Validate() const;
-};
-
 struct TrainingSummary {
   MapHyperparameters before;
   MapHyperparameters after;
@@ -266,6 +154,10 @@ struct TrainingSummary {
   double learning_seconds = 0.0;
   double refactor_seconds = 0.0;
 };
+
+namespace map_internal {
+struct MapState;
+}  // namespace map_internal
 
 class OccupancyMap {
  public:
@@ -288,7 +180,7 @@ class OccupancyMap {
   // near). Errors: kFailedPrecondition for a map without classes; ClassLayer::Query()'s.
   absl::StatusOr<Eigen::MatrixXd> ClassProbabilities(
       const Eigen::Ref<const Eigen::Matrix2Xd>& points) const;
-  int num_classes() const { return options_.classes.num_classes; }
+  int num_classes() const;
   // Offers map-frame observations directly (2D; free beams as segments from the sensor).
   absl::StatusOr<OfferSummary> InsertObservations(const Observations& observations);
 
@@ -330,7 +222,7 @@ class OccupancyMap {
   // Drops every observation and sensor model state; keeps the options and hyperparameters.
   void Reset();
 
-  const OccupancyMapOptions& options() const { return options_; }
+  const OccupancyMapOptions& options() const;
 
   // Versioned binary snapshot of the map state (options, hyperparameters, counters, every kept
   // observation); factors are recomputed on load. Serialise -> Deserialise -> Serialise gives the
@@ -345,66 +237,10 @@ class OccupancyMap {
   static absl::StatusOr<std::unique_ptr<OccupancyMap>> LoadSnapshot(const std::string& path);
 
  private:
-  // A quadtree cell: level 0 has side tile_size, level l side tile_size / 2^l.
-  struct TileKey {
-    int level = 0, x = 0, y = 0;
-    auto operator<=>(const TileKey&) const = default;
-  };
-  struct Tile;
-  struct Model;  // kernel + calibration, immutable once published
-  using Batch = std::pair<std::shared_ptr<Tile>, Observations>;
-
-  explicit OccupancyMap(OccupancyMapOptions options, std::unique_ptr<GaussianProcess> prototype);
-  TileKey KeyAt(int level, double x, double y) const;
-  // At least as many candidates as Insert() would make of the scan (CheckScan's limit).
-  std::int64_t CandidateBound(const LaserScan& scan) const;
-  double SideAt(int level) const;
-  // The leaf holding (x, y), or null if its level-0 tile does not exist. Caller holds
-  // index_mutex_.
-  Tile* FindLeafLocked(double x, double y) const;
-  // Appends the leaves that meet the box (closed). Caller holds index_mutex_.
-  void CollectLeavesLocked(double min_x, double min_y, double max_x, double max_y,
-                           std::vector<Tile*>* leaves) const;
-  // Map-frame observations as candidates: free beams cut at level-0 tile borders (kSegments)
-  // or sampled as points (kPoints); each candidate lies in one level-0 tile.
-  Observations MakeCandidates(const Observations& observations) const;
-  // Groups candidates by the leaf that holds them (by midpoint), creating level-0 tiles.
-  std::vector<Batch> GroupByLeaf(const Observations& candidates);
-  // Replaces a full leaf by its four children, which share its observations by position.
-  absl::Status SplitLeaf(const std::shared_ptr<Tile>& leaf);
-  absl::StatusOr<OfferSummary> Offer(const Observations& candidates);
-  // The leaves (submaps holding observations), in key order.
-  std::vector<std::shared_ptr<Tile>> AllTiles() const;
-  std::shared_ptr<const Model> CurrentModel() const;
-  // Level-0 tile (x, y) -> log-length offsets.
-  using LengthScaleOffsets = std::map<std::pair<int, int>, Eigen::VectorXd>;
-  // Publishes a new model and refactorises every submap with it; `fields` null keeps the
-  // current length-scale fields. Caller holds writer_mutex_.
-  absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters,
-                                    const LengthScaleOffsets* fields = nullptr);
-  // The training reservoir's scans as candidates, grouped by level-0 tile.
-  std::map<TileKey, Observations> ReservoirByTile() const;
-  // Eq 2.67 per level-0 tile (TrainingOptions::learn_length_scales).
-  absl::StatusOr<LengthScaleOffsets> LearnLengthScales(const MapHyperparameters& learned,
-                                                       const TrainingOptions& options,
-                                                       TrainingSummary* summary) const;
-
-  const OccupancyMapOptions options_;
-  mutable std::mutex writer_mutex_;        // serialises mutations
-  mutable std::shared_mutex index_mutex_;  // guards tiles_ and model_ (held briefly)
-  std::map<TileKey, std::shared_ptr<Tile>> tiles_;
-  std::shared_ptr<const Model> model_;
-  std::unordered_map<std::string, SensorModel> sensor_models_;  // under writer_mutex_
-  // The training reservoir: observations of a uniform sample of inserted scans.
-  void AddToReservoir(const Observations& scan_observations);
-  mutable std::mutex reservoir_mutex_;
-  std::vector<Observations> reservoir_;
-  std::int64_t reservoir_seen_ = 0;
-  std::uint64_t reservoir_state_ = 0x9e3779b97f4a7c15ULL;  // splitmix64 state
-
-  std::atomic<std::int64_t> scans_{0}, scans_gated_{0}, beams_used_{0}, invalid_{0}, no_return_{0},
-      candidates_{0}, refused_full_{0};
-  std::unique_ptr<ClassLayer> class_layer_;  // null without classes; thread-safe itself
+  // Everything else: the tile index, the model, sensor models, the training reservoir,
+  // counters, the class layer and their locks (core/map/occupancy_map_internal.h).
+  explicit OccupancyMap(std::unique_ptr<map_internal::MapState> state);
+  std::unique_ptr<map_internal::MapState> state_;
 };
 
 }  // namespace gpmap

@@ -8,13 +8,15 @@
 // segment up to min(usable_range, RangeLimit()) and no hit, otherwise it is dropped. NaN, infinite
 // and below-range_min readings are skipped and counted. Beam stride and the thesis's movement
 // gating (use a scan only after the sensor moved min_travel metres since the last used scan) are
-// options, off by default: every beam is used.
+// options, off by default: every beam is used. Hits of beams with a class label are also
+// returned as labelled points (for the map's class layer), under the same stride and gating.
 //
 // Not thread-safe: the gating state changes with each scan. One SensorModel per stream.
 #ifndef GPMAP_MAP_SENSOR_MODEL_H_
 #define GPMAP_MAP_SENSOR_MODEL_H_
 
 #include <optional>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "gpmap/gp/observation.h"
@@ -45,6 +47,10 @@ struct ScanObservations {
   int invalid = 0;     // NaN, infinite or below range_min
   int skipped_by_stride = 0;
   bool gated = false;  // the whole scan was skipped by movement gating
+  // Hits of beams with a class label (LaserScan::beam_classes), where the beam ended: x, y of
+  // each (2 x n, column-major) and its class, 0-based (the scan's class - 1).
+  std::vector<double> labelled_hit_xy;
+  std::vector<int> labelled_hit_classes;
 };
 
 class SensorModel {

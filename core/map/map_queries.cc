@@ -1,0 +1,220 @@
+// OccupancyMap's queries: the experts of each point (every leaf within committee_margin), their
+// predictions, the committee (slim or robust per point, or the full BCM jointly), then the
+// probit of eq 4.4 and the class. See occupancy_map_internal.h for the other parts.
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "gpmap/map/occupancy_map.h"
+#include "occupancy_map_internal.h"
+
+namespace gpmap {
+namespace {
+
+using map_internal::MapModel;
+using map_internal::QueryExperts;
+
+// The latent prior variance at each query point; one value for all of them unless the full
+// BCM needs the prior at every point (stationary kernels have the same everywhere).
+Eigen::VectorXd PriorVariances(const MapModel& model, const Observations& all, bool per_point) {
+  if (per_point) return model.prototype->covariance().PriorVariances(all);
+  Observations probe(2);
+  const double origin[2] = {0.0, 0.0};
+  probe.AddPoint(origin, 0.0);
+  return model.prototype->covariance().PriorVariances(probe);
+}
+
+// Every expert that covers any point predicts all of them jointly; the full BCM fuses them.
+absl::Status FuseJointly(const QueryExperts& experts, const Observations& all,
+                         OccupancyQueryResult* result) {
+  if (experts.tiles.empty()) return absl::OkStatus();
+  std::vector<Prediction> predictions(experts.tiles.size());
+  tbb::parallel_for(0, static_cast<int>(experts.tiles.size()), [&](int e) {
+    const map_internal::Tile& tile = *experts.tiles[e];
+    absl::ReaderMutexLock lock(&tile.mutex);
+    predictions[e] = tile.submap.gp().Predict(all, /*full_covariance=*/true);
+  });
+  const Eigen::MatrixXd prior = experts.model->prototype->covariance().Matrix(all);
+  absl::StatusOr<Prediction> fused = FuseFull(predictions, prior);
+  if (!fused.ok()) return fused.status();
+  result->mean = fused->mean;
+  result->variance = fused->variance;
+  return absl::OkStatus();
+}
+
+// Each expert predicts its own points (variances only); each point fuses its experts.
+void FusePerPoint(const QueryExperts& experts, const Eigen::Ref<const Eigen::Matrix2Xd>& points,
+                  const Eigen::VectorXd& prior_variance, FusionKind kind,
+                  OccupancyQueryResult* result) {
+  const int m = static_cast<int>(points.cols());
+  std::vector<double> means(experts.offsets[m]), variances(experts.offsets[m]);
+  tbb::parallel_for(0, static_cast<int>(experts.tiles.size()), [&](int e) {
+    const std::vector<int>& queries = experts.queries[e];
+    Observations batch(2);
+    for (int q : queries) batch.AddPoint(points.col(q).data(), 0.0);
+    const map_internal::Tile& tile = *experts.tiles[e];
+    Prediction prediction;
+    {
+      absl::ReaderMutexLock lock(&tile.mutex);
+      prediction = tile.submap.Predict(batch);
+    }
+    for (size_t i = 0; i < queries.size(); ++i) {
+      const int at = experts.slots[e][i];
+      means[at] = prediction.mean[i];
+      variances[at] = prediction.variance[i];
+    }
+  });
+  for (int q = 0; q < m; ++q) {
+    const int first = experts.offsets[q], count = experts.offsets[q + 1] - first;
+    if (count == 0) continue;
+    const double prior = prior_variance.size() == 1 ? prior_variance[0] : prior_variance[q];
+    const FusedEstimate estimate =
+        FusePoint(&means[first], &variances[first], count, prior, kind);
+    result->mean[q] = estimate.mean;
+    result->variance[q] = estimate.variance;
+  }
+}
+
+}  // namespace
+
+double OccupancyMap::Probability(double mean, double variance) const {
+  return ProbitProbability(mean, variance, state_->index.model()->calibration);
+}
+
+OccupancyClass OccupancyMap::Classify(double probability) const {
+  const OccupancyMapOptions& options = state_->options;
+  if (probability >= options.occupied_threshold) return OccupancyClass::kOccupied;
+  if (probability <= options.free_threshold) return OccupancyClass::kFree;
+  return OccupancyClass::kUnknown;
+}
+
+absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
+    const Eigen::Ref<const Eigen::Matrix2Xd>& points) const {
+  const OccupancyMapOptions& options = state_->options;
+  const int m = static_cast<int>(points.cols());
+  if (!points.allFinite()) return absl::InvalidArgumentError("query points must be finite");
+  const bool full = options.fusion == FusionKind::kFull;
+  if (full && m > options.max_full_fusion_points) {
+    return absl::InvalidArgumentError("full BCM fusion takes at most " +
+                                      std::to_string(options.max_full_fusion_points) +
+                                      " points per query; split the batch or use slim");
+  }
+  const QueryExperts experts = state_->index.CollectExperts(points, options.committee_margin);
+  Observations all(2);
+  if (full) {
+    for (int q = 0; q < m; ++q) all.AddPoint(points.col(q).data(), 0.0);
+  }
+  const Eigen::VectorXd prior_variance = PriorVariances(*experts.model, all, full);
+  OccupancyQueryResult result;
+  result.mean = Eigen::VectorXd::Zero(m);
+  result.variance.resize(m);
+  for (int q = 0; q < m; ++q) {
+    result.variance[q] = prior_variance.size() == 1 ? prior_variance[0] : prior_variance[q];
+  }
+  if (full) {
+    if (absl::Status status = FuseJointly(experts, all, &result); !status.ok()) return status;
+  } else {
+    FusePerPoint(experts, points, prior_variance, options.fusion, &result);
+  }
+  result.probability.resize(m);
+  result.classes.resize(m);
+  for (int q = 0; q < m; ++q) {
+    result.probability[q] =
+        ProbitProbability(result.mean[q], result.variance[q], experts.model->calibration);
+    result.classes[q] = Classify(result.probability[q]);
+  }
+  return result;
+}
+
+GridSpec GridSpec::Covering(double min_x, double min_y, double max_x, double max_y,
+                            double resolution) {
+  GridSpec grid;
+  grid.min_x = min_x;
+  grid.min_y = min_y;
+  grid.resolution = resolution;
+  grid.width = std::max(1, static_cast<int>(std::ceil((max_x - min_x) / resolution - 1e-9)));
+  grid.height = std::max(1, static_cast<int>(std::ceil((max_y - min_y) / resolution - 1e-9)));
+  return grid;
+}
+
+absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& grid,
+                                                             std::int64_t max_cells) const {
+  if (!(grid.resolution > 0.0) || !std::isfinite(grid.resolution) || !std::isfinite(grid.min_x) ||
+      !std::isfinite(grid.min_y)) {
+    return absl::InvalidArgumentError("grid resolution must be positive and the origin finite");
+  }
+  if (grid.width < 1 || grid.height < 1) {
+    return absl::InvalidArgumentError("grid width and height must be >= 1");
+  }
+  if (grid.cells() > max_cells) {
+    return absl::InvalidArgumentError("grid has " + std::to_string(grid.cells()) +
+                                      " cells, more than the limit of " +
+                                      std::to_string(max_cells));
+  }
+  // Batches of whole rows: at most max_full_fusion_points cells for the full BCM, about a
+  // million otherwise (bounded temporaries however large the grid).
+  const int rows_per_batch = state_->options.fusion == FusionKind::kFull
+                                 ? std::max(1, state_->options.max_full_fusion_points / grid.width)
+                                 : std::max(1, 1'000'000 / grid.width);
+  if (state_->options.fusion == FusionKind::kFull && grid.width > state_->options.max_full_fusion_points) {
+    return absl::InvalidArgumentError("grid rows are wider than max_full_fusion_points");
+  }
+  OccupancyQueryResult result;
+  const std::int64_t cells = grid.cells();
+  result.probability.resize(cells);
+  result.mean.resize(cells);
+  result.variance.resize(cells);
+  result.classes.resize(cells);
+  for (int row = 0; row < grid.height; row += rows_per_batch) {
+    const int rows = std::min(rows_per_batch, grid.height - row);
+    Eigen::Matrix2Xd points(2, static_cast<Eigen::Index>(rows) * grid.width);
+    for (int j = 0; j < rows; ++j) {
+      for (int i = 0; i < grid.width; ++i) {
+        points(0, j * grid.width + i) = grid.min_x + (i + 0.5) * grid.resolution;
+        points(1, j * grid.width + i) = grid.min_y + (row + j + 0.5) * grid.resolution;
+      }
+    }
+    absl::StatusOr<OccupancyQueryResult> part = Query(points);
+    if (!part.ok()) return part.status();
+    const std::int64_t offset = static_cast<std::int64_t>(row) * grid.width;
+    const Eigen::Index count = points.cols();
+    result.probability.segment(offset, count) = part->probability;
+    result.mean.segment(offset, count) = part->mean;
+    result.variance.segment(offset, count) = part->variance;
+    std::copy(part->classes.begin(), part->classes.end(), result.classes.begin() + offset);
+  }
+  return result;
+}
+
+std::vector<TileLengthScales> OccupancyMap::LengthScaleFields() const {
+  std::vector<TileLengthScales> out;
+  for (const auto& [tile, field] : state_->index.model()->fields)
+    out.push_back({tile.first, tile.second, field.log_offsets});
+  return out;
+}
+
+absl::StatusOr<Eigen::VectorXd> OccupancyMap::LocalLengthScales(
+    const Eigen::Ref<const Eigen::Matrix2Xd>& points) const {
+  if (!state_->options.non_stationary.enabled) {
+    return absl::FailedPreconditionError(
+        "this map is stationary (map.non_stationary.enabled is false)");
+  }
+  if (!points.allFinite()) return absl::InvalidArgumentError("points must be finite");
+  std::shared_ptr<const MapModel> model = state_->index.model();
+  const auto& base = static_cast<const StationaryKernel&>(model->prototype->kernel());
+  Eigen::VectorXd lengths(points.cols());
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    const map_internal::TileKey key = state_->index.KeyAt(0, points(0, i), points(1, i));
+    auto it = model->fields.find({key.x, key.y});
+    lengths[i] = it == model->fields.end()
+                     ? base.length_scale().ShortestLength()
+                     : static_cast<const NonStationaryKernel&>(it->second.prototype->kernel())
+                           .LocalLength(points.col(i).data());
+  }
+  return lengths;
+}
+
+}  // namespace gpmap
