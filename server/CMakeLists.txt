@@ -29,7 +29,8 @@ add_library(gpmap::map_instance ALIAS gpmap_map_instance)
 target_link_libraries(gpmap_map_instance PUBLIC gpmap::ingest PRIVATE spdlog::spdlog)
 
 # The gpmap.v1.MapService implementation over a MapInstance, and who may call what.
-add_library(gpmap_map_service map_service.cc access_control.cc)
+add_library(gpmap_map_service map_service.cc push_scans_session.cc service_conversions.cc
+            access_control.cc)
 add_library(gpmap::map_service ALIAS gpmap_map_service)
 target_link_libraries(gpmap_map_service PUBLIC gpmap::map_instance gpmap::proto)
 
@@ -45,13 +46,13 @@ target_link_libraries(gpmap_metrics PUBLIC gpmap::map_instance gRPC::grpc++
 # The daemon's YAML config (server:, training:, map:).
 add_library(gpmap_daemon_config daemon_config.cc)
 add_library(gpmap::daemon_config ALIAS gpmap_daemon_config)
-target_link_libraries(gpmap_daemon_config PUBLIC gpmap::map_service gpmap::map PRIVATE spdlog::spdlog)
+target_link_libraries(gpmap_daemon_config PUBLIC gpmap::map_instance gpmap::map PRIVATE spdlog::spdlog)
 
 # gpmapd itself. sd_notify when libsystemd is there (Debian: libsystemd-dev).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD IMPORTED_TARGET libsystemd)
 add_executable(gpmapd gpmapd.cc health_service.cc)
-target_link_libraries(gpmapd PRIVATE gpmap::daemon_config gpmap::metrics gpmap::health_proto spdlog::spdlog
+target_link_libraries(gpmapd PRIVATE gpmap::daemon_config gpmap::map_service gpmap::metrics gpmap::health_proto spdlog::spdlog
                       CLI11::CLI11 gRPC::grpc++_reflection)
 if(SYSTEMD_FOUND)
   target_compile_definitions(gpmapd PRIVATE GPMAP_HAVE_SYSTEMD)

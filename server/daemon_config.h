@@ -13,7 +13,7 @@
 
 #include "absl/status/statusor.h"
 #include "map_instance.h"
-#include "map_service.h"
+#include "map_service_options.h"
 
 namespace gpmap::server {
 

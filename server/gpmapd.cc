@@ -314,8 +314,7 @@ int Run(int argc, char** argv) {
   }
   Notify("STOPPING=1\nSTATUS=draining");
   health.ShutDown();
-  instance->pipeline().StopAccepting();
-  instance->training().Cancel();
+  instance->StopAccepting();
   const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(
       std::chrono::duration<double>(config.shutdown_grace_seconds));
   server->Shutdown(std::chrono::system_clock::now() + grace);
@@ -325,7 +324,7 @@ int Run(int argc, char** argv) {
     std::unique_lock lock(ready_mutex);
     ready_instance = nullptr;
   }
-  const IngestCounters counters = instance->pipeline().counters();
+  const IngestCounters counters = instance->Statistics().ingest;
   spdlog::info("stopped cleanly: {} scans committed by this process, {} duplicates",
                counters.committed, counters.duplicates);
   signal_thread.join();

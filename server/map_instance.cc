@@ -285,6 +285,34 @@ absl::StatusOr<TrainingRun> MapInstance::StartTraining(TrainingOptions options) 
   return training_->Start(std::move(options));
 }
 
+absl::StatusOr<TrainingRun> MapInstance::GetTraining(std::uint64_t id, double wait_seconds) const {
+  return training_->Get(id, wait_seconds);
+}
+
+absl::Status MapInstance::Submit(v1::LaserScan scan, IngestPipeline::Done done,
+                                 std::uint64_t* ticket) {
+  return pipeline_->Submit(std::move(scan), std::move(done), ticket);
+}
+
+void MapInstance::WaitInserted(std::uint64_t ticket) { pipeline_->WaitInserted(ticket); }
+
+void MapInstance::WaitIdle() { pipeline_->WaitIdle(); }
+
+absl::StatusOr<std::optional<std::uint64_t>> MapInstance::DurableSeq(const std::string& source_id) {
+  return store_->DurableSeq(source_id);
+}
+
+absl::StatusOr<std::vector<ScanStore::QuarantinedScan>> MapInstance::RecentQuarantined(int limit) {
+  return store_->ListQuarantined(limit);
+}
+
+std::int64_t MapInstance::StoredScans() { return store_->CountScans(); }
+
+void MapInstance::StopAccepting() {
+  pipeline_->StopAccepting();
+  training_->Cancel();
+}
+
 void MapInstance::AfterTraining(const TrainingRun& run) {
   std::lock_guard admin(admin_mutex_);
   if (absl::Status status = SaveHyperparameters(); !status.ok()) {

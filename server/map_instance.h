@@ -23,7 +23,8 @@
 //
 // Ownership: owns everything above. Thread-safety: every method may be called from any thread;
 // Snapshot, Reset and SetHyperparameters are serialised among themselves. Queries go straight
-// to map(), which is safe during all of them.
+// to map(), which is safe during all of them. Nothing outside reaches the store, the pipeline
+// or the training job: this class is the one door to the daemon's state.
 #ifndef GPMAP_SERVER_MAP_INSTANCE_H_
 #define GPMAP_SERVER_MAP_INSTANCE_H_
 
@@ -33,9 +34,11 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -99,11 +102,26 @@ class MapInstance {
   MapInstance(const MapInstance&) = delete;
   MapInstance& operator=(const MapInstance&) = delete;
 
-  OccupancyMap& map() { return *map_; }
-  ScanStore& store() { return *store_; }
-  IngestPipeline& pipeline() { return *pipeline_; }
-  TrainingJob& training() { return *training_; }
+  // Queries: the map, read-only; every change goes through the methods below.
+  const OccupancyMap& map() const { return *map_; }
   const MapInstanceOptions& options() const { return options_; }
+
+  // Ingestion, by the pipeline's rules (IngestPipeline::Submit): `done` runs once the scan is
+  // committed to the store (or refused); WaitInserted(ticket) returns once it is in the map.
+  absl::Status Submit(v1::LaserScan scan, IngestPipeline::Done done,
+                      std::uint64_t* ticket = nullptr);
+  void WaitInserted(std::uint64_t ticket);
+  // Every scan submitted so far committed and inserted.
+  void WaitIdle();
+  // The newest committed seq of a source (nullopt if none). Errors: the store's.
+  absl::StatusOr<std::optional<std::uint64_t>> DurableSeq(const std::string& source_id);
+  // The newest quarantined scans, at most `limit`. Errors: the store's.
+  absl::StatusOr<std::vector<ScanStore::QuarantinedScan>> RecentQuarantined(int limit);
+  // Scans in the store (a full count: for tests and tools, not for every request).
+  std::int64_t StoredScans();
+  // The first step of a shutdown: new scans are refused (kUnavailable), a training is
+  // cancelled; what is queued is still committed. Shutdown() finishes.
+  void StopAccepting();
 
   // Errors: kInternal if the file cannot be written (the previous snapshots stay).
   absl::StatusOr<SnapshotInfo> Snapshot();
@@ -115,6 +133,8 @@ class MapInstance {
   absl::Status SetHyperparameters(const MapHyperparameters& hyperparameters);
   // Starts a background training; see TrainingJob::Start().
   absl::StatusOr<TrainingRun> StartTraining(TrainingOptions options);
+  // A training run's state, waiting up to wait_seconds for it to end; see TrainingJob::Get().
+  absl::StatusOr<TrainingRun> GetTraining(std::uint64_t id, double wait_seconds) const;
 
   InstanceStatistics Statistics() const;
 

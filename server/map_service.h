@@ -28,26 +28,9 @@
 #include "access_control.h"
 #include "gpmap/v1/map_service.grpc.pb.h"
 #include "map_instance.h"
+#include "map_service_options.h"
 
 namespace gpmap::server {
-
-struct MapServiceOptions {
-  // Per QueryPoints call; 100,000 points keep request and answer under gRPC's 4 MiB default.
-  int max_query_points = 100'000;
-  std::int64_t max_grid_cells = 50'000'000;  // per QueryGrid call
-  int grid_chunk_cells = 65'536;             // cells per GridChunk (~1 MiB with every field)
-  // How long a PushScan or a PushScans stream waits for room in a full ingest queue before it
-  // answers RESOURCE_EXHAUSTED.
-  double queue_wait_seconds = 5.0;
-  // PushScans streams open at once, at most; each holds a gRPC thread and an ack thread.
-  int max_streams = 64;
-  // A PushScans stream that sends no scan for this long is cancelled (0: never). The client
-  // library's ScanStreamWriter reopens a stream when it has scans again.
-  double stream_idle_seconds = 120.0;
-  // StartTraining: requests may ask for at most these.
-  int max_training_sample = 100'000;
-  int max_training_evaluations = 10'000;
-};
 
 class MapService final : public v1::MapService::Service {
  public:

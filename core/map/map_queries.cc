@@ -71,8 +71,7 @@ void FusePerPoint(const QueryExperts& experts, const Eigen::Ref<const Eigen::Mat
     const int first = experts.offsets[q], count = experts.offsets[q + 1] - first;
     if (count == 0) continue;
     const double prior = prior_variance.size() == 1 ? prior_variance[0] : prior_variance[q];
-    const FusedEstimate estimate =
-        FusePoint(&means[first], &variances[first], count, prior, kind);
+    const FusedEstimate estimate = FusePoint(&means[first], &variances[first], count, prior, kind);
     result->mean[q] = estimate.mean;
     result->variance[q] = estimate.variance;
   }
@@ -159,7 +158,8 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& gri
   const int rows_per_batch = state_->options.fusion == FusionKind::kFull
                                  ? std::max(1, state_->options.max_full_fusion_points / grid.width)
                                  : std::max(1, 1'000'000 / grid.width);
-  if (state_->options.fusion == FusionKind::kFull && grid.width > state_->options.max_full_fusion_points) {
+  if (state_->options.fusion == FusionKind::kFull &&
+      grid.width > state_->options.max_full_fusion_points) {
     return absl::InvalidArgumentError("grid rows are wider than max_full_fusion_points");
   }
   OccupancyQueryResult result;

@@ -298,10 +298,9 @@ absl::Status ApplyFieldsToSample(const MapState& state, const LengthScaleOffsets
     auto field = fields.find({tile.x, tile.y});
     if (field == fields.end()) continue;
     GaussianProcess& gp = sample->gps[g];
-    absl::StatusOr<std::unique_ptr<NonStationaryKernel>> kernel =
-        MakeTileKernel(static_cast<const StationaryKernel&>(gp.kernel()),
-                       state.options.non_stationary, tile.x * side, tile.y * side, side,
-                       field->second);
+    absl::StatusOr<std::unique_ptr<NonStationaryKernel>> kernel = MakeTileKernel(
+        static_cast<const StationaryKernel&>(gp.kernel()), state.options.non_stationary,
+        tile.x * side, tile.y * side, side, field->second);
     if (!kernel.ok()) return kernel.status();
     GaussianProcess local(std::move(*kernel), gp.options());
     if (absl::Status status = local.Fit(gp.observations()); !status.ok()) return status;
@@ -349,7 +348,7 @@ absl::Status LearnClasses(ClassLayer& layer, const TrainingOptions& options,
   if (!sample.ok()) {
     // Too few labelled hits to learn from is not an error of the training run.
     return sample.status().code() == absl::StatusCode::kFailedPrecondition ? absl::OkStatus()
-                                                                            : sample.status();
+                                                                           : sample.status();
   }
   summary->sampled_labelled_hits = sample->num_observations();
   MulticlassLikelihoodObjective likelihood(&*sample);

@@ -73,8 +73,7 @@ void TileIndex::Clear() {
   tiles_.clear();
 }
 
-void TileIndex::VisitLocked(const TileKey& key, const Box& box,
-                            std::vector<Tile*>* leaves) const {
+void TileIndex::VisitLocked(const TileKey& key, const Box& box, std::vector<Tile*>* leaves) const {
   auto it = tiles_.find(key);
   if (it == tiles_.end()) return;
   if (!it->second->split) {

@@ -102,8 +102,8 @@ class TileIndex {
   absl::Status SplitLeaf(const std::shared_ptr<Tile>& leaf) ABSL_LOCKS_EXCLUDED(mutex_);
 
   // For each point, every leaf that meets the square of half-side `margin` around it.
-  QueryExperts CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points,
-                              double margin) const ABSL_LOCKS_EXCLUDED(mutex_);
+  QueryExperts CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points, double margin) const
+      ABSL_LOCKS_EXCLUDED(mutex_);
 
  private:
   Tile* FindLeafLocked(double x, double y) const ABSL_SHARED_LOCKS_REQUIRED(mutex_);

@@ -39,9 +39,7 @@ class MapServiceTest : public ::testing::Test {
     options.snapshot_interval_seconds = 0.0;
     options.snapshot_every_scans = 0;
     instance_ = std::move(*MapInstance::Open(options));
-    store_ = &instance_->store();
     map_ = &instance_->map();
-    pipeline_ = &instance_->pipeline();
     service_ = std::make_unique<MapService>(MapServiceOptions{.grid_chunk_cells = 1000});
     service_->Attach(instance_.get());
     grpc::ServerBuilder builder;
@@ -70,9 +68,7 @@ class MapServiceTest : public ::testing::Test {
 
   testing::TemporaryDirectory directory_{"gpmap_map_service_test"};
   std::unique_ptr<MapInstance> instance_;
-  ScanStore* store_;
-  OccupancyMap* map_;
-  IngestPipeline* pipeline_;
+  const OccupancyMap* map_;
   std::unique_ptr<MapService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<v1::MapService::Stub> stub_;
@@ -100,8 +96,8 @@ TEST_F(MapServiceTest, StreamsScansAndAnswersAsTheEngineInProcess) {
   EXPECT_EQ(last.source_id(), "robot");
   EXPECT_EQ(last.durable_seq(), 29u);
   EXPECT_EQ(last.accepted(), 30u);
-  EXPECT_EQ(store_->CountScans(), 30);
-  pipeline_->WaitIdle();  // acknowledged means durable; the map follows right after
+  EXPECT_EQ(instance_->StoredScans(), 30);
+  instance_->WaitIdle();  // acknowledged means durable; the map follows right after
 
   // The same scans into a map in-process.
   auto reference = std::move(*OccupancyMap::Create({}));
@@ -175,7 +171,7 @@ TEST_F(MapServiceTest, BadInputIsRefusedByCodeAndLeavesTheMapUnchanged) {
     EXPECT_TRUE(response.inserted());
     EXPECT_EQ(response.durable_seq(), 0u);
   }
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   const MapStatistics before = map_->Statistics();
   auto expect_code = [&](const v1::PushScanRequest& request, grpc::StatusCode code) {
     grpc::ClientContext context;
@@ -237,11 +233,11 @@ TEST_F(MapServiceTest, BadInputIsRefusedByCodeAndLeavesTheMapUnchanged) {
   EXPECT_EQ(stub_->SetHyperparameters(&set_context, set, &after).error_code(),
             grpc::StatusCode::INVALID_ARGUMENT);
 
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   const MapStatistics now = map_->Statistics();
   EXPECT_EQ(now.scans, before.scans);
   EXPECT_EQ(now.observations, before.observations);
-  EXPECT_EQ(store_->CountScans(), 1);
+  EXPECT_EQ(instance_->StoredScans(), 1);
   // Still serving.
   v1::Stats stats;
   grpc::ClientContext stats_context;
@@ -281,7 +277,7 @@ TEST_F(MapServiceTest, HyperparametersBoundsAndSubmaps) {
     grpc::ClientContext context;
     ASSERT_TRUE(stub_->PushScan(&context, request, &response).ok());
   }
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   v1::ListSubmapsResponse submaps;
   {
     grpc::ClientContext context;
@@ -342,7 +338,7 @@ TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) 
   EXPECT_NE(status.error().find("nothing to train on"), std::string::npos) << status.error();
 
   PushAll(stub_.get(), Scans(40));
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   v1::StartTrainingRequest request;
   request.set_max_evaluations(40);
   ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::StartTraining, request, &started).ok());
@@ -386,7 +382,7 @@ TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
   EXPECT_EQ(std::filesystem::file_size(snapshot.path()), snapshot.bytes());
   EXPECT_EQ(std::filesystem::path(snapshot.path()).filename(), SnapshotFileName(25));
   PushAll(stub_.get(), std::vector<LaserScan>(scans.begin() + 25, scans.end()));
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   auto before = map_->Query(ProbePoints());
   ASSERT_TRUE(before.ok());
   const MapStatistics statistics = map_->Statistics();
@@ -418,7 +414,7 @@ TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
 
 TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {
   PushAll(stub_.get(), Scans(10));
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   ASSERT_TRUE(instance_->Snapshot().ok());
   v1::ResetResponse reset;
   EXPECT_EQ(
@@ -430,10 +426,10 @@ TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {
   ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::Reset, confirmed, &reset).ok());
   EXPECT_EQ(map_->Statistics().scans, 0);
   EXPECT_EQ(map_->Statistics().observations, 0);
-  EXPECT_EQ(store_->CountScans(), 0);
+  EXPECT_EQ(instance_->StoredScans(), 0);
   // The same scans again are new scans now.
   PushAll(stub_.get(), Scans(3));
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   EXPECT_EQ(map_->Statistics().scans, 3);
   auto reopened = Reopen();
   ASSERT_TRUE(reopened.ok()) << reopened.status();
@@ -454,7 +450,7 @@ class NonStationaryMapServiceTest : public MapServiceTest {
 
 TEST_F(NonStationaryMapServiceTest, TrainingLearnsFieldsThatARestartRecovers) {
   PushAll(stub_.get(), Scans(40));
-  pipeline_->WaitIdle();
+  instance_->WaitIdle();
   v1::StartTrainingRequest request;
   request.set_learn_kernel(false);
   request.set_learn_calibration(false);

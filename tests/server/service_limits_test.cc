@@ -109,8 +109,8 @@ TEST_F(ServiceLimitsTest, AStreamCarriesOneSourceAndAcknowledgesUnsignedSeqs) {
     EXPECT_EQ(last.source_id(), "a");
     EXPECT_EQ(last.durable_seq(), 1u);
   }
-  instance_->pipeline().WaitIdle();
-  EXPECT_EQ(instance_->store().CountScans(), 3);
+  instance_->WaitIdle();
+  EXPECT_EQ(instance_->StoredScans(), 3);
   // A source_id is a name: bounded and printable.
   for (const std::string& source : {std::string(129, 'r'), std::string("robot\n1")}) {
     grpc::ClientContext context;
@@ -122,7 +122,7 @@ TEST_F(ServiceLimitsTest, AStreamCarriesOneSourceAndAcknowledgesUnsignedSeqs) {
     EXPECT_NE(status.error_message().find("scan.source_id"), std::string::npos)
         << status.error_message();
   }
-  EXPECT_EQ(instance_->store().CountScans(), 3);
+  EXPECT_EQ(instance_->StoredScans(), 3);
 }
 
 TEST_F(ServiceLimitsTest, StreamsBeyondTheLimitAreRefusedAndIdleOnesCancelled) {
@@ -262,7 +262,7 @@ TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
   const grpc::Status unknown = query("not-a-token-but-long-enough");
   EXPECT_EQ(unknown.error_code(), grpc::StatusCode::UNAUTHENTICATED);
   EXPECT_EQ(unknown.error_message().find("not-a-token"), std::string::npos);
-  EXPECT_EQ(instance_->store().CountScans(), 0);
+  EXPECT_EQ(instance_->StoredScans(), 0);
 
   // read: queries only.
   EXPECT_TRUE(query(kReadToken).ok());
@@ -278,7 +278,7 @@ TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
   EXPECT_TRUE(query(kWriteToken).ok());
   denied = reset(kWriteToken);
   EXPECT_EQ(denied.error_code(), grpc::StatusCode::PERMISSION_DENIED);
-  EXPECT_EQ(instance_->store().CountScans(), 2);
+  EXPECT_EQ(instance_->StoredScans(), 2);
   {
     grpc::ClientContext context;
     Authorize(&context, kWriteToken);
@@ -289,7 +289,7 @@ TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
   }
   // admin: everything.
   EXPECT_TRUE(reset(kAdminToken).ok());
-  EXPECT_EQ(instance_->store().CountScans(), 0);
+  EXPECT_EQ(instance_->StoredScans(), 0);
 
   // A new file takes effect on Reload(); a broken one leaves the tokens in force.
   WriteTokens(std::string("admin ") + "fresh-admin-token-0123456789\n");

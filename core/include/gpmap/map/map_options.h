@@ -82,7 +82,6 @@ struct OccupancyMapOptions {
   absl::Status Validate() const;
 };
 
-
 struct TrainingOptions {
   // Observations sampled for learning: the candidates of the training reservoir (see
   // OccupancyMapOptions::training_reservoir_scans) grouped by level-0 tile, whole tiles at
