@@ -120,9 +120,9 @@ MapClient::MapClient(std::shared_ptr<grpc::Channel> channel, ClientOptions optio
 MapClient::~MapClient() = default;
 
 template <typename Call>
-absl::Status MapClient::WithRetries(bool idempotent, double deadline_seconds, Call call) {
+absl::Status MapClient::WithRetries(Retry retry, double deadline_seconds, Call call) {
   double backoff = options_.initial_backoff_seconds;
-  const int attempts = idempotent ? std::max(1, options_.max_attempts) : 1;
+  const int attempts = retry == Retry::kIdempotent ? std::max(1, options_.max_attempts) : 1;
   grpc::Status status;
   for (int attempt = 1; attempt <= attempts; ++attempt) {
     grpc::ClientContext context;
@@ -136,45 +136,45 @@ absl::Status MapClient::WithRetries(bool idempotent, double deadline_seconds, Ca
   return ToAbsl(status);
 }
 
+template <typename Stub, typename Request, typename Response>
+absl::StatusOr<Response> MapClient::Unary(Stub& stub, UnaryMethod<Stub, Request, Response> method,
+                                          const Request& request, Retry retry,
+                                          double extra_seconds) {
+  Response response;
+  absl::Status status = WithRetries(retry, options_.deadline_seconds + extra_seconds,
+                                    [&](grpc::ClientContext* context) {
+                                      response.Clear();
+                                      return (stub.*method)(context, request, &response);
+                                    });
+  if (!status.ok()) return status;
+  return response;
+}
+
 absl::StatusOr<bool> MapClient::Health(const std::string& service) {
   auto health = grpc::health::v1::Health::NewStub(channel_);
   grpc::health::v1::HealthCheckRequest request;
   request.set_service(service);
-  grpc::health::v1::HealthCheckResponse response;
-  absl::Status status = WithRetries(
-      true, options_.deadline_seconds,
-      [&](grpc::ClientContext* context) { return health->Check(context, request, &response); });
-  if (!status.ok()) return status;
-  return response.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+  absl::StatusOr<grpc::health::v1::HealthCheckResponse> response =
+      Unary(*health, &grpc::health::v1::Health::Stub::Check, request);
+  if (!response.ok()) return response.status();
+  return response->status() == grpc::health::v1::HealthCheckResponse::SERVING;
 }
 
 absl::StatusOr<v1::PushScanResponse> MapClient::PushScan(const v1::LaserScan& scan) {
   v1::PushScanRequest request;
   *request.mutable_scan() = scan;
-  v1::PushScanResponse response;
-  absl::Status status = WithRetries(
-      true, options_.deadline_seconds,
-      [&](grpc::ClientContext* context) { return stub_->PushScan(context, request, &response); });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::PushScan, request);
 }
 
 absl::StatusOr<v1::QueryPointsResponse> MapClient::QueryPoints(
     const v1::QueryPointsRequest& request) {
-  v1::QueryPointsResponse response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        response.Clear();
-        return stub_->QueryPoints(context, request, &response);
-      });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::QueryPoints, request);
 }
 
 absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
   Grid grid;
   absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
+      WithRetries(Retry::kIdempotent, options_.deadline_seconds, [&](grpc::ClientContext* context) {
         grid = Grid{};
         grid.spec = request.grid();
         const size_t cells = static_cast<size_t>(request.grid().width()) * request.grid().height();
@@ -208,35 +208,19 @@ absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
 }
 
 absl::StatusOr<v1::GetBoundsResponse> MapClient::GetBounds() {
-  v1::GetBoundsResponse response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        return stub_->GetBounds(context, v1::GetBoundsRequest{}, &response);
-      });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::GetBounds, v1::GetBoundsRequest{});
 }
 
 absl::StatusOr<v1::ListSubmapsResponse> MapClient::ListSubmaps() {
-  v1::ListSubmapsResponse response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        response.Clear();
-        return stub_->ListSubmaps(context, v1::ListSubmapsRequest{}, &response);
-      });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::ListSubmaps, v1::ListSubmapsRequest{});
 }
 
 absl::StatusOr<v1::TrainingStatus> MapClient::StartTraining(
     const v1::StartTrainingRequest& request) {
-  v1::StartTrainingResponse response;
-  absl::Status status =
-      WithRetries(false, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        return stub_->StartTraining(context, request, &response);
-      });
-  if (!status.ok()) return status;
-  return response.status();
+  absl::StatusOr<v1::StartTrainingResponse> response =
+      Unary(*stub_, &v1::MapService::Stub::StartTraining, request, Retry::kOnce);
+  if (!response.ok()) return response.status();
+  return response->status();
 }
 
 absl::StatusOr<v1::TrainingStatus> MapClient::GetTraining(std::uint64_t training_id,
@@ -244,14 +228,8 @@ absl::StatusOr<v1::TrainingStatus> MapClient::GetTraining(std::uint64_t training
   v1::GetTrainingRequest request;
   request.set_training_id(training_id);
   request.set_wait_seconds(wait_seconds);
-  v1::TrainingStatus response;
-  absl::Status status = WithRetries(true, options_.deadline_seconds + wait_seconds,
-                                    [&](grpc::ClientContext* context) {
-                                      response.Clear();
-                                      return stub_->GetTraining(context, request, &response);
-                                    });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::GetTraining, request, Retry::kIdempotent,
+               wait_seconds);
 }
 
 absl::StatusOr<v1::TrainingStatus> MapClient::WaitForTraining(
@@ -276,57 +254,28 @@ absl::StatusOr<v1::TrainingStatus> MapClient::WaitForTraining(
 }
 
 absl::StatusOr<v1::Hyperparameters> MapClient::GetHyperparameters() {
-  v1::Hyperparameters response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        response.Clear();
-        return stub_->GetHyperparameters(context, v1::GetHyperparametersRequest{}, &response);
-      });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::GetHyperparameters, v1::GetHyperparametersRequest{});
 }
 
 absl::StatusOr<v1::Hyperparameters> MapClient::SetHyperparameters(
     const v1::Hyperparameters& hyperparameters) {
   v1::SetHyperparametersRequest request;
   *request.mutable_hyperparameters() = hyperparameters;
-  v1::Hyperparameters response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        response.Clear();
-        return stub_->SetHyperparameters(context, request, &response);
-      });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::SetHyperparameters, request);
 }
 
 absl::StatusOr<v1::Stats> MapClient::GetStats() {
-  v1::Stats response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        return stub_->GetStats(context, v1::GetStatsRequest{}, &response);
-      });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::GetStats, v1::GetStatsRequest{});
 }
 
 absl::StatusOr<v1::SnapshotResponse> MapClient::Snapshot() {
-  v1::SnapshotResponse response;
-  absl::Status status =
-      WithRetries(true, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-        return stub_->Snapshot(context, v1::SnapshotRequest{}, &response);
-      });
-  if (!status.ok()) return status;
-  return response;
+  return Unary(*stub_, &v1::MapService::Stub::Snapshot, v1::SnapshotRequest{});
 }
 
 absl::Status MapClient::Reset() {
   v1::ResetRequest request;
   request.set_confirm(true);
-  v1::ResetResponse response;
-  return WithRetries(false, options_.deadline_seconds, [&](grpc::ClientContext* context) {
-    return stub_->Reset(context, request, &response);
-  });
+  return Unary(*stub_, &v1::MapService::Stub::Reset, request, Retry::kOnce).status();
 }
 
 std::unique_ptr<ScanStreamWriter> MapClient::OpenScanStream(ScanStreamOptions options) {

@@ -119,8 +119,19 @@ class MapClient {
   v1::MapService::Stub& stub() { return *stub_; }
 
  private:
+  enum class Retry { kIdempotent, kOnce };
+  template <typename Stub, typename Request, typename Response>
+  using UnaryMethod = grpc::Status (Stub::*)(grpc::ClientContext*, const Request&, Response*);
+  // Runs `call` with a fresh context (deadline, token) per attempt; an idempotent call is
+  // retried on UNAVAILABLE and RESOURCE_EXHAUSTED with jittered exponential backoff.
   template <typename Call>
-  absl::Status WithRetries(bool idempotent, double deadline_seconds, Call call);
+  absl::Status WithRetries(Retry retry, double deadline_seconds, Call call);
+  // The one way a unary call is made: `method` of `stub` (the map service's by default) with
+  // WithRetries(); the response starts empty at each attempt.
+  template <typename Stub, typename Request, typename Response>
+  absl::StatusOr<Response> Unary(Stub& stub, UnaryMethod<Stub, Request, Response> method,
+                                 const Request& request, Retry retry = Retry::kIdempotent,
+                                 double extra_seconds = 0.0);
 
   const ClientOptions options_;
   std::shared_ptr<grpc::Channel> channel_;

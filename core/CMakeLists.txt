@@ -41,6 +41,7 @@ add_library(gpmap_io
   io/carmen_log.cc
   io/image.cc
   io/map_server_format.cc
+  io/grid_files.cc
   io/observation_csv.cc
   io/durable_file.cc
 )

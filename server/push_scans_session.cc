@@ -54,9 +54,8 @@ bool PushScansSession::MakeAck(bool force, v1::PushScansAck* ack) {
 void PushScansSession::WriteAcks() {
   std::unique_lock lock(progress_->mutex);
   for (;;) {
-    progress_->changed.wait(lock, [&] {
-      return stop_acks_ || progress_->accepted + progress_->duplicates != acked_;
-    });
+    progress_->changed.wait(
+        lock, [&] { return stop_acks_ || progress_->accepted + progress_->duplicates != acked_; });
     if (stop_acks_) return;
     v1::PushScansAck ack;
     if (!MakeAck(false, &ack)) continue;
@@ -126,11 +125,11 @@ grpc::Status PushScansSession::Run() {
     if (stream_source.empty()) stream_source = scan.source_id();
     if (scan.source_id() != stream_source) {
       auto shown = [](const std::string& source) { return source.substr(0, 64); };
-      return Finish(absl::InvalidArgumentError(
-                        "scan.source_id: this PushScans stream carries the source \"" +
-                        shown(stream_source) + "\" and got a scan of \"" +
-                        shown(scan.source_id()) + "\"; open one stream per source"),
-                    last_ticket);
+      return Finish(
+          absl::InvalidArgumentError("scan.source_id: this PushScans stream carries the source \"" +
+                                     shown(stream_source) + "\" and got a scan of \"" +
+                                     shown(scan.source_id()) + "\"; open one stream per source"),
+          last_ticket);
     }
     {
       std::lock_guard lock(progress_->mutex);

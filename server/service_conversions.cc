@@ -28,8 +28,8 @@ void ToProto(const TrainingRun& run, v1::TrainingStatus* out) {
   out->set_length_scale_tiles(static_cast<std::uint32_t>(run.length_scale_tiles));
 }
 
-void ToProto(const InstanceStatistics& stats,
-             const std::vector<ScanStore::QuarantinedScan>& recent, v1::Stats* out) {
+void ToProto(const InstanceStatistics& stats, const std::vector<ScanStore::QuarantinedScan>& recent,
+             v1::Stats* out) {
   out->set_scans(static_cast<std::uint64_t>(stats.map.scans));
   out->set_scans_duplicate(static_cast<std::uint64_t>(stats.ingest.duplicates));
   out->set_beams_used(static_cast<std::uint64_t>(stats.map.beams_used));
@@ -98,22 +98,19 @@ absl::StatusOr<TrainingOptions> FromProto(const v1::StartTrainingRequest& reques
   const v1::StartTrainingRequest* request = &request_message;
   TrainingOptions options = defaults;
   if (request->sample_size() > static_cast<std::uint32_t>(max_sample)) {
-    return absl::InvalidArgumentError(
-                        "sample_size: at most " + std::to_string(max_sample) +
-                            "; got " + std::to_string(request->sample_size()));
+    return absl::InvalidArgumentError("sample_size: at most " + std::to_string(max_sample) +
+                                      "; got " + std::to_string(request->sample_size()));
   }
   if (request->max_evaluations() > static_cast<std::uint32_t>(max_evaluations)) {
-    return absl::InvalidArgumentError(
-                        "max_evaluations: at most " +
-                            std::to_string(max_evaluations) + "; got " +
-                            std::to_string(request->max_evaluations()));
+    return absl::InvalidArgumentError("max_evaluations: at most " +
+                                      std::to_string(max_evaluations) + "; got " +
+                                      std::to_string(request->max_evaluations()));
   }
   if (request->sample_size() > 0) options.sample_size = static_cast<int>(request->sample_size());
   if (!request->optimizer().empty()) {
     absl::StatusOr<OptimizerAlgorithm> algorithm = ParseOptimizerAlgorithm(request->optimizer());
     if (!algorithm.ok()) {
-      return absl::InvalidArgumentError(
-                          "optimizer: " + std::string(algorithm.status().message()));
+      return absl::InvalidArgumentError("optimizer: " + std::string(algorithm.status().message()));
     }
     options.optimizer.algorithm = *algorithm;
   }

@@ -18,8 +18,7 @@
 #include <vector>
 
 #include "gpmap/io/carmen_log.h"
-#include "gpmap/io/image.h"
-#include "gpmap/io/map_server_format.h"
+#include "gpmap/io/grid_files.h"
 #include "gpmap/map/map_config.h"
 #include "gpmap/map/occupancy_map.h"
 #include "hyperparameter_names.h"
@@ -191,31 +190,24 @@ int main(int argc, char** argv) {
     grid_seconds = Now() - start;
     if (!result.ok()) return Fail(std::string(result.status().message()));
     grid_cells = grid.cells();
-    const Eigen::Map<const Eigen::MatrixXd> probability(result->probability.data(), grid.width,
-                                                        grid.height);
-    const Eigen::Map<const Eigen::MatrixXd> variance(result->variance.data(), grid.width,
-                                                     grid.height);
-    if (!grid_png.empty()) {
-      auto status =
-          gpmap::WritePng(grid_png, gpmap::ClassifiedImage(probability, options.occupied_threshold,
-                                                           1.0 - options.free_threshold));
-      if (!status.ok()) return Fail(std::string(status.message()));
+    gpmap::GridValues values;
+    values.width = grid.width;
+    values.height = grid.height;
+    values.min_x = grid.min_x;
+    values.min_y = grid.min_y;
+    values.resolution = grid.resolution;
+    values.probability = std::move(result->probability);
+    values.variance = std::move(result->variance);
+    values.occupied_threshold = options.occupied_threshold;
+    values.free_threshold = options.free_threshold;
+    for (const std::string& path : {grid_png, grid_pgm}) {
+      if (path.empty()) continue;
+      if (absl::Status status = gpmap::WriteGridFile(path, values); !status.ok())
+        return Fail(std::string(status.message()));
     }
     if (!variance_png.empty()) {
-      auto status =
-          gpmap::WritePng(variance_png, gpmap::VarianceImage(variance, variance.maxCoeff()));
-      if (!status.ok()) return Fail(std::string(status.message()));
-    }
-    if (!grid_pgm.empty()) {
-      gpmap::MapServerMetadata metadata;
-      metadata.resolution = resolution;
-      metadata.origin_x = grid.min_x;
-      metadata.origin_y = grid.min_y;
-      metadata.occupied_threshold = options.occupied_threshold;
-      metadata.free_threshold = options.free_threshold;
-      const std::string yaml = grid_pgm.substr(0, grid_pgm.find_last_of('.')) + ".yaml";
-      auto status = gpmap::WriteMapServerFiles(probability, metadata, grid_pgm, yaml);
-      if (!status.ok()) return Fail(std::string(status.message()));
+      if (absl::Status status = gpmap::WriteVariancePng(variance_png, values); !status.ok())
+        return Fail(std::string(status.message()));
     }
   }
   if (!snapshot_path.empty()) {

@@ -31,8 +31,7 @@
 
 #include "conversions.h"
 #include "gpmap/io/carmen_log.h"
-#include "gpmap/io/image.h"
-#include "gpmap/io/map_server_format.h"
+#include "gpmap/io/grid_files.h"
 #include "gpmap/map/occupancy_map.h"
 #include "gpmap_client.h"
 #include "hyperparameter_names.h"
@@ -243,9 +242,10 @@ int Grid(MapClient& client, const std::string& bbox, double resolution, const st
     x1 = bounds->max_x();
     y1 = bounds->max_y();
   }
-  const bool pgm = out_path.size() > 4 && out_path.substr(out_path.size() - 4) == ".pgm";
-  const bool png = out_path.size() > 4 && out_path.substr(out_path.size() - 4) == ".png";
-  if (!pgm && !png) return Usage("grid", "--out must end in .png or .pgm");
+  if (absl::StatusOr<gpmap::GridFileFormat> format = gpmap::GridFileFormatOf(out_path);
+      !format.ok()) {
+    return Usage("grid", "--out: " + std::string(format.status().message()));
+  }
   const gpmap::GridSpec spec = gpmap::GridSpec::Covering(x0, y0, x1, y1, resolution);
   gpmap::v1::QueryGridRequest request;
   request.mutable_grid()->set_min_x(spec.min_x);
@@ -256,34 +256,26 @@ int Grid(MapClient& client, const std::string& bbox, double resolution, const st
   request.set_with_variance(!variance_path.empty());
   absl::StatusOr<gpmap::client::Grid> grid = client.QueryGrid(request);
   if (!grid.ok()) return Fail("grid", grid.status());
-  Eigen::MatrixXd probability(spec.width, spec.height), variance;
-  for (int y = 0; y < spec.height; ++y) {
-    for (int x = 0; x < spec.width; ++x)
-      probability(x, y) = grid->probability[static_cast<size_t>(y) * spec.width + x];
-  }
-  absl::Status written;
-  if (png) {
-    written = gpmap::WritePng(
-        out_path, gpmap::ClassifiedImage(probability, occupied_threshold, 1.0 - free_threshold));
-  } else {
-    gpmap::MapServerMetadata metadata;
-    metadata.resolution = spec.resolution;
-    metadata.origin_x = spec.min_x;
-    metadata.origin_y = spec.min_y;
-    metadata.occupied_threshold = occupied_threshold;
-    metadata.free_threshold = free_threshold;
-    const std::string yaml = out_path.substr(0, out_path.size() - 4) + ".yaml";
-    written = gpmap::WriteMapServerFiles(probability, metadata, out_path, yaml);
-  }
-  if (!written.ok()) return Usage("grid", std::string(written.message()));
+  gpmap::GridValues values;
+  values.width = spec.width;
+  values.height = spec.height;
+  values.min_x = spec.min_x;
+  values.min_y = spec.min_y;
+  values.resolution = spec.resolution;
+  values.probability =
+      Eigen::Map<const Eigen::VectorXf>(grid->probability.data(),
+                                        static_cast<Eigen::Index>(grid->probability.size()))
+          .cast<double>();
+  values.variance = Eigen::Map<const Eigen::VectorXf>(
+                        grid->variance.data(), static_cast<Eigen::Index>(grid->variance.size()))
+                        .cast<double>();
+  values.occupied_threshold = occupied_threshold;
+  values.free_threshold = free_threshold;
+  if (absl::Status written = gpmap::WriteGridFile(out_path, values); !written.ok())
+    return Usage("grid", std::string(written.message()));
   if (!variance_path.empty()) {
-    variance.resize(spec.width, spec.height);
-    for (int y = 0; y < spec.height; ++y) {
-      for (int x = 0; x < spec.width; ++x)
-        variance(x, y) = grid->variance[static_cast<size_t>(y) * spec.width + x];
-    }
-    written = gpmap::WritePng(variance_path, gpmap::VarianceImage(variance, variance.maxCoeff()));
-    if (!written.ok()) return Usage("grid", std::string(written.message()));
+    if (absl::Status written = gpmap::WriteVariancePng(variance_path, values); !written.ok())
+      return Usage("grid", std::string(written.message()));
   }
   std::printf("wrote %s (%d x %d cells at %g m, origin %.3f %.3f)\n", out_path.c_str(), spec.width,
               spec.height, spec.resolution, spec.min_x, spec.min_y);

@@ -9,6 +9,8 @@
 #include <limits>
 #include <sstream>
 
+#include "gpmap/io/grid_files.h"
+
 namespace gpmap {
 namespace {
 
@@ -79,6 +81,47 @@ TEST(MapServerFormatTest, RejectsBadInput) {
                                 "/nonexistent/dir/x.pgm", "/nonexistent/dir/x.yaml")
                 .code(),
             absl::StatusCode::kInternal);
+}
+
+// The tools' grid writer: row-major values (row 0 at min_y) to the same PGM bytes as the
+// matrix form above, the YAML beside the PGM, and an error naming the endings for others.
+TEST(GridFilesTest, WritesRowMajorGridsAsMapServerFilesByExtension) {
+  const std::filesystem::path directory =
+      std::filesystem::temp_directory_path() / ("grid_files_test_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(directory);
+  GridValues grid;
+  grid.width = 3;
+  grid.height = 2;
+  grid.min_x = -1.5;
+  grid.min_y = 2.0;
+  grid.resolution = 0.1;
+  grid.probability.resize(6);
+  grid.probability << 0.0, 0.5, 0.8,  // row y = 0
+      1.0, std::numeric_limits<double>::quiet_NaN(), 0.2;
+  grid.occupied_threshold = 0.65;
+  grid.free_threshold = 0.196;
+  ASSERT_TRUE(WriteGridFile((directory / "grid.pgm").string(), grid).ok());
+  const std::string pgm = ReadAll(directory / "grid.pgm");
+  const std::string header = "P5\n3 2\n255\n";
+  ASSERT_EQ(pgm.size(), header.size() + 6);
+  const std::string pixels = pgm.substr(header.size());
+  // Top row first: y = 1 is 1.0, NaN, 0.2; then y = 0 is 0.0, 0.5, 0.8.
+  EXPECT_EQ(pixels, std::string({'\x00', '\xcd', '\xcc', '\xff', '\x80', '\x33'}));
+  const std::string yaml = ReadAll(directory / "grid.yaml");
+  EXPECT_NE(yaml.find("image: grid.pgm\n"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("origin: [-1.5, 2, 0.0]\n"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("occupied_thresh: 0.65\n"), std::string::npos) << yaml;
+
+  ASSERT_TRUE(WriteGridFile((directory / "grid.png").string(), grid).ok());
+  EXPECT_EQ(ReadAll(directory / "grid.png").substr(1, 3), "PNG");
+  const absl::Status no_variance = WriteVariancePng((directory / "v.png").string(), grid);
+  EXPECT_EQ(no_variance.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(no_variance.message().find("variance has 0 values for 3 x 2"), std::string::npos)
+      << no_variance;
+  const absl::Status unknown = WriteGridFile((directory / "grid.jpg").string(), grid);
+  EXPECT_EQ(unknown.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(unknown.message().find(".png or .pgm"), std::string::npos) << unknown;
+  std::filesystem::remove_all(directory);
 }
 
 }  // namespace
