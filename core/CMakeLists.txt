@@ -54,6 +54,7 @@ add_library(gpmap_map
   map/sensor_model.cc
   map/submap.cc
   map/map_options.cc
+  map/map_option_table.cc
   map/tile_index.cc
   map/candidates.cc
   map/training_reservoir.cc

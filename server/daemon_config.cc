@@ -282,57 +282,7 @@ std::string DaemonConfigReference() {
   Line(&out, "  log_range: " + number(t.log_range),
        "kernel parameters stay within +-log_range of their start");
   Line(&out, "map:", "used for a new map; a recovered map keeps its snapshot's options");
-  Line(&out, "  kernel: \"" + m.kernel + "\"");
-  Line(&out, "  noise_variance: " + number(m.noise_variance));
-  Line(&out, "  alpha: " + number(m.calibration.alpha));
-  Line(&out, "  beta: " + number(m.calibration.beta));
-  Line(&out, "  tile_size: " + number(m.tile_size));
-  Line(&out, "  max_split_depth: " + std::to_string(m.max_split_depth));
-  Line(&out, "  committee_margin: " + number(m.committee_margin));
-  Line(&out, "  free_space: " + std::string(FreeSpaceModelName(m.free_space)), "or segments");
-  Line(&out, "  free_point_spacing: " + number(m.free_point_spacing));
-  Line(&out, "  max_segment_length: " + number(m.max_segment_length));
-  Line(&out, "  kl_threshold: " + number(m.submap.kl_threshold));
-  Line(&out, "  max_observations: " + std::to_string(m.submap.max_observations));
-  Line(&out, "  fusion: " + std::string(FusionKindName(m.fusion)), "slim robust full");
-  Line(&out, "  occupied_threshold: " + number(m.occupied_threshold));
-  Line(&out, "  free_threshold: " + number(m.free_threshold));
-  Line(&out, "  training_reservoir_scans: " + std::to_string(m.training_reservoir_scans));
-  Line(&out, "  max_extent: " + number(m.max_extent),
-       "metres: a pose beyond +-max_extent is refused");
-  Line(&out, "  max_beams_per_scan: " + std::to_string(m.max_beams_per_scan),
-       "readings per scan, at most");
-  Line(&out, "  max_candidates_per_scan: " + std::to_string(m.max_candidates_per_scan),
-       "observations one scan may make, at most");
-  Line(&out, "  classes:", "what occupies a point, from labelled beams");
-  Line(&out, "    num_classes: " + std::to_string(m.classes.num_classes),
-       "0: off; 2..255 (scans' beam_classes 1..N)");
-  Line(&out, "    kernel: \"" + m.classes.kernel + "\"");
-  Line(&out, "    min_spacing: " + number(m.classes.min_spacing));
-  Line(&out, "    margin: " + number(m.classes.margin));
-  Line(&out, "    max_points_per_tile: " + std::to_string(m.classes.max_points_per_tile));
-  const NonStationaryMapOptions& n = m.non_stationary;
-  Line(&out, "  non_stationary:", "local length scales per tile, learned by training");
-  Line(&out, std::string("    enabled: ") + (n.enabled ? "true" : "false"),
-       "needs a single isotropic kernel and free_space points");
-  Line(&out, "    support_per_side: " + std::to_string(n.support_per_side),
-       "support points per tile: its square");
-  Line(&out, "    prior_variance: " + number(n.prior_variance), "of the log-length offsets");
-  Line(&out, "    correlation_length: " + number(n.correlation_length),
-       "metres, of the length process");
-  Line(&out, "    process_noise: " + number(n.process_noise));
-  Line(&out, "    max_log_offset: " + number(n.max_log_offset));
-  Line(&out, "    min_observations: " + std::to_string(n.min_observations));
-  Line(&out, "    max_observations: " + std::to_string(n.max_observations),
-       "sampled per tile for learning");
-  Line(&out, "    max_evaluations: " + std::to_string(n.max_evaluations), "per tile");
-  Line(&out, "  sensor:");
-  Line(&out, "    free_end_margin: " + number(m.sensor.free_end_margin));
-  Line(&out, "    usable_range: " + number(m.sensor.usable_range), "0 drops no-return readings");
-  Line(&out, "    max_range: " + number(m.sensor.max_range),
-       "metres: longer readings are no-return");
-  Line(&out, "    beam_stride: " + std::to_string(m.sensor.beam_stride));
-  Line(&out, "    min_travel: " + number(m.sensor.min_travel));
+  out += MapConfigReference("  ", m);
   return out;
 }
 

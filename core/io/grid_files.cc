@@ -42,8 +42,8 @@ absl::Status WriteGridFile(const std::string& path, const GridValues& grid) {
     return status;
   const Eigen::MatrixXd probability = AsImageMatrix(grid.probability, grid.width, grid.height);
   if (*format == GridFileFormat::kClassifiedPng) {
-    return WritePng(path, ClassifiedImage(probability, grid.occupied_threshold,
-                                          1.0 - grid.free_threshold));
+    return WritePng(
+        path, ClassifiedImage(probability, grid.occupied_threshold, 1.0 - grid.free_threshold));
   }
   MapServerMetadata metadata;
   metadata.resolution = grid.resolution;
@@ -56,8 +56,7 @@ absl::Status WriteGridFile(const std::string& path, const GridValues& grid) {
 }
 
 absl::Status WriteVariancePng(const std::string& path, const GridValues& grid) {
-  if (absl::Status status = CheckSize(grid, grid.variance, "variance"); !status.ok())
-    return status;
+  if (absl::Status status = CheckSize(grid, grid.variance, "variance"); !status.ok()) return status;
   const Eigen::MatrixXd variance = AsImageMatrix(grid.variance, grid.width, grid.height);
   return WritePng(path, VarianceImage(variance, variance.maxCoeff()));
 }

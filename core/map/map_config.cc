@@ -3,12 +3,98 @@
 #include <yaml-cpp/yaml.h>
 
 #include <fstream>
-#include <set>
 #include <sstream>
+#include <string_view>
 
 #include "gpmap/io/yaml_section.h"
+#include "map_option_table.h"
 
 namespace gpmap {
+namespace {
+
+using map_internal::MapOptionField;
+using map_internal::MapOptionFields;
+using map_internal::MapOptionSection;
+using map_internal::MapOptionSections;
+
+// An enum read by name; the error names the key and lists the choices.
+template <class Enum>
+absl::Status ReadEnum(YamlSection& section, const std::string& path, const char* key,
+                      std::span<const EnumName<Enum>> names, Enum* value) {
+  std::string name = EnumNameOf(names, *value);
+  GPMAP_RETURN_IF_ERROR(section.Read(key, &name));
+  absl::StatusOr<Enum> parsed = ParseEnumName(names, "value", name);
+  if (!parsed.ok()) {
+    return absl::InvalidArgumentError(path + key + ": " + std::string(parsed.status().message()));
+  }
+  *value = *parsed;
+  return absl::OkStatus();
+}
+
+absl::Status ReadField(YamlSection& section, const std::string& path, const MapOptionField& field,
+                       OccupancyMapOptions& options) {
+  const MapOptionField::Value value = field.member(options);
+  if (auto* p = std::get_if<FreeSpaceModel*>(&value)) {
+    return ReadEnum<FreeSpaceModel>(section, path, field.key, kFreeSpaceModelNames, *p);
+  }
+  if (auto* p = std::get_if<FusionKind*>(&value)) {
+    return ReadEnum<FusionKind>(section, path, field.key, kFusionKindNames, *p);
+  }
+  return std::visit(
+      [&](auto* member) -> absl::Status {
+        using T = std::remove_pointer_t<decltype(member)>;
+        if constexpr (std::is_enum_v<T>) {
+          return absl::InternalError("unhandled enum option");
+        } else {
+          return section.Read(field.key, member);
+        }
+      },
+      value);
+}
+
+// One section of map: (`name` "" is map: itself).
+absl::Status ReadSection(YamlSection& section, const std::string& path, std::string_view name,
+                         OccupancyMapOptions& options) {
+  for (const MapOptionField& field : MapOptionFields()) {
+    if (name == field.section) GPMAP_RETURN_IF_ERROR(ReadField(section, path, field, options));
+  }
+  return absl::OkStatus();
+}
+
+std::string Number(double value) {
+  std::ostringstream text;
+  text.precision(12);
+  text << value;
+  return text.str();
+}
+
+std::string ValueText(OccupancyMapOptions& options, const MapOptionField& field) {
+  const MapOptionField::Value value = field.member(options);
+  if (auto* p = std::get_if<double*>(&value)) return Number(**p);
+  if (auto* p = std::get_if<int*>(&value)) return std::to_string(**p);
+  if (auto* p = std::get_if<bool*>(&value)) return **p ? "true" : "false";
+  if (auto* p = std::get_if<std::string*>(&value)) return "\"" + **p + "\"";
+  if (auto* p = std::get_if<FreeSpaceModel*>(&value)) return FreeSpaceModelName(**p);
+  return FusionKindName(*std::get<FusionKind*>(value));
+}
+
+std::string Choices(const MapOptionField::Value& value) {
+  if (std::holds_alternative<FreeSpaceModel*>(value))
+    return EnumChoices<FreeSpaceModel>(kFreeSpaceModelNames);
+  if (std::holds_alternative<FusionKind*>(value)) return EnumChoices<FusionKind>(kFusionKindNames);
+  return "";
+}
+
+// Appends "text" and, if any, "# comment" aligned at one column.
+void Line(std::string* out, const std::string& text, const std::string& comment) {
+  *out += text;
+  if (!comment.empty()) {
+    *out += std::string(text.size() < 36 ? 36 - text.size() : 1, ' ') + "# " + comment;
+  }
+  *out += "\n";
+}
+
+}  // namespace
 
 absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
                                                    const OccupancyMapOptions& base) {
@@ -25,73 +111,21 @@ absl::StatusOr<OccupancyMapOptions> ParseMapConfig(std::string_view yaml,
   if (!node) return options;
   if (!node.IsMap()) return absl::InvalidArgumentError("map: must be a mapping");
   YamlSection map(node, "map.");
-  std::string free_space = FreeSpaceModelName(options.free_space);
-  std::string fusion = FusionKindName(options.fusion);
-  GPMAP_RETURN_IF_ERROR(map.Read("kernel", &options.kernel));
-  GPMAP_RETURN_IF_ERROR(map.Read("noise_variance", &options.noise_variance));
-  GPMAP_RETURN_IF_ERROR(map.Read("alpha", &options.calibration.alpha));
-  GPMAP_RETURN_IF_ERROR(map.Read("beta", &options.calibration.beta));
-  GPMAP_RETURN_IF_ERROR(map.Read("tile_size", &options.tile_size));
-  GPMAP_RETURN_IF_ERROR(map.Read("max_split_depth", &options.max_split_depth));
-  GPMAP_RETURN_IF_ERROR(map.Read("committee_margin", &options.committee_margin));
-  GPMAP_RETURN_IF_ERROR(map.Read("free_space", &free_space));
-  GPMAP_RETURN_IF_ERROR(map.Read("free_point_spacing", &options.free_point_spacing));
-  GPMAP_RETURN_IF_ERROR(map.Read("max_segment_length", &options.max_segment_length));
-  GPMAP_RETURN_IF_ERROR(map.Read("kl_threshold", &options.submap.kl_threshold));
-  GPMAP_RETURN_IF_ERROR(map.Read("max_observations", &options.submap.max_observations));
-  GPMAP_RETURN_IF_ERROR(map.Read("fusion", &fusion));
-  GPMAP_RETURN_IF_ERROR(map.Read("occupied_threshold", &options.occupied_threshold));
-  GPMAP_RETURN_IF_ERROR(map.Read("free_threshold", &options.free_threshold));
-  GPMAP_RETURN_IF_ERROR(map.Read("training_reservoir_scans", &options.training_reservoir_scans));
-  GPMAP_RETURN_IF_ERROR(map.Read("max_extent", &options.max_extent));
-  GPMAP_RETURN_IF_ERROR(map.Read("max_beams_per_scan", &options.max_beams_per_scan));
-  GPMAP_RETURN_IF_ERROR(map.Read("max_candidates_per_scan", &options.max_candidates_per_scan));
-  absl::StatusOr<FreeSpaceModel> free_space_model = ParseFreeSpaceModel(free_space);
-  if (!free_space_model.ok()) {
-    return absl::InvalidArgumentError("map.free_space: " +
-                                      std::string(free_space_model.status().message()));
-  }
-  options.free_space = *free_space_model;
-  absl::StatusOr<FusionKind> fusion_kind = ParseFusionKind(fusion);
-  if (!fusion_kind.ok()) {
-    return absl::InvalidArgumentError("map.fusion: " + std::string(fusion_kind.status().message()));
-  }
-  options.fusion = *fusion_kind;
-  if (const YAML::Node sensor_node = map.Child("sensor")) {
-    if (!sensor_node.IsMap()) return absl::InvalidArgumentError("map.sensor: must be a mapping");
-    YamlSection sensor(sensor_node, "map.sensor.");
-    GPMAP_RETURN_IF_ERROR(sensor.Read("free_end_margin", &options.sensor.free_end_margin));
-    GPMAP_RETURN_IF_ERROR(sensor.Read("usable_range", &options.sensor.usable_range));
-    GPMAP_RETURN_IF_ERROR(sensor.Read("max_range", &options.sensor.max_range));
-    GPMAP_RETURN_IF_ERROR(sensor.Read("beam_stride", &options.sensor.beam_stride));
-    GPMAP_RETURN_IF_ERROR(sensor.Read("min_travel", &options.sensor.min_travel));
-    GPMAP_RETURN_IF_ERROR(sensor.CheckUnknown());
-  }
-  if (const YAML::Node classes_node = map.Child("classes")) {
-    if (!classes_node.IsMap()) return absl::InvalidArgumentError("map.classes: must be a mapping");
-    YamlSection classes(classes_node, "map.classes.");
-    GPMAP_RETURN_IF_ERROR(classes.Read("num_classes", &options.classes.num_classes));
-    GPMAP_RETURN_IF_ERROR(classes.Read("kernel", &options.classes.kernel));
-    GPMAP_RETURN_IF_ERROR(classes.Read("min_spacing", &options.classes.min_spacing));
-    GPMAP_RETURN_IF_ERROR(classes.Read("margin", &options.classes.margin));
-    GPMAP_RETURN_IF_ERROR(
-        classes.Read("max_points_per_tile", &options.classes.max_points_per_tile));
-    GPMAP_RETURN_IF_ERROR(classes.CheckUnknown());
-  }
-  if (const YAML::Node node = map.Child("non_stationary")) {
-    if (!node.IsMap()) return absl::InvalidArgumentError("map.non_stationary: must be a mapping");
-    YamlSection section(node, "map.non_stationary.");
-    NonStationaryMapOptions& n = options.non_stationary;
-    GPMAP_RETURN_IF_ERROR(section.Read("enabled", &n.enabled));
-    GPMAP_RETURN_IF_ERROR(section.Read("support_per_side", &n.support_per_side));
-    GPMAP_RETURN_IF_ERROR(section.Read("prior_variance", &n.prior_variance));
-    GPMAP_RETURN_IF_ERROR(section.Read("correlation_length", &n.correlation_length));
-    GPMAP_RETURN_IF_ERROR(section.Read("process_noise", &n.process_noise));
-    GPMAP_RETURN_IF_ERROR(section.Read("max_log_offset", &n.max_log_offset));
-    GPMAP_RETURN_IF_ERROR(section.Read("min_observations", &n.min_observations));
-    GPMAP_RETURN_IF_ERROR(section.Read("max_observations", &n.max_observations));
-    GPMAP_RETURN_IF_ERROR(section.Read("max_evaluations", &n.max_evaluations));
-    GPMAP_RETURN_IF_ERROR(section.CheckUnknown());
+  for (const MapOptionSection& section : MapOptionSections()) {
+    const std::string_view name = section.name;
+    if (name.empty()) {
+      GPMAP_RETURN_IF_ERROR(ReadSection(map, "map.", name, options));
+      continue;
+    }
+    const YAML::Node child = map.Child(section.name);
+    if (!child) continue;
+    const std::string path = "map." + std::string(name) + ".";
+    if (!child.IsMap()) {
+      return absl::InvalidArgumentError(path.substr(0, path.size() - 1) + ": must be a mapping");
+    }
+    YamlSection reader(child, path);
+    GPMAP_RETURN_IF_ERROR(ReadSection(reader, path, name, options));
+    GPMAP_RETURN_IF_ERROR(reader.CheckUnknown());
   }
   GPMAP_RETURN_IF_ERROR(map.CheckUnknown());
   if (absl::Status status = options.Validate(); !status.ok()) {
@@ -112,6 +146,28 @@ absl::StatusOr<OccupancyMapOptions> LoadMapConfig(const std::string& path,
                         path + ": " + std::string(options.status().message()));
   }
   return options;
+}
+
+std::string MapConfigReference(const std::string& indent, const OccupancyMapOptions& values) {
+  OccupancyMapOptions options = values;
+  std::string out;
+  for (const MapOptionSection& section : MapOptionSections()) {
+    const std::string_view name = section.name;
+    std::string prefix = indent;
+    if (!name.empty()) {
+      Line(&out, indent + section.name + ":", section.comment);
+      prefix += "  ";
+    }
+    for (const MapOptionField& field : MapOptionFields()) {
+      if (name != field.section) continue;
+      std::string comment = field.comment;
+      if (const std::string choices = Choices(field.member(options)); !choices.empty()) {
+        comment += (comment.empty() ? "" : "; ") + ("one of " + choices);
+      }
+      Line(&out, prefix + field.key + ": " + ValueText(options, field), comment);
+    }
+  }
+  return out;
 }
 
 }  // namespace gpmap

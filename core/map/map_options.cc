@@ -57,6 +57,14 @@ absl::Status OccupancyMapOptions::Validate() const {
         occupied_threshold <= 1.0)) {
     return absl::InvalidArgumentError("thresholds must satisfy 0 <= free < occupied <= 1");
   }
+  if (!(quadrature.nodes_per_length_scale > 0.0) || quadrature.nodes_per_length_scale > 1000.0) {
+    return absl::InvalidArgumentError("quadrature.nodes_per_length_scale must be in (0, 1000]");
+  }
+  if (quadrature.min_order < 1 || quadrature.min_order > quadrature.max_order ||
+      quadrature.max_order > 4096) {
+    return absl::InvalidArgumentError(
+        "quadrature orders must satisfy 1 <= min_order <= max_order <= 4096");
+  }
   if (non_stationary.enabled) {
     if (absl::Status status = non_stationary.Validate(); !status.ok()) return status;
     if (free_space != FreeSpaceModel::kPoints) {

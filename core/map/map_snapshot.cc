@@ -9,8 +9,9 @@
 //   checksum              u32 CRC-32 (zlib) of the payload
 //
 // payload:
-//   options     the fields of OccupancyMapOptions in declaration order (strings as u32 length +
-//               bytes, enums and bools as u8, ints as i32)
+//   options     every row of the option table (map_option_table.cc) in its order, those of the
+//               file's version (strings as u32 length + bytes, enums and bools as u8, ints as
+//               i32, doubles as f64)
 //   model       u32 count + f64 GP hyperparameters; f64 alpha, f64 beta
 //   fields      (version 3) u32 count, then per level-0 tile in key order: i32 x, i32 y, u32 m,
 //               m x f64 log-length offsets (local_length_scales.h)
@@ -20,12 +21,9 @@
 //   reservoir   i64 scans seen, u64 generator state, u32 count, then count observation lists
 //   classes     (version 2) when options.classes.num_classes > 0: ClassLayer::Serialize()
 //
-// options (version 2) end with the class layer's: i32 num_classes, string kernel, f64
-// min_spacing, f64 margin, i32 max_points_per_tile; (version 3) then non_stationary's: u8
-// enabled, i32 support_per_side, f64 prior_variance, f64 correlation_length, f64
-// process_noise, f64 max_log_offset, i32 min_observations, i32 max_observations, i32
-// max_evaluations; (version 4) then the scan limits: f64 sensor.max_range, f64 max_extent, i32
-// max_beams_per_scan, i32 max_candidates_per_scan.
+// The option table's `since` column says which version added which rows: version 2 the class
+// layer's, 3 non_stationary's, 4 the scan limits (sensor.max_range, max_extent,
+// max_beams_per_scan, max_candidates_per_scan).
 //
 // observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
 // variance (-1 = the model's).
@@ -43,10 +41,14 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <span>
 #include <sstream>
+#include <type_traits>
+#include <variant>
 
 #include "gpmap/io/durable_file.h"
 #include "gpmap/map/occupancy_map.h"
+#include "map_option_table.h"
 #include "occupancy_map_internal.h"
 
 namespace gpmap {
@@ -102,51 +104,28 @@ class Reader {
   size_t position_ = 0;
 };
 
-void PutOptions(const OccupancyMapOptions& o, Writer* w) {
-  w->Put(o.sensor.free_end_margin);
-  w->Put(o.sensor.usable_range);
-  w->Put<std::int32_t>(o.sensor.beam_stride);
-  w->Put(o.sensor.min_travel);
-  w->PutString(o.kernel);
-  w->Put(o.noise_variance);
-  w->Put(o.calibration.alpha);
-  w->Put(o.calibration.beta);
-  w->Put(o.tile_size);
-  w->Put<std::int32_t>(o.max_split_depth);
-  w->Put(o.committee_margin);
-  w->Put<std::uint8_t>(static_cast<std::uint8_t>(o.free_space));
-  w->Put(o.free_point_spacing);
-  w->Put(o.max_segment_length);
-  w->Put(o.submap.kl_threshold);
-  w->Put<std::int32_t>(o.submap.max_observations);
-  w->Put<std::uint8_t>(static_cast<std::uint8_t>(o.fusion));
-  w->Put<std::int32_t>(o.max_full_fusion_points);
-  w->Put(o.occupied_threshold);
-  w->Put(o.free_threshold);
-  w->Put(o.quadrature.nodes_per_length_scale);
-  w->Put<std::int32_t>(o.quadrature.min_order);
-  w->Put<std::int32_t>(o.quadrature.max_order);
-  w->Put<std::uint8_t>(o.quadrature.use_closed_forms ? 1 : 0);
-  w->Put<std::int32_t>(o.training_reservoir_scans);
-  w->Put<std::int32_t>(o.classes.num_classes);
-  w->PutString(o.classes.kernel);
-  w->Put(o.classes.min_spacing);
-  w->Put(o.classes.margin);
-  w->Put<std::int32_t>(o.classes.max_points_per_tile);
-  const NonStationaryMapOptions& n = o.non_stationary;
-  w->Put<std::uint8_t>(n.enabled ? 1 : 0);
-  w->Put<std::int32_t>(n.support_per_side);
-  w->Put(n.prior_variance);
-  w->Put(n.correlation_length);
-  w->Put(n.process_noise);
-  w->Put(n.max_log_offset);
-  w->Put<std::int32_t>(n.min_observations);
-  w->Put<std::int32_t>(n.max_observations);
-  w->Put<std::int32_t>(n.max_evaluations);
-  w->Put(o.sensor.max_range);
-  w->Put(o.max_extent);
-  w->Put<std::int32_t>(o.max_beams_per_scan);
-  w->Put<std::int32_t>(o.max_candidates_per_scan);
+// Every row of the option table, in its order: doubles as 8 bytes, ints as int32, bools and
+// enums as one byte, strings with a u32 length.
+void PutOptions(const OccupancyMapOptions& options, Writer* w) {
+  OccupancyMapOptions copy = options;  // the table's accessors take a mutable struct
+  for (const map_internal::MapOptionField& field : map_internal::MapOptionFields()) {
+    std::visit(
+        [&](auto* member) {
+          using T = std::remove_pointer_t<decltype(member)>;
+          if constexpr (std::is_same_v<T, std::string>) {
+            w->PutString(*member);
+          } else if constexpr (std::is_same_v<T, int>) {
+            w->Put<std::int32_t>(*member);
+          } else if constexpr (std::is_same_v<T, bool>) {
+            w->Put<std::uint8_t>(*member ? 1 : 0);
+          } else if constexpr (std::is_enum_v<T>) {
+            w->Put<std::uint8_t>(static_cast<std::uint8_t>(*member));
+          } else {
+            w->Put(*member);
+          }
+        },
+        field.member(copy));
+  }
 }
 
 void PutObservations(const Observations& o, Writer* w) {
@@ -192,61 +171,50 @@ bool GetObservations(Reader* r, Observations* o, double reach, bool candidates) 
   return true;
 }
 
+// An enum stored as one byte: false for a value outside its names.
+template <class Enum>
+bool GetEnum(Reader* r, std::span<const EnumName<Enum>> names, Enum* value) {
+  std::uint8_t stored;
+  if (!r->Get(&stored) || stored >= names.size()) return false;
+  *value = static_cast<Enum>(stored);
+  return true;
+}
+
+// The rows PutOptions() writes, as far as `version` had them.
 bool GetOptions(Reader* r, std::uint32_t version, OccupancyMapOptions* o) {
-  std::int32_t stride, max_observations, max_full, min_order, max_order, depth;
-  std::uint8_t free_space, fusion, closed;
-  const bool ok =
-      r->Get(&o->sensor.free_end_margin) && r->Get(&o->sensor.usable_range) && r->Get(&stride) &&
-      r->Get(&o->sensor.min_travel) && r->GetString(&o->kernel) && r->Get(&o->noise_variance) &&
-      r->Get(&o->calibration.alpha) && r->Get(&o->calibration.beta) && r->Get(&o->tile_size) &&
-      r->Get(&depth) && r->Get(&o->committee_margin) && r->Get(&free_space) &&
-      r->Get(&o->free_point_spacing) && r->Get(&o->max_segment_length) &&
-      r->Get(&o->submap.kl_threshold) && r->Get(&max_observations) && r->Get(&fusion) &&
-      r->Get(&max_full) && r->Get(&o->occupied_threshold) && r->Get(&o->free_threshold) &&
-      r->Get(&o->quadrature.nodes_per_length_scale) && r->Get(&min_order) && r->Get(&max_order) &&
-      r->Get(&closed) && r->Get(&o->training_reservoir_scans);
-  if (!ok || free_space > 1 || fusion > 2) return false;
-  o->sensor.beam_stride = stride;
-  o->max_split_depth = depth;
-  o->free_space = static_cast<FreeSpaceModel>(free_space);
-  o->submap.max_observations = max_observations;
-  o->fusion = static_cast<FusionKind>(fusion);
-  o->max_full_fusion_points = max_full;
-  o->quadrature.min_order = min_order;
-  o->quadrature.max_order = max_order;
-  o->quadrature.use_closed_forms = closed != 0;
-  if (version >= 2) {
-    std::int32_t classes, max_points;
-    if (!r->Get(&classes) || !r->GetString(&o->classes.kernel) ||
-        !r->Get(&o->classes.min_spacing) || !r->Get(&o->classes.margin) || !r->Get(&max_points)) {
-      return false;
+  for (const map_internal::MapOptionField& field : map_internal::MapOptionFields()) {
+    if (static_cast<std::uint32_t>(field.since) > version) continue;
+    const map_internal::MapOptionField::Value value = field.member(*o);
+    bool ok;
+    if (auto* p = std::get_if<FreeSpaceModel*>(&value)) {
+      ok = GetEnum<FreeSpaceModel>(r, kFreeSpaceModelNames, *p);
+    } else if (auto* p = std::get_if<FusionKind*>(&value)) {
+      ok = GetEnum<FusionKind>(r, kFusionKindNames, *p);
+    } else {
+      ok = std::visit(
+          [&](auto* member) {
+            using T = std::remove_pointer_t<decltype(member)>;
+            if constexpr (std::is_same_v<T, std::string>) {
+              return r->GetString(member);
+            } else if constexpr (std::is_same_v<T, int>) {
+              std::int32_t stored;
+              if (!r->Get(&stored)) return false;
+              *member = stored;
+              return true;
+            } else if constexpr (std::is_same_v<T, bool>) {
+              std::uint8_t stored;
+              if (!r->Get(&stored)) return false;
+              *member = stored != 0;
+              return true;
+            } else if constexpr (std::is_enum_v<T>) {
+              return false;  // handled above
+            } else {
+              return r->Get(member);
+            }
+          },
+          value);
     }
-    o->classes.num_classes = classes;
-    o->classes.max_points_per_tile = max_points;
-  }
-  if (version >= 3) {
-    NonStationaryMapOptions& n = o->non_stationary;
-    std::uint8_t enabled;
-    std::int32_t per_side, min_observations, max_observations, max_evaluations;
-    if (!r->Get(&enabled) || !r->Get(&per_side) || !r->Get(&n.prior_variance) ||
-        !r->Get(&n.correlation_length) || !r->Get(&n.process_noise) || !r->Get(&n.max_log_offset) ||
-        !r->Get(&min_observations) || !r->Get(&max_observations) || !r->Get(&max_evaluations)) {
-      return false;
-    }
-    n.enabled = enabled != 0;
-    n.support_per_side = per_side;
-    n.min_observations = min_observations;
-    n.max_observations = max_observations;
-    n.max_evaluations = max_evaluations;
-  }
-  if (version >= 4) {
-    std::int32_t max_beams, max_candidates;
-    if (!r->Get(&o->sensor.max_range) || !r->Get(&o->max_extent) || !r->Get(&max_beams) ||
-        !r->Get(&max_candidates)) {
-      return false;
-    }
-    o->max_beams_per_scan = max_beams;
-    o->max_candidates_per_scan = max_candidates;
+    if (!ok) return false;
   }
   return true;
 }

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "gpmap/map/occupancy_map.h"
+
 namespace gpmap {
 namespace {
 
@@ -121,6 +123,60 @@ TEST(MapConfigTest, ErrorsNameTheKeyAndLine) {
   EXPECT_NE(invalid.status().message().find("tile_size"), std::string::npos);
   EXPECT_FALSE(ParseMapConfig("map: [1, 2").ok());
   EXPECT_EQ(LoadMapConfig("/nonexistent/gpmap.yaml").status().code(), absl::StatusCode::kNotFound);
+}
+
+// One table drives the reader, the reference and the snapshot: the reference written from
+// values other than the defaults reads back to exactly them, compared through the snapshot,
+// which stores every option; the default reference reads back to the defaults.
+TEST(MapConfigTest, TheReferenceReadsBackToTheValuesItWasWrittenFrom) {
+  OccupancyMapOptions custom;
+  custom.kernel = "matern3(ell=0.7,sf2=1.5)";
+  custom.noise_variance = 0.0375;
+  custom.calibration = {4.25, -0.125};
+  custom.tile_size = 3.0;
+  custom.max_split_depth = 2;
+  custom.committee_margin = 0.25;
+  custom.free_space = FreeSpaceModel::kSegments;
+  custom.free_point_spacing = 0.375;
+  custom.max_segment_length = 0.75;
+  custom.submap = {0.25, 123};
+  custom.fusion = FusionKind::kRobust;
+  custom.max_full_fusion_points = 99;
+  custom.occupied_threshold = 0.8;
+  custom.free_threshold = 0.15;
+  custom.quadrature = {5.5, 3, 77, false};
+  custom.training_reservoir_scans = 17;
+  custom.classes.num_classes = 3;
+  custom.classes.min_spacing = 0.2;
+  custom.classes.max_points_per_tile = 150;
+  custom.sensor.free_end_margin = 0.05;
+  custom.sensor.usable_range = 4.5;
+  custom.sensor.max_range = 30.0;
+  custom.sensor.beam_stride = 2;
+  custom.sensor.min_travel = 0.1;
+  custom.max_extent = 5000.0;
+  custom.max_beams_per_scan = 1081;
+  custom.max_candidates_per_scan = 4321;
+  ASSERT_TRUE(custom.Validate().ok()) << custom.Validate();
+  for (const OccupancyMapOptions& values : {custom, OccupancyMapOptions()}) {
+    const std::string reference = "map:\n" + MapConfigReference("  ", values);
+    absl::StatusOr<OccupancyMapOptions> parsed = ParseMapConfig(reference);
+    ASSERT_TRUE(parsed.ok()) << parsed.status() << "\n" << reference;
+    auto expected = OccupancyMap::Create(values);
+    auto read = OccupancyMap::Create(*parsed);
+    ASSERT_TRUE(expected.ok() && read.ok());
+    EXPECT_EQ((*read)->SerializeSnapshot(), (*expected)->SerializeSnapshot()) << reference;
+  }
+  // An enum's error lists the choices.
+  absl::StatusOr<OccupancyMapOptions> wrong = ParseMapConfig("map: {fusion: bcm}");
+  EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(wrong.status().message().find("map.fusion: unknown value 'bcm' (choices: slim, "
+                                          "robust, full)"),
+            std::string::npos)
+      << wrong.status();
+  absl::StatusOr<OccupancyMapOptions> order = ParseMapConfig("map: {quadrature: {max_order: 2}}");
+  EXPECT_NE(order.status().message().find("min_order <= max_order"), std::string::npos)
+      << order.status();
 }
 
 }  // namespace
