@@ -26,12 +26,14 @@
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
 #include <memory>
 #include <optional>
 #include <shared_mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
 #ifdef GPMAP_HAVE_SYSTEMD
 #include <systemd/sd-daemon.h>
@@ -97,21 +99,31 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentialsFor(
   return grpc::SslServerCredentials(options);
 }
 
-int Run(int argc, char** argv) {
-  const sigset_t signals = BlockShutdownSignals();
+// Exit code of a failed start step: 2 for a config (or a file it names) that cannot be used,
+// 1 for anything else.
+int ExitCodeFor(const absl::Status& status) {
+  return status.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
+}
 
-  CLI::App app{"gpmapd: the gpmap occupancy map service (Gaussian-process maps over gRPC)"};
+struct CommandLine {
   std::string config_path, listen, data_dir, metrics_listen, log_level, port_file,
       metrics_port_file;
-  app.add_option("--config", config_path, "YAML config file (settings below)")
+};
+
+// The exit code if the program stops here (--help, a bad command line).
+std::optional<int> ParseCommandLine(int argc, char** argv, CommandLine* line) {
+  CLI::App app{"gpmapd: the gpmap occupancy map service (Gaussian-process maps over gRPC)"};
+  app.add_option("--config", line->config_path, "YAML config file (settings below)")
       ->check(CLI::ExistingFile);
-  app.add_option("--listen", listen, "gRPC host:port, overrides server.listen; port 0 picks one");
-  app.add_option("--data-dir", data_dir, "data directory, overrides server.data_dir");
-  app.add_option("--metrics-listen", metrics_listen,
+  app.add_option("--listen", line->listen,
+                 "gRPC host:port, overrides server.listen; port 0 picks one");
+  app.add_option("--data-dir", line->data_dir, "data directory, overrides server.data_dir");
+  app.add_option("--metrics-listen", line->metrics_listen,
                  "Prometheus host:port, overrides server.metrics_listen; \"none\" disables");
-  app.add_option("--log-level", log_level, "overrides server.log_level");
-  app.add_option("--port-file", port_file, "write the bound gRPC port to this file once listening");
-  app.add_option("--metrics-port-file", metrics_port_file,
+  app.add_option("--log-level", line->log_level, "overrides server.log_level");
+  app.add_option("--port-file", line->port_file,
+                 "write the bound gRPC port to this file once listening");
+  app.add_option("--metrics-port-file", line->metrics_port_file,
                  "write the bound metrics port to this file");
   app.footer("Settings (YAML, every key optional; shown with the defaults):\n\n" +
              DaemonConfigReference());
@@ -120,95 +132,86 @@ int Run(int argc, char** argv) {
   } catch (const CLI::ParseError& error) {
     return app.exit(error) == 0 ? 0 : 2;
   }
+  return std::nullopt;
+}
 
+// The config file (or the defaults) with the command line's overrides. Errors:
+// kInvalidArgument from the file or Validate().
+absl::StatusOr<DaemonConfig> ConfigFrom(const CommandLine& line) {
   DaemonConfig config;
-  if (!config_path.empty()) {
-    absl::StatusOr<DaemonConfig> loaded = LoadDaemonConfig(config_path);
-    if (!loaded.ok()) {
-      std::fprintf(stderr, "gpmapd: %s\n", std::string(loaded.status().message()).c_str());
-      return 2;
-    }
+  if (!line.config_path.empty()) {
+    absl::StatusOr<DaemonConfig> loaded = LoadDaemonConfig(line.config_path);
+    if (!loaded.ok()) return absl::InvalidArgumentError(loaded.status().message());
     config = *loaded;
   }
-  if (!listen.empty()) config.listen = listen;
-  if (!data_dir.empty()) config.instance.data_directory = data_dir;
-  if (!metrics_listen.empty())
-    config.metrics_listen = metrics_listen == "none" ? "" : metrics_listen;
-  if (!log_level.empty()) config.log_level = log_level;
+  if (!line.listen.empty()) config.listen = line.listen;
+  if (!line.data_dir.empty()) config.instance.data_directory = line.data_dir;
+  if (!line.metrics_listen.empty())
+    config.metrics_listen = line.metrics_listen == "none" ? "" : line.metrics_listen;
+  if (!line.log_level.empty()) config.log_level = line.log_level;
   if (absl::Status status = config.Validate(); !status.ok()) {
-    std::fprintf(stderr, "gpmapd: %s\n", std::string(status.message()).c_str());
-    return 2;
+    return absl::InvalidArgumentError(status.message());
   }
-  auto logger = spdlog::stderr_color_mt("gpmapd");
-  spdlog::set_default_logger(logger);
-  spdlog::set_level(spdlog::level::from_str(config.log_level));
-  spdlog::flush_on(spdlog::level::info);
+  return config;
+}
 
-  // One process per data directory, decided before anything listens.
-  absl::StatusOr<std::unique_ptr<DataDirectoryLock>> lock =
-      DataDirectoryLock::Acquire(config.instance.data_directory);
-  if (!lock.ok()) {
-    spdlog::critical("{}", std::string(lock.status().message()));
-    return 1;
-  }
+// Who may call: the tokens file's tokens, or everyone without one; and the port's credentials.
+struct Security {
+  std::unique_ptr<AccessControl> tokens;  // null without auth.tokens_file
   AccessControl open_access;
-  std::unique_ptr<AccessControl> tokens;
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  const AccessControl* access() const { return tokens ? tokens.get() : &open_access; }
+};
+
+absl::Status LoadSecurity(const DaemonConfig& config, Security* security) {
   if (!config.tokens_file.empty()) {
     absl::StatusOr<std::unique_ptr<AccessControl>> loaded =
         AccessControl::FromFile(config.tokens_file);
     if (!loaded.ok()) {
-      spdlog::critical("auth.tokens_file: {}", std::string(loaded.status().message()));
-      return 2;
+      return absl::InvalidArgumentError("auth.tokens_file: " +
+                                        std::string(loaded.status().message()));
     }
-    tokens = std::move(*loaded);
-    spdlog::info("{} tokens in force from {}", tokens->size(), config.tokens_file);
+    security->tokens = std::move(*loaded);
+    spdlog::info("{} tokens in force from {}", security->tokens->size(), config.tokens_file);
   }
-  const AccessControl* access = tokens ? tokens.get() : &open_access;
   absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials =
       ServerCredentialsFor(config.tls);
-  if (!credentials.ok()) {
-    spdlog::critical("{}", std::string(credentials.status().message()));
-    return 2;
-  }
-  if (!IsLoopbackAddress(config.listen) && (!config.tls.enabled() || !tokens)) {
+  if (!credentials.ok()) return absl::InvalidArgumentError(credentials.status().message());
+  security->credentials = *std::move(credentials);
+  if (!IsLoopbackAddress(config.listen) && (!config.tls.enabled() || !security->tokens)) {
     spdlog::warn("listening on {} without {} (server.insecure is true)", config.listen,
-                 config.tls.enabled() ? "tokens" : (tokens ? "TLS" : "TLS or tokens"));
+                 config.tls.enabled() ? "tokens" : (security->tokens ? "TLS" : "TLS or tokens"));
   }
+  return absl::OkStatus();
+}
 
-  // The instance the metrics read, under a lock so that a scrape never outlives it.
-  std::shared_mutex ready_mutex;
-  MapInstance* ready_instance = nullptr;
-  MapService service(config.service, access);
-  ServerMetrics metrics([&]() -> std::optional<InstanceStatistics> {
-    std::shared_lock lock(ready_mutex);
-    if (ready_instance == nullptr) return std::nullopt;
-    InstanceStatistics statistics = ready_instance->Statistics();
-    statistics.active_streams = service.active_streams();
-    return statistics;
-  });
-  if (!config.metrics_listen.empty()) {
-    if (absl::Status status = metrics.Expose(config.metrics_listen, config.metrics_threads,
-                                             config.metrics_read_timeout_seconds);
-        !status.ok()) {
-      spdlog::critical("{}", std::string(status.message()));
-      return 1;
-    }
-    spdlog::info("metrics on http://{}/metrics (port {})", config.metrics_listen, metrics.port());
-    if (!metrics_port_file.empty()) {
-      WriteFileDurably(metrics_port_file, std::to_string(metrics.port()) + "\n").IgnoreError();
-    }
+absl::Status ExposeMetrics(const DaemonConfig& config, const std::string& port_file,
+                           ServerMetrics& metrics) {
+  if (config.metrics_listen.empty()) return absl::OkStatus();
+  if (absl::Status status = metrics.Expose(config.metrics_listen, config.metrics_threads,
+                                           config.metrics_read_timeout_seconds);
+      !status.ok()) {
+    return absl::UnavailableError(status.message());
   }
+  spdlog::info("metrics on http://{}/metrics (port {})", config.metrics_listen, metrics.port());
+  if (!port_file.empty()) {
+    WriteFileDurably(port_file, std::to_string(metrics.port()) + "\n").IgnoreError();
+  }
+  return absl::OkStatus();
+}
 
-  // Health is gpmapd's own service (it checks tokens like the others). Reflection only serves
-  // the public schema, but with tokens nothing answers a caller without one: it is left out.
-  HealthService health(access);
+// The gRPC server with the config's limits, keepalives and the metrics interceptor; *port is
+// the bound port. Errors: kUnavailable if it cannot listen.
+absl::StatusOr<std::unique_ptr<grpc::Server>> StartServer(
+    const DaemonConfig& config, const Security& security,
+    const std::vector<grpc::Service*>& services, ServerMetrics& metrics, int* port) {
+  // Reflection only serves the public schema, but with tokens nothing answers a caller
+  // without one: it is left out then.
   grpc::EnableDefaultHealthCheckService(false);
-  if (!tokens) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  if (!security.tokens) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(config.listen, *credentials, &port);
-  builder.RegisterService(&service);
-  builder.RegisterService(&health);
+  builder.AddListeningPort(config.listen, security.credentials, port);
+  for (grpc::Service* service : services) builder.RegisterService(service);
   grpc::ResourceQuota quota("gpmapd");
   quota.SetMaxThreads(config.max_threads);
   builder.SetResourceQuota(quota);
@@ -228,56 +231,77 @@ int Run(int argc, char** argv) {
   interceptors.push_back(metrics.InterceptorFactory());
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (server == nullptr || port == 0) {
-    spdlog::critical(
-        "cannot listen on {} (address in use or invalid, or TLS files gRPC cannot use?)",
-        config.listen);
-    return 1;
+  if (server == nullptr || *port == 0) {
+    return absl::UnavailableError("cannot listen on " + config.listen +
+                                  " (address in use or invalid, or TLS files gRPC cannot use?)");
   }
-  spdlog::info("listening on {} (port {}{}{}); recovering the map from {}", config.listen, port,
-               config.tls.enabled() ? ", TLS" : "",
-               config.tls.client_ca_file.empty() ? "" : " with client certificates",
-               config.instance.data_directory);
-  if (!port_file.empty()) {
-    if (absl::Status status = WriteFileDurably(port_file, std::to_string(port) + "\n");
-        !status.ok()) {
-      spdlog::critical("{}", std::string(status.message()));
-      return 1;
-    }
+  return server;
+}
+
+// The signal thread: SIGHUP re-reads the tokens; the first SIGTERM or SIGINT asks for
+// shutdown, which WaitForStop() returns on.
+class SignalWatcher {
+ public:
+  SignalWatcher(sigset_t signals, AccessControl* tokens, std::string tokens_file)
+      : signals_(signals), tokens_(tokens), tokens_file_(std::move(tokens_file)) {
+    thread_ = std::thread([this] { Watch(); });
+  }
+  ~SignalWatcher() {
+    if (!stop_requested()) kill(getpid(), SIGTERM);  // release the thread
+    thread_.join();
+  }
+  void WaitForStop() {
+    std::unique_lock lock(mutex_);
+    changed_.wait(lock, [&] { return stop_; });
   }
 
-  // The signal thread: the first SIGTERM/SIGINT asks for shutdown.
-  std::atomic<bool> stop{false};
-  std::mutex stop_mutex;
-  std::condition_variable stop_requested;
-  std::thread signal_thread([&] {
+ private:
+  bool stop_requested() {
+    std::lock_guard lock(mutex_);
+    return stop_;
+  }
+  void Reload() {
+    if (tokens_ == nullptr) {
+      spdlog::info("SIGHUP: no tokens file to re-read (restart gpmapd to change its config)");
+    } else if (absl::Status status = tokens_->Reload(); !status.ok()) {
+      spdlog::error("SIGHUP: the tokens file was not re-read, the previous tokens stay: {}",
+                    std::string(status.message()));
+    } else {
+      spdlog::info("SIGHUP: {} tokens in force from {}", tokens_->size(), tokens_file_);
+    }
+  }
+  void Watch() {
     for (;;) {
       int received = 0;
-      if (sigwait(&signals, &received) != 0) continue;
+      if (sigwait(&signals_, &received) != 0) continue;
       if (received == SIGHUP) {
-        if (!tokens) {
-          spdlog::info("SIGHUP: no tokens file to re-read (restart gpmapd to change its config)");
-        } else if (absl::Status status = tokens->Reload(); !status.ok()) {
-          spdlog::error("SIGHUP: the tokens file was not re-read, the previous tokens stay: {}",
-                        std::string(status.message()));
-        } else {
-          spdlog::info("SIGHUP: {} tokens in force from {}", tokens->size(), config.tokens_file);
-        }
+        Reload();
         continue;
       }
       spdlog::info("received {}; shutting down", received == SIGTERM ? "SIGTERM" : "SIGINT");
       {
-        std::lock_guard lock(stop_mutex);
-        stop = true;
+        std::lock_guard lock(mutex_);
+        stop_ = true;
       }
-      stop_requested.notify_all();
+      changed_.notify_all();
       return;
     }
-  });
+  }
 
+  sigset_t signals_;
+  AccessControl* const tokens_;
+  const std::string tokens_file_;
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  bool stop_ = false;
+  std::thread thread_;
+};
+
+absl::StatusOr<std::unique_ptr<MapInstance>> Recover(const DaemonConfig& config,
+                                                     std::unique_ptr<DataDirectoryLock> lock) {
   Notify("STATUS=recovering the map");
   auto last_report = std::chrono::steady_clock::now();
-  absl::StatusOr<std::unique_ptr<MapInstance>> opened = MapInstance::Open(
+  return MapInstance::Open(
       config.instance,
       [&](std::int64_t done, std::int64_t total) {
         const auto now = std::chrono::steady_clock::now();
@@ -288,46 +312,109 @@ int Run(int argc, char** argv) {
                  std::to_string(total) + " scans");
         }
       },
-      std::move(*lock));
+      std::move(lock));
+}
+
+// What the metrics read: the instance once recovered, under a lock so that a scrape never
+// outlives it.
+class ReadyInstance {
+ public:
+  void Set(MapInstance* instance) {
+    std::unique_lock lock(mutex_);
+    instance_ = instance;
+  }
+  std::optional<InstanceStatistics> Statistics(const MapService& service) {
+    std::shared_lock lock(mutex_);
+    if (instance_ == nullptr) return std::nullopt;
+    InstanceStatistics statistics = instance_->Statistics();
+    statistics.active_streams = service.active_streams();
+    return statistics;
+  }
+
+ private:
+  std::shared_mutex mutex_;
+  MapInstance* instance_ = nullptr;
+};
+
+// SIGTERM's way out: NOT_SERVING, no new scans, no training, in-flight calls get the grace
+// period, then everything queued is committed and a last snapshot written.
+void Drain(const DaemonConfig& config, grpc::Server& server, HealthService& health,
+           MapInstance& instance) {
+  Notify("STOPPING=1\nSTATUS=draining");
+  health.ShutDown();
+  instance.StopAccepting();
+  const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(
+      std::chrono::duration<double>(config.shutdown_grace_seconds));
+  server.Shutdown(std::chrono::system_clock::now() + grace);
+  server.Wait();
+  instance.Shutdown();
+}
+
+int Run(int argc, char** argv) {
+  const sigset_t signals = BlockShutdownSignals();
+  CommandLine line;
+  if (std::optional<int> exit_code = ParseCommandLine(argc, argv, &line)) return *exit_code;
+  absl::StatusOr<DaemonConfig> parsed = ConfigFrom(line);
+  if (!parsed.ok()) {
+    std::fprintf(stderr, "gpmapd: %s\n", std::string(parsed.status().message()).c_str());
+    return 2;
+  }
+  const DaemonConfig& config = *parsed;
+  spdlog::set_default_logger(spdlog::stderr_color_mt("gpmapd"));
+  spdlog::set_level(spdlog::level::from_str(config.log_level));
+  spdlog::flush_on(spdlog::level::info);
+  auto fail = [](const absl::Status& status) {
+    spdlog::critical("{}", std::string(status.message()));
+    return ExitCodeFor(status);
+  };
+  // One process per data directory, decided before anything listens.
+  absl::StatusOr<std::unique_ptr<DataDirectoryLock>> lock =
+      DataDirectoryLock::Acquire(config.instance.data_directory);
+  if (!lock.ok()) return fail(absl::FailedPreconditionError(lock.status().message()));
+  Security security;
+  if (absl::Status status = LoadSecurity(config, &security); !status.ok()) return fail(status);
+  MapService service(config.service, security.access());
+  ReadyInstance ready;
+  ServerMetrics metrics([&] { return ready.Statistics(service); });
+  if (absl::Status status = ExposeMetrics(config, line.metrics_port_file, metrics); !status.ok())
+    return fail(status);
+  // Health is gpmapd's own service (it checks tokens like the others).
+  HealthService health(security.access());
+  int port = 0;
+  absl::StatusOr<std::unique_ptr<grpc::Server>> server =
+      StartServer(config, security, {&service, &health}, metrics, &port);
+  if (!server.ok()) return fail(server.status());
+  spdlog::info("listening on {} (port {}{}{}); recovering the map from {}", config.listen, port,
+               config.tls.enabled() ? ", TLS" : "",
+               config.tls.client_ca_file.empty() ? "" : " with client certificates",
+               config.instance.data_directory);
+  if (!line.port_file.empty()) {
+    if (absl::Status status = WriteFileDurably(line.port_file, std::to_string(port) + "\n");
+        !status.ok()) {
+      return fail(absl::UnavailableError(status.message()));
+    }
+  }
+  SignalWatcher watcher(signals, security.tokens.get(), config.tokens_file);
+  absl::StatusOr<std::unique_ptr<MapInstance>> opened = Recover(config, std::move(*lock));
   if (!opened.ok()) {
-    spdlog::critical("cannot open the data directory: {}", std::string(opened.status().message()));
-    server->Shutdown();
-    kill(getpid(), SIGTERM);  // release the signal thread
-    signal_thread.join();
-    return 1;
+    (*server)->Shutdown();
+    return fail(absl::UnavailableError("cannot open the data directory: " +
+                                       std::string(opened.status().message())));
   }
   std::unique_ptr<MapInstance> instance = std::move(*opened);
   service.Attach(instance.get());
-  {
-    std::unique_lock lock(ready_mutex);
-    ready_instance = instance.get();
-  }
+  ready.Set(instance.get());
   health.SetServing(true);
   const MapStatistics statistics = instance->map().Statistics();
   spdlog::info("serving: {} scans, {} observations in {} submaps", statistics.scans,
                statistics.observations, statistics.submaps);
   Notify("READY=1\nSTATUS=serving on port " + std::to_string(port));
-
-  {
-    std::unique_lock lock(stop_mutex);
-    stop_requested.wait(lock, [&] { return stop.load(); });
-  }
-  Notify("STOPPING=1\nSTATUS=draining");
-  health.ShutDown();
-  instance->StopAccepting();
-  const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(
-      std::chrono::duration<double>(config.shutdown_grace_seconds));
-  server->Shutdown(std::chrono::system_clock::now() + grace);
-  server->Wait();
-  instance->Shutdown();
-  {
-    std::unique_lock lock(ready_mutex);
-    ready_instance = nullptr;
-  }
+  watcher.WaitForStop();
+  Drain(config, **server, health, *instance);
+  ready.Set(nullptr);
   const IngestCounters counters = instance->Statistics().ingest;
   spdlog::info("stopped cleanly: {} scans committed by this process, {} duplicates",
                counters.committed, counters.duplicates);
-  signal_thread.join();
   return 0;
 }
 

@@ -6,8 +6,8 @@ namespace {
 using Value = MapOptionField::Value;
 
 // One row: section, key, the member of OccupancyMapOptions, the snapshot version, a comment.
-#define GPMAP_OPTION(section, key, member, since, comment) \
-  MapOptionField {                                         \
+#define GPMAP_OPTION(section, key, member, since, comment)                                  \
+  MapOptionField {                                                                          \
     section, key, comment, since, [](OccupancyMapOptions& o) -> Value { return &o.member; } \
   }
 
@@ -31,8 +31,7 @@ const MapOptionField kFields[] = {
     GPMAP_OPTION("", "free_space", free_space, 1, "free beams as points or segments"),
     GPMAP_OPTION("", "free_point_spacing", free_point_spacing, 1, "metres, points"),
     GPMAP_OPTION("", "max_segment_length", max_segment_length, 1, "metres, segments"),
-    GPMAP_OPTION("", "kl_threshold", submap.kl_threshold, 1,
-                 "active sampling; 0 keeps everything"),
+    GPMAP_OPTION("", "kl_threshold", submap.kl_threshold, 1, "active sampling; 0 keeps everything"),
     GPMAP_OPTION("", "max_observations", submap.max_observations, 1, "per submap"),
     GPMAP_OPTION("", "fusion", fusion, 1, "the committee"),
     GPMAP_OPTION("", "max_full_fusion_points", max_full_fusion_points, 1,
