@@ -24,6 +24,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -358,48 +359,83 @@ int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments
   return 0;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  CLI::App app{"gpmapctl: talk to a gpmapd map server"};
-  app.require_subcommand(1);
+// How to reach gpmapd: address, per-call timeout, TLS files and the token.
+struct Connection {
   std::string server =
       std::getenv("GPMAP_SERVER") ? std::getenv("GPMAP_SERVER") : "127.0.0.1:50051";
   double timeout = 30.0;
-  app.add_option("--server", server,
-                 "gpmapd's host:port (default $GPMAP_SERVER or 127.0.0.1:50051)");
-  app.add_option("--timeout", timeout, "seconds per call attempt; push: without an acknowledgement")
-      ->check(CLI::PositiveNumber);
   gpmap::client::TlsFiles tls;
   std::string token_file;
-  auto* tls_ca =
-      app.add_option("--tls-ca", tls.ca_file, "TLS: the CA certificate (PEM) that signed gpmapd's")
-          ->check(CLI::ExistingFile);
+};
+
+void AddConnectionOptions(CLI::App& app, Connection* c) {
+  app.add_option("--server", c->server,
+                 "gpmapd's host:port (default $GPMAP_SERVER or 127.0.0.1:50051)");
+  app.add_option("--timeout", c->timeout,
+                 "seconds per call attempt; push: without an acknowledgement")
+      ->check(CLI::PositiveNumber);
+  auto* tls_ca = app.add_option("--tls-ca", c->tls.ca_file,
+                                "TLS: the CA certificate (PEM) that signed gpmapd's")
+                     ->check(CLI::ExistingFile);
   auto* tls_cert =
-      app.add_option("--tls-cert", tls.cert_file, "mutual TLS: this client's certificate (PEM)")
+      app.add_option("--tls-cert", c->tls.cert_file, "mutual TLS: this client's certificate (PEM)")
           ->check(CLI::ExistingFile)
           ->needs(tls_ca);
   auto* tls_key =
-      app.add_option("--tls-key", tls.key_file, "mutual TLS: this client's private key (PEM)")
+      app.add_option("--tls-key", c->tls.key_file, "mutual TLS: this client's private key (PEM)")
           ->check(CLI::ExistingFile)
           ->needs(tls_ca);
   tls_cert->needs(tls_key);
   tls_key->needs(tls_cert);
-  app.add_option("--token-file", token_file,
+  app.add_option("--token-file", c->token_file,
                  "bearer token for gpmapd's auth (default: $GPMAP_TOKEN)")
       ->check(CLI::ExistingFile);
-  app.footer(
-      "Exit codes: 0 success, 1 server error or not serving, 2 usage or input file, 3 server "
-      "unreachable.");
+}
 
-  auto* health =
-      app.add_subcommand("health", "print SERVING or NOT_SERVING (exit 1 if not serving)");
+// The client's options from the connection settings; a usage error as an exit code.
+std::optional<int> ClientOptionsFrom(const Connection& c, gpmap::client::ClientOptions* options) {
+  options->deadline_seconds = c.timeout;
+  if (!c.tls.ca_file.empty()) {
+    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials =
+        gpmap::client::ChannelCredentialsFor(c.tls);
+    if (!credentials.ok()) return Usage("tls", std::string(credentials.status().message()));
+    options->credentials = *credentials;
+  }
+  if (!c.token_file.empty()) {
+    absl::StatusOr<std::string> token = gpmap::client::ReadTokenFile(c.token_file);
+    if (!token.ok()) return Usage("token", std::string(token.status().message()));
+    options->token = *token;
+  } else if (const char* token = std::getenv("GPMAP_TOKEN"); token != nullptr) {
+    options->token = token;
+  }
+  return std::nullopt;
+}
+
+// Every subcommand's settings, filled by the command line.
+struct Commands {
+  CLI::App *health, *push, *train, *query, *grid, *stats, *snapshot, *reset, *hyper;
   PushSource source;
   double rate = 0.0;
   long max_scans = 0;
   bool from_tf = false;
-  auto* push = app.add_subcommand(
+  bool wait = false;
+  int sample_size = 0, max_evaluations = 0;
+  std::string optimizer;
+  double train_timeout = 3600.0;
+  std::string points_path, out_path;
+  int max_points = 50000;
+  bool with_classes = false;
+  std::string bbox, grid_out, variance_out;
+  double resolution = 0.1, occupied_threshold = 0.7, free_threshold = 0.3;
+  bool yes = false;
+  std::vector<std::string> hyper_arguments;
+};
+
+void AddPush(CLI::App& app, Commands* c) {
+  c->push = app.add_subcommand(
       "push", "stream a CARMEN log's or a rosbag's scans (resends after reconnects)");
+  CLI::App* push = c->push;
+  PushSource& source = c->source;
   auto* log_option = push->add_option("--log", source.log, "CARMEN log (.log or .log.gz)")
                          ->check(CLI::ExistingFile);
   auto* bag_option =
@@ -408,7 +444,7 @@ int main(int argc, char** argv) {
   log_option->excludes(bag_option);
   push->add_option("--topic", source.topic, "--bag: the LaserScan topic (default /scan)")
       ->needs(bag_option);
-  auto* tf_flag = push->add_flag("--tf", from_tf,
+  auto* tf_flag = push->add_flag("--tf", c->from_tf,
                                  "--bag: poses from the bag's /tf and /tf_static (the default)")
                       ->needs(bag_option);
   push->add_option("--odom", source.odometry_topic,
@@ -419,111 +455,130 @@ int main(int argc, char** argv) {
                    "--bag: the map frame of the poses (default map)")
       ->needs(bag_option);
   push->add_option("--source-id", source.source_id, "the robot's source_id (default robot)");
-  push->add_option("--rate", rate, "scans per second; 0 = as fast as the server takes them")
+  push->add_option("--rate", c->rate, "scans per second; 0 = as fast as the server takes them")
       ->check(CLI::NonNegativeNumber);
-  push->add_option("--max-scans", max_scans, "push only the first N scans")
+  push->add_option("--max-scans", c->max_scans, "push only the first N scans")
       ->check(CLI::NonNegativeNumber);
-  bool wait = false;
-  int sample_size = 0, max_evaluations = 0;
-  std::string optimizer;
-  double train_timeout = 3600.0;
-  auto* train = app.add_subcommand("train", "start hyperparameter training");
-  train->add_flag("--wait", wait, "wait for it and print the learned hyperparameters");
-  train->add_option("--sample-size", sample_size, "observations sampled (default: the server's)");
-  train->add_option("--optimizer", optimizer, "lbfgs slsqp neldermead direct crs mlsl sa");
-  train->add_option("--max-evaluations", max_evaluations, "objective evaluations per optimisation");
-  train->add_option("--wait-timeout", train_timeout, "give up waiting after this many seconds");
-  std::string points_path, out_path;
-  int max_points = 50000;
-  auto* query =
-      app.add_subcommand("query", "occupancy at points: lines 'x y' in, 'p mean var' out");
-  query->add_option("--points", points_path, "input file")->required();
-  query->add_option("--out", out_path, "output file")->required();
-  query->add_option("--batch", max_points, "points per request")->check(CLI::PositiveNumber);
-  bool with_classes = false;
-  query->add_flag(
-      "--classes", with_classes,
+}
+
+void AddQueries(CLI::App& app, Commands* c) {
+  c->query = app.add_subcommand("query", "occupancy at points: lines 'x y' in, 'p mean var' out");
+  c->query->add_option("--points", c->points_path, "input file")->required();
+  c->query->add_option("--out", c->out_path, "output file")->required();
+  c->query->add_option("--batch", c->max_points, "points per request")->check(CLI::PositiveNumber);
+  c->query->add_flag(
+      "--classes", c->with_classes,
       "also P(class c | occupied) for c = 1..N after 'p mean var' (maps with map.classes)");
-  std::string bbox, grid_out, variance_out;
-  double resolution = 0.1, occupied_threshold = 0.7, free_threshold = 0.3;
-  auto* grid = app.add_subcommand(
+  c->grid = app.add_subcommand(
       "grid", "write the map over a box as PNG (classes) or PGM + map_server YAML");
-  grid->add_option("--bbox", bbox, "X0,Y0,X1,Y1 in metres (default: the map's bounds)");
-  grid->add_option("--resolution", resolution, "metres per cell")->check(CLI::PositiveNumber);
-  grid->add_option("--out", grid_out, "FILE.png or FILE.pgm (FILE.yaml is written beside a PGM)")
+  CLI::App* grid = c->grid;
+  grid->add_option("--bbox", c->bbox, "X0,Y0,X1,Y1 in metres (default: the map's bounds)");
+  grid->add_option("--resolution", c->resolution, "metres per cell")->check(CLI::PositiveNumber);
+  grid->add_option("--out", c->grid_out, "FILE.png or FILE.pgm (FILE.yaml is written beside a PGM)")
       ->required();
-  grid->add_option("--variance-out", variance_out, "also a PNG of the latent variance");
-  grid->add_option("--occupied-threshold", occupied_threshold,
+  grid->add_option("--variance-out", c->variance_out, "also a PNG of the latent variance");
+  grid->add_option("--occupied-threshold", c->occupied_threshold,
                    "p at or above: occupied (picture, YAML)");
-  grid->add_option("--free-threshold", free_threshold, "p at or below: free (picture, YAML)");
-  auto* stats = app.add_subcommand("stats", "counters, queue depth, memory");
-  auto* snapshot = app.add_subcommand("snapshot", "write a snapshot of the map now");
-  bool yes = false;
-  auto* reset = app.add_subcommand("reset", "drop every observation and stored scan");
-  reset->add_flag("--yes", yes, "confirm");
-  std::vector<std::string> hyper_arguments;
-  auto* hyper = app.add_subcommand(
+  grid->add_option("--free-threshold", c->free_threshold, "p at or below: free (picture, YAML)");
+}
+
+void AddTrain(CLI::App& app, Commands* c) {
+  c->train = app.add_subcommand("train", "start hyperparameter training");
+  c->train->add_flag("--wait", c->wait, "wait for it and print the learned hyperparameters");
+  c->train->add_option("--sample-size", c->sample_size,
+                       "observations sampled (default: the server's)");
+  c->train->add_option(
+      "--optimizer", c->optimizer,
+      "one of " + gpmap::EnumChoices<gpmap::OptimizerAlgorithm>(gpmap::kOptimizerAlgorithmNames));
+  c->train->add_option("--max-evaluations", c->max_evaluations,
+                       "objective evaluations per optimisation");
+  c->train->add_option("--wait-timeout", c->train_timeout,
+                       "give up waiting after this many seconds");
+}
+
+void AddAdministration(CLI::App& app, Commands* c) {
+  c->stats = app.add_subcommand("stats", "counters, queue depth, memory");
+  c->snapshot = app.add_subcommand("snapshot", "write a snapshot of the map now");
+  c->reset = app.add_subcommand("reset", "drop every observation and stored scan");
+  c->reset->add_flag("--yes", c->yes, "confirm");
+  c->hyper = app.add_subcommand(
       "hyperparameters", "get, or set NAME=VALUE ... (lengths in metres and variances, not logs)");
-  hyper->add_option("arguments", hyper_arguments, "get | set NAME=VALUE ...");
+  c->hyper->add_option("arguments", c->hyper_arguments, "get | set NAME=VALUE ...");
+}
+
+int Health(const Connection& connection, gpmap::client::ClientOptions options) {
+  // One attempt: a health check answers now, not after retries.
+  options.max_attempts = 1;
+  MapClient once(connection.server, options);
+  absl::StatusOr<bool> serving = once.Health();
+  if (!serving.ok()) return Fail("health", serving.status());
+  std::printf("%s\n", *serving ? "SERVING" : "NOT_SERVING");
+  return *serving ? 0 : kServerError;
+}
+
+int Snapshot(MapClient& client) {
+  absl::StatusOr<gpmap::v1::SnapshotResponse> written = client.Snapshot();
+  if (!written.ok()) return Fail("snapshot", written.status());
+  std::printf("%s %llu bytes %.3f s\n", written->path().c_str(),
+              static_cast<unsigned long long>(written->bytes()), written->seconds());
+  return 0;
+}
+
+int Reset(MapClient& client, bool yes) {
+  if (!yes) return Usage("reset", "this drops every observation and stored scan; add --yes");
+  absl::Status status = client.Reset();
+  if (!status.ok()) return Fail("reset", status);
+  std::printf("reset\n");
+  return 0;
+}
+
+int Dispatch(const Commands& c, const Connection& connection,
+             const gpmap::client::ClientOptions& options) {
+  if (c.health->parsed()) return Health(connection, options);
+  MapClient client(connection.server, options);
+  if (c.push->parsed()) {
+    if (c.source.log.empty() && c.source.bag.empty())
+      return Usage("push", "give --log FILE or --bag FILE");
+    return Push(client, c.source, c.rate, c.max_scans, connection.timeout);
+  }
+  if (c.train->parsed())
+    return Train(client, c.wait, c.sample_size, c.optimizer, c.max_evaluations, c.train_timeout);
+  if (c.query->parsed())
+    return Query(client, c.points_path, c.out_path, c.max_points, c.with_classes);
+  if (c.grid->parsed()) {
+    return Grid(client, c.bbox, c.resolution, c.grid_out, c.variance_out, c.occupied_threshold,
+                c.free_threshold);
+  }
+  if (c.stats->parsed()) return Stats(client);
+  if (c.snapshot->parsed()) return Snapshot(client);
+  if (c.reset->parsed()) return Reset(client, c.yes);
+  if (c.hyper->parsed()) return Hyperparameters(client, c.hyper_arguments);
+  return kUsage;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"gpmapctl: talk to a gpmapd map server"};
+  app.require_subcommand(1);
+  Connection connection;
+  AddConnectionOptions(app, &connection);
+  app.footer(
+      "Exit codes: 0 success, 1 server error or not serving, 2 usage or input file, 3 server "
+      "unreachable.");
+  Commands commands;
+  commands.health =
+      app.add_subcommand("health", "print SERVING or NOT_SERVING (exit 1 if not serving)");
+  AddPush(app, &commands);
+  AddTrain(app, &commands);
+  AddQueries(app, &commands);
+  AddAdministration(app, &commands);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
     return app.exit(error) == 0 ? 0 : kUsage;
   }
-
   gpmap::client::ClientOptions options;
-  options.deadline_seconds = timeout;
-  if (!tls.ca_file.empty()) {
-    absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials =
-        gpmap::client::ChannelCredentialsFor(tls);
-    if (!credentials.ok()) return Usage("tls", std::string(credentials.status().message()));
-    options.credentials = *credentials;
-  }
-  if (!token_file.empty()) {
-    absl::StatusOr<std::string> token = gpmap::client::ReadTokenFile(token_file);
-    if (!token.ok()) return Usage("token", std::string(token.status().message()));
-    options.token = *token;
-  } else if (const char* token = std::getenv("GPMAP_TOKEN"); token != nullptr) {
-    options.token = token;
-  }
-  MapClient client(server, options);
-  if (health->parsed()) {
-    // One attempt: a health check answers now, not after retries.
-    gpmap::client::ClientOptions single = options;
-    single.max_attempts = 1;
-    MapClient once(server, single);
-    absl::StatusOr<bool> serving = once.Health();
-    if (!serving.ok()) return Fail("health", serving.status());
-    std::printf("%s\n", *serving ? "SERVING" : "NOT_SERVING");
-    return *serving ? 0 : kServerError;
-  }
-  if (push->parsed()) {
-    if (source.log.empty() && source.bag.empty())
-      return Usage("push", "give --log FILE or --bag FILE");
-    return Push(client, source, rate, max_scans, timeout);
-  }
-  if (train->parsed())
-    return Train(client, wait, sample_size, optimizer, max_evaluations, train_timeout);
-  if (query->parsed()) return Query(client, points_path, out_path, max_points, with_classes);
-  if (grid->parsed()) {
-    return Grid(client, bbox, resolution, grid_out, variance_out, occupied_threshold,
-                free_threshold);
-  }
-  if (stats->parsed()) return Stats(client);
-  if (snapshot->parsed()) {
-    absl::StatusOr<gpmap::v1::SnapshotResponse> written = client.Snapshot();
-    if (!written.ok()) return Fail("snapshot", written.status());
-    std::printf("%s %llu bytes %.3f s\n", written->path().c_str(),
-                static_cast<unsigned long long>(written->bytes()), written->seconds());
-    return 0;
-  }
-  if (reset->parsed()) {
-    if (!yes) return Usage("reset", "this drops every observation and stored scan; add --yes");
-    absl::Status status = client.Reset();
-    if (!status.ok()) return Fail("reset", status);
-    std::printf("reset\n");
-    return 0;
-  }
-  if (hyper->parsed()) return Hyperparameters(client, hyper_arguments);
-  return kUsage;
+  if (std::optional<int> exit_code = ClientOptionsFrom(connection, &options)) return *exit_code;
+  return Dispatch(commands, connection, options);
 }
