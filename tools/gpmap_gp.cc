@@ -15,6 +15,7 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <optional>
 #include <sstream>
 #include <string>
 
@@ -338,104 +339,67 @@ int RunMulticlass(const Settings& settings) {
   return 0;
 }
 
-int Run(const std::string& command, const Settings& settings) {
-  Inputs inputs;
-  if (std::string error = LoadInputs(settings, &inputs); !error.empty())
-    return Fail(kExitBadInput, error);
-  const int dimension = inputs.train.dimension();
+// classify --method laplace: the Laplace classifier, its kernel by the evidence if asked.
+int RunLaplace(const Settings& settings, Inputs& inputs, std::ostringstream& json) {
   const gpmap::Observations& train = inputs.train;
   const gpmap::Observations& test = inputs.test;
   std::unique_ptr<gpmap::Kernel>& kernel = inputs.kernel;
-  if (!(settings.noise >= 0) || !std::isfinite(settings.noise)) {
-    return Fail(kExitBadInput, "--noise must be a finite variance >= 0");
+  gpmap::LaplaceOptions options;
+  if (settings.likelihood == "logistic") {
+    options.likelihood = gpmap::Likelihood::kLogistic;
+  } else if (settings.likelihood != "probit") {
+    return Fail(kExitBadInput, "--likelihood must be probit or logistic");
   }
-  const bool classify = command == "classify";
-  if (classify) {
-    for (int i = 0; i < train.size(); ++i) {
-      if (train.target(i) != 1.0 && train.target(i) != -1.0) {
-        return Fail(kExitBadInput, settings.train + ": classify needs targets -1 or +1 (row " +
-                                       std::to_string(i + 1) + " of the data has " +
-                                       std::to_string(train.target(i)) + ")");
-      }
+  std::unique_ptr<gpmap::Kernel> base = std::move(kernel);
+  std::string optimizer_json;
+  if (settings.optimize == "lml") {
+    // The Laplace evidence has no analytic gradient here: derivative-free methods only.
+    std::string error;
+    Eigen::VectorXd start = base->GetParameters();
+    gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(settings, start, 0, &error);
+    if (!error.empty()) return Fail(kExitBadInput, error);
+    if (absl::Status status = gpmap::CheckDerivativeFree(
+            optimizer.algorithm, "--method laplace --optimize lml (the Laplace evidence)");
+        !status.ok()) {
+      return Fail(kExitBadInput, std::string(status.message()));
     }
+    gpmap::LaplaceEvidenceObjective objective(*base, options, &train);
+    const gpmap::OptimizerSummary summary = gpmap::Minimize(objective, start, optimizer);
+    base->SetParameters(summary.x);
+    optimizer_json = SummaryJson(summary, base->ParameterNames());
+    if (!summary.IsSolutionUsable()) {
+      std::cout << json.str() << ",\"optimizer\":" << optimizer_json << "}\n";
+      return Fail(kExitFailure, "optimisation failed: " + summary.termination);
+    }
+  } else if (settings.optimize != "none") {
+    return Fail(kExitBadInput, "--method laplace supports --optimize none or lml");
   }
-
-  std::ostringstream json;
-  json << "{\"command\":" << JsonString(command) << ",\"dimension\":" << dimension
-       << ",\"train\":" << train.size() << ",\"test\":" << test.size();
-
-  if (classify && settings.method == "laplace") {
-    gpmap::LaplaceOptions options;
-    if (settings.likelihood == "logistic") {
-      options.likelihood = gpmap::Likelihood::kLogistic;
-    } else if (settings.likelihood != "probit") {
-      return Fail(kExitBadInput, "--likelihood must be probit or logistic");
-    }
-    std::unique_ptr<gpmap::Kernel> base = std::move(kernel);
-    std::string optimizer_json;
-    if (settings.optimize == "lml") {
-      // The Laplace evidence has no analytic gradient here: derivative-free methods only.
-      std::string error;
-      Eigen::VectorXd start = base->GetParameters();
-      gpmap::OptimizerOptions optimizer = MakeOptimizerOptions(settings, start, 0, &error);
-      if (!error.empty()) return Fail(kExitBadInput, error);
-      using Algorithm = gpmap::OptimizerAlgorithm;
-      if (optimizer.algorithm != Algorithm::kNelderMead &&
-          optimizer.algorithm != Algorithm::kDirect && optimizer.algorithm != Algorithm::kCrs) {
-        return Fail(kExitBadInput,
-                    "--method laplace --optimize lml needs a derivative-free --optimizer "
-                    "(neldermead, direct or crs)");
-      }
-      gpmap::FunctionObjective objective(
-          static_cast<int>(start.size()), [&](const Eigen::VectorXd& x, Eigen::VectorXd*) {
-            std::unique_ptr<gpmap::Kernel> trial = base->Clone();
-            trial->SetParameters(x);
-            gpmap::LaplaceClassifier classifier(std::move(trial), options);
-            if (!classifier.Fit(train).ok()) return std::numeric_limits<double>::quiet_NaN();
-            return -classifier.ApproximateLogMarginalLikelihood();
-          });
-      const gpmap::OptimizerSummary summary = gpmap::Minimize(objective, start, optimizer);
-      base->SetParameters(summary.x);
-      optimizer_json = SummaryJson(summary, base->ParameterNames());
-      if (!summary.IsSolutionUsable()) {
-        std::cout << json.str() << ",\"optimizer\":" << optimizer_json << "}\n";
-        return Fail(kExitFailure, "optimisation failed: " + summary.termination);
-      }
-    } else if (settings.optimize != "none") {
-      return Fail(kExitBadInput, "--method laplace supports --optimize none or lml");
-    }
-    gpmap::LaplaceClassifier classifier(std::move(base), options);
-    if (absl::Status status = classifier.Fit(train); !status.ok()) {
-      return Fail(kExitFailure, std::string(status.message()));
-    }
-    const gpmap::Prediction latent = classifier.PredictLatent(test);
-    const Eigen::VectorXd p = classifier.Probability(test);
-    if (!WriteRows(settings.out, latent, &p))
-      return Fail(kExitFailure, "cannot write " + settings.out);
-    json << ",\"method\":\"laplace\",\"likelihood\":" << JsonString(settings.likelihood)
-         << ",\"kernel\":" << JsonString(classifier.kernel().Describe())
-         << ",\"log_marginal_likelihood\":"
-         << JsonNumber(classifier.ApproximateLogMarginalLikelihood())
-         << ",\"newton_iterations\":" << classifier.iterations();
-    if (!optimizer_json.empty()) json << ",\"optimizer\":" << optimizer_json;
-    std::cout << json.str() << ",\"out\":" << JsonString(settings.out) << "}\n";
-    return 0;
-  }
-  if (classify && settings.method != "plsc")
-    return Fail(kExitBadInput, "--method must be plsc or laplace");
-
-  gpmap::GaussianProcessOptions options;
-  options.noise_variance = settings.noise;
-  gpmap::GaussianProcess gp(std::move(kernel), options,
-                            std::make_unique<gpmap::ConstantMean>(settings.mean));
-  if (absl::Status status = gp.Fit(train); !status.ok()) {
+  gpmap::LaplaceClassifier classifier(std::move(base), options);
+  if (absl::Status status = classifier.Fit(train); !status.ok()) {
     return Fail(kExitFailure, std::string(status.message()));
   }
-  std::vector<std::string> names = gp.kernel().ParameterNames();
-  names.push_back("noise");
-  gpmap::ProbitCalibration calibration{settings.alpha, settings.beta};
-  std::string optimizer_json;
-  bool optimizer_ok = true;
+  const gpmap::Prediction latent = classifier.PredictLatent(test);
+  const Eigen::VectorXd p = classifier.Probability(test);
+  if (!WriteRows(settings.out, latent, &p))
+    return Fail(kExitFailure, "cannot write " + settings.out);
+  json << ",\"method\":\"laplace\",\"likelihood\":" << JsonString(settings.likelihood)
+       << ",\"kernel\":" << JsonString(classifier.kernel().Describe())
+       << ",\"log_marginal_likelihood\":"
+       << JsonNumber(classifier.ApproximateLogMarginalLikelihood())
+       << ",\"newton_iterations\":" << classifier.iterations();
+  if (!optimizer_json.empty()) json << ",\"optimizer\":" << optimizer_json;
+  std::cout << json.str() << ",\"out\":" << JsonString(settings.out) << "}\n";
+  return 0;
+}
+
+// The GP's hyperparameters (and for classify alpha, beta) as --optimize says; the exit code if
+// the settings are wrong. *optimizer_json gets the optimisers' summaries, *optimizer_ok whether
+// their solutions are usable.
+std::optional<int> Learn(const Settings& settings, bool classify, gpmap::GaussianProcess& gp,
+                         gpmap::ProbitCalibration& calibration, std::vector<std::string>& names,
+                         std::string* optimizer_json_out, bool* optimizer_ok_out) {
+  std::string& optimizer_json = *optimizer_json_out;
+  bool& optimizer_ok = *optimizer_ok_out;
   std::string error;
   if (settings.optimize == "lml") {
     // Kernel and noise by marginal likelihood (for classify, then alpha and beta by LOO-CV:
@@ -482,6 +446,55 @@ int Run(const std::string& command, const Settings& settings) {
     return Fail(kExitBadInput, "--optimize must be none, lml or loo");
   }
 
+  return std::nullopt;
+}
+
+int Run(const std::string& command, const Settings& settings) {
+  Inputs inputs;
+  if (std::string error = LoadInputs(settings, &inputs); !error.empty())
+    return Fail(kExitBadInput, error);
+  const int dimension = inputs.train.dimension();
+  const gpmap::Observations& train = inputs.train;
+  const gpmap::Observations& test = inputs.test;
+  std::unique_ptr<gpmap::Kernel>& kernel = inputs.kernel;
+  if (!(settings.noise >= 0) || !std::isfinite(settings.noise)) {
+    return Fail(kExitBadInput, "--noise must be a finite variance >= 0");
+  }
+  const bool classify = command == "classify";
+  if (classify) {
+    for (int i = 0; i < train.size(); ++i) {
+      if (train.target(i) != 1.0 && train.target(i) != -1.0) {
+        return Fail(kExitBadInput, settings.train + ": classify needs targets -1 or +1 (row " +
+                                       std::to_string(i + 1) + " of the data has " +
+                                       std::to_string(train.target(i)) + ")");
+      }
+    }
+  }
+
+  std::ostringstream json;
+  json << "{\"command\":" << JsonString(command) << ",\"dimension\":" << dimension
+       << ",\"train\":" << train.size() << ",\"test\":" << test.size();
+
+  if (classify && settings.method == "laplace") return RunLaplace(settings, inputs, json);
+  if (classify && settings.method != "plsc")
+    return Fail(kExitBadInput, "--method must be plsc or laplace");
+
+  gpmap::GaussianProcessOptions options;
+  options.noise_variance = settings.noise;
+  gpmap::GaussianProcess gp(std::move(kernel), options,
+                            std::make_unique<gpmap::ConstantMean>(settings.mean));
+  if (absl::Status status = gp.Fit(train); !status.ok()) {
+    return Fail(kExitFailure, std::string(status.message()));
+  }
+  std::vector<std::string> names = gp.kernel().ParameterNames();
+  names.push_back("noise");
+  gpmap::ProbitCalibration calibration{settings.alpha, settings.beta};
+  std::string optimizer_json;
+  bool optimizer_ok = true;
+  if (std::optional<int> exit_code =
+          Learn(settings, classify, gp, calibration, names, &optimizer_json, &optimizer_ok)) {
+    return *exit_code;
+  }
   const gpmap::Prediction prediction = gp.Predict(test);
   Eigen::VectorXd p;
   if (classify) p = gpmap::ProbitProbability(prediction, calibration);

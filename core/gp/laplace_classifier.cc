@@ -3,6 +3,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "gpmap/gp/normal.h"
@@ -161,6 +162,14 @@ Eigen::VectorXd LaplaceClassifier::Probability(const Observations& queries) cons
                : LogisticExpectation(latent.mean[i], latent.variance[i]);
   }
   return p;
+}
+
+double LaplaceEvidenceObjective::Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
+  std::unique_ptr<Kernel> trial = prototype_->Clone();
+  trial->SetParameters(x);
+  LaplaceClassifier classifier(std::move(trial), options_);
+  if (!classifier.Fit(*data_).ok()) return std::numeric_limits<double>::quiet_NaN();
+  return -classifier.ApproximateLogMarginalLikelihood();
 }
 
 }  // namespace gpmap

@@ -81,11 +81,9 @@ absl::Status OneVersusRestClassifier::FitClass(int c) {
 absl::StatusOr<std::vector<OptimizerSummary>> OneVersusRestClassifier::LearnHyperparameters(
     const OptimizerOptions& options) {
   if (data_.empty()) return absl::FailedPreconditionError("Fit() first");
-  using Algorithm = OptimizerAlgorithm;
-  if (options.algorithm != Algorithm::kNelderMead && options.algorithm != Algorithm::kDirect &&
-      options.algorithm != Algorithm::kCrs) {
-    return absl::InvalidArgumentError(
-        "the Laplace evidence needs a derivative-free optimizer (neldermead, direct or crs)");
+  if (absl::Status status = CheckDerivativeFree(options.algorithm, "the Laplace evidence");
+      !status.ok()) {
+    return status;
   }
   std::vector<OptimizerSummary> summaries;
   const int p = prototype_->num_parameters();
@@ -95,13 +93,7 @@ absl::StatusOr<std::vector<OptimizerSummary>> OneVersusRestClassifier::LearnHype
       per_class.lower_bounds = options.lower_bounds.segment(c * p, p);
     if (options.upper_bounds.size())
       per_class.upper_bounds = options.upper_bounds.segment(c * p, p);
-    FunctionObjective evidence(p, [&](const Eigen::VectorXd& x, Eigen::VectorXd*) {
-      std::unique_ptr<Kernel> trial = kernels_[c]->Clone();
-      trial->SetParameters(x);
-      LaplaceClassifier classifier(std::move(trial), options_);
-      if (!classifier.Fit(data_[c]).ok()) return std::numeric_limits<double>::quiet_NaN();
-      return -classifier.ApproximateLogMarginalLikelihood();
-    });
+    LaplaceEvidenceObjective evidence(*kernels_[c], options_, &data_[c]);
     OptimizerSummary summary = Minimize(evidence, kernels_[c]->GetParameters(), per_class);
     if (summary.IsSolutionUsable()) {
       const Eigen::VectorXd previous = kernels_[c]->GetParameters();

@@ -203,6 +203,23 @@ absl::StatusOr<OptimizerAlgorithm> ParseOptimizerAlgorithm(std::string_view name
   return ParseEnumName<OptimizerAlgorithm>(kOptimizerAlgorithmNames, "optimizer", name);
 }
 
+bool UsesGradients(OptimizerAlgorithm algorithm) {
+  return algorithm != OptimizerAlgorithm::kNelderMead && algorithm != OptimizerAlgorithm::kDirect &&
+         algorithm != OptimizerAlgorithm::kCrs;
+}
+
+absl::Status CheckDerivativeFree(OptimizerAlgorithm algorithm, std::string_view what) {
+  if (!UsesGradients(algorithm)) return absl::OkStatus();
+  std::string choices;
+  for (const EnumName<OptimizerAlgorithm>& entry : kOptimizerAlgorithmNames) {
+    if (UsesGradients(entry.value)) continue;
+    choices += (choices.empty() ? "" : ", ") + std::string(entry.name);
+  }
+  return absl::InvalidArgumentError(std::string(what) + " has no gradient: it needs a " +
+                                    "derivative-free optimizer (" + choices + "), not " +
+                                    OptimizerAlgorithmName(algorithm));
+}
+
 const char* OptimizerAlgorithmName(OptimizerAlgorithm algorithm) {
   return EnumNameOf<OptimizerAlgorithm>(kOptimizerAlgorithmNames, algorithm);
 }

@@ -140,6 +140,29 @@ TEST(LaplaceClassifierTest, ModeSatisfiesStationarity) {
   }
 }
 
+// The learning objective is the classifier's own evidence at each point, for any kernel
+// parameters; it refuses gradient-based optimisers by name.
+TEST(LaplaceClassifierTest, EvidenceObjectiveIsTheNegativeApproximateEvidence) {
+  const Observations data = LabelledPoints(40, 3);
+  const std::unique_ptr<Kernel> prototype = MakeSquaredExponential(2, 1.0, 4.0);
+  LaplaceEvidenceObjective objective(*prototype, LaplaceOptions{}, &data);
+  ASSERT_EQ(objective.dimension(), prototype->num_parameters());
+  for (const double shift : {0.0, -0.5, 0.7}) {
+    const Eigen::VectorXd x = prototype->GetParameters().array() + shift;
+    std::unique_ptr<Kernel> kernel = prototype->Clone();
+    kernel->SetParameters(x);
+    LaplaceClassifier classifier(std::move(kernel));
+    ASSERT_TRUE(classifier.Fit(data).ok());
+    EXPECT_NEAR(objective.Evaluate(x, nullptr), -classifier.ApproximateLogMarginalLikelihood(),
+                1e-12);
+  }
+  EXPECT_TRUE(CheckDerivativeFree(OptimizerAlgorithm::kNelderMead, "the evidence").ok());
+  const absl::Status refused = CheckDerivativeFree(OptimizerAlgorithm::kLbfgs, "the evidence");
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("(neldermead, direct, crs), not lbfgs"), std::string::npos)
+      << refused;
+}
+
 TEST(LaplaceClassifierTest, RejectsLabelsOtherThanPlusMinusOne) {
   Observations data(1);
   const double x = 0.0;

@@ -20,6 +20,7 @@
 #include "gpmap/gp/kernel.h"
 #include "gpmap/gp/observation.h"
 #include "gpmap/gp/observation_covariance.h"
+#include "gpmap/gp/optimizer.h"
 
 namespace gpmap {
 
@@ -62,6 +63,25 @@ class LaplaceClassifier {
   Eigen::MatrixXd factor_;  // chol(B), lower
   double log_marginal_likelihood_ = 0.0;
   int iterations_ = 0;
+};
+
+// The negative Laplace approximation of the log evidence as a function of the kernel's
+// parameters (log space), for learning them: each evaluation fits a classifier with
+// `prototype`'s kernel at x. It has no gradient: use a derivative-free optimiser
+// (!UsesGradients(), optimizer.h). A fit that fails gives NaN, which minimisers treat as a
+// failure cost. Borrows `data` for its lifetime; not thread-safe.
+class LaplaceEvidenceObjective : public Objective {
+ public:
+  LaplaceEvidenceObjective(const Kernel& prototype, LaplaceOptions options,
+                           const Observations* data)
+      : prototype_(prototype.Clone()), options_(options), data_(data) {}
+  int dimension() const override { return prototype_->num_parameters(); }
+  double Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd* gradient) override;
+
+ private:
+  std::unique_ptr<Kernel> prototype_;
+  LaplaceOptions options_;
+  const Observations* data_;
 };
 
 }  // namespace gpmap

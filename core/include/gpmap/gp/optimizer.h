@@ -69,6 +69,11 @@ inline constexpr EnumName<OptimizerAlgorithm> kOptimizerAlgorithmNames[] = {
 // "lbfgs", "slsqp", "neldermead", "direct", "crs", "mlsl", "sa"; errors list the choices.
 absl::StatusOr<OptimizerAlgorithm> ParseOptimizerAlgorithm(std::string_view name);
 const char* OptimizerAlgorithmName(OptimizerAlgorithm algorithm);
+// Whether the algorithm needs the objective's gradient (L-BFGS, SLSQP, MLSL's local runs and
+// annealing's refinement do); objectives without one need the others.
+bool UsesGradients(OptimizerAlgorithm algorithm);
+// kInvalidArgument naming `what` and the derivative-free choices unless !UsesGradients().
+absl::Status CheckDerivativeFree(OptimizerAlgorithm algorithm, std::string_view what);
 
 struct AnnealingOptions {
   // Starting temperature as a multiple of max(1, |initial cost|).
