@@ -44,6 +44,7 @@ add_library(gpmap_io
   io/grid_files.cc
   io/observation_csv.cc
   io/durable_file.cc
+  io/yaml_section.cc
 )
 add_library(gpmap::io ALIAS gpmap_io)
 target_link_libraries(gpmap_io PUBLIC gpmap::gp yaml-cpp PRIVATE PNG::PNG ZLIB::ZLIB)

@@ -78,6 +78,94 @@ absl::Status DaemonConfig::Validate() const {
   return instance.Validate();
 }
 
+namespace {
+
+absl::Status ReadServer(const YAML::Node& node, DaemonConfig& config) {
+  if (!node.IsMap()) return absl::InvalidArgumentError("server: must be a mapping");
+  YamlSection server(node, "server.");
+  GPMAP_RETURN_IF_ERROR(server.Read("listen", &config.listen));
+  GPMAP_RETURN_IF_ERROR(server.Read("data_dir", &config.instance.data_directory));
+  GPMAP_RETURN_IF_ERROR(server.Read("metrics_listen", &config.metrics_listen));
+  GPMAP_RETURN_IF_ERROR(server.Read("log_level", &config.log_level));
+  GPMAP_RETURN_IF_ERROR(server.Read("shutdown_grace_seconds", &config.shutdown_grace_seconds));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_query_points", &config.service.max_query_points));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_grid_cells", &config.service.max_grid_cells));
+  GPMAP_RETURN_IF_ERROR(server.Read("grid_chunk_cells", &config.service.grid_chunk_cells));
+  GPMAP_RETURN_IF_ERROR(server.Read("queue_wait_seconds", &config.service.queue_wait_seconds));
+  GPMAP_RETURN_IF_ERROR(
+      server.Read("ingest_queue_capacity", &config.instance.ingest.queue_capacity));
+  GPMAP_RETURN_IF_ERROR(server.Read("ingest_max_batch", &config.instance.ingest.max_batch));
+  GPMAP_RETURN_IF_ERROR(
+      server.Read("snapshot_interval_seconds", &config.instance.snapshot_interval_seconds));
+  GPMAP_RETURN_IF_ERROR(server.Read("snapshot_every_scans", &config.instance.snapshot_every_scans));
+  GPMAP_RETURN_IF_ERROR(server.Read("snapshots_kept", &config.instance.snapshots_kept));
+  GPMAP_RETURN_IF_ERROR(server.Read("insecure", &config.insecure));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_streams", &config.service.max_streams));
+  GPMAP_RETURN_IF_ERROR(server.Read("stream_idle_seconds", &config.service.stream_idle_seconds));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_training_sample", &config.service.max_training_sample));
+  GPMAP_RETURN_IF_ERROR(
+      server.Read("max_training_evaluations", &config.service.max_training_evaluations));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_threads", &config.max_threads));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_message_bytes", &config.max_message_bytes));
+  GPMAP_RETURN_IF_ERROR(server.Read("keepalive_seconds", &config.keepalive_seconds));
+  GPMAP_RETURN_IF_ERROR(
+      server.Read("keepalive_timeout_seconds", &config.keepalive_timeout_seconds));
+  GPMAP_RETURN_IF_ERROR(server.Read("connection_idle_seconds", &config.connection_idle_seconds));
+  GPMAP_RETURN_IF_ERROR(server.Read("metrics_threads", &config.metrics_threads));
+  GPMAP_RETURN_IF_ERROR(
+      server.Read("metrics_read_timeout_seconds", &config.metrics_read_timeout_seconds));
+  GPMAP_RETURN_IF_ERROR(server.CheckUnknown());
+  return absl::OkStatus();
+}
+
+absl::Status ReadTls(const YAML::Node& node, DaemonConfig& config) {
+  if (!node.IsMap()) return absl::InvalidArgumentError("tls: must be a mapping");
+  YamlSection tls(node, "tls.");
+  GPMAP_RETURN_IF_ERROR(tls.Read("cert_file", &config.tls.cert_file));
+  GPMAP_RETURN_IF_ERROR(tls.Read("key_file", &config.tls.key_file));
+  GPMAP_RETURN_IF_ERROR(tls.Read("client_ca_file", &config.tls.client_ca_file));
+  GPMAP_RETURN_IF_ERROR(tls.CheckUnknown());
+  return absl::OkStatus();
+}
+
+absl::Status ReadAuth(const YAML::Node& node, DaemonConfig& config) {
+  if (!node.IsMap()) return absl::InvalidArgumentError("auth: must be a mapping");
+  YamlSection auth(node, "auth.");
+  GPMAP_RETURN_IF_ERROR(auth.Read("tokens_file", &config.tokens_file));
+  GPMAP_RETURN_IF_ERROR(auth.CheckUnknown());
+  return absl::OkStatus();
+}
+
+absl::Status ReadTraining(const YAML::Node& node, DaemonConfig& config) {
+  if (!node.IsMap()) return absl::InvalidArgumentError("training: must be a mapping");
+  YamlSection training(node, "training.");
+  TrainingOptions& options = config.instance.training;
+  std::string optimizer = OptimizerAlgorithmName(options.optimizer.algorithm);
+  GPMAP_RETURN_IF_ERROR(training.Read("sample_size", &options.sample_size));
+  GPMAP_RETURN_IF_ERROR(training.Read("max_per_submap", &options.max_per_submap));
+  GPMAP_RETURN_IF_ERROR(training.Read("optimizer", &optimizer));
+  GPMAP_RETURN_IF_ERROR(training.Read("max_evaluations", &options.optimizer.max_evaluations));
+  GPMAP_RETURN_IF_ERROR(training.Read("learn_kernel", &options.learn_kernel));
+  GPMAP_RETURN_IF_ERROR(training.Read("learn_calibration", &options.learn_calibration));
+  GPMAP_RETURN_IF_ERROR(training.Read("learn_noise", &options.learn_noise));
+  GPMAP_RETURN_IF_ERROR(training.Read("learn_classes", &options.learn_classes));
+  GPMAP_RETURN_IF_ERROR(training.Read("class_sample", &options.class_sample));
+  GPMAP_RETURN_IF_ERROR(training.Read("learn_length_scales", &options.learn_length_scales));
+  GPMAP_RETURN_IF_ERROR(training.Read("max_alpha", &options.max_alpha));
+  GPMAP_RETURN_IF_ERROR(training.Read("min_noise_variance", &options.min_noise_variance));
+  GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
+  GPMAP_RETURN_IF_ERROR(training.CheckUnknown());
+  absl::StatusOr<OptimizerAlgorithm> algorithm = ParseOptimizerAlgorithm(optimizer);
+  if (!algorithm.ok()) {
+    return absl::InvalidArgumentError("training.optimizer: " +
+                                      std::string(algorithm.status().message()));
+  }
+  options.optimizer.algorithm = *algorithm;
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const DaemonConfig& base) {
   YAML::Node root;
   try {
@@ -90,86 +178,12 @@ absl::StatusOr<DaemonConfig> ParseDaemonConfig(std::string_view yaml, const Daem
     if (!root.IsMap()) return absl::InvalidArgumentError("config must be a YAML mapping");
     YamlSection top(root, "");
     top.Child("map");  // parsed below
-    if (const YAML::Node node = top.Child("server")) {
-      if (!node.IsMap()) return absl::InvalidArgumentError("server: must be a mapping");
-      YamlSection server(node, "server.");
-      GPMAP_RETURN_IF_ERROR(server.Read("listen", &config.listen));
-      GPMAP_RETURN_IF_ERROR(server.Read("data_dir", &config.instance.data_directory));
-      GPMAP_RETURN_IF_ERROR(server.Read("metrics_listen", &config.metrics_listen));
-      GPMAP_RETURN_IF_ERROR(server.Read("log_level", &config.log_level));
-      GPMAP_RETURN_IF_ERROR(server.Read("shutdown_grace_seconds", &config.shutdown_grace_seconds));
-      GPMAP_RETURN_IF_ERROR(server.Read("max_query_points", &config.service.max_query_points));
-      GPMAP_RETURN_IF_ERROR(server.Read("max_grid_cells", &config.service.max_grid_cells));
-      GPMAP_RETURN_IF_ERROR(server.Read("grid_chunk_cells", &config.service.grid_chunk_cells));
-      GPMAP_RETURN_IF_ERROR(server.Read("queue_wait_seconds", &config.service.queue_wait_seconds));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("ingest_queue_capacity", &config.instance.ingest.queue_capacity));
-      GPMAP_RETURN_IF_ERROR(server.Read("ingest_max_batch", &config.instance.ingest.max_batch));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("snapshot_interval_seconds", &config.instance.snapshot_interval_seconds));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("snapshot_every_scans", &config.instance.snapshot_every_scans));
-      GPMAP_RETURN_IF_ERROR(server.Read("snapshots_kept", &config.instance.snapshots_kept));
-      GPMAP_RETURN_IF_ERROR(server.Read("insecure", &config.insecure));
-      GPMAP_RETURN_IF_ERROR(server.Read("max_streams", &config.service.max_streams));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("stream_idle_seconds", &config.service.stream_idle_seconds));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("max_training_sample", &config.service.max_training_sample));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("max_training_evaluations", &config.service.max_training_evaluations));
-      GPMAP_RETURN_IF_ERROR(server.Read("max_threads", &config.max_threads));
-      GPMAP_RETURN_IF_ERROR(server.Read("max_message_bytes", &config.max_message_bytes));
-      GPMAP_RETURN_IF_ERROR(server.Read("keepalive_seconds", &config.keepalive_seconds));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("keepalive_timeout_seconds", &config.keepalive_timeout_seconds));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("connection_idle_seconds", &config.connection_idle_seconds));
-      GPMAP_RETURN_IF_ERROR(server.Read("metrics_threads", &config.metrics_threads));
-      GPMAP_RETURN_IF_ERROR(
-          server.Read("metrics_read_timeout_seconds", &config.metrics_read_timeout_seconds));
-      GPMAP_RETURN_IF_ERROR(server.CheckUnknown());
-    }
-    if (const YAML::Node node = top.Child("tls")) {
-      if (!node.IsMap()) return absl::InvalidArgumentError("tls: must be a mapping");
-      YamlSection tls(node, "tls.");
-      GPMAP_RETURN_IF_ERROR(tls.Read("cert_file", &config.tls.cert_file));
-      GPMAP_RETURN_IF_ERROR(tls.Read("key_file", &config.tls.key_file));
-      GPMAP_RETURN_IF_ERROR(tls.Read("client_ca_file", &config.tls.client_ca_file));
-      GPMAP_RETURN_IF_ERROR(tls.CheckUnknown());
-    }
-    if (const YAML::Node node = top.Child("auth")) {
-      if (!node.IsMap()) return absl::InvalidArgumentError("auth: must be a mapping");
-      YamlSection auth(node, "auth.");
-      GPMAP_RETURN_IF_ERROR(auth.Read("tokens_file", &config.tokens_file));
-      GPMAP_RETURN_IF_ERROR(auth.CheckUnknown());
-    }
-    if (const YAML::Node node = top.Child("training")) {
-      if (!node.IsMap()) return absl::InvalidArgumentError("training: must be a mapping");
-      YamlSection training(node, "training.");
-      TrainingOptions& options = config.instance.training;
-      std::string optimizer = OptimizerAlgorithmName(options.optimizer.algorithm);
-      GPMAP_RETURN_IF_ERROR(training.Read("sample_size", &options.sample_size));
-      GPMAP_RETURN_IF_ERROR(training.Read("max_per_submap", &options.max_per_submap));
-      GPMAP_RETURN_IF_ERROR(training.Read("optimizer", &optimizer));
-      GPMAP_RETURN_IF_ERROR(training.Read("max_evaluations", &options.optimizer.max_evaluations));
-      GPMAP_RETURN_IF_ERROR(training.Read("learn_kernel", &options.learn_kernel));
-      GPMAP_RETURN_IF_ERROR(training.Read("learn_calibration", &options.learn_calibration));
-      GPMAP_RETURN_IF_ERROR(training.Read("learn_noise", &options.learn_noise));
-      GPMAP_RETURN_IF_ERROR(training.Read("learn_classes", &options.learn_classes));
-      GPMAP_RETURN_IF_ERROR(training.Read("class_sample", &options.class_sample));
-      GPMAP_RETURN_IF_ERROR(training.Read("learn_length_scales", &options.learn_length_scales));
-      GPMAP_RETURN_IF_ERROR(training.Read("max_alpha", &options.max_alpha));
-      GPMAP_RETURN_IF_ERROR(training.Read("min_noise_variance", &options.min_noise_variance));
-      GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
-      GPMAP_RETURN_IF_ERROR(training.CheckUnknown());
-      absl::StatusOr<OptimizerAlgorithm> algorithm = ParseOptimizerAlgorithm(optimizer);
-      if (!algorithm.ok()) {
-        return absl::InvalidArgumentError("training.optimizer: " +
-                                          std::string(algorithm.status().message()));
-      }
-      options.optimizer.algorithm = *algorithm;
-    }
+    if (const YAML::Node node = top.Child("server"))
+      GPMAP_RETURN_IF_ERROR(ReadServer(node, config));
+    if (const YAML::Node node = top.Child("tls")) GPMAP_RETURN_IF_ERROR(ReadTls(node, config));
+    if (const YAML::Node node = top.Child("auth")) GPMAP_RETURN_IF_ERROR(ReadAuth(node, config));
+    if (const YAML::Node node = top.Child("training"))
+      GPMAP_RETURN_IF_ERROR(ReadTraining(node, config));
     GPMAP_RETURN_IF_ERROR(top.CheckUnknown());
     absl::StatusOr<OccupancyMapOptions> map = ParseMapConfig(yaml, config.instance.map);
     if (!map.ok()) return map.status();
@@ -190,99 +204,113 @@ absl::StatusOr<DaemonConfig> LoadDaemonConfig(const std::string& path, const Dae
 
 namespace {
 
-// Appends "text" and, if any, "# comment" aligned at one column.
-void Line(std::string* out, const std::string& text, const std::string& comment = "") {
-  *out += text;
-  if (!comment.empty()) {
-    *out += std::string(text.size() < 36 ? 36 - text.size() : 1, ' ') + "# " + comment;
-  }
-  *out += "\n";
+std::string Number(double value) { return ReferenceNumber(value); }
+
+// The server:, tls: and auth: sections of the reference, with the defaults.
+void AppendServerReference(const DaemonConfig& d, std::string& out) {
+  const auto number = Number;
+  AppendReferenceLine(&out, "server:", "");
+  AppendReferenceLine(&out, "  listen: " + d.listen, "gRPC host:port; port 0 picks a free one");
+  AppendReferenceLine(&out, "  data_dir: " + d.instance.data_directory,
+                      "scans.sqlite + snapshots/ (created if missing)");
+  AppendReferenceLine(&out, "  metrics_listen: " + d.metrics_listen,
+                      "Prometheus /metrics host:port; \"\" for none");
+  AppendReferenceLine(&out, "  log_level: " + d.log_level,
+                      "trace debug info warn error critical off");
+  AppendReferenceLine(&out, "  shutdown_grace_seconds: " + number(d.shutdown_grace_seconds),
+                      "SIGTERM: in-flight calls get this long");
+  AppendReferenceLine(&out, "  max_query_points: " + std::to_string(d.service.max_query_points),
+                      "per QueryPoints call");
+  AppendReferenceLine(&out, "  max_grid_cells: " + std::to_string(d.service.max_grid_cells),
+                      "per QueryGrid call");
+  AppendReferenceLine(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells),
+                      "cells per streamed grid chunk");
+  AppendReferenceLine(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds),
+                      "wait for queue room, then RESOURCE_EXHAUSTED");
+  AppendReferenceLine(
+      &out, "  ingest_queue_capacity: " + std::to_string(d.instance.ingest.queue_capacity),
+      "scans queued before commit, at most");
+  AppendReferenceLine(&out, "  ingest_max_batch: " + std::to_string(d.instance.ingest.max_batch),
+                      "scans per store transaction");
+  AppendReferenceLine(
+      &out, "  snapshot_interval_seconds: " + number(d.instance.snapshot_interval_seconds),
+      "0: not by time");
+  AppendReferenceLine(&out,
+                      "  snapshot_every_scans: " + std::to_string(d.instance.snapshot_every_scans),
+                      "0: not by count");
+  AppendReferenceLine(&out, "  snapshots_kept: " + std::to_string(d.instance.snapshots_kept));
+  AppendReferenceLine(&out, "  insecure: false",
+                      "true: may listen beyond loopback without TLS + tokens");
+  AppendReferenceLine(&out, "  max_streams: " + std::to_string(d.service.max_streams),
+                      "PushScans streams at once; more: RESOURCE_EXHAUSTED");
+  AppendReferenceLine(&out, "  stream_idle_seconds: " + number(d.service.stream_idle_seconds),
+                      "a stream silent this long is cancelled; 0: never");
+  AppendReferenceLine(&out,
+                      "  max_training_sample: " + std::to_string(d.service.max_training_sample),
+                      "StartTraining.sample_size, at most");
+  AppendReferenceLine(
+      &out, "  max_training_evaluations: " + std::to_string(d.service.max_training_evaluations),
+      "StartTraining.max_evaluations, at most");
+  AppendReferenceLine(&out, "  max_threads: " + std::to_string(d.max_threads),
+                      "gRPC server threads (resource quota)");
+  AppendReferenceLine(&out, "  max_message_bytes: " + std::to_string(d.max_message_bytes),
+                      "largest request");
+  AppendReferenceLine(&out, "  keepalive_seconds: " + number(d.keepalive_seconds),
+                      "pings to idle clients");
+  AppendReferenceLine(&out, "  keepalive_timeout_seconds: " + number(d.keepalive_timeout_seconds),
+                      "unanswered ping: connection closed");
+  AppendReferenceLine(&out, "  connection_idle_seconds: " + number(d.connection_idle_seconds),
+                      "a connection without calls is closed");
+  AppendReferenceLine(&out, "  metrics_threads: " + std::to_string(d.metrics_threads),
+                      "HTTP workers of /metrics");
+  AppendReferenceLine(&out,
+                      "  metrics_read_timeout_seconds: " + number(d.metrics_read_timeout_seconds),
+                      "a silent scraper is dropped");
+  AppendReferenceLine(
+      &out, "tls:", "PEM files; with cert_file and key_file the gRPC port speaks TLS only");
+  AppendReferenceLine(&out, "  cert_file: \"\"");
+  AppendReferenceLine(&out, "  key_file: \"\"");
+  AppendReferenceLine(&out, "  client_ca_file: \"\"",
+                      "set: clients need a certificate it signed (mutual TLS)");
+  AppendReferenceLine(&out, "auth:");
+  AppendReferenceLine(&out, "  tokens_file: \"\"",
+                      "lines \"ROLE TOKEN\", ROLE read/write/admin; re-read on SIGHUP");
+}
+
+// The training: section: the defaults of StartTraining.
+void AppendTrainingReference(const TrainingOptions& t, std::string& out) {
+  const auto number = Number;
+  AppendReferenceLine(&out, "training:", "defaults for StartTraining / gpmapctl train");
+  AppendReferenceLine(&out, "  sample_size: " + std::to_string(t.sample_size));
+  AppendReferenceLine(&out, "  max_per_submap: " + std::to_string(t.max_per_submap));
+  AppendReferenceLine(&out,
+                      std::string("  optimizer: ") + OptimizerAlgorithmName(t.optimizer.algorithm),
+                      "one of " + EnumChoices<OptimizerAlgorithm>(kOptimizerAlgorithmNames));
+  AppendReferenceLine(&out, "  max_evaluations: " + std::to_string(t.optimizer.max_evaluations));
+  AppendReferenceLine(&out, "  learn_kernel: true", "summed marginal likelihood (eq 2.52)");
+  AppendReferenceLine(&out, "  learn_calibration: true", "alpha, beta by LOO-CV (eq 2.39)");
+  AppendReferenceLine(&out, "  learn_noise: true");
+  AppendReferenceLine(&out, "  learn_classes: true",
+                      "with map.classes: the class kernel by eq 2.80");
+  AppendReferenceLine(&out, "  class_sample: " + std::to_string(t.class_sample));
+  AppendReferenceLine(&out, "  learn_length_scales: true",
+                      "with map.non_stationary: each tile's field by eq 2.67");
+  AppendReferenceLine(&out, "  max_alpha: " + number(t.max_alpha));
+  AppendReferenceLine(&out, "  min_noise_variance: " + number(t.min_noise_variance));
+  AppendReferenceLine(&out, "  log_range: " + number(t.log_range),
+                      "kernel parameters stay within +-log_range of their start");
 }
 
 }  // namespace
 
 std::string DaemonConfigReference() {
   const DaemonConfig d;
-  const OccupancyMapOptions& m = d.instance.map;
-  const TrainingOptions& t = d.instance.training;
-  auto number = [](double value) {
-    std::string text = std::to_string(value);
-    text.erase(text.find_last_not_of('0') + 1);
-    if (!text.empty() && text.back() == '.') text.pop_back();
-    return text;
-  };
   std::string out;
-  Line(&out, "server:");
-  Line(&out, "  listen: " + d.listen, "gRPC host:port; port 0 picks a free one");
-  Line(&out, "  data_dir: " + d.instance.data_directory,
-       "scans.sqlite + snapshots/ (created if missing)");
-  Line(&out, "  metrics_listen: " + d.metrics_listen,
-       "Prometheus /metrics host:port; \"\" for none");
-  Line(&out, "  log_level: " + d.log_level, "trace debug info warn error critical off");
-  Line(&out, "  shutdown_grace_seconds: " + number(d.shutdown_grace_seconds),
-       "SIGTERM: in-flight calls get this long");
-  Line(&out, "  max_query_points: " + std::to_string(d.service.max_query_points),
-       "per QueryPoints call");
-  Line(&out, "  max_grid_cells: " + std::to_string(d.service.max_grid_cells), "per QueryGrid call");
-  Line(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells),
-       "cells per streamed grid chunk");
-  Line(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds),
-       "wait for queue room, then RESOURCE_EXHAUSTED");
-  Line(&out, "  ingest_queue_capacity: " + std::to_string(d.instance.ingest.queue_capacity),
-       "scans queued before commit, at most");
-  Line(&out, "  ingest_max_batch: " + std::to_string(d.instance.ingest.max_batch),
-       "scans per store transaction");
-  Line(&out, "  snapshot_interval_seconds: " + number(d.instance.snapshot_interval_seconds),
-       "0: not by time");
-  Line(&out, "  snapshot_every_scans: " + std::to_string(d.instance.snapshot_every_scans),
-       "0: not by count");
-  Line(&out, "  snapshots_kept: " + std::to_string(d.instance.snapshots_kept));
-  Line(&out, "  insecure: false", "true: may listen beyond loopback without TLS + tokens");
-  Line(&out, "  max_streams: " + std::to_string(d.service.max_streams),
-       "PushScans streams at once; more: RESOURCE_EXHAUSTED");
-  Line(&out, "  stream_idle_seconds: " + number(d.service.stream_idle_seconds),
-       "a stream silent this long is cancelled; 0: never");
-  Line(&out, "  max_training_sample: " + std::to_string(d.service.max_training_sample),
-       "StartTraining.sample_size, at most");
-  Line(&out, "  max_training_evaluations: " + std::to_string(d.service.max_training_evaluations),
-       "StartTraining.max_evaluations, at most");
-  Line(&out, "  max_threads: " + std::to_string(d.max_threads),
-       "gRPC server threads (resource quota)");
-  Line(&out, "  max_message_bytes: " + std::to_string(d.max_message_bytes), "largest request");
-  Line(&out, "  keepalive_seconds: " + number(d.keepalive_seconds), "pings to idle clients");
-  Line(&out, "  keepalive_timeout_seconds: " + number(d.keepalive_timeout_seconds),
-       "unanswered ping: connection closed");
-  Line(&out, "  connection_idle_seconds: " + number(d.connection_idle_seconds),
-       "a connection without calls is closed");
-  Line(&out, "  metrics_threads: " + std::to_string(d.metrics_threads), "HTTP workers of /metrics");
-  Line(&out, "  metrics_read_timeout_seconds: " + number(d.metrics_read_timeout_seconds),
-       "a silent scraper is dropped");
-  Line(&out, "tls:", "PEM files; with cert_file and key_file the gRPC port speaks TLS only");
-  Line(&out, "  cert_file: \"\"");
-  Line(&out, "  key_file: \"\"");
-  Line(&out, "  client_ca_file: \"\"", "set: clients need a certificate it signed (mutual TLS)");
-  Line(&out, "auth:");
-  Line(&out, "  tokens_file: \"\"",
-       "lines \"ROLE TOKEN\", ROLE read/write/admin; re-read on SIGHUP");
-  Line(&out, "training:", "defaults for StartTraining / gpmapctl train");
-  Line(&out, "  sample_size: " + std::to_string(t.sample_size));
-  Line(&out, "  max_per_submap: " + std::to_string(t.max_per_submap));
-  Line(&out, std::string("  optimizer: ") + OptimizerAlgorithmName(t.optimizer.algorithm),
-       "lbfgs slsqp neldermead direct crs mlsl sa");
-  Line(&out, "  max_evaluations: " + std::to_string(t.optimizer.max_evaluations));
-  Line(&out, "  learn_kernel: true", "summed marginal likelihood (eq 2.52)");
-  Line(&out, "  learn_calibration: true", "alpha, beta by LOO-CV (eq 2.39)");
-  Line(&out, "  learn_noise: true");
-  Line(&out, "  learn_classes: true", "with map.classes: the class kernel by eq 2.80");
-  Line(&out, "  class_sample: " + std::to_string(t.class_sample));
-  Line(&out, "  learn_length_scales: true",
-       "with map.non_stationary: each tile's field by eq 2.67");
-  Line(&out, "  max_alpha: " + number(t.max_alpha));
-  Line(&out, "  min_noise_variance: " + number(t.min_noise_variance));
-  Line(&out, "  log_range: " + number(t.log_range),
-       "kernel parameters stay within +-log_range of their start");
-  Line(&out, "map:", "used for a new map; a recovered map keeps its snapshot's options");
-  out += MapConfigReference("  ", m);
+  AppendServerReference(d, out);
+  AppendTrainingReference(d.instance.training, out);
+  AppendReferenceLine(&out,
+                      "map:", "used for a new map; a recovered map keeps its snapshot's options");
+  out += MapConfigReference("  ", d.instance.map);
   return out;
 }
 

@@ -547,8 +547,11 @@ int main(int argc, char** argv) {
     sub->add_option("--optimize", settings.optimize,
                     "learn hyperparameters: none, lml (marginal likelihood) or loo (leave-one-out)")
         ->capture_default_str();
-    sub->add_option("--optimizer", settings.optimizer,
-                    "lbfgs, slsqp, neldermead, direct, crs, mlsl or sa (annealing then lbfgs)")
+    sub->add_option(
+           "--optimizer", settings.optimizer,
+           "one of " +
+               gpmap::EnumChoices<gpmap::OptimizerAlgorithm>(gpmap::kOptimizerAlgorithmNames) +
+               " (sa: annealing, then lbfgs)")
         ->capture_default_str();
     sub->add_option("--max-evaluations", settings.max_evaluations, "objective evaluation budget")
         ->capture_default_str()

@@ -61,16 +61,9 @@ absl::Status ReadSection(YamlSection& section, const std::string& path, std::str
   return absl::OkStatus();
 }
 
-std::string Number(double value) {
-  std::ostringstream text;
-  text.precision(12);
-  text << value;
-  return text.str();
-}
-
 std::string ValueText(OccupancyMapOptions& options, const MapOptionField& field) {
   const MapOptionField::Value value = field.member(options);
-  if (auto* p = std::get_if<double*>(&value)) return Number(**p);
+  if (auto* p = std::get_if<double*>(&value)) return ReferenceNumber(**p);
   if (auto* p = std::get_if<int*>(&value)) return std::to_string(**p);
   if (auto* p = std::get_if<bool*>(&value)) return **p ? "true" : "false";
   if (auto* p = std::get_if<std::string*>(&value)) return "\"" + **p + "\"";
@@ -83,15 +76,6 @@ std::string Choices(const MapOptionField::Value& value) {
     return EnumChoices<FreeSpaceModel>(kFreeSpaceModelNames);
   if (std::holds_alternative<FusionKind*>(value)) return EnumChoices<FusionKind>(kFusionKindNames);
   return "";
-}
-
-// Appends "text" and, if any, "# comment" aligned at one column.
-void Line(std::string* out, const std::string& text, const std::string& comment) {
-  *out += text;
-  if (!comment.empty()) {
-    *out += std::string(text.size() < 36 ? 36 - text.size() : 1, ' ') + "# " + comment;
-  }
-  *out += "\n";
 }
 
 }  // namespace
@@ -155,7 +139,7 @@ std::string MapConfigReference(const std::string& indent, const OccupancyMapOpti
     const std::string_view name = section.name;
     std::string prefix = indent;
     if (!name.empty()) {
-      Line(&out, indent + section.name + ":", section.comment);
+      AppendReferenceLine(&out, indent + section.name + ":", section.comment);
       prefix += "  ";
     }
     for (const MapOptionField& field : MapOptionFields()) {
@@ -164,7 +148,7 @@ std::string MapConfigReference(const std::string& indent, const OccupancyMapOpti
       if (const std::string choices = Choices(field.member(options)); !choices.empty()) {
         comment += (comment.empty() ? "" : "; ") + ("one of " + choices);
       }
-      Line(&out, prefix + field.key + ": " + ValueText(options, field), comment);
+      AppendReferenceLine(&out, prefix + field.key + ": " + ValueText(options, field), comment);
     }
   }
   return out;

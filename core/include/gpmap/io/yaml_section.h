@@ -69,6 +69,13 @@ class YamlSection {
   std::set<std::string> used_;
 };
 
+// For annotated reference configs: appends "text" and, if any, "# comment" aligned at one
+// column, then a newline.
+void AppendReferenceLine(std::string* out, const std::string& text,
+                         const std::string& comment = "");
+// A number as a config shows it: the shortest text that reads back to it (up to 12 digits).
+std::string ReferenceNumber(double value);
+
 // Returns the status of `expr` from the enclosing function if it is not OK.
 #define GPMAP_RETURN_IF_ERROR(expr)                                   \
   do {                                                                \
