@@ -89,6 +89,80 @@ absl::Status MapInstanceOptions::Validate() const {
   return training.Validate();
 }
 
+namespace {
+
+// The newest snapshot that loads (damaged ones are skipped with a warning) and its row, or a
+// new map from `options` and row 0.
+absl::StatusOr<std::pair<std::unique_ptr<OccupancyMap>, std::int64_t>> LoadNewestMap(
+    const std::filesystem::path& snapshots, const OccupancyMapOptions& options) {
+  for (const auto& [row, path] : ListSnapshots(snapshots)) {
+    absl::StatusOr<std::unique_ptr<OccupancyMap>> loaded =
+        OccupancyMap::LoadSnapshot(path.string());
+    if (!loaded.ok()) {
+      spdlog::warn("skipping snapshot {}: {}", path.string(),
+                   std::string(loaded.status().message()));
+      continue;
+    }
+    spdlog::info("loaded snapshot {} ({} observations, scans up to row {})", path.string(),
+                 (*loaded)->Statistics().observations, row);
+    return std::pair{*std::move(loaded), row};
+  }
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> created = OccupancyMap::Create(options);
+  if (!created.ok()) return created.status();
+  return std::pair{*std::move(created), std::int64_t{0}};
+}
+
+// Hyperparameters changed after the snapshot (the crash came before the next one) are in the
+// store's metadata; applies them if they differ from the map's.
+absl::Status ApplyStoredHyperparameters(ScanStore& store, OccupancyMap& map) {
+  absl::StatusOr<std::optional<std::string>> saved = store.GetMetadata(kHyperparametersKey);
+  if (!saved.ok()) return saved.status();
+  if (!saved->has_value()) return absl::OkStatus();
+  v1::Hyperparameters wire;
+  absl::StatusOr<MapHyperparameters> hyperparameters =
+      wire.ParseFromString(**saved) ? FromProto(wire, map.HyperparameterNames())
+                                    : absl::DataLossError("unparsable");
+  if (!hyperparameters.ok()) {
+    spdlog::warn("ignoring the stored hyperparameters: {}",
+                 std::string(hyperparameters.status().message()));
+  } else if (!SameHyperparameters(*hyperparameters, map.hyperparameters())) {
+    spdlog::info("applying the stored hyperparameters (newer than the snapshot)");
+    if (absl::Status status = map.SetHyperparameters(*hyperparameters); !status.ok()) {
+      spdlog::warn("cannot apply the stored hyperparameters: {}", std::string(status.message()));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Every stored scan after `snapshot_row`, in commit order; returns how many were replayed.
+absl::StatusOr<std::int64_t> ReplayStoredScans(
+    ScanStore& store, OccupancyMap& map, std::int64_t snapshot_row, std::int64_t last_row,
+    const std::function<void(std::int64_t, std::int64_t)>& progress) {
+  const std::int64_t total = std::max<std::int64_t>(0, last_row - snapshot_row);
+  std::int64_t replayed = 0;
+  if (total > 0) spdlog::info("replaying {} stored scans after row {}", total, snapshot_row);
+  const auto replay_started = std::chrono::steady_clock::now();
+  std::int64_t quarantined = 0;
+  absl::StatusOr<std::int64_t> recovered = IngestPipeline::Recover(
+      store, map, snapshot_row,
+      [&](std::int64_t) {
+        ++replayed;
+        if (progress) progress(replayed, total);
+      },
+      &quarantined);
+  if (!recovered.ok()) return recovered.status();
+  if (replayed > 0) {
+    spdlog::info("replayed {} scans in {:.1f} s", replayed, SecondsSince(replay_started));
+  }
+  if (quarantined > 0) {
+    spdlog::warn("{} stored scans could not be replayed and are quarantined (GetStats lists them)",
+                 quarantined);
+  }
+  return replayed;
+}
+
+}  // namespace
+
 absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
     MapInstanceOptions options, const std::function<void(std::int64_t, std::int64_t)>& progress,
     std::unique_ptr<DataDirectoryLock> lock) {
@@ -112,69 +186,16 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
   if (!store.ok()) return store.status();
   absl::StatusOr<std::int64_t> last_row = (*store)->LastRow();
   if (!last_row.ok()) return last_row.status();
-
-  std::unique_ptr<OccupancyMap> map;
-  std::int64_t snapshot_row = 0;
-  for (const auto& [row, path] : ListSnapshots(snapshots)) {
-    absl::StatusOr<std::unique_ptr<OccupancyMap>> loaded =
-        OccupancyMap::LoadSnapshot(path.string());
-    if (!loaded.ok()) {
-      spdlog::warn("skipping snapshot {}: {}", path.string(),
-                   std::string(loaded.status().message()));
-      continue;
-    }
-    map = std::move(*loaded);
-    snapshot_row = row;
-    spdlog::info("loaded snapshot {} ({} observations, scans up to row {})", path.string(),
-                 map->Statistics().observations, row);
-    break;
-  }
-  if (map == nullptr) {
-    absl::StatusOr<std::unique_ptr<OccupancyMap>> created = OccupancyMap::Create(options.map);
-    if (!created.ok()) return created.status();
-    map = std::move(*created);
-  }
-  // Hyperparameters changed after the snapshot (the crash came before the next one).
-  absl::StatusOr<std::optional<std::string>> saved = (*store)->GetMetadata(kHyperparametersKey);
-  if (!saved.ok()) return saved.status();
-  if (saved->has_value()) {
-    v1::Hyperparameters wire;
-    absl::StatusOr<MapHyperparameters> hyperparameters =
-        wire.ParseFromString(**saved) ? FromProto(wire, map->HyperparameterNames())
-                                      : absl::DataLossError("unparsable");
-    if (!hyperparameters.ok()) {
-      spdlog::warn("ignoring the stored hyperparameters: {}",
-                   std::string(hyperparameters.status().message()));
-    } else if (!SameHyperparameters(*hyperparameters, map->hyperparameters())) {
-      spdlog::info("applying the stored hyperparameters (newer than the snapshot)");
-      if (absl::Status status = map->SetHyperparameters(*hyperparameters); !status.ok()) {
-        spdlog::warn("cannot apply the stored hyperparameters: {}", std::string(status.message()));
-      }
-    }
-  }
-  const std::int64_t total = std::max<std::int64_t>(0, *last_row - snapshot_row);
-  std::int64_t replayed = 0;
-  if (total > 0) spdlog::info("replaying {} stored scans after row {}", total, snapshot_row);
-  const auto replay_started = std::chrono::steady_clock::now();
-  std::int64_t quarantined = 0;
-  absl::StatusOr<std::int64_t> recovered = IngestPipeline::Recover(
-      **store, *map, snapshot_row,
-      [&](std::int64_t) {
-        ++replayed;
-        if (progress) progress(replayed, total);
-      },
-      &quarantined);
-  if (!recovered.ok()) return recovered.status();
-  if (replayed > 0) {
-    spdlog::info("replayed {} scans in {:.1f} s", replayed, SecondsSince(replay_started));
-  }
-  if (quarantined > 0) {
-    spdlog::warn("{} stored scans could not be replayed and are quarantined (GetStats lists them)",
-                 quarantined);
-  }
+  auto loaded = LoadNewestMap(snapshots, options.map);
+  if (!loaded.ok()) return loaded.status();
+  auto& [map, snapshot_row] = *loaded;
+  if (absl::Status status = ApplyStoredHyperparameters(**store, *map); !status.ok()) return status;
+  absl::StatusOr<std::int64_t> replayed =
+      ReplayStoredScans(**store, *map, snapshot_row, *last_row, progress);
+  if (!replayed.ok()) return replayed.status();
   return std::unique_ptr<MapInstance>(new MapInstance(std::move(options), std::move(lock),
                                                       std::move(*store), std::move(map),
-                                                      snapshot_row, replayed));
+                                                      snapshot_row, *replayed));
 }
 
 MapInstance::MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirectoryLock> lock,

@@ -20,107 +20,133 @@
 #include "gpmap/gp/gaussian_process.h"
 #include "gpmap/gp/learning.h"
 #include "gpmap/gp/probabilistic_least_squares.h"
-#include "gpmap/io/image.h"
+#include "gpmap/io/grid_files.h"
 #include "gpmap/map/sensor_model.h"
 #include "gpmap/sim/simulator.h"
 
-int main(int argc, char** argv) {
-  CLI::App app{"gpmap-demo: the thesis's simulated mapping experiment, written as PNG pictures"};
+namespace {
+
+struct Settings {
   std::string out_dir = "out";
   int poses = 50, beams = 6, grid = 200;
   double threshold = 2.0, noise = 0.01;
-  app.add_option("--out-dir", out_dir, "where the pictures go")->capture_default_str();
-  app.add_option("--poses", poses, "scans along the path")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
-  app.add_option("--beams", beams, "beams per scan")
-      ->capture_default_str()
-      ->check(CLI::Range(2, 1000));
-  app.add_option("--threshold", threshold, "active sampling KL threshold (0 keeps all)")
-      ->capture_default_str();
-  app.add_option("--noise", noise, "GP noise variance")->capture_default_str();
-  app.add_option("--grid", grid, "query grid cells per side")
-      ->capture_default_str()
-      ->check(CLI::Range(2, 4000));
-  CLI11_PARSE(app, argc, argv);
+};
 
-  const gpmap::SimulatedWorld world = gpmap::SimulatedWorld::ThesisRoom();
+// The thesis room's scans along its trajectory, as observations: every beam gives free space to
+// 0.1 m short of the return (-1) and the return itself (+1); beams without a return give free
+// space up to the laser's range.
+absl::StatusOr<gpmap::Observations> SimulateMeasurements(const Settings& settings,
+                                                         const gpmap::SimulatedWorld& world) {
   gpmap::SimulatedLaser laser;
-  laser.beams = beams;
+  laser.beams = settings.beams;
   const std::vector<gpmap::LaserScan> scans =
-      gpmap::SimulateScans(world, gpmap::ThesisTrajectory(poses), laser, 7);
-  // Every beam: free space to 0.1 m short of the return (-1), the return itself (+1); beams
-  // without a return give free space up to the laser's range.
+      gpmap::SimulateScans(world, gpmap::ThesisTrajectory(settings.poses), laser, 7);
   gpmap::SensorModel sensor({.usable_range = laser.range_max});
   gpmap::Observations measurements(2);
   for (const gpmap::LaserScan& scan : scans) {
-    const auto converted = sensor.Convert(scan);
-    if (!converted.ok()) {
-      std::cerr << "gpmap-demo: " << converted.status() << "\n";
-      return 1;
-    }
+    absl::StatusOr<gpmap::ScanObservations> converted = sensor.Convert(scan);
+    if (!converted.ok()) return converted.status();
     measurements.Append(converted->observations);
   }
+  return measurements;
+}
+
+// The classified grid's share of confident cells and how many of those match the world.
+struct Accuracy {
+  int confident = 0, correct = 0;
+};
+
+Accuracy Score(const gpmap::SimulatedWorld& world, const gpmap::GridValues& grid) {
+  Accuracy accuracy;
+  for (int y = 0; y < grid.height; ++y) {
+    for (int x = 0; x < grid.width; ++x) {
+      const double p = grid.probability[y * grid.width + x];
+      if (!(p >= grid.occupied_threshold || p <= grid.free_threshold)) continue;
+      ++accuracy.confident;
+      const Eigen::Vector2d centre((x + 0.5) * grid.resolution, (y + 0.5) * grid.resolution);
+      const bool truth = world.IsOccupied(centre, 0.75 * grid.resolution + 0.1);
+      accuracy.correct += (p >= grid.occupied_threshold) == truth ? 1 : 0;
+    }
+  }
+  return accuracy;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"gpmap-demo: the thesis's simulated mapping experiment, written as PNG pictures"};
+  Settings settings;
+  app.add_option("--out-dir", settings.out_dir, "where the pictures go")->capture_default_str();
+  app.add_option("--poses", settings.poses, "scans along the path")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--beams", settings.beams, "beams per scan")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 1000));
+  app.add_option("--threshold", settings.threshold, "active sampling KL threshold (0 keeps all)")
+      ->capture_default_str();
+  app.add_option("--noise", settings.noise, "GP noise variance")->capture_default_str();
+  app.add_option("--grid", settings.grid, "query grid cells per side")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 4000));
+  CLI11_PARSE(app, argc, argv);
+  auto fail = [](const absl::Status& status) {
+    std::cerr << "gpmap-demo: " << status << "\n";
+    return 1;
+  };
+  const gpmap::SimulatedWorld world = gpmap::SimulatedWorld::ThesisRoom();
+  absl::StatusOr<gpmap::Observations> measurements = SimulateMeasurements(settings, world);
+  if (!measurements.ok()) return fail(measurements.status());
 
   const auto start = std::chrono::steady_clock::now();
   gpmap::GaussianProcessOptions options;
-  options.noise_variance = noise;
+  options.noise_variance = settings.noise;
   gpmap::GaussianProcess gp(gpmap::MakeThesisMappingKernel(2), options);
   gpmap::ActiveSamplingSummary sampling;
-  if (absl::Status status =
-          gpmap::AddWithActiveSampling(&gp, measurements, {.threshold = threshold}, &sampling);
+  if (absl::Status status = gpmap::AddWithActiveSampling(
+          &gp, *measurements, {.threshold = settings.threshold}, &sampling);
       !status.ok()) {
-    std::cerr << "gpmap-demo: " << status << "\n";
-    return 1;
+    return fail(status);
   }
   gpmap::ProbitCalibration calibration{566.604, -111.811};  // thesis table 5.1 start
   const gpmap::OptimizerSummary loo = gpmap::LearnByLeaveOneOut(&gp, &calibration, {}, true);
   const auto learned = std::chrono::steady_clock::now();
 
+  // The 10 m room on a grid x grid raster; classes at the thesis's 0.9 / 0.1 for simulated data.
+  gpmap::GridValues grid;
+  grid.width = grid.height = settings.grid;
+  grid.resolution = 10.0 / settings.grid;
+  grid.occupied_threshold = 0.9;
+  grid.free_threshold = 0.1;
   gpmap::Observations queries(2);
-  const double cell = 10.0 / grid;
-  for (int y = 0; y < grid; ++y) {
-    for (int x = 0; x < grid; ++x)
-      queries.AddPoint(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell), 0.0);
+  for (int y = 0; y < grid.height; ++y) {
+    for (int x = 0; x < grid.width; ++x) {
+      queries.AddPoint(Eigen::Vector2d((x + 0.5) * grid.resolution, (y + 0.5) * grid.resolution),
+                       0.0);
+    }
   }
   const gpmap::Prediction prediction = gp.Predict(queries);
-  const Eigen::VectorXd p = gpmap::ProbitProbability(prediction, calibration);
+  grid.probability = gpmap::ProbitProbability(prediction, calibration);
+  grid.variance = prediction.variance;
   const auto queried = std::chrono::steady_clock::now();
+  const Accuracy accuracy = Score(world, grid);
 
-  Eigen::MatrixXd probability(grid, grid), variance(grid, grid);
-  int confident = 0, correct = 0;
-  for (int y = 0; y < grid; ++y) {
-    for (int x = 0; x < grid; ++x) {
-      const int i = y * grid + x;
-      probability(x, y) = p[i];
-      variance(x, y) = prediction.variance[i];
-      const bool classified = p[i] >= 0.9 || p[i] <= 0.1;
-      if (classified) {
-        ++confident;
-        const bool truth = world.IsOccupied(Eigen::Vector2d((x + 0.5) * cell, (y + 0.5) * cell),
-                                            0.75 * cell + 0.1);
-        correct += (p[i] >= 0.9) == truth ? 1 : 0;
-      }
-    }
-  }
-  std::filesystem::create_directories(out_dir);
-  const std::string classified_path = out_dir + "/demo_map.png";
-  const std::string variance_path = out_dir + "/demo_variance.png";
-  for (const auto& [path, image] :
-       {std::pair{classified_path, gpmap::ClassifiedImage(probability, 0.9, 0.9)},
-        std::pair{variance_path, gpmap::VarianceImage(variance, variance.maxCoeff())}}) {
-    if (absl::Status status = gpmap::WritePng(path, image); !status.ok()) {
-      std::cerr << "gpmap-demo: " << status << "\n";
-      return 1;
-    }
-  }
+  std::filesystem::create_directories(settings.out_dir);
+  const std::string classified_path = settings.out_dir + "/demo_map.png";
+  const std::string variance_path = settings.out_dir + "/demo_variance.png";
+  if (absl::Status status = gpmap::WriteGridFile(classified_path, grid); !status.ok())
+    return fail(status);
+  if (absl::Status status = gpmap::WriteVariancePng(variance_path, grid); !status.ok())
+    return fail(status);
   auto seconds = [](auto a, auto b) { return std::chrono::duration<double>(b - a).count(); };
-  std::cout << "{\"measurements\":" << measurements.size() << ",\"kept\":" << sampling.kept
+  const int cells = grid.width * grid.height;
+  std::cout << "{\"measurements\":" << measurements->size() << ",\"kept\":" << sampling.kept
             << ",\"alpha\":" << calibration.alpha << ",\"beta\":" << calibration.beta
             << ",\"loo\":\"" << loo.termination << "\""
-            << ",\"grid\":" << grid
-            << ",\"classified_fraction\":" << 1.0 * confident / (grid * grid)
-            << ",\"classified_correct\":" << (confident ? 1.0 * correct / confident : 0.0)
+            << ",\"grid\":" << settings.grid
+            << ",\"classified_fraction\":" << 1.0 * accuracy.confident / cells
+            << ",\"classified_correct\":"
+            << (accuracy.confident ? 1.0 * accuracy.correct / accuracy.confident : 0.0)
             << ",\"fit_seconds\":" << seconds(start, learned)
             << ",\"query_seconds\":" << seconds(learned, queried) << ",\"map_png\":\""
             << classified_path << "\",\"variance_png\":\"" << variance_path << "\"}\n";

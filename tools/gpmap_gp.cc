@@ -253,14 +253,16 @@ int RunOneVersusRest(const Settings& settings, const gpmap::Kernel& kernel,
 }
 
 // Reid's multi-class GP (thesis 2.7.1): one kernel structure, its parameters learned per class.
-int RunMulticlass(const Settings& settings) {
-  Inputs inputs;
-  if (std::string error = LoadInputs(settings, &inputs); !error.empty())
-    return Fail(kExitBadInput, error);
-  const int dimension = inputs.train.dimension();
-  const gpmap::Observations& train = inputs.train;
-  const gpmap::Observations& test = inputs.test;
-  std::unique_ptr<gpmap::Kernel>& kernel = inputs.kernel;
+// Multi-class inputs: points only, integer classes 0, 1, ... in the training targets.
+struct MulticlassData {
+  Eigen::MatrixXd train_points, test_points;
+  std::vector<int> labels;
+  int classes = 0;
+};
+
+// An error message, or "" once `data` is filled.
+std::string ReadMulticlassData(const Settings& settings, const Inputs& inputs,
+                               MulticlassData* data) {
   auto points_of = [](const gpmap::Observations& observations, const std::string& name,
                       Eigen::MatrixXd* points) -> std::string {
     points->resize(observations.dimension(), observations.size());
@@ -272,52 +274,50 @@ int RunMulticlass(const Settings& settings) {
     }
     return "";
   };
-  Eigen::MatrixXd train_points, test_points;
-  if (std::string error = points_of(train, settings.train, &train_points); !error.empty())
-    return Fail(kExitBadInput, error);
-  if (std::string error = points_of(test, settings.test, &test_points); !error.empty())
-    return Fail(kExitBadInput, error);
-  std::vector<int> labels(train.size());
-  int classes = 0;
+  if (std::string error = points_of(inputs.train, settings.train, &data->train_points);
+      !error.empty())
+    return error;
+  if (std::string error = points_of(inputs.test, settings.test, &data->test_points); !error.empty())
+    return error;
+  const gpmap::Observations& train = inputs.train;
+  data->labels.resize(train.size());
   for (int i = 0; i < train.size(); ++i) {
     const double target = train.target(i);
     if (!(target >= 0) || target != std::floor(target) || target > 1000) {
-      return Fail(kExitBadInput,
-                  settings.train + ": multiclass needs integer classes 0, 1, ... (row " +
-                      std::to_string(i + 1) + " has " + std::to_string(target) + ")");
+      return settings.train + ": multiclass needs integer classes 0, 1, ... (row " +
+             std::to_string(i + 1) + " has " + std::to_string(target) + ")";
     }
-    labels[i] = static_cast<int>(target);
-    classes = std::max(classes, labels[i] + 1);
+    data->labels[i] = static_cast<int>(target);
+    data->classes = std::max(data->classes, data->labels[i] + 1);
   }
-  if (classes < 2)
-    return Fail(kExitBadInput, settings.train + ": multiclass needs at least two classes");
-  if (settings.multiclass_method == "one-vs-rest") {
-    return RunOneVersusRest(settings, *kernel, train_points, labels, classes, test_points);
-  }
-  if (settings.multiclass_method != "reid") {
-    return Fail(kExitBadInput, "multiclass: --method must be reid or one-vs-rest");
-  }
+  if (data->classes < 2) return settings.train + ": multiclass needs at least two classes";
+  return "";
+}
+
+// multiclass --method reid: Reid's GP (thesis 2.7.1), its kernels by eq 2.80 if asked.
+int RunReid(const Settings& settings, const Inputs& inputs, const MulticlassData& data) {
   gpmap::MulticlassCalibration calibration = gpmap::MulticlassCalibration::kLeaveOneOut;
   if (settings.calibration == "none") {
     calibration = gpmap::MulticlassCalibration::kNone;
   } else if (settings.calibration != "loo") {
     return Fail(kExitBadInput, "multiclass: --calibration must be loo or none");
   }
-  auto gp = gpmap::MulticlassGaussianProcess::Create(*kernel, classes, calibration);
+  auto gp = gpmap::MulticlassGaussianProcess::Create(*inputs.kernel, data.classes, calibration);
   if (!gp.ok()) return Fail(kExitBadInput, std::string(gp.status().message()));
-  if (absl::Status status = gp->Fit(train_points, labels); !status.ok()) {
+  if (absl::Status status = gp->Fit(data.train_points, data.labels); !status.ok()) {
     return Fail(kExitFailure, std::string(status.message()));
   }
   std::ostringstream json;
-  json << "{\"command\":\"multiclass\",\"dimension\":" << dimension << ",\"train\":" << train.size()
-       << ",\"test\":" << test.size() << ",\"classes\":" << classes;
+  json << "{\"command\":\"multiclass\",\"dimension\":" << inputs.train.dimension()
+       << ",\"train\":" << inputs.train.size() << ",\"test\":" << inputs.test.size()
+       << ",\"classes\":" << data.classes;
   if (settings.optimize == "lml") {
     std::string error;
     gpmap::OptimizerOptions optimizer =
         MakeOptimizerOptions(settings, gp->hyperparameters(), 0, &error);
     if (!error.empty()) return Fail(kExitBadInput, error);
     absl::StatusOr<gpmap::OptimizerSummary> summary = gpmap::LearnHyperparameters(&*gp, optimizer);
-    if (!summary.ok() || summary->x.size() != gp->num_hyperparameters()) {
+    if (!summary.ok() || !summary->IsSolutionUsable()) {
       return Fail(kExitFailure, "optimisation failed: " +
                                     (summary.ok() ? summary->termination
                                                   : std::string(summary.status().message())));
@@ -327,7 +327,7 @@ int RunMulticlass(const Settings& settings) {
     return Fail(kExitBadInput, "multiclass: --optimize must be none or lml (eq 2.80)");
   }
   auto likelihood = gp->LogMarginalLikelihood();
-  auto prediction = gp->Predict(test_points);
+  auto prediction = gp->Predict(data.test_points);
   if (!likelihood.ok() || !prediction.ok()) return Fail(kExitFailure, "prediction failed");
   if (!WriteClassRows(settings.out, *prediction))
     return Fail(kExitBadInput, "cannot write " + settings.out);
@@ -337,6 +337,23 @@ int RunMulticlass(const Settings& settings) {
        << ParametersJson(gp->HyperparameterNames(), gp->hyperparameters()) << "}";
   std::cout << json.str() << std::endl;
   return 0;
+}
+
+int RunMulticlass(const Settings& settings) {
+  Inputs inputs;
+  if (std::string error = LoadInputs(settings, &inputs); !error.empty())
+    return Fail(kExitBadInput, error);
+  MulticlassData data;
+  if (std::string error = ReadMulticlassData(settings, inputs, &data); !error.empty())
+    return Fail(kExitBadInput, error);
+  if (settings.multiclass_method == "one-vs-rest") {
+    return RunOneVersusRest(settings, *inputs.kernel, data.train_points, data.labels, data.classes,
+                            data.test_points);
+  }
+  if (settings.multiclass_method != "reid") {
+    return Fail(kExitBadInput, "multiclass: --method must be reid or one-vs-rest");
+  }
+  return RunReid(settings, inputs, data);
 }
 
 // classify --method laplace: the Laplace classifier, its kernel by the evidence if asked.
