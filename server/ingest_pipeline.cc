@@ -19,7 +19,7 @@ double UnixSeconds() {
 // Inserts a committed scan; on any failure (a status or an exception) records it in the
 // quarantine and returns false.
 bool InsertOrQuarantine(ScanStore& store, OccupancyMap& map, std::int64_t row,
-                        const v1::LaserScan& wire, const LaserScan* converted) {
+                        const v1::LaserScan& wire, const CheckedScan* converted) {
   std::string reason;
   try {
     absl::Status status;
@@ -65,10 +65,11 @@ absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done, std::uint64_t
   absl::StatusOr<LaserScan> converted = FromProto(scan);
   if (!converted.ok()) return converted.status();
   // What the map would refuse is refused now, before it is stored and acknowledged.
-  if (absl::Status status = map_->CheckScan(*converted); !status.ok()) {
+  absl::StatusOr<CheckedScan> checked = map_->Check(*std::move(converted));
+  if (!checked.ok()) {
     return absl::InvalidArgumentError("scan " + scan.source_id() + "/" +
                                       std::to_string(scan.seq()) + ": " +
-                                      std::string(status.message()));
+                                      std::string(checked.status().message()));
   }
   {
     std::lock_guard lock(mutex_);
@@ -81,7 +82,7 @@ absl::Status IngestPipeline::Submit(v1::LaserScan scan, Done done, std::uint64_t
                                           " scans); retry after the next ack");
     }
     if (ticket != nullptr) *ticket = next_ticket_;
-    queue_.push_back({next_ticket_++, std::move(scan), std::move(*converted), std::move(done)});
+    queue_.push_back({next_ticket_++, std::move(scan), *std::move(checked), std::move(done)});
   }
   wake_.notify_one();
   return absl::OkStatus();

@@ -63,10 +63,11 @@ class IngestPipeline {
   IngestPipeline(const IngestPipeline&) = delete;
   IngestPipeline& operator=(const IngestPipeline&) = delete;
 
-  // Queues the scan; *ticket (if given) numbers it for WaitInserted(). Errors, with `done` not
-  // called: kInvalidArgument if the scan does not convert (see conversions.h) or the map would
-  // refuse it (OccupancyMap::CheckScan),
-  // kResourceExhausted if the queue is full, kUnavailable once draining.
+  // Queues the scan; *ticket (if given) numbers it for WaitInserted(). A scan is checked twice
+  // on its way in, once per boundary: the wire's (FromProto, conversions.h) and the map's
+  // (OccupancyMap::Check, before it is stored; the insertion does not check again). Errors,
+  // with `done` not called: kInvalidArgument if either refuses it, kResourceExhausted if the
+  // queue is full, kUnavailable once draining.
   absl::Status Submit(v1::LaserScan scan, Done done, std::uint64_t* ticket = nullptr);
   // Blocks until the scan with this ticket (and every one before it) has been offered to the
   // map, so that a query sees it. Not while paused.
@@ -101,7 +102,7 @@ class IngestPipeline {
   struct Item {
     std::uint64_t ticket;
     v1::LaserScan wire;
-    LaserScan scan;
+    CheckedScan scan;  // checked by the map at Submit()
     Done done;
   };
   void Run();

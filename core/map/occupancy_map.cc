@@ -7,6 +7,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <string>
 #include <utility>
@@ -272,12 +273,23 @@ absl::StatusOr<Eigen::MatrixXd> OccupancyMap::ClassProbabilities(
   return state_->class_layer->Query(points);
 }
 
+absl::StatusOr<CheckedScan> OccupancyMap::Check(LaserScan scan) const {
+  if (absl::Status status = CheckScan(scan); !status.ok()) return status;
+  return CheckedScan(std::move(scan), this);
+}
+
 absl::StatusOr<InsertSummary> OccupancyMap::Insert(const LaserScan& scan) {
   if (absl::Status status = CheckScan(scan); !status.ok()) return status;
+  return Insert(CheckedScan(scan, this));
+}
+
+absl::StatusOr<InsertSummary> OccupancyMap::Insert(const CheckedScan& checked) {
+  assert(checked.checked_by_ == this);
+  const LaserScan& scan = checked.scan();
   MapState& state = *state_;
   absl::MutexLock writer(&state.writer_mutex);
   auto it = state.sensor_models.try_emplace(scan.source_id, state.options.sensor).first;
-  absl::StatusOr<ScanObservations> converted = it->second.Convert(scan);
+  absl::StatusOr<ScanObservations> converted = it->second.ConvertValid(scan);
   if (!converted.ok()) return converted.status();
   InsertSummary summary;
   summary.beams_used = converted->beams_used;

@@ -36,6 +36,10 @@ SensorModel::SensorModel(SensorModelOptions options) : options_(options) {
 
 absl::StatusOr<ScanObservations> SensorModel::Convert(const LaserScan& scan) {
   if (absl::Status status = scan.Validate(); !status.ok()) return status;
+  return ConvertValid(scan);
+}
+
+absl::StatusOr<ScanObservations> SensorModel::ConvertValid(const LaserScan& scan) {
   ScanObservations result;
   if (options_.min_travel > 0.0 && last_used_pose_) {
     const double travel =

@@ -159,6 +159,22 @@ namespace map_internal {
 struct MapState;
 }  // namespace map_internal
 
+class OccupancyMap;
+
+// A scan that passed OccupancyMap::Check() — what that map accepts — so that inserting it does
+// not check again. Only Check() makes one; it belongs to the map that checked it.
+class CheckedScan {
+ public:
+  const LaserScan& scan() const { return scan_; }
+
+ private:
+  friend class OccupancyMap;
+  CheckedScan(LaserScan scan, const OccupancyMap* checked_by)
+      : scan_(std::move(scan)), checked_by_(checked_by) {}
+  LaserScan scan_;
+  const OccupancyMap* checked_by_;
+};
+
 class OccupancyMap {
  public:
   // Errors: kInvalidArgument for invalid options or a kernel expression that does not parse.
@@ -171,6 +187,11 @@ class OccupancyMap {
   // the submaps; labelled hits go to the class layer. Errors: CheckScan()'s (the map is
   // unchanged); kFailedPrecondition if a factorisation failed (what was kept before stays).
   absl::StatusOr<InsertSummary> Insert(const LaserScan& scan);
+  // The same for a scan this map has checked (inserting one another map checked is a
+  // programmer error): the one check of a scan on its way in.
+  absl::StatusOr<InsertSummary> Insert(const CheckedScan& scan);
+  // CheckScan(), keeping the scan as checked. Errors: CheckScan()'s.
+  absl::StatusOr<CheckedScan> Check(LaserScan scan) const;
   // What Insert() would refuse (kInvalidArgument, the message naming the field and the limit):
   // LaserScan::Validate(), a pose beyond max_extent, more than max_beams_per_scan readings or
   // max_candidates_per_scan candidates, beam classes above classes.num_classes, or any beam

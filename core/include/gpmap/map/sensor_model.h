@@ -60,6 +60,9 @@ class SensorModel {
 
   // Errors: kInvalidArgument from LaserScan::Validate(); nothing is counted then.
   absl::StatusOr<ScanObservations> Convert(const LaserScan& scan);
+  // Convert() of a scan the caller has validated (OccupancyMap checks every scan once, where
+  // it comes in); an invalid one is a programmer error. Always OK; a StatusOr for symmetry.
+  absl::StatusOr<ScanObservations> ConvertValid(const LaserScan& scan);
 
   const SensorModelOptions& options() const { return options_; }
 
