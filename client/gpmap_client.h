@@ -116,6 +116,8 @@ class MapClient {
   // A scan stream for one robot; see ScanStreamWriter.
   std::unique_ptr<ScanStreamWriter> OpenScanStream(ScanStreamOptions options = {});
 
+  // The generated stub, for calls this class does not wrap (tests send through it what a
+  // buggy or hostile client would).
   v1::MapService::Stub& stub() { return *stub_; }
 
  private:

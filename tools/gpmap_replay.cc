@@ -177,12 +177,7 @@ absl::Status WriteGrids(const Settings& settings, const gpmap::OccupancyMap& map
   timings->grid_seconds = Now() - start;
   if (!result.ok()) return result.status();
   timings->grid_cells = grid.cells();
-  gpmap::GridValues values;
-  values.width = grid.width;
-  values.height = grid.height;
-  values.min_x = grid.min_x;
-  values.min_y = grid.min_y;
-  values.resolution = grid.resolution;
+  gpmap::GridValues values = grid.Values();
   values.probability = std::move(result->probability);
   values.variance = std::move(result->variance);
   values.occupied_threshold = map.options().occupied_threshold;

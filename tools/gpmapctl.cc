@@ -257,12 +257,7 @@ int Grid(MapClient& client, const std::string& bbox, double resolution, const st
   request.set_with_variance(!variance_path.empty());
   absl::StatusOr<gpmap::client::Grid> grid = client.QueryGrid(request);
   if (!grid.ok()) return Fail("grid", grid.status());
-  gpmap::GridValues values;
-  values.width = spec.width;
-  values.height = spec.height;
-  values.min_x = spec.min_x;
-  values.min_y = spec.min_y;
-  values.resolution = spec.resolution;
+  gpmap::GridValues values = spec.Values();
   values.probability =
       Eigen::Map<const Eigen::VectorXf>(grid->probability.data(),
                                         static_cast<Eigen::Index>(grid->probability.size()))

@@ -139,6 +139,16 @@ GridSpec GridSpec::Covering(double min_x, double min_y, double max_x, double max
   return grid;
 }
 
+GridValues GridSpec::Values() const {
+  GridValues values;
+  values.width = width;
+  values.height = height;
+  values.min_x = min_x;
+  values.min_y = min_y;
+  values.resolution = resolution;
+  return values;
+}
+
 absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& grid,
                                                              std::int64_t max_cells) const {
   if (!(grid.resolution > 0.0) || !std::isfinite(grid.resolution) || !std::isfinite(grid.min_x) ||

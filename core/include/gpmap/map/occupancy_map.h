@@ -58,6 +58,7 @@
 #include "gpmap/gp/gaussian_process.h"
 #include "gpmap/gp/optimizer.h"
 #include "gpmap/gp/probabilistic_least_squares.h"
+#include "gpmap/io/grid_files.h"
 #include "gpmap/io/laser_scan.h"
 #include "gpmap/map/class_layer.h"
 #include "gpmap/map/local_length_scales.h"
@@ -118,6 +119,8 @@ struct GridSpec {
   static GridSpec Covering(double min_x, double min_y, double max_x, double max_y,
                            double resolution);
   std::int64_t cells() const { return static_cast<std::int64_t>(width) * height; }
+  // This grid's geometry for the grid-file writer (gpmap/io/grid_files.h), without values.
+  GridValues Values() const;
 };
 
 // A level-0 tile's learned length-scale field: log-length offsets from the shared length scale
