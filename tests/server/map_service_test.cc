@@ -12,6 +12,7 @@
 
 #include "conversions.h"
 #include "gpmap/sim/simulator.h"
+#include "in_process_server.h"
 #include "temporary_directory.h"
 
 namespace gpmap::server {
@@ -33,45 +34,29 @@ class MapServiceTest : public ::testing::Test {
  protected:
   void SetUp() override { Start(OccupancyMapOptions()); }
   void Start(const OccupancyMapOptions& map_options) {
-    MapInstanceOptions options;
-    options.map = map_options;
-    options.data_directory = directory_.File("data");
-    options.snapshot_interval_seconds = 0.0;
-    options.snapshot_every_scans = 0;
-    instance_ = std::move(*MapInstance::Open(options));
+    if (server_) server_->Stop();
+    server_ = std::make_unique<testing::InProcessServer>(
+        testing::TestInstanceOptions(directory_.File("data"), map_options),
+        MapServiceOptions{.grid_chunk_cells = 1000});
+    ASSERT_TRUE(server_->started());
+    instance_ = &server_->instance();
     map_ = &instance_->map();
-    service_ = std::make_unique<MapService>(MapServiceOptions{.grid_chunk_cells = 1000});
-    service_->Attach(instance_.get());
-    grpc::ServerBuilder builder;
-    int port = 0;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-    builder.RegisterService(service_.get());
-    server_ = builder.BuildAndStart();
-    ASSERT_NE(server_, nullptr);
-    ASSERT_GT(port, 0);
-    stub_ = v1::MapService::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
-                                                        grpc::InsecureChannelCredentials()));
-  }
-  void TearDown() override {
-    server_->Shutdown();
-    instance_->Shutdown();
+    stub_ = &server_->stub();
   }
   // Stops this instance and opens a new one on the same data directory.
   absl::StatusOr<std::unique_ptr<MapInstance>> Reopen(
       const std::function<void(std::int64_t, std::int64_t)>& progress = nullptr) {
-    server_->Shutdown();
-    instance_->Shutdown();
+    server_->Stop();
     MapInstanceOptions options;
     options.data_directory = directory_.File("data");
     return MapInstance::Open(options, progress);
   }
 
   testing::TemporaryDirectory directory_{"gpmap_map_service_test"};
-  std::unique_ptr<MapInstance> instance_;
-  const OccupancyMap* map_;
-  std::unique_ptr<MapService> service_;
-  std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<v1::MapService::Stub> stub_;
+  std::unique_ptr<testing::InProcessServer> server_;
+  MapInstance* instance_ = nullptr;
+  const OccupancyMap* map_ = nullptr;
+  v1::MapService::Stub* stub_ = nullptr;
 };
 
 TEST_F(MapServiceTest, StreamsScansAndAnswersAsTheEngineInProcess) {
@@ -319,40 +304,38 @@ Eigen::Matrix2Xd ProbePoints() {
 
 TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) {
   v1::TrainingStatus status;
-  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::GetTraining, v1::GetTrainingRequest{}, &status)
+  EXPECT_EQ(Call(stub_, &v1::MapService::Stub::GetTraining, v1::GetTrainingRequest{}, &status)
                 .error_code(),
             grpc::StatusCode::NOT_FOUND);
   v1::StartTrainingRequest bad;
   bad.set_optimizer("gradient-ascent");
   v1::StartTrainingResponse started;
-  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::StartTraining, bad, &started).error_code(),
+  EXPECT_EQ(Call(stub_, &v1::MapService::Stub::StartTraining, bad, &started).error_code(),
             grpc::StatusCode::INVALID_ARGUMENT);
   // On an empty map the run starts and fails with a reason.
   ASSERT_TRUE(
-      Call(stub_.get(), &v1::MapService::Stub::StartTraining, v1::StartTrainingRequest{}, &started)
-          .ok());
+      Call(stub_, &v1::MapService::Stub::StartTraining, v1::StartTrainingRequest{}, &started).ok());
   v1::GetTrainingRequest wait;
   wait.set_wait_seconds(60);
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetTraining, wait, &status).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::GetTraining, wait, &status).ok());
   EXPECT_EQ(status.state(), v1::TRAINING_STATE_FAILED);
   EXPECT_NE(status.error().find("nothing to train on"), std::string::npos) << status.error();
 
-  PushAll(stub_.get(), Scans(40));
+  PushAll(stub_, Scans(40));
   instance_->WaitIdle();
   v1::StartTrainingRequest request;
   request.set_max_evaluations(40);
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::StartTraining, request, &started).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::StartTraining, request, &started).ok());
   EXPECT_EQ(started.status().training_id(), 2u);
   EXPECT_EQ(started.status().state(), v1::TRAINING_STATE_RUNNING);
   wait.set_training_id(2);
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetTraining, wait, &status).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::GetTraining, wait, &status).ok());
   ASSERT_EQ(status.state(), v1::TRAINING_STATE_SUCCEEDED) << status.error();
   EXPECT_EQ(status.stage(), "refactor");
   EXPECT_NE(status.after().alpha(), status.before().alpha());
   EXPECT_EQ(map_->hyperparameters().calibration.alpha, status.after().alpha());
   v1::Stats stats;
-  ASSERT_TRUE(
-      Call(stub_.get(), &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::GetStats, v1::GetStatsRequest{}, &stats).ok());
   EXPECT_EQ(stats.trainings(), 2u);
   EXPECT_EQ(stats.trainings_succeeded(), 1u);
   EXPECT_GE(stats.snapshots(), 1u);  // every hyperparameter change is snapshotted
@@ -374,20 +357,18 @@ TEST_F(MapServiceTest, TrainingRunsInTheBackgroundAndItsResultSurvivesARestart) 
 // loads the older snapshot, replays the scans after its row and answers as before.
 TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
   const std::vector<LaserScan> scans = Scans(40);
-  PushAll(stub_.get(), std::vector<LaserScan>(scans.begin(), scans.begin() + 25));
+  PushAll(stub_, std::vector<LaserScan>(scans.begin(), scans.begin() + 25));
   v1::SnapshotResponse snapshot;
-  ASSERT_TRUE(
-      Call(stub_.get(), &v1::MapService::Stub::Snapshot, v1::SnapshotRequest{}, &snapshot).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::Snapshot, v1::SnapshotRequest{}, &snapshot).ok());
   EXPECT_TRUE(std::filesystem::exists(snapshot.path()));
   EXPECT_EQ(std::filesystem::file_size(snapshot.path()), snapshot.bytes());
   EXPECT_EQ(std::filesystem::path(snapshot.path()).filename(), SnapshotFileName(25));
-  PushAll(stub_.get(), std::vector<LaserScan>(scans.begin() + 25, scans.end()));
+  PushAll(stub_, std::vector<LaserScan>(scans.begin() + 25, scans.end()));
   instance_->WaitIdle();
   auto before = map_->Query(ProbePoints());
   ASSERT_TRUE(before.ok());
   const MapStatistics statistics = map_->Statistics();
-  server_->Shutdown();
-  instance_->Shutdown();  // writes map-...40.gpmap
+  server_->Stop();  // writes map-...40.gpmap
   const std::string final_snapshot = directory_.File("data/snapshots/" + SnapshotFileName(40));
   ASSERT_TRUE(std::filesystem::exists(final_snapshot));
   std::filesystem::remove(final_snapshot);  // as if killed before it
@@ -413,22 +394,21 @@ TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
 }
 
 TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {
-  PushAll(stub_.get(), Scans(10));
+  PushAll(stub_, Scans(10));
   instance_->WaitIdle();
   ASSERT_TRUE(instance_->Snapshot().ok());
   v1::ResetResponse reset;
-  EXPECT_EQ(
-      Call(stub_.get(), &v1::MapService::Stub::Reset, v1::ResetRequest{}, &reset).error_code(),
-      grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(Call(stub_, &v1::MapService::Stub::Reset, v1::ResetRequest{}, &reset).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_EQ(map_->Statistics().scans, 10);
   v1::ResetRequest confirmed;
   confirmed.set_confirm(true);
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::Reset, confirmed, &reset).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::Reset, confirmed, &reset).ok());
   EXPECT_EQ(map_->Statistics().scans, 0);
   EXPECT_EQ(map_->Statistics().observations, 0);
   EXPECT_EQ(instance_->StoredScans(), 0);
   // The same scans again are new scans now.
-  PushAll(stub_.get(), Scans(3));
+  PushAll(stub_, Scans(3));
   instance_->WaitIdle();
   EXPECT_EQ(map_->Statistics().scans, 3);
   auto reopened = Reopen();
@@ -449,17 +429,17 @@ class NonStationaryMapServiceTest : public MapServiceTest {
 };
 
 TEST_F(NonStationaryMapServiceTest, TrainingLearnsFieldsThatARestartRecovers) {
-  PushAll(stub_.get(), Scans(40));
+  PushAll(stub_, Scans(40));
   instance_->WaitIdle();
   v1::StartTrainingRequest request;
   request.set_learn_kernel(false);
   request.set_learn_calibration(false);
   v1::StartTrainingResponse started;
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::StartTraining, request, &started).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::StartTraining, request, &started).ok());
   v1::GetTrainingRequest wait;
   wait.set_wait_seconds(60);
   v1::TrainingStatus status;
-  ASSERT_TRUE(Call(stub_.get(), &v1::MapService::Stub::GetTraining, wait, &status).ok());
+  ASSERT_TRUE(Call(stub_, &v1::MapService::Stub::GetTraining, wait, &status).ok());
   ASSERT_EQ(status.state(), v1::TRAINING_STATE_SUCCEEDED) << status.error();
   EXPECT_GE(status.length_scale_tiles(), 5u);
   EXPECT_EQ(map_->LengthScaleFields().size(), status.length_scale_tiles());
@@ -471,7 +451,7 @@ TEST_F(NonStationaryMapServiceTest, TrainingLearnsFieldsThatARestartRecovers) {
   // learn_length_scales = false alone leaves nothing to learn.
   request.set_learn_length_scales(false);
   request.set_learn_classes(false);
-  EXPECT_EQ(Call(stub_.get(), &v1::MapService::Stub::StartTraining, request, &started).error_code(),
+  EXPECT_EQ(Call(stub_, &v1::MapService::Stub::StartTraining, request, &started).error_code(),
             grpc::StatusCode::INVALID_ARGUMENT);
 
   auto reopened = Reopen();

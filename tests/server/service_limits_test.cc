@@ -11,6 +11,7 @@
 
 #include "access_control.h"
 #include "conversions.h"
+#include "in_process_server.h"
 #include "map_service.h"
 #include "temporary_directory.h"
 
@@ -35,25 +36,12 @@ v1::LaserScan Scan(const std::string& source, std::uint64_t seq) {
 class ServiceLimitsTest : public ::testing::Test {
  protected:
   void Start(MapServiceOptions service_options, const AccessControl* access = nullptr) {
-    MapInstanceOptions options;
-    options.data_directory = directory_.File("data");
-    options.snapshot_interval_seconds = 0.0;
-    options.snapshot_every_scans = 0;
-    instance_ = std::move(*MapInstance::Open(options));
-    service_ = std::make_unique<MapService>(service_options, access);
-    service_->Attach(instance_.get());
-    grpc::ServerBuilder builder;
-    int port = 0;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-    builder.RegisterService(service_.get());
-    server_ = builder.BuildAndStart();
-    ASSERT_NE(server_, nullptr);
-    stub_ = v1::MapService::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
-                                                        grpc::InsecureChannelCredentials()));
-  }
-  void TearDown() override {
-    if (server_) server_->Shutdown();
-    if (instance_) instance_->Shutdown();
+    server_ = std::make_unique<testing::InProcessServer>(
+        testing::TestInstanceOptions(directory_.File("data")), service_options, access);
+    ASSERT_TRUE(server_->started());
+    instance_ = &server_->instance();
+    service_ = &server_->service();
+    stub_ = &server_->stub();
   }
   std::string WriteTokens(const std::string& text) {
     const std::string path = directory_.File("tokens");
@@ -65,10 +53,10 @@ class ServiceLimitsTest : public ::testing::Test {
   }
 
   testing::TemporaryDirectory directory_{"gpmap_service_limits_test"};
-  std::unique_ptr<MapInstance> instance_;
-  std::unique_ptr<MapService> service_;
-  std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<v1::MapService::Stub> stub_;
+  std::unique_ptr<testing::InProcessServer> server_;
+  MapInstance* instance_ = nullptr;
+  MapService* service_ = nullptr;
+  v1::MapService::Stub* stub_ = nullptr;
 };
 
 TEST_F(ServiceLimitsTest, AStreamCarriesOneSourceAndAcknowledgesUnsignedSeqs) {
