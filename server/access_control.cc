@@ -17,30 +17,12 @@ bool ConstantTimeEqual(std::string_view a, std::string_view b) {
   return difference == 0;
 }
 
-bool ParseRole(std::string_view name, Role* role) {
-  if (name == "read")
-    *role = Role::kRead;
-  else if (name == "write")
-    *role = Role::kWrite;
-  else if (name == "admin")
-    *role = Role::kAdmin;
-  else
-    return false;
-  return true;
-}
-
 }  // namespace
 
-const char* RoleName(Role role) {
-  switch (role) {
-    case Role::kRead:
-      return "read";
-    case Role::kWrite:
-      return "write";
-    case Role::kAdmin:
-      return "admin";
-  }
-  return "?";
+const char* RoleName(Role role) { return EnumNameOf<Role>(kRoleNames, role); }
+
+absl::StatusOr<Role> ParseRole(std::string_view name) {
+  return ParseEnumName<Role>(kRoleNames, "role", name);
 }
 
 absl::StatusOr<std::vector<TokenEntry>> ParseTokens(std::string_view text) {
@@ -60,9 +42,11 @@ absl::StatusOr<std::vector<TokenEntry>> ParseTokens(std::string_view text) {
     if (gap == std::string_view::npos) {
       return absl::InvalidArgumentError(where + ": expected ROLE TOKEN");
     }
-    Role role;
-    if (!ParseRole(line.substr(0, gap), &role)) {
-      return absl::InvalidArgumentError(where + ": the role must be read, write or admin");
+    // The error does not echo the word: a line with its fields swapped would show the token.
+    const absl::StatusOr<Role> role = ParseRole(line.substr(0, gap));
+    if (!role.ok()) {
+      return absl::InvalidArgumentError(where + ": the role must be one of " +
+                                        EnumChoices<Role>(kRoleNames));
     }
     std::string_view token = line.substr(gap);
     token.remove_prefix(std::min(token.find_first_not_of(" \t"), token.size()));
@@ -77,7 +61,7 @@ absl::StatusOr<std::vector<TokenEntry>> ParseTokens(std::string_view text) {
                                           ": the token must be printable ASCII without spaces");
       }
     }
-    tokens.push_back({role, std::string(token)});
+    tokens.push_back({*role, std::string(token)});
   }
   return tokens;
 }

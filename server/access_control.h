@@ -32,11 +32,16 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "gpmap/gp/enum_names.h"
 
 namespace gpmap::server {
 
 enum class Role { kRead = 1, kWrite = 2, kAdmin = 3 };
+inline constexpr EnumName<Role> kRoleNames[] = {
+    {Role::kRead, "read"}, {Role::kWrite, "write"}, {Role::kAdmin, "admin"}};
 const char* RoleName(Role role);
+// "read", "write", "admin"; errors list the choices.
+absl::StatusOr<Role> ParseRole(std::string_view name);
 
 struct TokenEntry {
   Role role;

@@ -287,7 +287,7 @@ TEST_F(ServiceLimitsTest, TokensGiveRolesAndNothingElseGetsIn) {
   WriteTokens("owner fresh-admin-token-0123456789\n");
   const absl::Status broken = (*access)->Reload();
   EXPECT_EQ(broken.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(broken.message().find("line 1: the role must be read, write or admin"),
+  EXPECT_NE(broken.message().find("line 1: the role must be one of read, write, admin"),
             std::string::npos)
       << broken;
   EXPECT_TRUE(query("fresh-admin-token-0123456789").ok());
