@@ -63,6 +63,7 @@ add_library(gpmap_map
   map/map_queries.cc
   map/map_training.cc
   map/map_snapshot.cc
+  map/self_training.cc
   map/local_length_scales.cc
   map/class_layer.cc
   map/map_config.cc

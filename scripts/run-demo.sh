@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The main job: installs dependencies, builds everything, starts gpmapd on its embedded default
-# store (SQLite in out/gpmap-data), streams a laser log into it with gpmapctl, trains its
-# hyperparameters, and writes map pictures to out/:
+# store (SQLite in out/gpmap-data), streams a laser log into it with gpmapctl, and writes map
+# pictures to out/:
 #   - the log: every beam of the Intel Research Lab log from ../shared/data when it is there,
 #     otherwise a log of the simulator's room written by gpmap-sim;
-#   - the first 200 scans are pushed, the map learns its hyperparameters (train --wait), then the
-#     whole log is pushed (the first 200 are recognised as already stored, not inserted twice);
+#   - the whole log is pushed; the map trains itself on the way (self-training, the default),
+#     then learns once more from everything (train --wait, retried while a self-training runs);
 #   - out/map.png (occupied red, free blue, unknown green), out/variance.png, out/map.pgm +
 #     out/map.yaml for ROS map_server; gpmapd then stops with SIGTERM and writes its snapshot.
 # Also runs the thesis's small simulated experiment (gpmap-demo) into the same folder.
@@ -31,9 +31,12 @@ server="127.0.0.1:$(cat out/gpmapd.port)"
 ctl() { ./build/bin/gpmapctl --server "$server" "$@"; }
 until ctl health > /dev/null 2>&1; do sleep 0.2; done
 
-ctl push --log "$log" --max-scans 200
-ctl train --wait
 ctl push --log "$log"
+for attempt in $(seq 1 120); do
+  if ctl train --wait > out/train.txt 2>&1; then break; fi
+  grep -q "still running" out/train.txt || { cat out/train.txt >&2; exit 1; }
+  sleep 1
+done
 ctl grid --resolution 0.05 --out out/map.png --variance-out out/variance.png
 ctl grid --resolution 0.05 --out out/map.pgm
 ctl stats > out/stats.txt

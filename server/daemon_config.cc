@@ -154,6 +154,10 @@ absl::Status ReadTraining(const YAML::Node& node, DaemonConfig& config) {
   GPMAP_RETURN_IF_ERROR(training.Read("max_alpha", &options.max_alpha));
   GPMAP_RETURN_IF_ERROR(training.Read("min_noise_variance", &options.min_noise_variance));
   GPMAP_RETURN_IF_ERROR(training.Read("log_range", &options.log_range));
+  SelfTrainingOptions& self = config.instance.self_training;
+  GPMAP_RETURN_IF_ERROR(training.Read("self_training", &self.enabled));
+  GPMAP_RETURN_IF_ERROR(training.Read("first_observations", &self.first_observations));
+  GPMAP_RETURN_IF_ERROR(training.Read("growth", &self.growth));
   GPMAP_RETURN_IF_ERROR(training.CheckUnknown());
   absl::StatusOr<OptimizerAlgorithm> algorithm = ParseOptimizerAlgorithm(optimizer);
   if (!algorithm.ok()) {
@@ -278,9 +282,10 @@ void AppendServerReference(const DaemonConfig& d, std::string& out) {
 }
 
 // The training: section: the defaults of StartTraining.
-void AppendTrainingReference(const TrainingOptions& t, std::string& out) {
+void AppendTrainingReference(const TrainingOptions& t, const SelfTrainingOptions& self,
+                             std::string& out) {
   const auto number = Number;
-  AppendReferenceLine(&out, "training:", "defaults for StartTraining / gpmapctl train");
+  AppendReferenceLine(&out, "training:", "self-training, and the defaults of gpmapctl train");
   AppendReferenceLine(&out, "  sample_size: " + std::to_string(t.sample_size));
   AppendReferenceLine(&out, "  max_per_submap: " + std::to_string(t.max_per_submap));
   AppendReferenceLine(&out,
@@ -299,6 +304,12 @@ void AppendTrainingReference(const TrainingOptions& t, std::string& out) {
   AppendReferenceLine(&out, "  min_noise_variance: " + number(t.min_noise_variance));
   AppendReferenceLine(&out, "  log_range: " + number(t.log_range),
                       "kernel parameters stay within +-log_range of their start");
+  AppendReferenceLine(&out, std::string("  self_training: ") + (self.enabled ? "true" : "false"),
+                      "the map trains itself: once the data allow, then as it grows");
+  AppendReferenceLine(&out, "  first_observations: " + std::to_string(self.first_observations),
+                      "self-training: first once this many usable observations are in");
+  AppendReferenceLine(&out, "  growth: " + number(self.growth),
+                      "self-training: again each time the scans grow by this factor");
 }
 
 }  // namespace
@@ -307,7 +318,7 @@ std::string DaemonConfigReference() {
   const DaemonConfig d;
   std::string out;
   AppendServerReference(d, out);
-  AppendTrainingReference(d.instance.training, out);
+  AppendTrainingReference(d.instance.training, d.instance.self_training, out);
   AppendReferenceLine(&out,
                       "map:", "used for a new map; a recovered map keeps its snapshot's options");
   out += MapConfigReference("  ", d.instance.map);

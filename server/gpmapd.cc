@@ -108,6 +108,7 @@ int ExitCodeFor(const absl::Status& status) {
 struct CommandLine {
   std::string config_path, listen, data_dir, metrics_listen, log_level, port_file,
       metrics_port_file;
+  bool no_train = false;
 };
 
 // The exit code if the program stops here (--help, a bad command line).
@@ -125,6 +126,8 @@ std::optional<int> ParseCommandLine(int argc, char** argv, CommandLine* line) {
                  "write the bound gRPC port to this file once listening");
   app.add_option("--metrics-port-file", line->metrics_port_file,
                  "write the bound metrics port to this file");
+  app.add_flag("--no-train", line->no_train,
+               "no self-training (training.self_training: false); gpmapctl train still works");
   app.footer("Settings (YAML, every key optional; shown with the defaults):\n\n" +
              DaemonConfigReference());
   try {
@@ -149,6 +152,7 @@ absl::StatusOr<DaemonConfig> ConfigFrom(const CommandLine& line) {
   if (!line.metrics_listen.empty())
     config.metrics_listen = line.metrics_listen == "none" ? "" : line.metrics_listen;
   if (!line.log_level.empty()) config.log_level = line.log_level;
+  if (line.no_train) config.instance.self_training.enabled = false;
   if (absl::Status status = config.Validate(); !status.ok()) {
     return absl::InvalidArgumentError(status.message());
   }

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cinttypes>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <vector>
@@ -18,6 +19,7 @@ namespace gpmap::server {
 namespace {
 
 constexpr char kHyperparametersKey[] = "hyperparameters";
+constexpr char kSelfTrainedAtKey[] = "self_trained_at_scans";
 constexpr char kSnapshotRowKey[] = "snapshot_row";
 
 double UnixSeconds() {
@@ -86,6 +88,7 @@ absl::Status MapInstanceOptions::Validate() const {
   if (snapshot_every_scans < 0)
     return absl::InvalidArgumentError("snapshot_every_scans must be >= 0");
   if (snapshots_kept < 1) return absl::InvalidArgumentError("snapshots_kept must be >= 1");
+  if (absl::Status status = self_training.Validate(); !status.ok()) return status;
   return training.Validate();
 }
 
@@ -193,21 +196,28 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
   absl::StatusOr<std::int64_t> replayed =
       ReplayStoredScans(**store, *map, snapshot_row, *last_row, progress);
   if (!replayed.ok()) return replayed.status();
+  std::int64_t self_trained_at = 0;
+  if (absl::StatusOr<std::optional<std::string>> saved = (*store)->GetMetadata(kSelfTrainedAtKey);
+      saved.ok() && saved->has_value()) {
+    self_trained_at = std::max<std::int64_t>(0, std::atoll((*saved)->c_str()));
+  }
   return std::unique_ptr<MapInstance>(new MapInstance(std::move(options), std::move(lock),
                                                       std::move(*store), std::move(map),
-                                                      snapshot_row, *replayed));
+                                                      snapshot_row, *replayed, self_trained_at));
 }
 
 MapInstance::MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirectoryLock> lock,
                          std::unique_ptr<ScanStore> store, std::unique_ptr<OccupancyMap> map,
-                         std::int64_t snapshot_row, std::int64_t recovered_scans)
+                         std::int64_t snapshot_row, std::int64_t recovered_scans,
+                         std::int64_t self_trained_at_scans)
     : options_(std::move(options)),
       lock_(std::move(lock)),
       store_(std::move(store)),
       map_(std::move(map)),
       snapshot_row_(snapshot_row),
       snapshot_time_(std::chrono::steady_clock::now()),
-      recovered_scans_(recovered_scans) {
+      recovered_scans_(recovered_scans),
+      self_training_(options_.self_training, self_trained_at_scans) {
   pipeline_ = std::make_unique<IngestPipeline>(store_.get(), map_.get(), options_.ingest);
   training_ = std::make_unique<TrainingJob>(map_.get(),
                                             [this](const TrainingRun& run) { AfterTraining(run); });
@@ -265,6 +275,11 @@ absl::Status MapInstance::Reset() {
   // The empty map's snapshot comes first: should the process die before the scans are
   // deleted, recovery loads it and replays nothing older.
   pipeline_->Pause();
+  {
+    std::lock_guard self_training(self_training_mutex_);
+    self_training_ = SelfTrainingSchedule(options_.self_training);
+    store_->PutMetadata(kSelfTrainedAtKey, "0").IgnoreError();
+  }
   map_->Reset();
   absl::StatusOr<std::int64_t> row = store_->LastRow();
   std::string bytes;
@@ -348,6 +363,25 @@ void MapInstance::AfterTraining(const TrainingRun& run) {
   spdlog::info("training {} done in {:.1f} s", run.id, run.seconds);
 }
 
+void MapInstance::MaybeSelfTrain() {
+  std::lock_guard lock(self_training_mutex_);
+  if (!options_.self_training.enabled || training_->running()) return;
+  const std::int64_t scans = map_->Statistics().scans;
+  if (!self_training_.Due(*map_, options_.training, scans)) return;
+  absl::StatusOr<TrainingRun> run = training_->Start(options_.training);
+  if (!run.ok()) {
+    spdlog::warn("self-training could not start: {}", std::string(run.status().message()));
+    return;
+  }
+  self_training_.Started(scans);
+  if (absl::Status status = store_->PutMetadata(kSelfTrainedAtKey, std::to_string(scans));
+      !status.ok()) {
+    spdlog::warn("cannot record the self-training: {}", std::string(status.message()));
+  }
+  spdlog::info("self-training {} started after {} scans (next after {})", run->id, scans,
+               static_cast<std::int64_t>(options_.self_training.growth * scans));
+}
+
 void MapInstance::Housekeeping() {
   std::unique_lock lock(state_mutex_);
   while (!stopping_) {
@@ -359,6 +393,7 @@ void MapInstance::Housekeeping() {
     const std::int64_t snapshot_row = snapshot_row_;
     const double since_snapshot = std::chrono::duration<double>(now - snapshot_time_).count();
     lock.unlock();
+    MaybeSelfTrain();
     absl::StatusOr<std::int64_t> last_row = store_->LastRow();
     const std::int64_t fresh = last_row.ok() ? *last_row - snapshot_row : 0;
     const bool due =

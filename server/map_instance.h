@@ -16,6 +16,11 @@
 // while the pipeline is paused, so the map holds exactly the scans up to its row; the recovered
 // map is the map before the crash up to factorisation round-off.
 //
+// Self-training: the housekeeping thread asks the SelfTrainingSchedule every second and starts
+// a background training when one is due (options.self_training; off with enabled = false); the
+// scan count of the last one is kept in the store's metadata, so that a restart goes on with
+// the same schedule. Reset() starts the schedule over.
+//
 // What triggers a snapshot: Snapshot(), every snapshot_interval_seconds or snapshot_every_scans
 // (whichever comes first, only if scans arrived), after every hyperparameter change (trained
 // or set), after Reset(), and at Shutdown(). Writing is durable (gpmap/io/durable_file.h); the
@@ -44,6 +49,7 @@
 #include "absl/status/statusor.h"
 #include "data_directory_lock.h"
 #include "gpmap/map/occupancy_map.h"
+#include "gpmap/map/self_training.h"
 #include "ingest_pipeline.h"
 #include "scan_store.h"
 #include "training_job.h"
@@ -57,8 +63,11 @@ struct MapInstanceOptions {
   double snapshot_interval_seconds = 300.0;  // 0: no periodic snapshots by time
   std::int64_t snapshot_every_scans = 5000;  // 0: none by count
   int snapshots_kept = 2;                    // >= 1
-  // Defaults of StartTraining() for fields a request leaves unset.
+  // Defaults of StartTraining() for fields a request leaves unset; self-training uses them too.
   TrainingOptions training;
+  // The map trains itself in the background (SelfTrainingSchedule, checked every second): once
+  // the data allow, then each time the scans grow by self_training.growth.
+  SelfTrainingOptions self_training;
 
   absl::Status Validate() const;
 };
@@ -146,11 +155,14 @@ class MapInstance {
  private:
   MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirectoryLock> lock,
               std::unique_ptr<ScanStore> store, std::unique_ptr<OccupancyMap> map,
-              std::int64_t snapshot_row, std::int64_t recovered_scans);
+              std::int64_t snapshot_row, std::int64_t recovered_scans,
+              std::int64_t self_trained_at_scans);
   absl::StatusOr<SnapshotInfo> SnapshotLocked();
   absl::Status SaveHyperparameters();
   void AfterTraining(const TrainingRun& run);
   void Housekeeping();
+  // Starts a background training if the self-training schedule says one is due.
+  void MaybeSelfTrain();
 
   const MapInstanceOptions options_;
   std::unique_ptr<DataDirectoryLock> lock_;  // released by Shutdown(), or last
@@ -168,6 +180,10 @@ class MapInstance {
   double last_snapshot_unix_seconds_ = 0.0;
   const std::int64_t recovered_scans_;
   std::deque<std::pair<std::chrono::steady_clock::time_point, std::int64_t>> beam_samples_;
+
+  std::mutex self_training_mutex_;
+  // When the map trains itself; its last training's scan count is kept in the store's metadata.
+  SelfTrainingSchedule self_training_;  // under self_training_mutex_
 
   std::condition_variable stop_housekeeping_;
   bool stopping_ = false;   // under state_mutex_

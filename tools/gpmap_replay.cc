@@ -22,6 +22,7 @@
 #include "gpmap/io/grid_files.h"
 #include "gpmap/map/map_config.h"
 #include "gpmap/map/occupancy_map.h"
+#include "gpmap/map/self_training.h"
 #include "hyperparameter_names.h"
 #include "points_file.h"
 #include "progress_bar.h"
@@ -48,6 +49,7 @@ struct Settings {
       snapshot_path;
   double resolution = 0.1;
   bool train = false;
+  bool no_train = false;
   int train_after = 0, max_scans = 0, train_sample = gpmap::TrainingOptions{}.sample_size;
 };
 
@@ -65,9 +67,12 @@ std::optional<int> ParseSettings(int argc, char** argv, Settings* s) {
   app.add_option("--resolution", s->resolution, "grid resolution in metres")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  app.add_flag("--train", s->train, "learn hyperparameters after the replay (then refactorise)");
+  app.add_flag("--no-train", s->no_train,
+               "keep the configured hyperparameters (by default the map learns its own: once "
+               "the data allow, then each time the scans grow fourfold)");
+  app.add_flag("--train", s->train, "also learn hyperparameters after the replay");
   app.add_option("--train-after", s->train_after,
-                 "learn hyperparameters once this many scans are in, then continue")
+                 "learn hyperparameters once, after this many scans (instead of by default)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--train-sample", s->train_sample, "observations sampled for training")
       ->capture_default_str()
@@ -90,7 +95,7 @@ std::optional<int> ParseSettings(int argc, char** argv, Settings* s) {
 
 // What the JSON summary reports besides the map's own statistics.
 struct Timings {
-  long scans = 0, beams = 0, queried = 0, grid_cells = 0;
+  long scans = 0, beams = 0, queried = 0, grid_cells = 0, trainings = 0;
   double ingest_seconds = 0.0, train_seconds = 0.0, query_seconds = 0.0, grid_seconds = 0.0;
   std::vector<double> tenth_rates;  // beams/s over each tenth of the replay
 };
@@ -100,16 +105,23 @@ absl::Status Train(const Settings& settings, gpmap::OccupancyMap& map, Timings* 
   training.sample_size = settings.train_sample;
   const double start = Now();
   absl::StatusOr<gpmap::TrainingSummary> summary = map.Train(training);
-  timings->train_seconds = Now() - start;
+  timings->train_seconds += Now() - start;
+  ++timings->trainings;
   if (!summary.ok())
     return absl::InternalError("training: " + std::string(summary.status().message()));
   return absl::OkStatus();
 }
 
-// Inserts the log's first timings->scans scans, training after train_after of them.
+// Inserts the log's first timings->scans scans, training as the self-training schedule says
+// (or once after train_after of them).
 absl::Status Replay(const Settings& settings, const std::vector<gpmap::LaserScan>& scans,
                     gpmap::OccupancyMap& map, Timings* timings) {
   const long total = timings->scans;
+  gpmap::SelfTrainingOptions self_training;
+  self_training.enabled = !settings.no_train && settings.train_after == 0;
+  gpmap::SelfTrainingSchedule schedule(self_training);
+  gpmap::TrainingOptions training;
+  training.sample_size = settings.train_sample;
   gpmap::tools::ProgressBar bar("replay", total);
   const long tenth = std::max<long>(1, total / 10);
   long window_beams = 0;
@@ -131,7 +143,9 @@ absl::Status Replay(const Settings& settings, const std::vector<gpmap::LaserScan
       window_beams = 0;
       window_seconds = 0.0;
     }
-    if (settings.train_after > 0 && s + 1 == settings.train_after) {
+    if ((settings.train_after > 0 && s + 1 == settings.train_after) ||
+        schedule.Due(map, training, s + 1)) {
+      schedule.Started(s + 1);
       if (absl::Status status = Train(settings, map, timings); !status.ok()) return status;
     }
     std::ostringstream detail;
@@ -206,7 +220,7 @@ void PrintSummary(const gpmap::OccupancyMap& map, const Timings& t) {
        << ",\"first_tenth_beams_per_second\":"
        << (t.tenth_rates.empty() ? 0.0 : t.tenth_rates.front())
        << ",\"last_tenth_beams_per_second\":"
-       << (t.tenth_rates.empty() ? 0.0 : t.tenth_rates.back())
+       << (t.tenth_rates.empty() ? 0.0 : t.tenth_rates.back()) << ",\"trainings\":" << t.trainings
        << ",\"train_seconds\":" << t.train_seconds << ",\"query_points\":" << t.queried
        << ",\"query_seconds\":" << t.query_seconds << ",\"grid_cells\":" << t.grid_cells
        << ",\"grid_seconds\":" << t.grid_seconds << ",\"peak_rss_mb\":" << PeakRssMegabytes()

@@ -371,6 +371,16 @@ absl::Status LearnClasses(ClassLayer& layer, const TrainingOptions& options,
 
 }  // namespace
 
+int OccupancyMap::TrainableObservations(const TrainingOptions& options) const {
+  int total = 0;
+  for (const auto& [tile, group] : LocalGroups(*state_)) {
+    if (group.size() < 2 || !HoldsBothLabels(group)) continue;
+    total += std::min(group.size(), options.max_per_submap);
+    if (total >= options.sample_size) return options.sample_size;
+  }
+  return total;
+}
+
 namespace map_internal {
 
 std::map<TileKey, Observations> MapState::ReservoirByTile() const {

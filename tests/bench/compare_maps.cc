@@ -8,10 +8,13 @@
 //                [--no-synthetic | --synthetic-only]
 //
 // gpmap: the map of --config (defaults otherwise), fed the training scans in order as the
-// daemon would be; after the first N (default 200) it learns its hyperparameters with
-// OccupancyMap::Train (marginal likelihood for the kernel, LOO-CV for alpha and beta, on its
-// reservoir of scans), refactorises and goes on. Ingest beams/s excludes the training time,
-// which the notes give. Test points outside every submap get the prior, as any unobserved place.
+// daemon would be. By default it trains itself as gpmapd and gpmap-replay do
+// (SelfTrainingSchedule: once the data allow, then each time the scans double; beams/s include
+// the training time); with --train-after N it learns its hyperparameters once after the first N
+// scans with OccupancyMap::Train (marginal likelihood for the kernel, LOO-CV for alpha and
+// beta, on its reservoir of scans), refactorises and goes on, and beams/s exclude the training
+// time, which the notes give. Test points outside every submap get the prior, as any unobserved
+// place.
 // --retrain-at-end trains once more after the last scan, kernel kept: the calibration and, for a
 // map with map.non_stationary, the length-scale fields of every tile the reservoir covers.
 //
@@ -38,6 +41,7 @@
 #include "gpmap/io/carmen_log.h"
 #include "gpmap/map/map_config.h"
 #include "gpmap/map/occupancy_map.h"
+#include "gpmap/map/self_training.h"
 #include "gpmap/sim/simulator.h"
 
 namespace {
@@ -111,18 +115,71 @@ Row RunOctoMap(const std::vector<gpmap::LaserScan>& scans, const std::vector<int
   return row;
 }
 
-// Builds a map from `scans[indices]`; returns beams used and ingest seconds.
+// Builds a map from `scans[indices]`; returns beams used and ingest seconds. With a schedule,
+// trains whenever it says so (the default of gpmapd and gpmap-replay), the training time
+// counted in *seconds too and in *train_seconds, the scan counts in *trained_at.
 absl::Status Ingest(gpmap::OccupancyMap& map, const std::vector<gpmap::LaserScan>& scans,
-                    const std::vector<int>& indices, long* beams, double* seconds) {
+                    const std::vector<int>& indices, long* beams, double* seconds,
+                    gpmap::SelfTrainingSchedule* schedule = nullptr,
+                    double* train_seconds = nullptr, std::vector<long>* trained_at = nullptr) {
   const auto start = std::chrono::steady_clock::now();
   *beams = 0;
+  long inserted_scans = 0;
   for (int index : indices) {
     auto inserted = map.Insert(scans[index]);
     if (!inserted.ok()) return inserted.status();
     *beams += inserted->beams_used;
+    ++inserted_scans;
+    if (schedule != nullptr && schedule->Due(map, {}, inserted_scans)) {
+      schedule->Started(inserted_scans);
+      const auto train_start = std::chrono::steady_clock::now();
+      auto summary = map.Train({});
+      if (!summary.ok()) return summary.status();
+      *train_seconds += Since(train_start);
+      trained_at->push_back(inserted_scans);
+    }
   }
   *seconds = Since(start);
   return absl::OkStatus();
+}
+
+std::string DescribeHyperparameters(const gpmap::OccupancyMap& map) {
+  const gpmap::MapHyperparameters h = map.hyperparameters();
+  const std::vector<std::string> names = map.HyperparameterNames();
+  std::string text;
+  for (int i = 0; i < h.gp.size(); ++i) {
+    char buffer[64];
+    std::snprintf(buffer, sizeof(buffer), " %s=%.3g", names[i].c_str(), std::exp(h.gp[i]));
+    text += buffer;
+  }
+  char buffer[96];
+  std::snprintf(buffer, sizeof(buffer), " alpha=%.3g beta=%.3g", h.calibration.alpha,
+                h.calibration.beta);
+  return text + buffer;
+}
+
+// Queries the held-out points: AUC, NLL, query speed; the map's size in the notes.
+absl::StatusOr<Row> Score(const gpmap::OccupancyMap& map,
+                          const std::vector<gpmap::evaluation::TestPoint>& points,
+                          const std::vector<int>& labels, Row row) {
+  Eigen::Matrix2Xd xy(2, points.size());
+  for (size_t i = 0; i < points.size(); ++i) xy.col(i) << points[i].x, points[i].y;
+  const auto query_start = std::chrono::steady_clock::now();
+  auto result = map.Query(xy);
+  if (!result.ok()) return result.status();
+  row.points_per_second = points.size() / Since(query_start);
+  std::vector<double> p(result->probability.data(), result->probability.data() + points.size());
+  row.auc = gpmap::evaluation::RocAuc(p, labels);
+  row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
+  const gpmap::MapStatistics stats = map.Statistics();
+  char more[200];
+  std::snprintf(
+      more, sizeof(more), "; kept %lld of %lld candidates in %d submaps (%lld refused full)",
+      static_cast<long long>(stats.observations), static_cast<long long>(stats.candidates),
+      stats.submaps, static_cast<long long>(stats.refused_full));
+  row.note += more;
+  row.peak_mb = PeakRssMegabytes();
+  return row;
 }
 
 absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
@@ -130,14 +187,33 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
                              const std::vector<gpmap::evaluation::TestPoint>& points,
                              const std::vector<int>& labels,
                              const gpmap::OccupancyMapOptions& options, int train_after,
-                             bool retrain_at_end) {
+                             bool retrain_at_end, const gpmap::SelfTrainingOptions& self_training) {
   Row row;
   row.method = "gpmap";
   auto created = gpmap::OccupancyMap::Create(options);
   if (!created.ok()) return created.status();
   gpmap::OccupancyMap& map = **created;
-  // The daemon's flow: scans stream in; after the first train_after of them the map learns its
-  // hyperparameters (from its reservoir of scans), refactorises, and the stream goes on.
+  if (train_after < 0) {
+    // The default flow of gpmapd and gpmap-replay: the map trains itself as the data allow.
+    gpmap::SelfTrainingSchedule schedule(self_training);
+    long beams = 0;
+    double seconds = 0, train_seconds = 0;
+    std::vector<long> trained_at;
+    if (auto status =
+            Ingest(map, scans, train, &beams, &seconds, &schedule, &train_seconds, &trained_at);
+        !status.ok()) {
+      return status;
+    }
+    row.beams_per_second = beams / seconds;
+    std::string at;
+    for (long scan : trained_at) at += (at.empty() ? "" : ",") + std::to_string(scan);
+    row.note = "self-trained " + std::to_string(trained_at.size()) + " times (after scans " + at +
+               ") in " + std::to_string(train_seconds).substr(0, 4) +
+               " s, beams/s including training:" + DescribeHyperparameters(map);
+    return Score(map, points, labels, row);
+  }
+  // After the first train_after scans the map learns its hyperparameters (from its reservoir of
+  // scans), refactorises, and the stream goes on.
   const size_t first = train_after > 0 ? std::min<size_t>(train_after, train.size()) : 0;
   long beams_first = 0, beams_rest = 0;
   double seconds_first = 0, seconds_rest = 0, train_seconds = 0;
@@ -189,24 +265,8 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
                   summary->length_scale_tiles);
     fields = buffer;
   }
-  Eigen::Matrix2Xd xy(2, points.size());
-  for (size_t i = 0; i < points.size(); ++i) xy.col(i) << points[i].x, points[i].y;
-  const auto query_start = std::chrono::steady_clock::now();
-  auto result = map.Query(xy);
-  if (!result.ok()) return result.status();
-  row.points_per_second = points.size() / Since(query_start);
-  std::vector<double> p(result->probability.data(), result->probability.data() + points.size());
-  row.auc = gpmap::evaluation::RocAuc(p, labels);
-  row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
-  const gpmap::MapStatistics stats = map.Statistics();
-  char more[200];
-  std::snprintf(
-      more, sizeof(more), "; kept %lld of %lld candidates in %d submaps (%lld refused full)",
-      static_cast<long long>(stats.observations), static_cast<long long>(stats.candidates),
-      stats.submaps, static_cast<long long>(stats.refused_full));
-  row.note = trained + more + fields;
-  row.peak_mb = PeakRssMegabytes();
-  return row;
+  row.note = trained + fields;
+  return Score(map, points, labels, row);
 }
 
 // Every `stride`-th beam of each scan, as a scan of its own geometry.
@@ -265,7 +325,8 @@ int main(int argc, char** argv) {
   std::string data = "../shared/data", config;
   std::uint64_t seed = 1;
   double usable_range = 0.0;
-  int train_after = 200;
+  int train_after = -1;
+  gpmap::SelfTrainingOptions self_training;
   bool retrain_at_end = false;
   bool no_octomap = false, no_gpmap = false, no_synthetic = false, synthetic_only = false;
   std::vector<std::string> datasets = {"intel.gfs.log.gz", "fr079-complete.gfs.log.gz",
@@ -275,7 +336,13 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "split seed")->capture_default_str();
   app.add_option("--config", config, "gpmap YAML config (map: section)");
   app.add_option("--train-after", train_after,
-                 "train the map's hyperparameters after this many scans (0: never)")
+                 "train the map's hyperparameters once, after this many scans (0: never; by "
+                 "default the map trains itself as gpmapd and gpmap-replay do)");
+  app.add_option("--first-observations", self_training.first_observations,
+                 "self-training: train first once the data hold this many usable observations")
+      ->capture_default_str();
+  app.add_option("--growth", self_training.growth,
+                 "self-training: train again each time the scans grow by this factor")
       ->capture_default_str();
   app.add_flag("--retrain-at-end", retrain_at_end,
                "after the last scan, learn the calibration (and non-stationary fields) again");
@@ -326,8 +393,8 @@ int main(int argc, char** argv) {
       }
     }
     if (!no_gpmap) {
-      auto row =
-          RunGpmap(*scans, split.train, points, labels, options, train_after, retrain_at_end);
+      auto row = RunGpmap(*scans, split.train, points, labels, options, train_after, retrain_at_end,
+                          self_training);
       if (!row.ok()) {
         std::fprintf(stderr, "compare_maps: gpmap on %s: %s\n", name.c_str(),
                      std::string(row.status().message()).c_str());
@@ -362,8 +429,9 @@ int main(int argc, char** argv) {
       }
     }
     if (!no_gpmap) {
-      auto row =
-          RunGpmap(scans, all, points, labels, options, std::min(train_after, 50), retrain_at_end);
+      auto row = RunGpmap(scans, all, points, labels, options,
+                          train_after < 0 ? train_after : std::min(train_after, 50), retrain_at_end,
+                          self_training);
       if (!row.ok()) {
         std::fprintf(stderr, "compare_maps: gpmap on the room: %s\n",
                      std::string(row.status().message()).c_str());

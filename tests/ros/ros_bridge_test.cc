@@ -195,6 +195,8 @@ class RosBridgeTest : public ::testing::Test {
 
   std::unique_ptr<testing::DaemonProcess> StartDaemon(int port = 0,
                                                       std::vector<std::string> extra = {}) {
+    // The map is compared with gpmap-replay's: no self-training on either side.
+    extra.push_back("--no-train");
     auto daemon = std::make_unique<testing::DaemonProcess>(directory_ / "gpmapd", std::move(extra));
     std::filesystem::create_directories(directory_ / "gpmapd");
     std::string error;
@@ -502,9 +504,9 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   auto query = testing::RunTool(
       GPMAPCTL_BINARY, server + "query --points " + points + " --out " + File("daemon.txt"));
   ASSERT_EQ(query.exit_code, 0) << query.output;
-  auto replay = testing::RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog +
-                                                          " --max-scans 300 --query-points " +
-                                                          points + " --out " + File("replay.txt"));
+  auto replay = testing::RunTool(
+      GPMAP_REPLAY_BINARY, "--log " + kIntelLog + " --no-train --max-scans 300 --query-points " +
+                               points + " --out " + File("replay.txt"));
   ASSERT_EQ(replay.exit_code, 0) << replay.output;
   const std::vector<double> daemon_p = ReadFirstColumn(File("daemon.txt")),
                             replay_p = ReadFirstColumn(File("replay.txt"));

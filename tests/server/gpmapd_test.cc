@@ -81,8 +81,10 @@ class GpmapdTest : public ::testing::Test {
   // before it has recovered its map, and answers UNAVAILABLE until then).
   std::unique_ptr<DaemonProcess> StartDaemon(int port = 0, bool with_config = false,
                                              bool wait_serving = true) {
-    std::vector<std::string> extra;
-    if (with_config) extra = {"--config", directory_.File("gpmapd.yaml")};
+    // The map keeps its hyperparameters unless a test trains it (self-training has its own
+    // test in map_service_test.cc).
+    std::vector<std::string> extra = {"--no-train"};
+    if (with_config) extra.insert(extra.end(), {"--config", directory_.File("gpmapd.yaml")});
     auto daemon = std::make_unique<DaemonProcess>(directory_.path(), extra);
     std::string error;
     EXPECT_TRUE(daemon->Start(port, &error)) << error;
@@ -117,9 +119,9 @@ TEST_F(GpmapdTest, PushedLogAnswersAsGpmapReplay) {
   auto query = RunTool(GPMAPCTL_BINARY, server + "query --points " + points + " --out " +
                                             directory_.File("daemon.txt"));
   ASSERT_EQ(query.exit_code, 0) << query.output;
-  auto replay =
-      RunTool(GPMAP_REPLAY_BINARY, "--log " + kIntelLog + " --max-scans 300 --query-points " +
-                                       points + " --out " + directory_.File("replay.txt"));
+  auto replay = RunTool(GPMAP_REPLAY_BINARY,
+                        "--log " + kIntelLog + " --no-train --max-scans 300 --query-points " +
+                            points + " --out " + directory_.File("replay.txt"));
   ASSERT_EQ(replay.exit_code, 0) << replay.output;
   const std::vector<double> daemon_p = ReadColumns(directory_.File("daemon.txt"), 0);
   const std::vector<double> replay_p = ReadColumns(directory_.File("replay.txt"), 0);

@@ -23,7 +23,7 @@ using server::MapInstanceOptions;
 using server::MapService;
 using server::MapServiceOptions;
 
-// Options of an instance for tests: snapshots only when asked for.
+// Options of an instance for tests: snapshots and trainings only when asked for.
 inline MapInstanceOptions TestInstanceOptions(const std::string& data_directory,
                                               const OccupancyMapOptions& map = {}) {
   MapInstanceOptions options;
@@ -31,6 +31,7 @@ inline MapInstanceOptions TestInstanceOptions(const std::string& data_directory,
   options.data_directory = data_directory;
   options.snapshot_interval_seconds = 0.0;
   options.snapshot_every_scans = 0;
+  options.self_training.enabled = false;
   return options;
 }
 

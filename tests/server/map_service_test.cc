@@ -8,7 +8,9 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
+#include <thread>
 
 #include "conversions.h"
 #include "gpmap/sim/simulator.h"
@@ -391,6 +393,39 @@ TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
     EXPECT_NEAR(after->probability[i], before->probability[i], 1e-9) << i;
     EXPECT_NEAR(after->variance[i], before->variance[i], 1e-9) << i;
   }
+}
+
+// By default the daemon trains itself: scans arrive, the housekeeping thread starts a
+// background training once the data allow, the model changes without anyone asking, and a
+// restart goes on with the same schedule instead of training again at once.
+TEST_F(MapServiceTest, TheMapTrainsItselfAndARestartKeepsTheSchedule) {
+  server_->Stop();
+  MapInstanceOptions options = testing::TestInstanceOptions(directory_.File("self"));
+  options.self_training.enabled = true;
+  testing::InProcessServer self(options);
+  ASSERT_TRUE(self.started());
+  const MapHyperparameters before = self.instance().map().hyperparameters();
+  PushAll(&self.stub(), Scans(40));
+  self.instance().WaitIdle();
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (self.instance().Statistics().trainings_succeeded == 0 &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  const InstanceStatistics trained = self.instance().Statistics();
+  ASSERT_GE(trained.trainings_succeeded, 1u);
+  EXPECT_NE(self.instance().map().hyperparameters().gp, before.gp);
+  const std::uint64_t started = trained.trainings_started;
+  self.Stop();
+
+  testing::InProcessServer restarted(options);
+  ASSERT_TRUE(restarted.started());
+  EXPECT_EQ(restarted.instance().map().hyperparameters().gp,
+            self.instance().map().hyperparameters().gp);
+  // Three housekeeping rounds: no new training, the scans have not grown since the last one.
+  std::this_thread::sleep_for(std::chrono::milliseconds(3200));
+  EXPECT_EQ(restarted.instance().Statistics().trainings_started, 0u);
+  EXPECT_GE(started, 1u);
 }
 
 TEST_F(MapServiceTest, ResetNeedsConfirmationAndSurvivesARestart) {

@@ -27,6 +27,10 @@
 namespace gpmap {
 namespace {
 
+// The served map is compared with a replay of the store: no background training, whose timing
+// would make them differ.
+const std::vector<std::string> kNoTraining = {"--no-train"};
+
 using client::MapClient;
 using testing::DaemonProcess;
 
@@ -68,7 +72,7 @@ void WaitServing(const std::string& address) {
 
 TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAndThreadsBounded) {
   testing::TemporaryDirectory directory{"gpmap_soak_test"};
-  auto daemon = std::make_unique<DaemonProcess>(directory.path());
+  auto daemon = std::make_unique<DaemonProcess>(directory.path(), kNoTraining);
   std::string error;
   ASSERT_TRUE(daemon->Start(0, &error)) << error;
   const int port = daemon->port();
@@ -144,7 +148,7 @@ TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAnd
     {
       std::lock_guard lock(daemon_mutex);
       daemon->KillNow();
-      daemon = std::make_unique<DaemonProcess>(directory.path());
+      daemon = std::make_unique<DaemonProcess>(directory.path(), kNoTraining);
       ASSERT_TRUE(daemon->Start(port, &error)) << error;
     }
     WaitServing(address);

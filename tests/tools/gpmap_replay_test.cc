@@ -13,6 +13,7 @@
 
 #include "gpmap/io/carmen_log.h"
 #include "gpmap/map/occupancy_map.h"
+#include "gpmap/map/self_training.h"
 #include "gpmap/sim/simulator.h"
 #include "tools/run_tool.h"
 
@@ -70,17 +71,28 @@ TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
   EXPECT_GT(Field(run.output, "peak_rss_mb"), 1);
   EXPECT_GT(Field(run.output, "grid_cells"), 1000);
 
-  // The same log through the library.
+  // The same log through the library, training when the default self-training schedule says
+  // so, and once more at the end (--train).
   auto scans = gpmap::ReadCarmenLog(log_);
   ASSERT_TRUE(scans.ok());
   auto map = gpmap::OccupancyMap::Create({});
   ASSERT_TRUE(map.ok());
+  gpmap::SelfTrainingSchedule schedule({});
+  int trainings = 0;
   // gpmap-replay rounds ranges and angles to float, as gpmapd's wire does.
-  for (gpmap::LaserScan scan : *scans) {
+  for (size_t s = 0; s < scans->size(); ++s) {
+    gpmap::LaserScan scan = (*scans)[s];
     gpmap::RoundToWirePrecision(&scan);
     ASSERT_TRUE((*map)->Insert(scan).ok());
+    if (schedule.Due(**map, {}, static_cast<std::int64_t>(s + 1))) {
+      schedule.Started(static_cast<std::int64_t>(s + 1));
+      ASSERT_TRUE((*map)->Train({}).ok());
+      ++trainings;
+    }
   }
+  ASSERT_GE(trainings, 1);  // the log is long enough to train itself
   ASSERT_TRUE((*map)->Train({}).ok());
+  EXPECT_EQ(Field(run.output, "trainings"), trainings + 1);
   Eigen::Matrix2Xd xy(2, 51);
   for (int i = 0; i < 50; ++i) xy.col(i) << 0.5 + 0.18 * i, 1.0 + 0.15 * i;
   xy.col(50) << 20, 20;
@@ -123,7 +135,7 @@ TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
 TEST_F(GpmapReplayTest, ReadsItsConfig) {
   std::ofstream(Path("config.yaml")) << "map:\n  tile_size: 4.0\n  max_split_depth: 1\n"
                                         "  committee_margin: 0.5\n  kl_threshold: 0\n";
-  const ToolRun run = Execute("--log " + log_ + " --config " + Path("config.yaml"));
+  const ToolRun run = Execute("--log " + log_ + " --no-train --config " + Path("config.yaml"));
   ASSERT_EQ(run.exit_code, 0) << run.output;
   // No active sampling: every candidate is kept unless a deepest submap was full.
   EXPECT_EQ(Field(run.output, "observations_kept") + Field(run.output, "refused_full"),

@@ -242,6 +242,9 @@ class OccupancyMap {
   // if the map holds no observations, kCancelled if options.cancelled said so (the map keeps
   // its hyperparameters).
   absl::StatusOr<TrainingSummary> Train(const TrainingOptions& options);
+  // How many observations Train() with `options` would sample now: those of tiles of the
+  // training data that hold both labels, at most max_per_submap each and sample_size in all.
+  int TrainableObservations(const TrainingOptions& options) const;
 
   // Drops every observation and sensor model state; keeps the options and hyperparameters.
   void Reset();
