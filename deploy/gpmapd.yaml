@@ -25,6 +25,7 @@ tls:
 auth:
   tokens_file: /etc/gpmap/tokens  # "ROLE TOKEN" lines; re-read on SIGHUP (systemctl reload gpmapd)
 training:
+  self_training: true             # the map learns its hyperparameters as the data arrive
   sample_size: 3000
   optimizer: lbfgs
 map:
