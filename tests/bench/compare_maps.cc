@@ -34,11 +34,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <vector>
 
 #include "evaluation.h"
 #include "gpmap/io/carmen_log.h"
+#include "gpmap/io/image.h"
 #include "gpmap/map/map_config.h"
 #include "gpmap/map/occupancy_map.h"
 #include "gpmap/map/self_training.h"
@@ -61,13 +63,28 @@ struct Row {
   size_t train_scans = 0, test_points = 0;
   double auc = 0, nll = 0, beams_per_second = 0, points_per_second = 0, peak_mb = 0;
   std::string note;
+  gpmap::evaluation::Reliability reliability;  // of the held-out predictions
 };
 
-void Print(const Row& row) {
-  std::printf("| %s | %s | %zu | %zu | %.3f | %.3f | %.3g | %.3g | %.0f | %s |\n",
+// Prints the row; with a folder, writes its reliability diagram there as
+// <dataset>_<method>.png (spaces as underscores).
+void Print(const Row& row, const std::string& reliability_dir) {
+  std::printf("| %s | %s | %zu | %zu | %.3f | %.3f | %.3f | %.3g | %.3g | %.0f | %s |\n",
               row.dataset.c_str(), row.method.c_str(), row.train_scans, row.test_points, row.auc,
-              row.nll, row.beams_per_second, row.points_per_second, row.peak_mb, row.note.c_str());
+              row.nll, row.reliability.expected_calibration_error, row.beams_per_second,
+              row.points_per_second, row.peak_mb, row.note.c_str());
   std::fflush(stdout);
+  if (reliability_dir.empty()) return;
+  std::string name = row.dataset + "_" + row.method;
+  for (char& c : name) {
+    if (c == ' ' || c == ',') c = '_';
+  }
+  std::filesystem::create_directories(reliability_dir);
+  const std::string path = reliability_dir + "/" + name + ".png";
+  if (absl::Status status = gpmap::WritePng(path, ReliabilityImage(row.reliability));
+      !status.ok()) {
+    std::fprintf(stderr, "compare_maps: %s\n", std::string(status.message()).c_str());
+  }
 }
 
 Row RunOctoMap(const std::vector<gpmap::LaserScan>& scans, const std::vector<int>& train,
@@ -109,6 +126,7 @@ Row RunOctoMap(const std::vector<gpmap::LaserScan>& scans, const std::vector<int
   row.method = "OctoMap " + std::to_string(resolution).substr(0, 4) + " m";
   row.auc = gpmap::evaluation::RocAuc(p, labels);
   row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
+  row.reliability = gpmap::evaluation::ReliabilityDiagram(p, labels);
   row.beams_per_second = beams / ingest;
   row.points_per_second = points.size() / query;
   row.peak_mb = PeakRssMegabytes();
@@ -171,6 +189,7 @@ absl::StatusOr<Row> Score(const gpmap::OccupancyMap& map,
   std::vector<double> p(result->probability.data(), result->probability.data() + points.size());
   row.auc = gpmap::evaluation::RocAuc(p, labels);
   row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
+  row.reliability = gpmap::evaluation::ReliabilityDiagram(p, labels);
   const gpmap::MapStatistics stats = map.Statistics();
   char more[200];
   std::snprintf(
@@ -327,6 +346,7 @@ int main(int argc, char** argv) {
   double usable_range = 0.0;
   int train_after = -1;
   gpmap::SelfTrainingOptions self_training;
+  std::string reliability_dir;
   bool retrain_at_end = false;
   bool no_octomap = false, no_gpmap = false, no_synthetic = false, synthetic_only = false;
   std::vector<std::string> datasets = {"intel.gfs.log.gz", "fr079-complete.gfs.log.gz",
@@ -344,6 +364,8 @@ int main(int argc, char** argv) {
   app.add_option("--growth", self_training.growth,
                  "self-training: train again each time the scans grow by this factor")
       ->capture_default_str();
+  app.add_option("--reliability-dir", reliability_dir,
+                 "write each row's reliability diagram (10 bins, with the ECE column) here as PNG");
   app.add_flag("--retrain-at-end", retrain_at_end,
                "after the last scan, learn the calibration (and non-stationary fields) again");
   app.add_option("--usable-range", usable_range, "free space for no-return readings (0: drop)")
@@ -366,9 +388,9 @@ int main(int argc, char** argv) {
   options.sensor.usable_range = usable_range;
 
   std::printf(
-      "| dataset | method | train scans | test points | AUC | NLL | ingest beams/s | query "
+      "| dataset | method | train scans | test points | AUC | NLL | ECE | ingest beams/s | query "
       "points/s | peak RSS MB | notes |\n");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
   if (synthetic_only) datasets.clear();
   for (const std::string& name : datasets) {
     const std::string path = data + "/" + name;
@@ -385,7 +407,7 @@ int main(int argc, char** argv) {
       row.dataset = name.substr(0, name.find('.'));
       row.train_scans = split.train.size();
       row.test_points = points.size();
-      Print(row);
+      Print(row, reliability_dir);
     };
     if (!no_octomap) {
       for (double resolution : {0.05, 0.1, 0.2}) {
@@ -421,7 +443,7 @@ int main(int argc, char** argv) {
       row.dataset = stride == 1 ? "room, every beam" : "room, every 10th beam";
       row.train_scans = scans.size();
       row.test_points = points.size();
-      Print(row);
+      Print(row, reliability_dir);
     };
     if (!no_octomap) {
       for (double resolution : {0.05, 0.1, 0.2}) {

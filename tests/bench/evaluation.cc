@@ -85,4 +85,71 @@ double MeanNegativeLogLikelihood(const std::vector<double>& probabilities,
   return probabilities.empty() ? 0.0 : sum / probabilities.size();
 }
 
+Reliability ReliabilityDiagram(const std::vector<double>& probabilities,
+                               const std::vector<int>& labels, int bins) {
+  Reliability reliability;
+  reliability.bins.resize(bins);
+  std::vector<double> positives(bins, 0.0);
+  for (size_t i = 0; i < probabilities.size(); ++i) {
+    const double p = std::clamp(probabilities[i], 0.0, 1.0);
+    const int b = std::min(bins - 1, static_cast<int>(p * bins));
+    ++reliability.bins[b].count;
+    reliability.bins[b].mean_prediction += p;
+    positives[b] += labels[i] == 1 ? 1.0 : 0.0;
+  }
+  const double total = static_cast<double>(probabilities.size());
+  for (int b = 0; b < bins; ++b) {
+    ReliabilityBin& bin = reliability.bins[b];
+    if (bin.count == 0) continue;
+    bin.mean_prediction /= bin.count;
+    bin.frequency = positives[b] / bin.count;
+    reliability.expected_calibration_error +=
+        bin.count / total * std::abs(bin.frequency - bin.mean_prediction);
+  }
+  return reliability;
+}
+
+RgbImage ReliabilityImage(const Reliability& reliability, int size) {
+  RgbImage image(size, size);
+  std::fill(image.pixels.begin(), image.pixels.end(), 255);
+  const int margin = size / 16;
+  const double span = size - 2.0 * margin;
+  auto pixel_x = [&](double p) { return static_cast<int>(std::lround(margin + p * span)); };
+  auto pixel_y = [&](double f) { return static_cast<int>(std::lround(size - margin - f * span)); };
+  auto plot = [&](int x, int y, std::uint8_t r, std::uint8_t g, std::uint8_t b) {
+    if (x >= 0 && y >= 0 && x < size && y < size) image.Set(x, y, r, g, b);
+  };
+  auto line = [&](double p0, double f0, double p1, double f1, std::uint8_t grey) {
+    const int steps = static_cast<int>(span * 1.5) + 1;
+    for (int k = 0; k <= steps; ++k) {
+      const double t = static_cast<double>(k) / steps;
+      plot(pixel_x(p0 + t * (p1 - p0)), pixel_y(f0 + t * (f1 - f0)), grey, grey, grey);
+    }
+  };
+  // The frame and the diagonal.
+  line(0, 0, 1, 0, 0);
+  line(0, 0, 0, 1, 0);
+  line(1, 0, 1, 1, 160);
+  line(0, 1, 1, 1, 160);
+  line(0, 0, 1, 1, 160);
+  double total = 0.0;
+  for (const ReliabilityBin& bin : reliability.bins) total += bin.count;
+  const ReliabilityBin* previous = nullptr;
+  for (const ReliabilityBin& bin : reliability.bins) {
+    if (bin.count == 0) continue;
+    if (previous != nullptr) {
+      line(previous->mean_prediction, previous->frequency, bin.mean_prediction, bin.frequency, 60);
+    }
+    previous = &bin;
+    const double radius = 2.0 + 0.1 * span * std::sqrt(bin.count / std::max(total, 1.0));
+    const int cx = pixel_x(bin.mean_prediction), cy = pixel_y(bin.frequency);
+    for (int dy = -static_cast<int>(radius); dy <= radius; ++dy) {
+      for (int dx = -static_cast<int>(radius); dx <= radius; ++dx) {
+        if (dx * dx + dy * dy <= radius * radius) plot(cx + dx, cy + dy, 200, 30, 30);
+      }
+    }
+  }
+  return image;
+}
+
 }  // namespace gpmap::evaluation

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "gpmap/io/image.h"
 #include "gpmap/io/laser_scan.h"
 
 namespace gpmap::evaluation {
@@ -37,6 +38,26 @@ std::vector<TestPoint> MakeTestPoints(const std::vector<LaserScan>& scans,
 double RocAuc(const std::vector<double>& scores, const std::vector<int>& labels);
 double MeanNegativeLogLikelihood(const std::vector<double>& probabilities,
                                  const std::vector<int>& labels, double clip = 1e-3);
+
+// Calibration: predicted probabilities in `bins` equal bins of [0, 1]; per bin the number of
+// points, their mean prediction and the observed frequency of label 1. The expected calibration
+// error is sum_b (n_b / n) |frequency_b - mean prediction_b|.
+struct ReliabilityBin {
+  int count = 0;
+  double mean_prediction = 0.0;
+  double frequency = 0.0;
+};
+struct Reliability {
+  std::vector<ReliabilityBin> bins;
+  double expected_calibration_error = 0.0;
+};
+Reliability ReliabilityDiagram(const std::vector<double>& probabilities,
+                               const std::vector<int>& labels, int bins = 10);
+
+// A reliability diagram as a picture: the diagonal (perfect calibration) in grey, each bin's
+// observed frequency against its mean prediction as a dot whose area follows the bin's share of
+// the points, joined by a line, on a white square of `size` pixels.
+RgbImage ReliabilityImage(const Reliability& reliability, int size = 320);
 
 }  // namespace gpmap::evaluation
 

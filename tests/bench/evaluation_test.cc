@@ -75,5 +75,31 @@ TEST(EvaluationTest, AucMatchesPairCountingAndNllItsFormula) {
               -(std::log(0.8) + std::log(1.0 - 1e-3) + std::log(1e-3)) / 3, 1e-12);  // clipped
 }
 
+// Bins, frequencies and the ECE by hand on a small set; a calibrated set has ECE 0.
+TEST(EvaluationTest, ReliabilityDiagramCountsBinsAndTheCalibrationError) {
+  // Bin [0, 0.5): predictions 0.1, 0.3 with labels 0, 1; bin [0.5, 1]: 0.8, 0.9, 1.0 with 1, 1, 0.
+  const Reliability r = ReliabilityDiagram({0.1, 0.3, 0.8, 0.9, 1.0}, {0, 1, 1, 1, 0}, 2);
+  ASSERT_EQ(r.bins.size(), 2u);
+  EXPECT_EQ(r.bins[0].count, 2);
+  EXPECT_NEAR(r.bins[0].mean_prediction, 0.2, 1e-12);
+  EXPECT_NEAR(r.bins[0].frequency, 0.5, 1e-12);
+  EXPECT_EQ(r.bins[1].count, 3);
+  EXPECT_NEAR(r.bins[1].mean_prediction, 0.9, 1e-12);
+  EXPECT_NEAR(r.bins[1].frequency, 2.0 / 3.0, 1e-12);
+  EXPECT_NEAR(r.expected_calibration_error, 2.0 / 5.0 * 0.3 + 3.0 / 5.0 * (0.9 - 2.0 / 3.0), 1e-12);
+  // Eight points at p = 0.25, two of them occupied: calibrated.
+  const Reliability calibrated = ReliabilityDiagram(
+      {0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25, 0.25}, {1, 1, 0, 0, 0, 0, 0, 0});
+  EXPECT_NEAR(calibrated.expected_calibration_error, 0.0, 1e-12);
+  const RgbImage image = ReliabilityImage(r, 200);
+  EXPECT_EQ(image.width, 200);
+  // The diagonal's middle is grey; a corner away from every mark is white.
+  const auto at = [&](int x, int y) {
+    return image.pixels[(static_cast<size_t>(y) * 200 + x) * 3];
+  };
+  EXPECT_EQ(at(100, 100), 160);
+  EXPECT_EQ(at(190, 190), 255);
+}
+
 }  // namespace
 }  // namespace gpmap::evaluation
