@@ -34,14 +34,17 @@ bool Factor(const Eigen::MatrixXd& matrix, Eigen::LLT<Eigen::MatrixXd>* llt) {
 }  // namespace
 
 FusedEstimate FusePoint(const double* means, const double* variances, int count,
-                        double prior_variance, FusionKind kind, double prior_mean) {
+                        double prior_variance, FusionKind kind, double prior_mean,
+                        const double* weights) {
   const double prior_precision = 1.0 / prior_variance;
   double precision = 0.0, weighted = 0.0, weight_sum = 0.0;
   for (int i = 0; i < count; ++i) {
     // Floor the expert variance so a (numerically) exact expert does not divide by zero.
     const double variance = std::max(variances[i], 1e-300);
     const double weight =
-        kind != FusionKind::kRobust ? 1.0 : 0.5 * (std::log(prior_variance) - std::log(variance));
+        (kind != FusionKind::kRobust ? 1.0
+                                     : 0.5 * (std::log(prior_variance) - std::log(variance))) *
+        (weights != nullptr ? weights[i] : 1.0);
     precision += weight / variance;
     weighted += weight * means[i] / variance;
     weight_sum += weight;

@@ -71,7 +71,8 @@ void FusePerPoint(const QueryExperts& experts, const Eigen::Ref<const Eigen::Mat
     const int first = experts.offsets[q], count = experts.offsets[q + 1] - first;
     if (count == 0) continue;
     const double prior = prior_variance.size() == 1 ? prior_variance[0] : prior_variance[q];
-    const FusedEstimate estimate = FusePoint(&means[first], &variances[first], count, prior, kind);
+    const FusedEstimate estimate = FusePoint(&means[first], &variances[first], count, prior, kind,
+                                             0.0, &experts.weights[first]);
     result->mean[q] = estimate.mean;
     result->variance[q] = estimate.variance;
   }

@@ -172,6 +172,9 @@ absl::Status TileIndex::SplitLeaf(const std::shared_ptr<Tile>& leaf) {
   return absl::OkStatus();
 }
 
+// Beyond the margin an expert's weight fades to 0 over this fraction of the margin.
+constexpr double kFadeFraction = 0.5;
+
 QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points,
                                        double margin) const {
   const int m = static_cast<int>(points.cols());
@@ -185,9 +188,21 @@ QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>&
   for (int q = 0; q < m; ++q) {
     const double x = points(0, q), y = points(1, q);
     found.clear();
-    CollectLeavesLocked({x - margin, y - margin, x + margin, y + margin}, &found);
+    const double reach = (1.0 + kFadeFraction) * margin;
+    CollectLeavesLocked({x - reach, y - reach, x + reach, y + reach}, &found);
     experts.offsets[q] = slot;
     for (Tile* tile : found) {
+      // Distance from the point to the leaf's square.
+      const double side = SideAt(tile->key.level);
+      const double dx = std::max({tile->key.x * side - x, 0.0, x - (tile->key.x + 1) * side});
+      const double dy = std::max({tile->key.y * side - y, 0.0, y - (tile->key.y + 1) * side});
+      const double distance = std::max(dx, dy);
+      double weight = 1.0;
+      if (distance > margin) {
+        const double t = std::min(1.0, (distance - margin) / (kFadeFraction * margin));
+        weight = 1.0 - t * t * (3.0 - 2.0 * t);  // smoothstep from 1 to 0
+      }
+      experts.weights.push_back(weight);
       auto [entry, inserted] = expert_index.try_emplace(tile, experts.tiles.size());
       if (inserted) {
         experts.tiles.push_back(tiles_.at(tile->key));

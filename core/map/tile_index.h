@@ -71,6 +71,10 @@ struct QueryExperts {
   std::vector<std::vector<int>> queries;
   std::vector<std::vector<int>> slots;
   std::vector<int> offsets;
+  // Per slot: the expert's weight in the committee, 1 for a leaf within the margin of the
+  // point, falling smoothly to 0 over the next half margin, so that a point's committee changes
+  // continuously as it moves (no seams where a neighbour enters it).
+  std::vector<double> weights;
 };
 
 class TileIndex {
@@ -101,7 +105,8 @@ class TileIndex {
   // leaf stays valid (and unchanged) for queries that already hold it.
   absl::Status SplitLeaf(const std::shared_ptr<Tile>& leaf) ABSL_LOCKS_EXCLUDED(mutex_);
 
-  // For each point, every leaf that meets the square of half-side `margin` around it.
+  // For each point, every leaf that meets the square of half-side 1.5 `margin` around it, with
+  // its weight (QueryExperts::weights).
   QueryExperts CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points, double margin) const
       ABSL_LOCKS_EXCLUDED(mutex_);
 

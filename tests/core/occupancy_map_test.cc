@@ -154,6 +154,62 @@ TEST(OccupancyMapTest, NearABorderTheTwoTilesAreFusedByTheSlimBcm) {
   ExpectDiagonalFusion(FusionKind::kSlim, FusionKind::kSlim);
 }
 
+// Beyond committee_margin a neighbour's weight falls from 1 to 0 over half a margin
+// (smoothstep), so that the committee, and with it p and the variance, change continuously.
+TEST(OccupancyMapTest, ANeighbourFadesOutOfTheCommitteeContinuously) {
+  auto map = MakeMap(SmallOptions());  // margin 0.25 m, the border at x = 2
+  TwoTiles tiles;
+  ASSERT_TRUE(map->InsertObservations(tiles.all).ok());
+  const double margin = SmallOptions().committee_margin;
+  for (const double distance : {0.26, 0.3, 0.35, 0.37}) {
+    const Eigen::Matrix2Xd probe = Points({{2.0 - distance, 1.0}});
+    auto result = map->Query(probe);
+    ASSERT_TRUE(result.ok());
+    Observations query(2);
+    query.AddPoint(probe.col(0).data(), 0.0);
+    const Prediction pa = tiles.a.Predict(query), pb = tiles.b.Predict(query);
+    const double t = (distance - margin) / (0.5 * margin);
+    const double weights[2] = {1.0, 1.0 - t * t * (3.0 - 2.0 * t)};
+    const double means[2] = {pa.mean[0], pb.mean[0]};
+    const double variances[2] = {pa.variance[0], pb.variance[0]};
+    const FusedEstimate fused =
+        FusePoint(means, variances, 2, 1.0, FusionKind::kSlim, 0.0, weights);
+    EXPECT_NEAR(result->mean[0], fused.mean, 1e-10) << distance;
+    EXPECT_NEAR(result->variance[0], fused.variance, 1e-10) << distance;
+  }
+}
+
+// No seams: along a line that crosses many tile and sub-tile borders of a mapped room, the
+// largest change between neighbouring samples shrinks with the spacing, as it does for a
+// continuous function (a jump where an expert enters the committee would not).
+TEST(OccupancyMapTest, ProbabilityAndVarianceAreContinuousAcrossTileBorders) {
+  const SimulatedWorld world = SimulatedWorld::ThesisRoom();
+  SimulatedLaser laser;
+  laser.beams = 181;
+  auto map = MakeMap(OccupancyMapOptions());
+  for (const LaserScan& scan : SimulateScans(world, ThesisTrajectory(40), laser, 3)) {
+    ASSERT_TRUE(map->Insert(scan).ok());
+  }
+  ASSERT_GT(map->Statistics().submaps, 20);
+  auto largest_steps = [&](double spacing) {
+    const int n = static_cast<int>(9.6 / spacing);
+    Eigen::Matrix2Xd line(2, n);
+    for (int i = 0; i < n; ++i) line.col(i) << 0.2 + i * spacing, 3.3;
+    auto result = map->Query(line);
+    EXPECT_TRUE(result.ok());
+    double dp = 0.0, dv = 0.0;
+    for (int i = 1; i < n; ++i) {
+      dp = std::max(dp, std::abs(result->probability[i] - result->probability[i - 1]));
+      dv = std::max(dv, std::abs(result->variance[i] - result->variance[i - 1]));
+    }
+    return std::pair{dp, dv};
+  };
+  const auto [coarse_p, coarse_v] = largest_steps(0.004);
+  const auto [fine_p, fine_v] = largest_steps(0.001);
+  EXPECT_LT(fine_p, 0.5 * coarse_p + 1e-6) << coarse_p << " -> " << fine_p;
+  EXPECT_LT(fine_v, 0.5 * coarse_v + 1e-6) << coarse_v << " -> " << fine_v;
+}
+
 TEST(OccupancyMapTest, TheRobustBcmWeighsTheTilesByWhatTheyKnow) {
   ExpectDiagonalFusion(FusionKind::kRobust, FusionKind::kRobust);
 }

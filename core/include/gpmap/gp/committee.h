@@ -39,8 +39,12 @@ struct FusedEstimate {
   double mean = 0.0;
   double variance = 0.0;
 };
+// `weights` (count of them, in [0, 1], or null for all 1) scale each expert's beta: an expert of
+// weight 0 is left out and one of weight 1 counts fully, so that experts can enter a committee
+// continuously.
 FusedEstimate FusePoint(const double* means, const double* variances, int count,
-                        double prior_variance, FusionKind kind, double prior_mean = 0.0);
+                        double prior_variance, FusionKind kind, double prior_mean = 0.0,
+                        const double* weights = nullptr);
 
 // Per-point fusion. Every expert's mean/variance has one entry per query; `prior_variance`
 // likewise (and `prior_mean`, if not empty).

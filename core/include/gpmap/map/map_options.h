@@ -47,8 +47,9 @@ struct OccupancyMapOptions {
   // A submap that is full splits into four (a quadtree), at most this many times; at the
   // deepest level it refuses further observations (counted in MapStatistics::refused_full).
   int max_split_depth = 3;
-  // Metres, at most tile_size / 2: a query asks every submap whose square meets the square of
-  // this half-side around it.
+  // Metres, at most tile_size / 2: a query asks every submap whose square is within this
+  // distance of the point with full weight, and those up to 1.5 times as far with a weight
+  // that falls smoothly to 0 (the committee changes continuously: no seams at tile borders).
   double committee_margin = 0.125;
   FreeSpaceModel free_space = FreeSpaceModel::kPoints;
   double free_point_spacing = 0.5;  // kPoints: metres between free points along a beam

@@ -7,8 +7,10 @@
 //        ─► the leaf of a quadtree of square tiles (level 0 has side tile_size) that holds the
 //           candidate: a Submap with incremental Cholesky and active sampling, at most
 //           max_observations; a full leaf splits into four, down to max_split_depth
-//   query ─► every leaf that meets the square of half-side committee_margin around the point
-//        ─► per-submap mean/variance ─► BCM (slim by default) ─► probit p (eq 4.4) ─► class
+//   query ─► every leaf within committee_margin of the point (weight 1), and those up to
+//           1.5 committee_margin away with a weight fading smoothly to 0
+//        ─► per-submap mean/variance ─► BCM (slim by default, each expert's beta times its
+//           weight) ─► probit p (eq 4.4) ─► class
 //
 // Leaves hold disjoint data, as the BCM assumes; the margin only decides which neighbours are
 // asked, and an expert that knows nothing about a point fuses back to the prior exactly, so a
