@@ -363,10 +363,9 @@ void MapInstance::AfterTraining(const TrainingRun& run) {
   spdlog::info("training {} done in {:.1f} s", run.id, run.seconds);
 }
 
-void MapInstance::MaybeSelfTrain() {
+void MapInstance::MaybeSelfTrain(std::int64_t scans) {
   std::lock_guard lock(self_training_mutex_);
   if (!options_.self_training.enabled || training_->running()) return;
-  const std::int64_t scans = map_->Statistics().scans;
   if (!self_training_.Due(*map_, options_.training, scans)) return;
   absl::StatusOr<TrainingRun> run = training_->Start(options_.training);
   if (!run.ok()) {
@@ -388,12 +387,13 @@ void MapInstance::Housekeeping() {
     stop_housekeeping_.wait_for(lock, std::chrono::seconds(1));
     if (stopping_) break;
     const auto now = std::chrono::steady_clock::now();
-    beam_samples_.emplace_back(now, map_->Statistics().beams_used);
+    const MapStatistics statistics = map_->Statistics();
+    beam_samples_.emplace_back(now, statistics.beams_used);
     while (beam_samples_.size() > 61) beam_samples_.pop_front();
     const std::int64_t snapshot_row = snapshot_row_;
     const double since_snapshot = std::chrono::duration<double>(now - snapshot_time_).count();
     lock.unlock();
-    MaybeSelfTrain();
+    MaybeSelfTrain(statistics.scans);
     absl::StatusOr<std::int64_t> last_row = store_->LastRow();
     const std::int64_t fresh = last_row.ok() ? *last_row - snapshot_row : 0;
     const bool due =

@@ -161,8 +161,9 @@ class MapInstance {
   absl::Status SaveHyperparameters();
   void AfterTraining(const TrainingRun& run);
   void Housekeeping();
-  // Starts a background training if the self-training schedule says one is due.
-  void MaybeSelfTrain();
+  // Starts a background training if the self-training schedule says one is due with `scans`
+  // inserted.
+  void MaybeSelfTrain(std::int64_t scans);
 
   const MapInstanceOptions options_;
   std::unique_ptr<DataDirectoryLock> lock_;  // released by Shutdown(), or last

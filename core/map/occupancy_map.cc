@@ -280,12 +280,15 @@ absl::StatusOr<CheckedScan> OccupancyMap::Check(LaserScan scan) const {
 
 absl::StatusOr<InsertSummary> OccupancyMap::Insert(const LaserScan& scan) {
   if (absl::Status status = CheckScan(scan); !status.ok()) return status;
-  return Insert(CheckedScan(scan, this));
+  return InsertValid(scan);
 }
 
 absl::StatusOr<InsertSummary> OccupancyMap::Insert(const CheckedScan& checked) {
   assert(checked.checked_by_ == this);
-  const LaserScan& scan = checked.scan();
+  return InsertValid(checked.scan());
+}
+
+absl::StatusOr<InsertSummary> OccupancyMap::InsertValid(const LaserScan& scan) {
   MapState& state = *state_;
   absl::MutexLock writer(&state.writer_mutex);
   auto it = state.sensor_models.try_emplace(scan.source_id, state.options.sensor).first;

@@ -247,19 +247,8 @@ absl::StatusOr<Row> RunGpmap(const std::vector<gpmap::LaserScan>& scans,
     auto summary = map.Train({});
     if (!summary.ok()) return summary.status();
     train_seconds = Since(start);
-    const gpmap::MapHyperparameters& h = summary->after;
     trained = "trained after " + std::to_string(first) + " scans in " +
-              std::to_string(train_seconds).substr(0, 4) + " s:";
-    for (int i = 0; i < h.gp.size(); ++i) {
-      char buffer[64];
-      std::snprintf(buffer, sizeof(buffer), " %s=%.3g", summary->parameter_names[i].c_str(),
-                    std::exp(h.gp[i]));
-      trained += buffer;
-    }
-    char buffer[96];
-    std::snprintf(buffer, sizeof(buffer), " alpha=%.3g beta=%.3g", h.calibration.alpha,
-                  h.calibration.beta);
-    trained += buffer;
+              std::to_string(train_seconds).substr(0, 4) + " s:" + DescribeHyperparameters(map);
   }
   if (auto status =
           Ingest(map, scans, {train.begin() + first, train.end()}, &beams_rest, &seconds_rest);

@@ -269,6 +269,8 @@ class OccupancyMap {
   // Everything else: the tile index, the model, sensor models, the training reservoir,
   // counters, the class layer and their locks (core/map/occupancy_map_internal.h).
   explicit OccupancyMap(std::unique_ptr<map_internal::MapState> state);
+  // Insert() of a scan that passed CheckScan().
+  absl::StatusOr<InsertSummary> InsertValid(const LaserScan& scan);
   std::unique_ptr<map_internal::MapState> state_;
 };
 
