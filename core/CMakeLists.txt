@@ -59,6 +59,7 @@ add_library(gpmap_map
   map/tile_index.cc
   map/candidates.cc
   map/training_reservoir.cc
+  map/held_out_calibration.cc
   map/occupancy_map.cc
   map/map_queries.cc
   map/map_training.cc

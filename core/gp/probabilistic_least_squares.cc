@@ -38,6 +38,31 @@ Eigen::VectorXd ChainThroughLeaveOneOut(const GaussianProcess& gp, const Eigen::
 
 }  // namespace
 
+double ProbitLogProbability(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
+                            const Eigen::VectorXd& labels, const Eigen::VectorXd& weights,
+                            const ProbitCalibration& calibration, Eigen::Vector2d* gradient) {
+  assert(variance.size() == mean.size() && labels.size() == mean.size());
+  assert(weights.size() == 0 || weights.size() == mean.size());
+  const double a = calibration.alpha;
+  const double b = calibration.beta;
+  double value = 0.0, dalpha = 0.0, dbeta = 0.0;
+  for (Eigen::Index i = 0; i < mean.size(); ++i) {
+    const double w = weights.size() == 0 ? 1.0 : weights[i];
+    const double denominator = std::sqrt(1.0 + a * a * variance[i]);
+    const double r = (a * mean[i] + b) / denominator;
+    const double label = labels[i] >= 0.0 ? 1.0 : -1.0;
+    value += w * LogNormalCdf(label * r);
+    if (gradient == nullptr) continue;
+    const double ratio = w * label * NormalPdfOverCdf(label * r);  // d log p_i / d r_i
+    const double d2 = denominator * denominator;
+    dalpha +=
+        ratio * (mean[i] / denominator - (a * mean[i] + b) * a * variance[i] / (d2 * denominator));
+    dbeta += ratio / denominator;
+  }
+  if (gradient != nullptr) *gradient << dalpha, dbeta;
+  return value;
+}
+
 double GaussianLeaveOneOutLogProbability(const GaussianProcess& gp, Eigen::VectorXd* gradient) {
   const int n = gp.size();
   const Eigen::MatrixXd inverse = gp.Inverse();
@@ -84,6 +109,16 @@ void LeaveOneOutPredictions(const GaussianProcess& gp, Eigen::VectorXd* mean,
 
 double LeaveOneOutLogProbability(const GaussianProcess& gp, const ProbitCalibration& calibration,
                                  Eigen::VectorXd* gradient, bool probit_only) {
+  if (gradient == nullptr || probit_only) {
+    Eigen::VectorXd mu, s2;
+    LeaveOneOutPredictions(gp, &mu, &s2);
+    Eigen::Vector2d probit_gradient;
+    const double value =
+        ProbitLogProbability(mu, s2, gp.observations().Targets(), Eigen::VectorXd(), calibration,
+                             gradient != nullptr ? &probit_gradient : nullptr);
+    if (gradient != nullptr) *gradient = probit_gradient;
+    return value;
+  }
   const int n = gp.size();
   const double a = calibration.alpha;
   const double b = calibration.beta;
@@ -105,7 +140,6 @@ double LeaveOneOutLogProbability(const GaussianProcess& gp, const ProbitCalibrat
     value += LogNormalCdf(label * r[i]);
     ratio[i] = label * NormalPdfOverCdf(label * r[i]);  // d log p_i / d r_i
   }
-  if (gradient == nullptr) return value;
   // Partial derivatives of r_i.
   Eigen::VectorXd dr_dmu(n), dr_ds2(n);
   double dalpha = 0.0, dbeta = 0.0;
@@ -116,11 +150,6 @@ double LeaveOneOutLogProbability(const GaussianProcess& gp, const ProbitCalibrat
     dalpha +=
         ratio[i] * (mu[i] / denominator[i] - (a * mu[i] + b) * a * s2[i] / (d2 * denominator[i]));
     dbeta += ratio[i] / denominator[i];
-  }
-  if (probit_only) {
-    gradient->resize(2);
-    (*gradient) << dalpha, dbeta;
-    return value;
   }
   Eigen::VectorXd dl_dmu(n), dl_ds2(n);
   for (int i = 0; i < n; ++i) {

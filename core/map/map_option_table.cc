@@ -74,6 +74,17 @@ const MapOptionField kFields[] = {
     GPMAP_OPTION("", "max_beams_per_scan", max_beams_per_scan, 4, "readings per scan, at most"),
     GPMAP_OPTION("", "max_candidates_per_scan", max_candidates_per_scan, 4,
                  "observations one scan may make, at most"),
+    GPMAP_OPTION("held_out_calibration", "enabled", held_out_calibration.enabled, 5,
+                 "fit alpha, beta on each scan predicted before it is inserted"),
+    GPMAP_OPTION("held_out_calibration", "beam_stride", held_out_calibration.beam_stride, 5,
+                 "predict every n-th used beam"),
+    GPMAP_OPTION("held_out_calibration", "capacity", held_out_calibration.capacity, 5,
+                 "predictions kept, the latest"),
+    GPMAP_OPTION("held_out_calibration", "refit_every_scans",
+                 held_out_calibration.refit_every_scans, 5, ""),
+    GPMAP_OPTION("held_out_calibration", "min_per_label", held_out_calibration.min_per_label, 5,
+                 "records of each label before the first fit"),
+    GPMAP_OPTION("held_out_calibration", "max_alpha", held_out_calibration.max_alpha, 5, ""),
 };
 
 #undef GPMAP_OPTION

@@ -9,8 +9,28 @@ bool Finite(double v) { return std::isfinite(v); }
 
 }  // namespace
 
+absl::Status HeldOutCalibrationOptions::Validate() const {
+  if (beam_stride < 1)
+    return absl::InvalidArgumentError("held_out_calibration.beam_stride must be >= 1");
+  if (capacity < 2 || capacity > 10'000'000) {
+    return absl::InvalidArgumentError("held_out_calibration.capacity must be in [2, 10000000]");
+  }
+  if (refit_every_scans < 1) {
+    return absl::InvalidArgumentError("held_out_calibration.refit_every_scans must be >= 1");
+  }
+  if (min_per_label < 1 || 2 * min_per_label > capacity) {
+    return absl::InvalidArgumentError(
+        "held_out_calibration.min_per_label must be in [1, capacity / 2]");
+  }
+  if (!(max_alpha > 0.0) || !Finite(max_alpha)) {
+    return absl::InvalidArgumentError("held_out_calibration.max_alpha must be positive and finite");
+  }
+  return absl::OkStatus();
+}
+
 absl::Status OccupancyMapOptions::Validate() const {
   if (absl::Status status = sensor.Validate(); !status.ok()) return status;
+  if (absl::Status status = held_out_calibration.Validate(); !status.ok()) return status;
   if (absl::Status status = classes.Validate(); !status.ok()) return status;
   if (absl::Status status = submap.Validate(); !status.ok()) return status;
   if (!(noise_variance > 0.0) || !Finite(noise_variance)) {

@@ -1,9 +1,10 @@
 // The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
 //
 //   "GPMAPSNP"            8 bytes
-//   version               u32 (kVersion = 4; versions 1 (without classes), 2 (without
-//                         length-scale fields) and 3 (without scan limits) are read too, with
-//                         the default limits; others are refused with kUnimplemented)
+//   version               u32 (kVersion = 5; versions 1 (without classes), 2 (without
+//                         length-scale fields), 3 (without scan limits) and 4 (without
+//                         held-out records) are read too, with the default limits; others are
+//                         refused with kUnimplemented)
 //   payload size          u64
 //   payload               options, hyperparameters, counters, submaps (below)
 //   checksum              u32 CRC-32 (zlib) of the payload
@@ -19,11 +20,14 @@
 //   submaps     u32 count, then per quadtree cell in key order: i32 level, i32 x, i32 y, u8 split
 //               (1: replaced by its children, holds no observations), observations
 //   reservoir   i64 scans seen, u64 generator state, u32 count, then count observation lists
+//   held out    (version 5) u32 count, then count x (f64 mean, f64 variance, f64 weight,
+//               u8 occupied): the held-out calibration's records, oldest first
+//               (held_out_calibration.h)
 //   classes     (version 2) when options.classes.num_classes > 0: ClassLayer::Serialize()
 //
 // The option table's `since` column says which version added which rows: version 2 the class
 // layer's, 3 non_stationary's, 4 the scan limits (sensor.max_range, max_extent,
-// max_beams_per_scan, max_candidates_per_scan).
+// max_beams_per_scan, max_candidates_per_scan), 5 held_out_calibration's.
 //
 // observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
 // variance (-1 = the model's).
@@ -57,7 +61,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
 
 constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
-constexpr std::uint32_t kVersion = 4;
+constexpr std::uint32_t kVersion = 5;
 
 class Writer {
  public:
@@ -373,6 +377,31 @@ absl::Status RestoreCells(MapState& state, std::vector<StoredCell> cells) {
   return absl::OkStatus();
 }
 
+absl::StatusOr<map_internal::HeldOutCalibration::State> GetHeldOut(
+    Reader* r, const OccupancyMapOptions& options) {
+  std::uint32_t count = 0;
+  if (!r->Get(&count)) return absl::DataLossError("snapshot held-out records are truncated");
+  if (count > static_cast<std::uint32_t>(options.held_out_calibration.capacity)) {
+    return absl::DataLossError(
+        "snapshot holds more held-out records than held_out_calibration.capacity");
+  }
+  map_internal::HeldOutCalibration::State state;
+  state.records.resize(count);
+  for (map_internal::HeldOutRecord& record : state.records) {
+    std::uint8_t occupied = 0;
+    if (!r->Get(&record.mean) || !r->Get(&record.variance) || !r->Get(&record.weight) ||
+        !r->Get(&occupied)) {
+      return absl::DataLossError("snapshot held-out records are truncated");
+    }
+    if (!std::isfinite(record.mean) || !(record.variance >= 0.0) || !(record.weight > 0.0) ||
+        !std::isfinite(record.weight) || occupied > 1) {
+      return absl::DataLossError("snapshot held-out record is not a prediction");
+    }
+    record.occupied = occupied == 1;
+  }
+  return state;
+}
+
 // The snapshot's frame around a payload: magic, version, size, payload, checksum.
 absl::StatusOr<std::pair<std::uint32_t, std::string_view>> Unframe(std::string_view bytes) {
   if (bytes.size() < sizeof(kMagic) + 16 ||
@@ -423,6 +452,14 @@ std::string OccupancyMap::SerializeSnapshot() const {
   payload.Put<std::uint64_t>(reservoir.generator);
   payload.Put<std::uint32_t>(static_cast<std::uint32_t>(reservoir.scans.size()));
   for (const Observations& scan : reservoir.scans) PutObservations(scan, &payload);
+  const map_internal::HeldOutCalibration::State held_out = state.held_out.Save();
+  payload.Put<std::uint32_t>(static_cast<std::uint32_t>(held_out.records.size()));
+  for (const map_internal::HeldOutRecord& record : held_out.records) {
+    payload.Put(record.mean);
+    payload.Put(record.variance);
+    payload.Put(record.weight);
+    payload.Put<std::uint8_t>(record.occupied ? 1 : 0);
+  }
   if (state.class_layer != nullptr) state.class_layer->Serialize(&payload.bytes());
   Writer out;
   out.bytes().append(kMagic, sizeof(kMagic));
@@ -465,6 +502,11 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   absl::StatusOr<TrainingReservoir::State> reservoir = GetReservoir(&r, options);
   if (!reservoir.ok()) return reservoir.status();
   state.reservoir.Restore(*std::move(reservoir));
+  if (version >= 5) {
+    absl::StatusOr<map_internal::HeldOutCalibration::State> held_out = GetHeldOut(&r, options);
+    if (!held_out.ok()) return held_out.status();
+    state.held_out.Restore(*std::move(held_out));
+  }
   if (state.class_layer != nullptr) {
     std::string_view rest = r.rest();
     if (absl::Status status = state.class_layer->Deserialize(&rest); !status.ok()) return status;

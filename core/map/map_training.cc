@@ -3,7 +3,8 @@
 //               random, at most max_per_submap observations each)
 //   kernel      the summed marginal likelihood of those GPs (kernel and noise)
 //   fields      non-stationary maps: each tile's length-scale field by eq 2.67
-//   calibration alpha, beta by LOO-CV (eq 2.39) over the same GPs
+//   calibration alpha, beta fitted to the held-out records (held_out_calibration.h), or by
+//               LOO-CV (eq 2.39) over the same GPs while there are too few
 //   classes     the class layer's kernels by eq 2.80
 // then one publication of the new model (the map refactorises every submap). Inserts and
 // queries continue meanwhile; only the publication takes the writer lock.
@@ -309,9 +310,25 @@ absl::Status ApplyFieldsToSample(const MapState& state, const LengthScaleOffsets
   return absl::OkStatus();
 }
 
-// LOO-CV (eq 2.39) summed over the sampled local GPs, with the learned kernel.
-absl::Status LearnCalibration(const TrainingOptions& options, const LocalSample& sample,
-                              MapHyperparameters* learned, TrainingSummary* summary) {
+// Fitted to the map's held-out records when it keeps them and has enough (predictions made
+// with the kernel before this training: held_out_calibration.h), else LOO-CV (eq 2.39) summed
+// over the sampled local GPs with the learned kernel.
+absl::Status LearnCalibration(const MapState& state, const TrainingOptions& options,
+                              const LocalSample& sample, MapHyperparameters* learned,
+                              TrainingSummary* summary) {
+  if (state.options.held_out_calibration.enabled) {
+    std::optional<OptimizerSummary> fitted = state.held_out.Fit(learned->calibration);
+    if (fitted.has_value()) {
+      summary->calibration = *std::move(fitted);
+      summary->calibration_source = "held_out";
+      if (summary->calibration.IsSolutionUsable()) {
+        learned->calibration = {summary->calibration.x[0], summary->calibration.x[1]};
+      }
+      Report(options, "calibration", 1.0);
+      return absl::OkStatus();
+    }
+  }
+  summary->calibration_source = "leave_one_out";
   FunctionObjective leave_one_out(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
     const ProbitCalibration calibration{x[0], x[1]};
     double total = 0.0;
@@ -426,7 +443,8 @@ absl::StatusOr<TrainingSummary> OccupancyMap::Train(const TrainingOptions& optio
       return status;
   }
   if (options.learn_calibration) {
-    if (absl::Status status = LearnCalibration(options, *sample, &learned, &summary); !status.ok())
+    if (absl::Status status = LearnCalibration(state, options, *sample, &learned, &summary);
+        !status.ok())
       return status;
   }
   if (options.learn_classes && state.class_layer != nullptr) {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -103,7 +104,8 @@ void MapCounters::Store(const std::array<std::int64_t, kCount>& values) {
 MapState::MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapModel> model)
     : options(std::move(map_options)),
       index(options.tile_size, options.max_split_depth, options.submap, std::move(model)),
-      reservoir(options.training_reservoir_scans) {}
+      reservoir(options.training_reservoir_scans),
+      held_out(options.held_out_calibration) {}
 
 absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
   OfferSummary total;
@@ -141,6 +143,29 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
   return total;
 }
 
+absl::Status MapState::PublishCalibration(const ProbitCalibration& calibration) {
+  const std::shared_ptr<const MapModel> current = index.model();
+  const MapHyperparameters hyperparameters{current->prototype->GetHyperparameters(), calibration};
+  if (absl::Status status =
+          CheckHyperparameters(hyperparameters, current->prototype->num_hyperparameters(), nullptr);
+      !status.ok()) {
+    return status;
+  }
+  LengthScaleOffsets fields;
+  for (const auto& [tile, field] : current->fields) fields.emplace(tile, field.log_offsets);
+  absl::StatusOr<std::shared_ptr<const MapModel>> model =
+      BuildModel(options, *current, hyperparameters, fields);
+  if (!model.ok()) return model.status();
+  index.Publish(*std::move(model));
+  return absl::OkStatus();
+}
+
+absl::Status MapState::RefitCalibration() {
+  const std::optional<OptimizerSummary> fitted = held_out.Fit(index.model()->calibration);
+  if (!fitted.has_value() || !fitted->IsSolutionUsable()) return absl::OkStatus();
+  return PublishCalibration({fitted->x[0], fitted->x[1]});
+}
+
 absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparameters,
                                             const LengthScaleOffsets* fields) {
   const std::shared_ptr<const MapModel> current = index.model();
@@ -148,6 +173,9 @@ absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparam
           CheckHyperparameters(hyperparameters, current->prototype->num_hyperparameters(), fields);
       !status.ok()) {
     return status;
+  }
+  if (fields == nullptr && hyperparameters.gp == current->prototype->GetHyperparameters()) {
+    return PublishCalibration(hyperparameters.calibration);  // the submaps stay as they are
   }
   LengthScaleOffsets kept;
   if (fields == nullptr) {
@@ -307,11 +335,24 @@ absl::StatusOr<InsertSummary> OccupancyMap::InsertValid(const LaserScan& scan) {
   counters.beams_used += summary.beams_used;
   counters.invalid += summary.invalid;
   counters.no_return += summary.no_return;
+  const HeldOutCalibrationOptions& held_out = state.options.held_out_calibration;
+  if (held_out.enabled) {
+    // The map's prediction of this scan before it has seen it.
+    const map_internal::HeldOutPoints points = map_internal::SampleHeldOutPoints(
+        converted->observations, held_out.beam_stride, state.options.sensor.free_end_margin,
+        static_cast<std::uint64_t>(counters.scans.load()));
+    absl::StatusOr<OccupancyQueryResult> predicted = Query(points.points);
+    if (!predicted.ok()) return predicted.status();
+    state.held_out.Add(predicted->mean, predicted->variance, points);
+  }
   state.reservoir.Add(converted->observations);
   absl::StatusOr<OfferSummary> offers =
       state.Offer(MakeCandidates(state.options, converted->observations));
   if (!offers.ok()) return offers.status();
   summary.offers = *offers;
+  if (held_out.enabled && counters.scans % held_out.refit_every_scans == 0) {
+    if (absl::Status status = state.RefitCalibration(); !status.ok()) return status;
+  }
   if (state.class_layer != nullptr && !converted->labelled_hit_classes.empty()) {
     const Eigen::Map<const Eigen::Matrix2Xd> points(
         converted->labelled_hit_xy.data(), 2,
@@ -402,6 +443,8 @@ MapStatistics OccupancyMap::Statistics() const {
     ++stats.submaps;
   }
   if (state_->class_layer != nullptr) stats.labelled_hits = state_->class_layer->num_points();
+  stats.held_out_records = state_->held_out.size();
+  stats.held_out_log_loss = state_->held_out.MeanLogLoss(state_->index.model()->calibration);
   return stats;
 }
 
@@ -428,6 +471,7 @@ void OccupancyMap::Reset() {
   state.index.Clear();
   state.sensor_models.clear();
   state.reservoir.Clear();
+  state.held_out.Clear();
   state.counters.Store({});
   if (state.class_layer != nullptr) state.class_layer->Reset();
 }

@@ -10,10 +10,13 @@
 //   tile_index.*       the quadtree of submaps and the published model
 //   candidates.*       free beams as points or segments
 //   training_reservoir.*  the uniform sample of scans Train() learns from
+//   held_out_calibration.*  predictions of each scan before it is inserted; alpha, beta
+//                      fitted to them
 //
 // Locking: writer_mutex serialises mutations; the tile index and each tile have their own
 // reader/writer mutex, held briefly (tile_index.h); the reservoir and the class layer lock
-// themselves; counters are atomics. Lock order: writer_mutex, then the index's, then a tile's.
+// themselves, as do the held-out records; counters are atomics. Lock order: writer_mutex, then the
+// index's, then a tile's.
 #ifndef GPMAP_MAP_OCCUPANCY_MAP_INTERNAL_H_
 #define GPMAP_MAP_OCCUPANCY_MAP_INTERNAL_H_
 
@@ -30,6 +33,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 #include "gpmap/map/occupancy_map.h"
+#include "held_out_calibration.h"
 #include "tile_index.h"
 #include "training_reservoir.h"
 
@@ -63,6 +67,12 @@ struct MapState {
   absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters,
                                     const LengthScaleOffsets* fields = nullptr)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
+  // Publishes the current model with `calibration` (nothing is refactorised: the submaps do not
+  // depend on alpha and beta).
+  absl::Status PublishCalibration(const ProbitCalibration& calibration)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
+  // Alpha and beta refitted to the held-out records and published, once there are enough.
+  absl::Status RefitCalibration() ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // The training reservoir's scans as candidates, grouped by level-0 tile (map_training.cc).
   std::map<TileKey, Observations> ReservoirByTile() const;
 
@@ -71,6 +81,7 @@ struct MapState {
   TileIndex index;
   std::unordered_map<std::string, SensorModel> sensor_models ABSL_GUARDED_BY(writer_mutex);
   TrainingReservoir reservoir;
+  HeldOutCalibration held_out;
   MapCounters counters;
   std::unique_ptr<ClassLayer> class_layer;  // null without classes; thread-safe itself
 };

@@ -82,6 +82,35 @@ TEST(MapSnapshotTest, RefusesDamagedSnapshotsByName) {
   EXPECT_NE(status.message().find("version 99"), std::string::npos) << status;
 }
 
+// The held-out calibration's records are in the snapshot: a map restored mid-stream (as gpmapd
+// after a crash) refits alpha and beta to the last bit as the map that never stopped.
+TEST(MapSnapshotTest, AMapRestoredMidStreamCalibratesAsTheOneThatNeverStopped) {
+  OccupancyMapOptions options;
+  options.held_out_calibration.capacity = 2000;  // the ring wraps several times
+  options.held_out_calibration.refit_every_scans = 4;
+  const std::vector<LaserScan> scans = Scans(60, 5);
+  auto whole = OccupancyMap::Create(options);
+  auto first = OccupancyMap::Create(options);
+  ASSERT_TRUE(whole.ok() && first.ok());
+  for (const LaserScan& scan : scans) ASSERT_TRUE((*whole)->Insert(scan).ok());
+  for (int i = 0; i < 23; ++i) ASSERT_TRUE((*first)->Insert(scans[i]).ok());
+  auto restored = OccupancyMap::DeserializeSnapshot((*first)->SerializeSnapshot());
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ((*restored)->Statistics().held_out_records, (*first)->Statistics().held_out_records);
+  for (size_t i = 23; i < scans.size(); ++i) ASSERT_TRUE((*restored)->Insert(scans[i]).ok());
+  const ProbitCalibration a = (*whole)->hyperparameters().calibration;
+  const ProbitCalibration b = (*restored)->hyperparameters().calibration;
+  EXPECT_NE(a.alpha, options.calibration.alpha);  // it was refitted
+  // The restored submaps are factorised from scratch, so their predictions, and the records
+  // made after the restore, differ by rounding; the fit is polished to its optimum, so alpha
+  // and beta differ by about 1e-9 (without the polish by 1e-5).
+  EXPECT_NEAR(a.alpha, b.alpha, 1e-8);
+  EXPECT_NEAR(a.beta, b.beta, 1e-8);
+  EXPECT_EQ((*whole)->Statistics().held_out_records, 2000);
+  EXPECT_NEAR((*whole)->Statistics().held_out_log_loss, (*restored)->Statistics().held_out_log_loss,
+              1e-12);
+}
+
 TEST(MapSnapshotTest, SavesAtomicallyAndLoadsFromFiles) {
   const std::filesystem::path directory = std::filesystem::temp_directory_path() /
                                           ("gpmap_snapshot_test_" + std::to_string(::getpid()));

@@ -25,6 +25,14 @@ double ProbitProbability(double mean, double variance, const ProbitCalibration& 
 Eigen::VectorXd ProbitProbability(const Prediction& prediction,
                                   const ProbitCalibration& calibration);
 
+// sum_i w_i log p(y_i) of predictions (mean_i, variance_i) of labels y_i in {-1, +1} under the
+// probit of eq 2.37 with `calibration`, and, if `gradient` is not null, its derivatives with
+// respect to [alpha, beta]. `weights` empty means 1 for every prediction. The objective of a
+// calibration fitted on held-out predictions (and of the LOO one, with the LOO predictions).
+double ProbitLogProbability(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
+                            const Eigen::VectorXd& labels, const Eigen::VectorXd& weights,
+                            const ProbitCalibration& calibration, Eigen::Vector2d* gradient);
+
 // The LOO objective sum_i log p(y_i | X, y_-i) (eq 2.39 with eq 2.42) of a fitted GP whose
 // targets are the labels. If `gradient` is not null it receives the derivatives with respect
 // to [gp.GetHyperparameters()..., alpha, beta] (eqs 2.41, 2.43-2.45); this costs

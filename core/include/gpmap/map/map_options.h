@@ -36,6 +36,26 @@ absl::StatusOr<FreeSpaceModel> ParseFreeSpaceModel(std::string_view name);
 inline constexpr std::string_view kThesisMappingKernelSpec =
     "matern3(ell=1.1524,sf2=2.3134)+matern3(ell=1.7172,sf2=1.4413)";
 
+// The probit's alpha and beta fitted on held-out data (held_out_calibration.h): before a scan
+// is inserted, the map predicts points of it — each used beam's return (occupied) and points
+// drawn uniformly along its free part, one per 2 m (free), the sampling of the evaluation
+// protocol (docs/evaluation.md) — and keeps the last `capacity` of these predictions of data it
+// had not seen. Every `refit_every_scans` scans, once both labels have `min_per_label`
+// records, alpha and beta are refitted to them by maximum likelihood (alpha at most
+// TrainingOptions::max_alpha's default) and published without refactorising anything; Train()
+// uses them too. The records are kept in snapshots; with `enabled` false the configured (or
+// trained, by LOO-CV) alpha and beta stay.
+struct HeldOutCalibrationOptions {
+  bool enabled = true;
+  int beam_stride = 2;  // every n-th used beam of a scan is predicted
+  int capacity = 32'768;
+  int refit_every_scans = 25;
+  int min_per_label = 200;
+  double max_alpha = 20.0;
+
+  absl::Status Validate() const;
+};
+
 struct OccupancyMapOptions {
   SensorModelOptions sensor;
   // Kernel expression (kernel_spec.h) over 2D; the thesis's table 5.1 by default.
@@ -71,6 +91,7 @@ struct OccupancyMapOptions {
   ClassLayerOptions classes;
   // Local length scales per level-0 tile (see the file comment); off by default.
   NonStationaryMapOptions non_stationary;
+  HeldOutCalibrationOptions held_out_calibration;
   // What one scan may be (CheckScan), so that whatever passes inserts in bounded time and
   // memory. Poses must lie within max_extent metres of the origin on both axes (a building,
   // a campus or a city; beams reach at most sensor.max_range further); a scan may hold at most
@@ -92,8 +113,10 @@ struct TrainingOptions {
   // Each tile is one local GP of the summed marginal likelihood, as the map's submaps are.
   int sample_size = 3000;
   int max_per_submap = 250;
-  bool learn_kernel = true;       // maximise the summed marginal likelihood of the sampled submaps
-  bool learn_calibration = true;  // then alpha, beta by LOO-CV (eq 2.39) on the same sample
+  bool learn_kernel = true;  // maximise the summed marginal likelihood of the sampled submaps
+  // Then alpha, beta: fitted to the map's held-out records (HeldOutCalibrationOptions) when it
+  // has enough, else by LOO-CV (eq 2.39) on the same sample.
+  bool learn_calibration = true;
   // Upper bound on alpha. Large alpha turns eq 2.37 into Phi((mu + beta/alpha) / sigma), which
   // trusts the latent variance as the whole uncertainty; that variance only counts
   // observations, not people walking by or pose error. LOO on the training data sometimes

@@ -99,6 +99,11 @@ struct MapStatistics {
   std::int64_t observations = 0;  // kept, over all submaps
   int submaps = 0;
   std::int64_t labelled_hits = 0;  // kept by the class layer
+  // The held-out calibration (HeldOutCalibrationOptions): predictions of scans made before
+  // they were inserted, and their mean negative log probability under the current alpha and
+  // beta — how well the map's probabilities have predicted what it then saw.
+  std::int64_t held_out_records = 0;
+  double held_out_log_loss = 0.0;
 };
 
 struct OccupancyQueryResult {
@@ -150,6 +155,9 @@ struct TrainingSummary {
   std::vector<std::string> parameter_names;  // of the GP hyperparameters
   OptimizerSummary kernel;                   // empty unless learn_kernel
   OptimizerSummary calibration;              // empty unless learn_calibration
+  // "held_out" (fitted to the map's held-out records) or "leave_one_out"; empty unless
+  // learn_calibration.
+  std::string calibration_source;
   OptimizerSummary classes;  // empty unless learn_classes ran (a class layer with hits)
   int sampled_labelled_hits = 0;
   int length_scale_tiles = 0;             // tiles whose field was learned

@@ -1,0 +1,214 @@
+#include "held_out_calibration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <Eigen/Cholesky>
+#include <utility>
+
+
+namespace gpmap::map_internal {
+namespace {
+
+// splitmix64: a generator specified bit for bit, so the sampled points are the same on every
+// platform and after a restart.
+std::uint64_t NextRandom(std::uint64_t* state) {
+  std::uint64_t z = (*state += 0x9e3779b97f4a7c15ULL);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+double Uniform(std::uint64_t* state) {
+  return static_cast<double>(NextRandom(state) >> 11) * 0x1.0p-53;
+}
+
+// Newton steps from the optimiser's answer until the step is at rounding level. L-BFGS stops at
+// a tolerance on the cost, which leaves x uncertain in its fourth digit: records that differ by
+// rounding (a map restored from a snapshot refactorises its submaps from scratch) would give
+// visibly different alpha and beta. At the optimum itself they differ by rounding too. The
+// Hessian is the central difference of the analytic gradient; a coordinate at a bound stays.
+void PolishByNewton(Objective& objective, const OptimizerOptions& bounds,
+                    OptimizerSummary* summary) {
+  Eigen::VectorXd x = summary->x, gradient(2);
+  double cost = objective.Evaluate(x, &gradient);
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    Eigen::Matrix2d hessian;
+    for (int j = 0; j < 2; ++j) {
+      const double h = 1e-5 * std::max(1.0, std::abs(x[j]));
+      Eigen::VectorXd plus = x, minus = x, g_plus(2), g_minus(2);
+      plus[j] += h;
+      minus[j] -= h;
+      objective.Evaluate(plus, &g_plus);
+      objective.Evaluate(minus, &g_minus);
+      hessian.col(j) = (g_plus - g_minus) / (2.0 * h);
+    }
+    hessian = 0.5 * (hessian + hessian.transpose()).eval();
+    Eigen::Vector2d step = Eigen::Vector2d::Zero();
+    bool free[2];
+    for (int j = 0; j < 2; ++j) {
+      const bool at_lower = x[j] <= bounds.lower_bounds[j] && gradient[j] > 0.0;
+      const bool at_upper = x[j] >= bounds.upper_bounds[j] && gradient[j] < 0.0;
+      free[j] = !at_lower && !at_upper;
+    }
+    if (free[0] && free[1]) {
+      const Eigen::LLT<Eigen::Matrix2d> factor(hessian);
+      if (factor.info() != Eigen::Success) return;
+      step = -factor.solve(gradient.head<2>());
+    } else {
+      for (int j = 0; j < 2; ++j) {
+        if (free[j] && hessian(j, j) > 0.0) step[j] = -gradient[j] / hessian(j, j);
+      }
+    }
+    Eigen::VectorXd next = x + step;
+    next = next.cwiseMax(bounds.lower_bounds).cwiseMin(bounds.upper_bounds);
+    Eigen::VectorXd next_gradient(2);
+    const double next_cost = objective.Evaluate(next, &next_gradient);
+    if (!std::isfinite(next_cost) || next_cost > cost + 1e-15 * std::abs(cost)) return;
+    const bool done = (next - x).cwiseAbs().maxCoeff() <= 1e-13 * (1.0 + x.cwiseAbs().maxCoeff());
+    x = next;
+    cost = next_cost;
+    gradient = next_gradient;
+    summary->x = x;
+    summary->final_cost = cost;
+    if (done) return;
+  }
+}
+
+}  // namespace
+
+HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride,
+                                  double free_end_margin, std::uint64_t seed) {
+  std::vector<double> xy, labels, weights;
+  std::uint64_t state = seed;
+  int hits = 0, frees = 0;
+  for (int i = 0; i < scan.size(); ++i) {
+    const double* s = scan.start(i);
+    if (!scan.is_segment(i)) {
+      if (scan.target(i) > 0.0 && hits++ % beam_stride == 0) {
+        xy.insert(xy.end(), {s[0], s[1]});
+        labels.push_back(1.0);
+        weights.push_back(1.0);
+      }
+      continue;
+    }
+    if (scan.target(i) > 0.0 || frees++ % beam_stride != 0) continue;
+    const double* e = scan.end(i);
+    const double beam = std::hypot(e[0] - s[0], e[1] - s[1]) + free_end_margin;
+    const double t = Uniform(&state);
+    xy.insert(xy.end(), {s[0] + t * (e[0] - s[0]), s[1] + t * (e[1] - s[1])});
+    labels.push_back(-1.0);
+    weights.push_back(std::max(1.0, 0.5 * beam - 0.5));
+  }
+  const auto n = static_cast<Eigen::Index>(labels.size());
+  HeldOutPoints out;
+  out.points = Eigen::Map<const Eigen::Matrix2Xd>(xy.data(), 2, n);
+  out.labels = Eigen::Map<const Eigen::VectorXd>(labels.data(), n);
+  out.weights = Eigen::Map<const Eigen::VectorXd>(weights.data(), n);
+  return out;
+}
+
+HeldOutCalibration::HeldOutCalibration(const HeldOutCalibrationOptions& options)
+    : options_(options) {}
+
+void HeldOutCalibration::Add(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
+                             const HeldOutPoints& points) {
+  absl::MutexLock lock(&mutex_);
+  const size_t capacity = static_cast<size_t>(options_.capacity);
+  for (Eigen::Index i = 0; i < points.labels.size(); ++i) {
+    const HeldOutRecord record{mean[i], variance[i], points.weights[i], points.labels[i] > 0.0};
+    if (ring_.size() < capacity) {
+      ring_.push_back(record);
+    } else {
+      ring_[next_] = record;
+      next_ = (next_ + 1) % capacity;
+    }
+  }
+}
+
+HeldOutCalibration::Columns HeldOutCalibration::Snapshot() const {
+  absl::MutexLock lock(&mutex_);
+  Columns columns;
+  const Eigen::Index n = static_cast<Eigen::Index>(ring_.size());
+  columns.mean.resize(n);
+  columns.variance.resize(n);
+  columns.labels.resize(n);
+  columns.weights.resize(n);
+  // Oldest first, as Save() writes them: a map restored from a snapshot sums in the same order
+  // and fits the same alpha and beta to the last bit.
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const HeldOutRecord& record = ring_[(next_ + static_cast<size_t>(i)) % ring_.size()];
+    columns.mean[i] = record.mean;
+    columns.variance[i] = record.variance;
+    columns.labels[i] = record.occupied ? 1.0 : -1.0;
+    columns.weights[i] = record.weight;
+    columns.occupied += record.occupied ? 1 : 0;
+  }
+  return columns;
+}
+
+std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration& start) const {
+  const Columns columns = Snapshot();
+  const int n = static_cast<int>(columns.labels.size());
+  if (std::min(columns.occupied, n - columns.occupied) < options_.min_per_label) {
+    return std::nullopt;
+  }
+  // The mean, not the sum, so that the optimiser's tolerances mean the same for any capacity.
+  const double total = columns.weights.sum();
+  FunctionObjective objective(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
+    Eigen::Vector2d g;
+    const double value =
+        ProbitLogProbability(columns.mean, columns.variance, columns.labels, columns.weights,
+                             {x[0], x[1]}, gradient != nullptr ? &g : nullptr);
+    if (gradient != nullptr) *gradient = -g / total;
+    return -value / total;
+  });
+  OptimizerOptions optimizer;
+  optimizer.lower_bounds = Eigen::Vector2d(1e-3, -1e4);
+  optimizer.upper_bounds = Eigen::Vector2d(options_.max_alpha, 1e4);
+  const Eigen::Vector2d from = start.alpha <= options_.max_alpha
+                                   ? Eigen::Vector2d(start.alpha, start.beta)
+                                   : Eigen::Vector2d(1.0, 0.0);
+  OptimizerSummary summary = Minimize(
+      objective, from.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds),
+      optimizer);
+  if (summary.IsSolutionUsable()) PolishByNewton(objective, optimizer, &summary);
+  return summary;
+}
+
+double HeldOutCalibration::MeanLogLoss(const ProbitCalibration& calibration) const {
+  const Columns columns = Snapshot();
+  if (columns.labels.size() == 0) return 0.0;
+  return -ProbitLogProbability(columns.mean, columns.variance, columns.labels, columns.weights,
+                               calibration, nullptr) /
+         columns.weights.sum();
+}
+
+int HeldOutCalibration::size() const {
+  absl::MutexLock lock(&mutex_);
+  return static_cast<int>(ring_.size());
+}
+
+HeldOutCalibration::State HeldOutCalibration::Save() const {
+  absl::MutexLock lock(&mutex_);
+  State state;
+  state.records.reserve(ring_.size());
+  for (size_t i = 0; i < ring_.size(); ++i) state.records.push_back(ring_[(next_ + i) % ring_.size()]);
+  return state;
+}
+
+void HeldOutCalibration::Restore(State state) {
+  absl::MutexLock lock(&mutex_);
+  const size_t capacity = static_cast<size_t>(options_.capacity);
+  std::vector<HeldOutRecord>& records = state.records;
+  if (records.size() > capacity) records.erase(records.begin(), records.end() - capacity);
+  ring_ = std::move(records);
+  next_ = 0;
+}
+
+void HeldOutCalibration::Clear() {
+  absl::MutexLock lock(&mutex_);
+  ring_.clear();
+  next_ = 0;
+}
+
+}  // namespace gpmap::map_internal

@@ -1,0 +1,100 @@
+// Internal to the map module: the held-out calibration (HeldOutCalibrationOptions). Before a
+// scan is inserted the map predicts points of it — data it has not seen, as the evaluation's
+// held-out blocks are — and keeps the latent mean and variance it gave each with the point's
+// label; alpha and beta of the probit (eq 4.4) are then fitted to the last `capacity` of these
+// records by maximum likelihood. The records depend only on the kernel and the observations,
+// not on alpha and beta, so a refit publishes new alpha and beta without refactorising.
+//
+// Why not leave-one-out on the training sample: LOO predicts each observation from its
+// neighbours of the same scans, with free points every free_point_spacing, so it fits a world
+// that is mostly free and always seen; new scans look into space no one saw and end on walls
+// more often than that. On the shared logs the LOO fit made uncertain cells too free
+// (tests/bench/README.md, "Calibration on held-out scans").
+//
+// Thread-safety: every method may be called from any thread (one internal mutex).
+#ifndef GPMAP_MAP_HELD_OUT_CALIBRATION_H_
+#define GPMAP_MAP_HELD_OUT_CALIBRATION_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "gpmap/gp/observation.h"
+#include "gpmap/gp/optimizer.h"
+#include "gpmap/gp/probabilistic_least_squares.h"
+#include "gpmap/map/map_options.h"
+
+namespace gpmap::map_internal {
+
+// One prediction of a point the map had not seen, and how much it counts.
+struct HeldOutRecord {
+  double mean = 0.0;
+  double variance = 0.0;
+  double weight = 1.0;
+  bool occupied = false;
+};
+
+// The points of one scan to predict, with their labels (+1 occupied, -1 free) and weights.
+struct HeldOutPoints {
+  Eigen::Matrix2Xd points;
+  Eigen::VectorXd labels;
+  Eigen::VectorXd weights;
+};
+
+// From a scan's map-frame observations (hits as points, free beams as segments ending
+// `free_end_margin` short of the return): every `beam_stride`-th hit (weight 1), and on every
+// `beam_stride`-th free segment one point drawn uniformly along it, weighted
+// max(1, d / 2 - 1 / 2) for a beam of d = length + free_end_margin metres — on average the
+// max(1, floor(d / 2)) free points per beam of the evaluation protocol, but continuous in d, so
+// that a scan that differs by rounding gives records that differ by rounding. Deterministic in
+// `seed`.
+HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride,
+                                  double free_end_margin, std::uint64_t seed);
+
+class HeldOutCalibration {
+ public:
+  // What a snapshot stores: the records, oldest first.
+  struct State {
+    std::vector<HeldOutRecord> records;
+  };
+
+  explicit HeldOutCalibration(const HeldOutCalibrationOptions& options);
+
+  // Appends the predictions of `points`; the oldest records make room beyond capacity.
+  void Add(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
+           const HeldOutPoints& points) ABSL_LOCKS_EXCLUDED(mutex_);
+  // Alpha and beta (x) maximising the records' weighted mean log probability (final_cost: the
+  // weighted mean negative log probability), from `start`, or from alpha = 1, beta = 0 when its alpha is
+  // beyond max_alpha (the search stays in alpha in [1e-3, max_alpha]); nullopt while either
+  // label has fewer than min_per_label records. The caller checks IsSolutionUsable().
+  std::optional<OptimizerSummary> Fit(const ProbitCalibration& start) const
+      ABSL_LOCKS_EXCLUDED(mutex_);
+  // The records' weighted mean negative log probability under `calibration` (0 without
+  // records).
+  double MeanLogLoss(const ProbitCalibration& calibration) const ABSL_LOCKS_EXCLUDED(mutex_);
+  int size() const ABSL_LOCKS_EXCLUDED(mutex_);
+
+  State Save() const ABSL_LOCKS_EXCLUDED(mutex_);
+  // Keeps the newest `capacity` of state.records.
+  void Restore(State state) ABSL_LOCKS_EXCLUDED(mutex_);
+  void Clear() ABSL_LOCKS_EXCLUDED(mutex_);
+
+ private:
+  struct Columns {
+    Eigen::VectorXd mean, variance, labels, weights;
+    int occupied = 0;
+  };
+  Columns Snapshot() const ABSL_LOCKS_EXCLUDED(mutex_);
+
+  const HeldOutCalibrationOptions options_;
+  mutable absl::Mutex mutex_;
+  std::vector<HeldOutRecord> ring_ ABSL_GUARDED_BY(mutex_);
+  size_t next_ ABSL_GUARDED_BY(mutex_) = 0;  // where the next record goes once the ring is full
+};
+
+}  // namespace gpmap::map_internal
+
+#endif  // GPMAP_MAP_HELD_OUT_CALIBRATION_H_
