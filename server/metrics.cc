@@ -147,6 +147,12 @@ class ServerMetrics::StatisticsCollector final : public prometheus::Collectable 
                               "Candidates refused by full submaps at the deepest level", counter,
                               s.map.refused_full));
     families.push_back(Family("gpmap_submaps", "Submaps (quadtree leaves)", gauge, s.map.submaps));
+    families.push_back(Family("gpmap_held_out_records",
+                              "Predictions of scans made before inserting them (kept)", gauge,
+                              static_cast<double>(s.map.held_out_records)));
+    families.push_back(Family("gpmap_held_out_log_loss",
+                              "Their weighted mean negative log probability under alpha, beta",
+                              gauge, s.map.held_out_log_loss));
     families.push_back(
         Family("gpmap_ingest_queue_depth", "Scans waiting to be committed", gauge, s.queue_depth));
     families.push_back(Family("gpmap_ingest_queue_capacity", "Capacity of the ingest queue", gauge,

@@ -215,6 +215,8 @@ void PrintSummary(const gpmap::OccupancyMap& map, const Timings& t) {
        << ",\"refused_full\":" << stats.refused_full << ",\"submaps\":" << stats.submaps
        << ",\"invalid_readings\":" << stats.invalid_readings
        << ",\"no_return_readings\":" << stats.no_return_readings
+       << ",\"held_out_records\":" << stats.held_out_records
+       << ",\"held_out_log_loss\":" << stats.held_out_log_loss
        << ",\"ingest_seconds\":" << t.ingest_seconds
        << ",\"beams_per_second\":" << t.beams / std::max(t.ingest_seconds, 1e-9)
        << ",\"first_tenth_beams_per_second\":"

@@ -1,10 +1,9 @@
 #include "held_out_calibration.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-#include <Eigen/Cholesky>
 #include <utility>
-
 
 namespace gpmap::map_internal {
 namespace {
@@ -76,8 +75,8 @@ void PolishByNewton(Objective& objective, const OptimizerOptions& bounds,
 
 }  // namespace
 
-HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride,
-                                  double free_end_margin, std::uint64_t seed) {
+HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride, double free_end_margin,
+                                  std::uint64_t seed) {
   std::vector<double> xy, labels, weights;
   std::uint64_t state = seed;
   int hits = 0, frees = 0;
@@ -169,8 +168,7 @@ std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration&
                                    ? Eigen::Vector2d(start.alpha, start.beta)
                                    : Eigen::Vector2d(1.0, 0.0);
   OptimizerSummary summary = Minimize(
-      objective, from.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds),
-      optimizer);
+      objective, from.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds), optimizer);
   if (summary.IsSolutionUsable()) PolishByNewton(objective, optimizer, &summary);
   return summary;
 }
@@ -192,7 +190,8 @@ HeldOutCalibration::State HeldOutCalibration::Save() const {
   absl::MutexLock lock(&mutex_);
   State state;
   state.records.reserve(ring_.size());
-  for (size_t i = 0; i < ring_.size(); ++i) state.records.push_back(ring_[(next_ + i) % ring_.size()]);
+  for (size_t i = 0; i < ring_.size(); ++i)
+    state.records.push_back(ring_[(next_ + i) % ring_.size()]);
   return state;
 }
 

@@ -51,8 +51,8 @@ struct HeldOutPoints {
 // max(1, floor(d / 2)) free points per beam of the evaluation protocol, but continuous in d, so
 // that a scan that differs by rounding gives records that differ by rounding. Deterministic in
 // `seed`.
-HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride,
-                                  double free_end_margin, std::uint64_t seed);
+HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride, double free_end_margin,
+                                  std::uint64_t seed);
 
 class HeldOutCalibration {
  public:
@@ -67,9 +67,9 @@ class HeldOutCalibration {
   void Add(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
            const HeldOutPoints& points) ABSL_LOCKS_EXCLUDED(mutex_);
   // Alpha and beta (x) maximising the records' weighted mean log probability (final_cost: the
-  // weighted mean negative log probability), from `start`, or from alpha = 1, beta = 0 when its alpha is
-  // beyond max_alpha (the search stays in alpha in [1e-3, max_alpha]); nullopt while either
-  // label has fewer than min_per_label records. The caller checks IsSolutionUsable().
+  // weighted mean negative log probability), from `start`, or from alpha = 1, beta = 0 when its
+  // alpha is beyond max_alpha (the search stays in alpha in [1e-3, max_alpha]); nullopt while
+  // either label has fewer than min_per_label records. The caller checks IsSolutionUsable().
   std::optional<OptimizerSummary> Fit(const ProbitCalibration& start) const
       ABSL_LOCKS_EXCLUDED(mutex_);
   // The records' weighted mean negative log probability under `calibration` (0 without

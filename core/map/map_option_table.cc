@@ -95,6 +95,7 @@ const MapOptionSection kSections[] = {
     {"non_stationary", "local length scales per tile, learned by training"},
     {"sensor", "how a beam becomes observations"},
     {"quadrature", "integrals over free segments"},
+    {"held_out_calibration", "alpha, beta fitted to each scan predicted before it is inserted"},
 };
 
 }  // namespace

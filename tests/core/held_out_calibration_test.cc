@@ -77,16 +77,14 @@ TEST(HeldOutCalibrationTest, TheWeightedObjectivesGradientIsItsFiniteDifference)
   Eigen::Vector2d gradient;
   ProbitLogProbability(mean, variance, labels, weights, at, &gradient);
   const double h = 1e-6;
-  const double d_alpha = (ProbitLogProbability(mean, variance, labels, weights,
-                                               {at.alpha + h, at.beta}, nullptr) -
-                          ProbitLogProbability(mean, variance, labels, weights,
-                                               {at.alpha - h, at.beta}, nullptr)) /
-                         (2 * h);
-  const double d_beta = (ProbitLogProbability(mean, variance, labels, weights,
-                                              {at.alpha, at.beta + h}, nullptr) -
-                         ProbitLogProbability(mean, variance, labels, weights,
-                                              {at.alpha, at.beta - h}, nullptr)) /
-                        (2 * h);
+  const double d_alpha =
+      (ProbitLogProbability(mean, variance, labels, weights, {at.alpha + h, at.beta}, nullptr) -
+       ProbitLogProbability(mean, variance, labels, weights, {at.alpha - h, at.beta}, nullptr)) /
+      (2 * h);
+  const double d_beta =
+      (ProbitLogProbability(mean, variance, labels, weights, {at.alpha, at.beta + h}, nullptr) -
+       ProbitLogProbability(mean, variance, labels, weights, {at.alpha, at.beta - h}, nullptr)) /
+      (2 * h);
   EXPECT_NEAR(gradient[0], d_alpha, 1e-6 * std::max(1.0, std::abs(d_alpha)));
   EXPECT_NEAR(gradient[1], d_beta, 1e-6 * std::max(1.0, std::abs(d_beta)));
 }
@@ -186,7 +184,7 @@ TEST(HeldOutCalibrationTest, AMapCalibratesItselfOnTheScansItHadNotSeen) {
   EXPECT_EQ((*fixed)->hyperparameters().calibration.alpha, options.calibration.alpha);
   EXPECT_EQ((*fixed)->Statistics().held_out_records, 0);
   const MapStatistics stats = (*calibrating)->Statistics();
-  EXPECT_GT(stats.held_out_records, 80 * 30);
+  EXPECT_GT(stats.held_out_records, 80 * 10);  // 60 beams, every 8th: about 15 a scan
   const ProbitCalibration learned = (*calibrating)->hyperparameters().calibration;
   EXPECT_LE(learned.alpha, options.held_out_calibration.max_alpha);
   // Both maps hold the same submaps; only alpha and beta differ. The next scans of the room,

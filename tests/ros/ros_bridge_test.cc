@@ -512,12 +512,16 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
                             replay_p = ReadFirstColumn(File("replay.txt"));
   ASSERT_EQ(daemon_p.size(), 400u);
   ASSERT_EQ(replay_p.size(), 400u);
-  // As gpmapctl push against gpmap-replay (gpmapd_test).
+  // As gpmapctl push against gpmap-replay (gpmapd_test), but for rounding: gpmapd restored its
+  // snapshot after the kill and refactorised the submaps from scratch, so its predictions of
+  // the later scans, which the held-out calibration fits alpha and beta to, differ in the last
+  // digits; p then differs by up to 1e-8 (without the calibration's records in the snapshot,
+  // or with a tolerance-limited fit, it differed by 1e-4).
   double worst = 0.0;
   for (size_t i = 0; i < daemon_p.size(); ++i)
     worst = std::max(worst, std::abs(daemon_p[i] - replay_p[i]));
   std::printf("bridge vs replay: max |dp| %.3g\n", worst);
-  for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-9) << i;
+  for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-7) << i;
 
   // The published grid, after asking for one now that every scan is in.
   std_srvs::Trigger publish;

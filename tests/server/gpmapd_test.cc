@@ -160,6 +160,18 @@ TEST_F(GpmapdTest, PushedLogAnswersAsGpmapReplay) {
   ASSERT_NE(json_at, std::string::npos);
   const double kept_by_replay = std::stod(replay.output.substr(json_at + 20));
   EXPECT_EQ(kept_by_daemon, kept_by_replay);
+  // The held-out calibration ran alike in both: as many records, the same log loss.
+  auto field = [](const std::string& text, const std::string& key) {
+    const size_t found = text.find(key);
+    return found == std::string::npos ? -1.0 : std::stod(text.substr(found + key.size()));
+  };
+  const double records = field(stats.output, "\nheld_out_records ");
+  EXPECT_GT(records, 1000.0) << stats.output;
+  EXPECT_EQ(records, field(replay.output, "\"held_out_records\":"));
+  const double log_loss = field(stats.output, "\nheld_out_log_loss ");
+  EXPECT_GT(log_loss, 0.0);
+  EXPECT_LT(log_loss, 0.5);  // far better than a coin (0.693)
+  EXPECT_NEAR(log_loss, field(replay.output, "\"held_out_log_loss\":"), 1e-4);
 }
 
 TEST_F(GpmapdTest, BadInputGetsItsCodeAndLeavesTheMapUnchanged) {

@@ -145,7 +145,7 @@ TEST_F(GpmapReplayTest, ReadsItsConfig) {
   EXPECT_NEAR(Field(run.output, "0.ell"), 1.1524, 1e-6);
   EXPECT_NEAR(Field(run.output, "1.sf2"), 1.4413, 1e-6);
   EXPECT_NEAR(Field(run.output, "noise_variance"), 0.01, 1e-9);
-  EXPECT_EQ(run.output.find("log_"), std::string::npos) << run.output;
+  EXPECT_EQ(run.output.find("log_noise"), std::string::npos) << run.output;
 }
 
 TEST_F(GpmapReplayTest, ExitCodesAScriptCanRelyOn) {

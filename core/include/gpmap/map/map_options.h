@@ -36,20 +36,20 @@ absl::StatusOr<FreeSpaceModel> ParseFreeSpaceModel(std::string_view name);
 inline constexpr std::string_view kThesisMappingKernelSpec =
     "matern3(ell=1.1524,sf2=2.3134)+matern3(ell=1.7172,sf2=1.4413)";
 
-// The probit's alpha and beta fitted on held-out data (held_out_calibration.h): before a scan
-// is inserted, the map predicts points of it — each used beam's return (occupied) and points
-// drawn uniformly along its free part, one per 2 m (free), the sampling of the evaluation
-// protocol (docs/evaluation.md) — and keeps the last `capacity` of these predictions of data it
-// had not seen. Every `refit_every_scans` scans, once both labels have `min_per_label`
-// records, alpha and beta are refitted to them by maximum likelihood (alpha at most
-// TrainingOptions::max_alpha's default) and published without refactorising anything; Train()
-// uses them too. The records are kept in snapshots; with `enabled` false the configured (or
-// trained, by LOO-CV) alpha and beta stay.
+// The probit's alpha and beta fitted on held-out data (core/map/held_out_calibration.h): before
+// a scan is inserted, the map predicts points of it — every `beam_stride`-th return (occupied)
+// and one point along every `beam_stride`-th free beam (free), weighted so that a beam counts
+// as the evaluation protocol's one free point per 2 m (docs/evaluation.md) — and keeps the last
+// `capacity` of these predictions of data it had not seen. Every `refit_every_scans` scans,
+// once both labels have `min_per_label` records, alpha and beta are refitted to them by
+// maximum likelihood (alpha at most max_alpha) and published without refactorising anything;
+// Train() uses them too. The records are kept in snapshots; with `enabled` false the
+// configured (or trained, by LOO-CV) alpha and beta stay.
 struct HeldOutCalibrationOptions {
   bool enabled = true;
-  int beam_stride = 2;  // every n-th used beam of a scan is predicted
+  int beam_stride = 8;  // every n-th used beam of a scan is predicted
   int capacity = 32'768;
-  int refit_every_scans = 25;
+  int refit_every_scans = 50;
   int min_per_label = 200;
   double max_alpha = 20.0;
 
