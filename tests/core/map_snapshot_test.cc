@@ -86,7 +86,8 @@ TEST(MapSnapshotTest, RefusesDamagedSnapshotsByName) {
 // after a crash) refits alpha and beta to the last bit as the map that never stopped.
 TEST(MapSnapshotTest, AMapRestoredMidStreamCalibratesAsTheOneThatNeverStopped) {
   OccupancyMapOptions options;
-  options.held_out_calibration.capacity = 2000;  // the ring wraps several times
+  options.held_out_calibration.beam_stride = 1;
+  options.held_out_calibration.capacity = 2000;  // the ring wraps
   options.held_out_calibration.refit_every_scans = 4;
   const std::vector<LaserScan> scans = Scans(60, 5);
   auto whole = OccupancyMap::Create(options);
