@@ -341,9 +341,19 @@ absl::StatusOr<InsertSummary> OccupancyMap::InsertValid(const LaserScan& scan) {
     const map_internal::HeldOutPoints points = map_internal::SampleHeldOutPoints(
         converted->observations, held_out.beam_stride, state.options.sensor.free_end_margin,
         static_cast<std::uint64_t>(counters.scans.load()));
-    absl::StatusOr<OccupancyQueryResult> predicted = Query(points.points);
-    if (!predicted.ok()) return predicted.status();
-    state.held_out.Add(predicted->mean, predicted->variance, points);
+    // In batches the full BCM accepts (any batch size for the other committees).
+    const Eigen::Index n = points.labels.size();
+    const Eigen::Index batch = state.options.max_full_fusion_points;
+    Eigen::VectorXd mean(n), variance(n);
+    for (Eigen::Index first = 0; first < n; first += batch) {
+      const Eigen::Index count = std::min(batch, n - first);
+      absl::StatusOr<OccupancyQueryResult> predicted =
+          Query(points.points.middleCols(first, count));
+      if (!predicted.ok()) return predicted.status();
+      mean.segment(first, count) = predicted->mean;
+      variance.segment(first, count) = predicted->variance;
+    }
+    state.held_out.Add(mean, variance, points);
   }
   state.reservoir.Add(converted->observations);
   absl::StatusOr<OfferSummary> offers =

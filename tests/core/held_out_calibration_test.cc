@@ -223,5 +223,23 @@ TEST(HeldOutCalibrationTest, AMapCalibratesItselfOnTheScansItHadNotSeen) {
   EXPECT_LT(loss_learned, 0.8 * loss_fixed);
 }
 
+// The full BCM answers at most max_full_fusion_points per query: a scan with more points to
+// predict is predicted in batches, and inserts.
+TEST(HeldOutCalibrationTest, AScanWithMorePointsThanTheFullBcmTakesInserts) {
+  OccupancyMapOptions options;
+  options.fusion = FusionKind::kFull;
+  options.max_full_fusion_points = 16;
+  options.held_out_calibration.beam_stride = 1;
+  auto map = OccupancyMap::Create(options);
+  ASSERT_TRUE(map.ok());
+  SimulatedLaser laser;
+  laser.beams = 40;  // 40 returns and 40 free points each
+  for (const LaserScan& scan :
+       SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(3), laser, 3)) {
+    ASSERT_TRUE((*map)->Insert(scan).ok());
+  }
+  EXPECT_GT((*map)->Statistics().held_out_records, 150);
+}
+
 }  // namespace
 }  // namespace gpmap::map_internal
