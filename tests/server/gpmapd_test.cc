@@ -487,6 +487,8 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
             std::string::npos);
   EXPECT_NE(metrics.find("gpmap_ready 1"), std::string::npos);
   EXPECT_NE(metrics.find("gpmap_ingest_queue_capacity 1024"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_held_out_records 0"), std::string::npos);  // no scan yet
+  EXPECT_NE(metrics.find("gpmap_held_out_log_loss 0"), std::string::npos);
   // Reflection lists the services.
   auto channel = grpc::CreateChannel(daemon->address(), grpc::InsecureChannelCredentials());
   auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel);
