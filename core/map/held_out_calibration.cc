@@ -5,20 +5,15 @@
 #include <cmath>
 #include <utility>
 
+#include "split_mix.h"
+
 namespace gpmap::map_internal {
 namespace {
 
-// splitmix64: a generator specified bit for bit, so the sampled points are the same on every
-// platform and after a restart.
-std::uint64_t NextRandom(std::uint64_t* state) {
-  std::uint64_t z = (*state += 0x9e3779b97f4a7c15ULL);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
+// In [0, 1), from splitmix64: the sampled points are the same on every platform and after a
+// restart.
 double Uniform(std::uint64_t* state) {
-  return static_cast<double>(NextRandom(state) >> 11) * 0x1.0p-53;
+  return static_cast<double>(SplitMix64(state) >> 11) * 0x1.0p-53;
 }
 
 // Newton steps from the optimiser's answer until the step is at rounding level. L-BFGS stops at
@@ -125,17 +120,17 @@ void HeldOutCalibration::Add(const Eigen::VectorXd& mean, const Eigen::VectorXd&
 }
 
 HeldOutCalibration::Columns HeldOutCalibration::Snapshot() const {
-  absl::MutexLock lock(&mutex_);
+  // Oldest first, as Save() writes them: a map restored from a snapshot sums in the same order
+  // and fits the same alpha and beta to the last bit.
+  const std::vector<HeldOutRecord> records = Save().records;
+  const Eigen::Index n = static_cast<Eigen::Index>(records.size());
   Columns columns;
-  const Eigen::Index n = static_cast<Eigen::Index>(ring_.size());
   columns.mean.resize(n);
   columns.variance.resize(n);
   columns.labels.resize(n);
   columns.weights.resize(n);
-  // Oldest first, as Save() writes them: a map restored from a snapshot sums in the same order
-  // and fits the same alpha and beta to the last bit.
   for (Eigen::Index i = 0; i < n; ++i) {
-    const HeldOutRecord& record = ring_[(next_ + static_cast<size_t>(i)) % ring_.size()];
+    const HeldOutRecord& record = records[static_cast<size_t>(i)];
     columns.mean[i] = record.mean;
     columns.variance[i] = record.variance;
     columns.labels[i] = record.occupied ? 1.0 : -1.0;

@@ -250,8 +250,7 @@ absl::StatusOr<LengthScaleOffsets> LearnLengthScales(const MapState& state,
   if (absl::Status status = base_gp.SetHyperparameters(learned.gp); !status.ok()) return status;
   const auto& base = static_cast<const StationaryKernel&>(base_gp.kernel());
   const double base_log_length = std::log(base.length_scale().ShortestLength());
-  LengthScaleOffsets fields;
-  for (const auto& [key, field] : model->fields) fields.emplace(key, field.log_offsets);
+  LengthScaleOffsets fields = map_internal::FieldOffsets(*model);
   std::vector<FieldJob> jobs = FieldJobs(state, options, fields);
   const int m = field_options.support_per_side * field_options.support_per_side;
   OptimizerOptions optimizer = options.optimizer;

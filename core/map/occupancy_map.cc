@@ -86,6 +86,12 @@ absl::StatusOr<std::shared_ptr<const MapModel>> BuildModel(
 
 namespace map_internal {
 
+LengthScaleOffsets FieldOffsets(const MapModel& model) {
+  LengthScaleOffsets offsets;
+  for (const auto& [tile, field] : model.fields) offsets.emplace(tile, field.log_offsets);
+  return offsets;
+}
+
 std::array<std::int64_t, MapCounters::kCount> MapCounters::Load() const {
   return {scans.load(),     scans_gated.load(), beams_used.load(),  invalid.load(),
           no_return.load(), candidates.load(),  refused_full.load()};
@@ -151,10 +157,8 @@ absl::Status MapState::PublishCalibration(const ProbitCalibration& calibration) 
       !status.ok()) {
     return status;
   }
-  LengthScaleOffsets fields;
-  for (const auto& [tile, field] : current->fields) fields.emplace(tile, field.log_offsets);
   absl::StatusOr<std::shared_ptr<const MapModel>> model =
-      BuildModel(options, *current, hyperparameters, fields);
+      BuildModel(options, *current, hyperparameters, FieldOffsets(*current));
   if (!model.ok()) return model.status();
   index.Publish(*std::move(model));
   return absl::OkStatus();
@@ -179,7 +183,7 @@ absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparam
   }
   LengthScaleOffsets kept;
   if (fields == nullptr) {
-    for (const auto& [tile, field] : current->fields) kept.emplace(tile, field.log_offsets);
+    kept = FieldOffsets(*current);
     fields = &kept;
   }
   absl::StatusOr<std::shared_ptr<const MapModel>> model =

@@ -44,6 +44,9 @@ namespace map_internal {
 // Level-0 tile (x, y) -> log-length offsets of its field.
 using LengthScaleOffsets = std::map<std::pair<int, int>, Eigen::VectorXd>;
 
+// The offsets of the model's fields (occupancy_map.cc).
+LengthScaleOffsets FieldOffsets(const MapModel& model);
+
 // The insertion counters of MapStatistics, in snapshot order.
 struct MapCounters {
   static constexpr int kCount = 7;

@@ -2,6 +2,8 @@
 
 #include <utility>
 
+#include "split_mix.h"
+
 namespace gpmap::map_internal {
 
 void TrainingReservoir::Add(const Observations& scan_observations) {
@@ -12,11 +14,8 @@ void TrainingReservoir::Add(const Observations& scan_observations) {
     state_.scans.push_back(scan_observations);
     return;
   }
-  std::uint64_t z = (state_.generator += 0x9e3779b97f4a7c15ULL);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  z ^= z >> 31;
-  const std::uint64_t slot = z % static_cast<std::uint64_t>(state_.seen);
+  const std::uint64_t slot =
+      SplitMix64(&state_.generator) % static_cast<std::uint64_t>(state_.seen);
   if (slot < static_cast<std::uint64_t>(capacity_)) state_.scans[slot] = scan_observations;
 }
 
