@@ -100,7 +100,7 @@ absl::StatusOr<std::pair<std::unique_ptr<OccupancyMap>, std::int64_t>> LoadNewes
     const std::filesystem::path& snapshots, const OccupancyMapOptions& options) {
   for (const auto& [row, path] : ListSnapshots(snapshots)) {
     absl::StatusOr<std::unique_ptr<OccupancyMap>> loaded =
-        OccupancyMap::LoadSnapshot(path.string());
+        OccupancyMap::LoadSnapshot(path.string(), {.memory_budget = options.memory_budget});
     if (!loaded.ok()) {
       spdlog::warn("skipping snapshot {}: {}", path.string(),
                    std::string(loaded.status().message()));

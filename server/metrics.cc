@@ -153,6 +153,17 @@ class ServerMetrics::StatisticsCollector final : public prometheus::Collectable 
     families.push_back(Family("gpmap_held_out_log_loss",
                               "Their weighted mean negative log probability under alpha, beta",
                               gauge, s.map.held_out_log_loss));
+    families.push_back(Family("gpmap_resident_factors",
+                              "Submaps whose Cholesky factor is in memory (map.memory_budget)",
+                              gauge, static_cast<double>(s.map.resident_factors)));
+    families.push_back(Family("gpmap_resident_factor_bytes", "Bytes of those factors", gauge,
+                              static_cast<double>(s.map.resident_factor_bytes)));
+    families.push_back(Family("gpmap_factor_evictions_total",
+                              "Factors released to stay within the memory budget", counter,
+                              static_cast<double>(s.map.factor_evictions)));
+    families.push_back(Family("gpmap_factor_rebuilds_total",
+                              "Released factors rebuilt because their submap was used", counter,
+                              static_cast<double>(s.map.factor_rebuilds)));
     families.push_back(
         Family("gpmap_ingest_queue_depth", "Scans waiting to be committed", gauge, s.queue_depth));
     families.push_back(Family("gpmap_ingest_queue_capacity", "Capacity of the ingest queue", gauge,

@@ -41,6 +41,10 @@ void ToProto(const InstanceStatistics& stats, const std::vector<ScanStore::Quara
   out->set_labelled_hits(static_cast<std::uint64_t>(stats.map.labelled_hits));
   out->set_held_out_records(static_cast<std::uint64_t>(stats.map.held_out_records));
   out->set_held_out_log_loss(stats.map.held_out_log_loss);
+  out->set_resident_factors(static_cast<std::uint64_t>(stats.map.resident_factors));
+  out->set_resident_factor_bytes(static_cast<std::uint64_t>(stats.map.resident_factor_bytes));
+  out->set_factor_evictions(static_cast<std::uint64_t>(stats.map.factor_evictions));
+  out->set_factor_rebuilds(static_cast<std::uint64_t>(stats.map.factor_rebuilds));
   out->set_submaps(static_cast<std::uint32_t>(stats.map.submaps));
   out->set_ingest_queue_depth(static_cast<std::uint32_t>(stats.queue_depth));
   out->set_ingest_queue_capacity(static_cast<std::uint32_t>(stats.queue_capacity));

@@ -1,3 +1,4 @@
+#include <malloc.h>
 // gpmap-replay: runs the mapping engine in-process over a CARMEN log, exactly as gpmapd will
 // (one OccupancyMap, scans inserted in log order), optionally trains the hyperparameters, answers
 // point queries and writes grid pictures. Prints a JSON summary on stdout; a progress bar on
@@ -217,6 +218,10 @@ void PrintSummary(const gpmap::OccupancyMap& map, const Timings& t) {
        << ",\"no_return_readings\":" << stats.no_return_readings
        << ",\"held_out_records\":" << stats.held_out_records
        << ",\"held_out_log_loss\":" << stats.held_out_log_loss
+       << ",\"resident_factors\":" << stats.resident_factors
+       << ",\"resident_factor_bytes\":" << stats.resident_factor_bytes
+       << ",\"factor_evictions\":" << stats.factor_evictions
+       << ",\"factor_rebuilds\":" << stats.factor_rebuilds
        << ",\"ingest_seconds\":" << t.ingest_seconds
        << ",\"beams_per_second\":" << t.beams / std::max(t.ingest_seconds, 1e-9)
        << ",\"first_tenth_beams_per_second\":"
@@ -283,5 +288,6 @@ int main(int argc, char** argv) {
       return Fail(std::string(status.message()));
   }
   PrintSummary(map, timings);
+  malloc_stats();
   return 0;
 }

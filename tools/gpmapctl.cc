@@ -291,7 +291,8 @@ int Stats(MapClient& client) {
       "trainings_succeeded %llu\nsnapshots %llu\nlast_snapshot_unix_seconds %.3f\nrecovered_scans "
       "%llu\n"
       "quarantined_scans %llu\nmap_insert_failures %llu\nactive_streams %u\n"
-      "held_out_records %llu\nheld_out_log_loss %.4f\n",
+      "held_out_records %llu\nheld_out_log_loss %.4f\nresident_factors %llu\n"
+      "resident_factor_bytes %llu\nfactor_evictions %llu\nfactor_rebuilds %llu\n",
       (unsigned long long)s.scans(), (unsigned long long)s.scans_duplicate(),
       (unsigned long long)s.beams_used(), (unsigned long long)s.invalid_readings(),
       (unsigned long long)s.no_return_readings(), (unsigned long long)s.candidates(),
@@ -301,7 +302,9 @@ int Stats(MapClient& client) {
       (unsigned long long)s.trainings_succeeded(), (unsigned long long)s.snapshots(),
       s.last_snapshot_unix_seconds(), (unsigned long long)s.recovered_scans(),
       (unsigned long long)s.quarantined_scans(), (unsigned long long)s.map_insert_failures(),
-      s.active_streams(), (unsigned long long)s.held_out_records(), s.held_out_log_loss());
+      s.active_streams(), (unsigned long long)s.held_out_records(), s.held_out_log_loss(),
+      (unsigned long long)s.resident_factors(), (unsigned long long)s.resident_factor_bytes(),
+      (unsigned long long)s.factor_evictions(), (unsigned long long)s.factor_rebuilds());
   for (const gpmap::v1::QuarantinedScan& entry : s.recent_quarantined()) {
     std::printf("quarantined %s %llu %s\n", entry.source_id().c_str(),
                 (unsigned long long)entry.seq(), entry.reason().c_str());

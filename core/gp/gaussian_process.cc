@@ -99,6 +99,7 @@ GaussianProcess::GaussianProcess(const GaussianProcess& other)
       factor_storage_(other.factor_storage_),
       z_(other.z_),
       noise_(other.noise_),
+      resident_(other.resident_),
       report_(other.report_) {}
 
 GaussianProcess& GaussianProcess::operator=(const GaussianProcess& other) {
@@ -111,6 +112,7 @@ GaussianProcess& GaussianProcess::operator=(const GaussianProcess& other) {
   factor_storage_ = other.factor_storage_;
   z_ = other.z_;
   noise_ = other.noise_;
+  resident_ = other.resident_;
   report_ = other.report_;
   return *this;
 }
@@ -155,6 +157,7 @@ absl::Status GaussianProcess::Fit(const Observations& observations) {
   }
   observations_ = observations;
   factor_storage_.swap(k);  // k now holds L; its capacity is exactly n
+  resident_ = true;
   noise_ = noise.array() + report.jitter;
   const Eigen::VectorXd residual = observations.Targets() - mean_->EvaluateAll(observations);
   z_ = n > 0 ? Eigen::VectorXd(factor_storage_.triangularView<Eigen::Lower>().solve(residual))
@@ -169,6 +172,7 @@ absl::Status GaussianProcess::Append(const Observations& added) {
   }
   if (added.empty()) return absl::OkStatus();
   if (size() == 0) return Fit(added);
+  assert(resident_);
   const int n = size();
   const int k = added.size();
   const auto l11 = factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>();
@@ -217,6 +221,7 @@ absl::Status GaussianProcess::AppendWhitened(const Observations& one,
   const int n = size();
   if (whitened.size() != n) return absl::InvalidArgumentError("whitened column has the wrong size");
   if (n == 0) return Fit(one);
+  assert(resident_);
   const double prior = covariance_.Evaluate(one, 0, one, 0);
   const double noise = NoiseOf(one, 0);
   const double schur = prior + noise - whitened.squaredNorm();
@@ -254,6 +259,7 @@ absl::Status GaussianProcess::AppendWhitened(const Observations& one,
 
 void GaussianProcess::RemoveLast(int count) {
   assert(count >= 0 && count <= size());
+  assert(resident_);
   const int keep = size() - count;
   observations_.RemoveLast(count);
   z_.conservativeResize(keep);
@@ -265,6 +271,32 @@ void GaussianProcess::RemoveLast(int count) {
 absl::Status GaussianProcess::Refactor() {
   Observations copy = observations_;
   return Fit(copy);
+}
+
+void GaussianProcess::ReleaseFactor() {
+  if (size() == 0) return;
+  Eigen::MatrixXd().swap(factor_storage_);
+  resident_ = false;
+}
+
+absl::Status GaussianProcess::RestoreFactor() {
+  if (resident_) return absl::OkStatus();
+  Eigen::MatrixXd k = covariance_.Matrix(observations_);
+  const double base = options_.initial_relative_jitter * std::max(k.diagonal().mean(), 1e-300);
+  k.diagonal() += noise_;
+  FactorizationReport report;
+  if (!FactorInPlace(k, base, options_.max_jitter_attempts, &report)) {
+    return absl::FailedPreconditionError(
+        "the released factor cannot be rebuilt: the covariance matrix is not positive definite "
+        "even with the largest jitter");
+  }
+  factor_storage_.swap(k);
+  noise_.array() += report.jitter;
+  const Eigen::VectorXd residual = observations_.Targets() - mean_->EvaluateAll(observations_);
+  z_ = factor_storage_.triangularView<Eigen::Lower>().solve(residual);
+  report_ = report;
+  resident_ = true;
+  return absl::OkStatus();
 }
 
 Eigen::VectorXd GaussianProcess::GetHyperparameters() const {
@@ -293,6 +325,7 @@ absl::Status GaussianProcess::SetHyperparameters(const Eigen::VectorXd& theta) {
 
 Prediction GaussianProcess::Predict(const Observations& queries, bool full_covariance) const {
   assert(queries.dimension() == kernel_->dimension());
+  assert(resident_);
   const int m = queries.size();
   const int n = size();
   Prediction prediction;

@@ -65,6 +65,7 @@ std::string ValueText(OccupancyMapOptions& options, const MapOptionField& field)
   const MapOptionField::Value value = field.member(options);
   if (auto* p = std::get_if<double*>(&value)) return ReferenceNumber(**p);
   if (auto* p = std::get_if<int*>(&value)) return std::to_string(**p);
+  if (auto* p = std::get_if<std::int64_t*>(&value)) return std::to_string(**p);
   if (auto* p = std::get_if<bool*>(&value)) return **p ? "true" : "false";
   if (auto* p = std::get_if<std::string*>(&value)) return "\"" + **p + "\"";
   if (auto* p = std::get_if<FreeSpaceModel*>(&value)) return FreeSpaceModelName(**p);

@@ -85,6 +85,8 @@ const MapOptionField kFields[] = {
     GPMAP_OPTION("held_out_calibration", "min_per_label", held_out_calibration.min_per_label, 5,
                  "records of each label before the first fit"),
     GPMAP_OPTION("held_out_calibration", "max_alpha", held_out_calibration.max_alpha, 5, ""),
+    GPMAP_OPTION("", "memory_budget", memory_budget, 6,
+                 "bytes of Cholesky factors kept in memory; 0: no budget"),
 };
 
 #undef GPMAP_OPTION

@@ -11,6 +11,7 @@
 #ifndef GPMAP_MAP_MAP_OPTION_TABLE_H_
 #define GPMAP_MAP_MAP_OPTION_TABLE_H_
 
+#include <cstdint>
 #include <span>
 #include <string>
 #include <variant>
@@ -20,7 +21,8 @@
 namespace gpmap::map_internal {
 
 struct MapOptionField {
-  using Value = std::variant<double*, int*, bool*, std::string*, FreeSpaceModel*, FusionKind*>;
+  using Value =
+      std::variant<double*, int*, std::int64_t*, bool*, std::string*, FreeSpaceModel*, FusionKind*>;
   const char* section;  // "", "sensor", "classes", "non_stationary", "quadrature"
   const char* key;
   const char* comment;  // for the reference config; "" for none

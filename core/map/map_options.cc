@@ -67,6 +67,7 @@ absl::Status OccupancyMapOptions::Validate() const {
   if (max_candidates_per_scan < 1) {
     return absl::InvalidArgumentError("max_candidates_per_scan must be >= 1");
   }
+  if (memory_budget < 0) return absl::InvalidArgumentError("memory_budget must be >= 0");
   if (training_reservoir_scans < 0) {
     return absl::InvalidArgumentError("training_reservoir_scans must be >= 0");
   }

@@ -16,6 +16,26 @@ namespace {
 
 using map_internal::MapModel;
 using map_internal::QueryExperts;
+using map_internal::Tile;
+using map_internal::TileIndex;
+
+// `predict(submap)` under the tile's reader lock; if the memory budget released its factor, the
+// factor is rebuilt and `predict` runs under the writer lock instead. A factor that cannot be
+// rebuilt (not seen in practice: it was factorised before) makes the expert answer its prior.
+template <class Predict>
+Prediction PredictWith(TileIndex& index, Tile& tile, const MapModel& model,
+                       const Predict& predict) {
+  {
+    absl::ReaderMutexLock lock(&tile.mutex);
+    if (tile.submap.resident()) {
+      index.Touch(tile);
+      return predict(tile.submap);
+    }
+  }
+  absl::MutexLock lock(&tile.mutex);
+  if (index.Use(tile).ok()) return predict(tile.submap);
+  return predict(Submap(model.PrototypeFor(tile.key), tile.submap.options()));
+}
 
 // The latent prior variance at each query point; one value for all of them unless the full
 // BCM needs the prior at every point (stationary kernels have the same everywhere).
@@ -28,14 +48,14 @@ Eigen::VectorXd PriorVariances(const MapModel& model, const Observations& all, b
 }
 
 // Every expert that covers any point predicts all of them jointly; the full BCM fuses them.
-absl::Status FuseJointly(const QueryExperts& experts, const Observations& all,
+absl::Status FuseJointly(TileIndex& index, const QueryExperts& experts, const Observations& all,
                          OccupancyQueryResult* result) {
   if (experts.tiles.empty()) return absl::OkStatus();
   std::vector<Prediction> predictions(experts.tiles.size());
   tbb::parallel_for(0, static_cast<int>(experts.tiles.size()), [&](int e) {
-    const map_internal::Tile& tile = *experts.tiles[e];
-    absl::ReaderMutexLock lock(&tile.mutex);
-    predictions[e] = tile.submap.gp().Predict(all, /*full_covariance=*/true);
+    predictions[e] = PredictWith(
+        index, *experts.tiles[e], *experts.model,
+        [&](const Submap& submap) { return submap.gp().Predict(all, /*full_covariance=*/true); });
   });
   const Eigen::MatrixXd prior = experts.model->prototype->covariance().Matrix(all);
   absl::StatusOr<Prediction> fused = FuseFull(predictions, prior);
@@ -46,7 +66,8 @@ absl::Status FuseJointly(const QueryExperts& experts, const Observations& all,
 }
 
 // Each expert predicts its own points (variances only); each point fuses its experts.
-void FusePerPoint(const QueryExperts& experts, const Eigen::Ref<const Eigen::Matrix2Xd>& points,
+void FusePerPoint(TileIndex& index, const QueryExperts& experts,
+                  const Eigen::Ref<const Eigen::Matrix2Xd>& points,
                   const Eigen::VectorXd& prior_variance, FusionKind kind,
                   OccupancyQueryResult* result) {
   const int m = static_cast<int>(points.cols());
@@ -55,12 +76,9 @@ void FusePerPoint(const QueryExperts& experts, const Eigen::Ref<const Eigen::Mat
     const std::vector<int>& queries = experts.queries[e];
     Observations batch(2);
     for (int q : queries) batch.AddPoint(points.col(q).data(), 0.0);
-    const map_internal::Tile& tile = *experts.tiles[e];
-    Prediction prediction;
-    {
-      absl::ReaderMutexLock lock(&tile.mutex);
-      prediction = tile.submap.Predict(batch);
-    }
+    const Prediction prediction =
+        PredictWith(index, *experts.tiles[e], *experts.model,
+                    [&](const Submap& submap) { return submap.Predict(batch); });
     for (size_t i = 0; i < queries.size(); ++i) {
       const int at = experts.slots[e][i];
       means[at] = prediction.mean[i];
@@ -115,10 +133,12 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
     result.variance[q] = prior_variance.size() == 1 ? prior_variance[0] : prior_variance[q];
   }
   if (full) {
-    if (absl::Status status = FuseJointly(experts, all, &result); !status.ok()) return status;
+    if (absl::Status status = FuseJointly(state_->index, experts, all, &result); !status.ok())
+      return status;
   } else {
-    FusePerPoint(experts, points, prior_variance, options.fusion, &result);
+    FusePerPoint(state_->index, experts, points, prior_variance, options.fusion, &result);
   }
+  state_->index.EnforceBudget();
   result.probability.resize(m);
   result.classes.resize(m);
   for (int q = 0; q < m; ++q) {

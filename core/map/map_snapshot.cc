@@ -1,10 +1,11 @@
 // The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
 //
 //   "GPMAPSNP"            8 bytes
-//   version               u32 (kVersion = 5; versions 1 (without classes), 2 (without
-//                         length-scale fields), 3 (without scan limits) and 4 (without
-//                         held-out records) are read too, with the default limits; others are
-//                         refused with kUnimplemented)
+//   version               u32 (kVersion = 6; versions 1 (without classes), 2 (without
+//                         length-scale fields), 3 (without scan limits), 4 (without
+//                         held-out records) and 5 (without the memory budget) are read too,
+//                         with the defaults of what they lack; others are refused with
+//                         kUnimplemented)
 //   payload size          u64
 //   payload               options, hyperparameters, counters, submaps (below)
 //   checksum              u32 CRC-32 (zlib) of the payload
@@ -12,7 +13,7 @@
 // payload:
 //   options     every row of the option table (map_option_table.cc) in its order, those of the
 //               file's version (strings as u32 length + bytes, enums and bools as u8, ints as
-//               i32, doubles as f64)
+//               i32, 64-bit ints as i64, doubles as f64)
 //   model       u32 count + f64 GP hyperparameters; f64 alpha, f64 beta
 //   fields      (version 3) u32 count, then per level-0 tile in key order: i32 x, i32 y, u32 m,
 //               m x f64 log-length offsets (local_length_scales.h)
@@ -27,12 +28,13 @@
 //
 // The option table's `since` column says which version added which rows: version 2 the class
 // layer's, 3 non_stationary's, 4 the scan limits (sensor.max_range, max_extent,
-// max_beams_per_scan, max_candidates_per_scan), 5 held_out_calibration's.
+// max_beams_per_scan, max_candidates_per_scan), 5 held_out_calibration's, 6 memory_budget.
 //
 // observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
 // variance (-1 = the model's).
 //
-// Factors are not stored: loading refits every submap (O(n^3) each, in parallel).
+// Factors are not stored: loading refits every submap (O(n^3) each, in parallel); under a
+// memory budget the refitted factors are released again and rebuilt when a leaf is used.
 #include <fcntl.h>
 #include <tbb/parallel_for.h>
 #include <unistd.h>
@@ -61,7 +63,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
 
 constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
-constexpr std::uint32_t kVersion = 5;
+constexpr std::uint32_t kVersion = 6;
 
 class Writer {
  public:
@@ -360,14 +362,18 @@ absl::StatusOr<TrainingReservoir::State> GetReservoir(Reader* r,
   return reservoir;
 }
 
-// Factorises the stored cells under the map's model and puts them in its index.
+// Factorises the stored cells under the map's model and puts them in its index. Under a memory
+// budget every factor is released again once it has been checked: the leaves that are used
+// get theirs back.
 absl::Status RestoreCells(MapState& state, std::vector<StoredCell> cells) {
   std::vector<std::shared_ptr<Tile>> built(cells.size());
   std::vector<absl::Status> statuses(cells.size());
   const std::shared_ptr<const MapModel> model = state.index.model();
+  const bool release = state.index.factor_budget() > 0;
   tbb::parallel_for(0, static_cast<int>(cells.size()), [&](int t) {
     Submap submap(model->PrototypeFor(cells[t].key), state.options.submap);
     statuses[t] = submap.Load(cells[t].observations);
+    if (release) submap.ReleaseFactor();
     built[t] = std::make_shared<Tile>(cells[t].key, std::move(submap), cells[t].split);
   });
   for (const absl::Status& status : statuses) {
@@ -471,7 +477,7 @@ std::string OccupancyMap::SerializeSnapshot() const {
 }
 
 absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
-    std::string_view bytes) {
+    std::string_view bytes, const SnapshotLoadOptions& load) {
   absl::StatusOr<std::pair<std::uint32_t, std::string_view>> framed = Unframe(bytes);
   if (!framed.ok()) return framed.status();
   const auto [version, payload] = *framed;
@@ -479,6 +485,7 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   OccupancyMapOptions options;
   if (!GetOptions(&r, version, &options))
     return absl::DataLossError("snapshot options are malformed");
+  if (load.memory_budget.has_value()) options.memory_budget = *load.memory_budget;
   absl::StatusOr<std::unique_ptr<OccupancyMap>> map = Create(options);
   if (!map.ok()) return map.status();
   MapState& state = *(*map)->state_;
@@ -521,10 +528,11 @@ absl::Status OccupancyMap::SaveSnapshot(const std::string& path) const {
   return WriteFileDurably(path, SerializeSnapshot());
 }
 
-absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::LoadSnapshot(const std::string& path) {
+absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::LoadSnapshot(
+    const std::string& path, const SnapshotLoadOptions& load) {
   absl::StatusOr<std::string> bytes = ReadWholeFile(path);
   if (!bytes.ok()) return bytes.status();
-  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = DeserializeSnapshot(*bytes);
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = DeserializeSnapshot(*bytes, load);
   if (!map.ok()) {
     return absl::Status(map.status().code(), path + ": " + std::string(map.status().message()));
   }

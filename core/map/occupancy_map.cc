@@ -109,7 +109,8 @@ void MapCounters::Store(const std::array<std::int64_t, kCount>& values) {
 
 MapState::MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapModel> model)
     : options(std::move(map_options)),
-      index(options.tile_size, options.max_split_depth, options.submap, std::move(model)),
+      index(options.tile_size, options.max_split_depth, options.submap, std::move(model),
+            options.memory_budget),
       reservoir(options.training_reservoir_scans),
       held_out(options.held_out_calibration) {}
 
@@ -125,7 +126,13 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
     tbb::parallel_for(0, static_cast<int>(batches.size()), [&](int w) {
       Tile& tile = *batches[w].first;
       absl::MutexLock lock(&tile.mutex);
+      // A full leaf refuses without looking at its factor: no need to bring it back.
+      if (tile.submap.size() < options.submap.max_observations) {
+        statuses[w] = index.Use(tile);
+        if (!statuses[w].ok()) return;
+      }
       statuses[w] = tile.submap.Offer(batches[w].second, &summaries[w], &first_refused[w]);
+      index.Account(tile);
     });
     for (size_t w = 0; w < batches.size(); ++w) {
       if (!statuses[w].ok()) return statuses[w];
@@ -146,6 +153,7 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
     batches = refused.empty() ? std::vector<TileIndex::Batch>{} : index.GroupByLeaf(refused);
   }
   counters.refused_full += total.refused_full;
+  index.EnforceBudget();
   return total;
 }
 
@@ -171,7 +179,8 @@ absl::Status MapState::RefitCalibration() {
 }
 
 absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparameters,
-                                            const LengthScaleOffsets* fields) {
+                                            const LengthScaleOffsets* fields,
+                                            bool revert_on_failure) {
   const std::shared_ptr<const MapModel> current = index.model();
   if (absl::Status status =
           CheckHyperparameters(hyperparameters, current->prototype->num_hyperparameters(), fields);
@@ -189,27 +198,49 @@ absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparam
   absl::StatusOr<std::shared_ptr<const MapModel>> model =
       BuildModel(options, *current, hyperparameters, *fields);
   if (!model.ok()) return model.status();
-  // Refit each submap's observations under the new model outside the submaps' locks (only the
-  // observations are copied; the old factor is not needed), then swap them in.
+  const LengthScaleOffsets previous_fields = FieldOffsets(*current);
+  index.Publish(*model);
+  // Refit the submaps' observations under the new model a chunk of leaves at a time, outside
+  // their locks (only the observations are copied; the old factor is not needed), and swap each
+  // chunk in as it is done, so that the old and the new factors are never all in memory at
+  // once. A submap whose factor was released is factorised too (that checks the new model
+  // fits it) and released again.
   const std::vector<std::shared_ptr<Tile>> tiles = index.Leaves();
-  std::vector<std::unique_ptr<Submap>> refactored(tiles.size());
-  std::vector<absl::Status> statuses(tiles.size());
-  tbb::parallel_for(0, static_cast<int>(tiles.size()), [&](int t) {
-    Observations observations(2);
-    {
-      absl::ReaderMutexLock lock(&tiles[t]->mutex);
-      observations = tiles[t]->submap.gp().observations();
+  constexpr int kChunk = 64;
+  for (size_t first = 0; first < tiles.size(); first += kChunk) {
+    const int count = static_cast<int>(std::min<size_t>(kChunk, tiles.size() - first));
+    std::vector<std::unique_ptr<Submap>> refactored(count);
+    std::vector<absl::Status> statuses(count);
+    tbb::parallel_for(0, count, [&](int c) {
+      const Tile& tile = *tiles[first + c];
+      Observations observations(2);
+      bool resident;
+      {
+        absl::ReaderMutexLock lock(&tile.mutex);
+        observations = tile.submap.gp().observations();
+        resident = tile.submap.resident();
+      }
+      refactored[c] = std::make_unique<Submap>((*model)->PrototypeFor(tile.key), options.submap);
+      statuses[c] = refactored[c]->Load(observations);
+      if (!resident) refactored[c]->ReleaseFactor();
+    });
+    for (const absl::Status& status : statuses) {
+      if (status.ok()) continue;
+      // Back to the previous model: the leaves swapped so far are refitted under it (it fitted
+      // them before), the others never changed.
+      if (revert_on_failure) {
+        ApplyHyperparameters({current->prototype->GetHyperparameters(), current->calibration},
+                             &previous_fields, /*revert_on_failure=*/false)
+            .IgnoreError();
+      }
+      return status;
     }
-    refactored[t] = std::make_unique<Submap>((*model)->PrototypeFor(tiles[t]->key), options.submap);
-    statuses[t] = refactored[t]->Load(observations);
-  });
-  for (const absl::Status& status : statuses) {
-    if (!status.ok()) return status;
-  }
-  index.Publish(*std::move(model));
-  for (size_t t = 0; t < tiles.size(); ++t) {
-    absl::MutexLock lock(&tiles[t]->mutex);
-    tiles[t]->submap = std::move(*refactored[t]);
+    for (int c = 0; c < count; ++c) {
+      Tile& tile = *tiles[first + c];
+      absl::MutexLock lock(&tile.mutex);
+      tile.submap = std::move(*refactored[c]);
+      index.Account(tile);
+    }
   }
   return absl::OkStatus();
 }
@@ -459,6 +490,11 @@ MapStatistics OccupancyMap::Statistics() const {
   if (state_->class_layer != nullptr) stats.labelled_hits = state_->class_layer->num_points();
   stats.held_out_records = state_->held_out.size();
   stats.held_out_log_loss = state_->held_out.MeanLogLoss(state_->index.model()->calibration);
+  const map_internal::FactorStatistics factors = state_->index.factor_statistics();
+  stats.resident_factors = factors.resident_factors;
+  stats.resident_factor_bytes = factors.resident_bytes;
+  stats.factor_evictions = factors.evictions;
+  stats.factor_rebuilds = factors.rebuilds;
   return stats;
 }
 

@@ -65,10 +65,13 @@ struct MapState {
   // they refused to their children (occupancy_map.cc).
   absl::StatusOr<OfferSummary> Offer(const Observations& candidates)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
-  // Publishes a new model and refactorises every submap with it; `fields` null keeps the
-  // current length-scale fields (occupancy_map.cc).
+  // Publishes a new model and refactorises every submap with it, a chunk of submaps at a time
+  // (queries meanwhile may see some submaps refitted and others not yet); `fields` null keeps
+  // the current length-scale fields. If a submap cannot be factorised, the previous model is
+  // applied again (`revert_on_failure`) and the error returned (occupancy_map.cc).
   absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters,
-                                    const LengthScaleOffsets* fields = nullptr)
+                                    const LengthScaleOffsets* fields = nullptr,
+                                    bool revert_on_failure = true)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // Publishes the current model with `calibration` (nothing is refactorised: the submaps do not
   // depend on alpha and beta).

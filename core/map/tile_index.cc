@@ -17,10 +17,11 @@ const GaussianProcess& MapModel::PrototypeFor(const TileKey& key) const {
 }
 
 TileIndex::TileIndex(double tile_size, int max_split_depth, SubmapOptions submap_options,
-                     std::shared_ptr<const MapModel> model)
+                     std::shared_ptr<const MapModel> model, std::int64_t factor_budget)
     : tile_size_(tile_size),
       max_split_depth_(max_split_depth),
       submap_options_(submap_options),
+      factor_budget_(factor_budget),
       model_(std::move(model)) {}
 
 double TileIndex::SideAt(int level) const { return std::ldexp(tile_size_, -level); }
@@ -63,14 +64,81 @@ std::vector<std::shared_ptr<Tile>> TileIndex::Cells() const {
 }
 
 void TileIndex::Restore(std::vector<std::shared_ptr<Tile>> cells) {
+  Clear();
+  for (const std::shared_ptr<Tile>& tile : cells) {
+    absl::MutexLock tile_lock(&tile->mutex);
+    Account(*tile);
+  }
   absl::MutexLock lock(&mutex_);
-  tiles_.clear();
   for (std::shared_ptr<Tile>& tile : cells) tiles_.emplace(tile->key, std::move(tile));
 }
 
 void TileIndex::Clear() {
-  absl::MutexLock lock(&mutex_);
-  tiles_.clear();
+  std::map<TileKey, std::shared_ptr<Tile>> old;
+  {
+    absl::MutexLock lock(&mutex_);
+    old.swap(tiles_);
+  }
+  for (const auto& [key, tile] : old) {
+    absl::MutexLock tile_lock(&tile->mutex);
+    Retire(*tile);
+  }
+}
+
+absl::Status TileIndex::Use(Tile& tile) {
+  Touch(tile);
+  if (tile.submap.resident()) return absl::OkStatus();
+  if (absl::Status status = tile.submap.RestoreFactor(); !status.ok()) return status;
+  ++rebuilds_;
+  Account(tile);
+  return absl::OkStatus();
+}
+
+void TileIndex::Touch(const Tile& tile) const {
+  tile.last_used.store(clock_.fetch_add(1, std::memory_order_relaxed) + 1,
+                       std::memory_order_relaxed);
+}
+
+void TileIndex::Account(Tile& tile) {
+  if (tile.retired) return;
+  const std::int64_t bytes = tile.submap.resident() ? tile.submap.factor_bytes() : 0;
+  resident_bytes_ += bytes - tile.counted_bytes;
+  resident_factors_ += (bytes > 0 ? 1 : 0) - (tile.counted_bytes > 0 ? 1 : 0);
+  tile.counted_bytes = bytes;
+}
+
+void TileIndex::Retire(Tile& tile) {
+  tile.submap.ReleaseFactor();
+  Account(tile);
+  tile.retired = true;
+}
+
+void TileIndex::EnforceBudget() {
+  if (factor_budget_ <= 0 || resident_bytes_.load() <= factor_budget_) return;
+  if (!eviction_mutex_.TryLock()) return;
+  std::vector<std::pair<std::uint64_t, std::shared_ptr<Tile>>> order;
+  for (std::shared_ptr<Tile>& tile : Leaves()) {
+    const std::uint64_t used = tile->last_used.load(std::memory_order_relaxed);
+    order.emplace_back(used, std::move(tile));
+  }
+  std::sort(order.begin(), order.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  const std::int64_t target = factor_budget_ - factor_budget_ / 10;
+  for (const auto& [used, tile] : order) {
+    if (resident_bytes_.load() <= target) break;
+    if (!tile->mutex.TryLock()) continue;  // in use: it is not cold
+    if (tile->submap.resident() && tile->submap.size() > 0) {
+      tile->submap.ReleaseFactor();
+      Account(*tile);
+      ++evictions_;
+    }
+    tile->mutex.Unlock();
+  }
+  eviction_mutex_.Unlock();
+}
+
+FactorStatistics TileIndex::factor_statistics() const {
+  return {resident_factors_.load(), resident_bytes_.load(), evictions_.load(), rebuilds_.load()};
 }
 
 void TileIndex::VisitLocked(const TileKey& key, const Box& box, std::vector<Tile*>* leaves) const {
@@ -161,6 +229,14 @@ absl::Status TileIndex::SplitLeaf(const std::shared_ptr<Tile>& leaf) {
   });
   for (const absl::Status& status : statuses) {
     if (!status.ok()) return status;
+  }
+  for (const std::shared_ptr<Tile>& child : children) {
+    absl::MutexLock child_lock(&child->mutex);
+    Use(*child).IgnoreError();  // resident already: this counts and marks it
+  }
+  {
+    absl::MutexLock leaf_lock(&leaf->mutex);
+    Retire(*leaf);
   }
   // A marker without observations replaces the leaf in the index; the leaf itself is freed
   // when the last query holding it is done.

@@ -14,6 +14,8 @@
 #define GPMAP_MAP_TILE_INDEX_H_
 
 #include <Eigen/Core>
+#include <atomic>
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <utility>
@@ -44,6 +46,20 @@ struct Tile {
   const bool split;  // replaced by its four children; a marker holds no observations
   mutable absl::Mutex mutex;
   Submap submap ABSL_GUARDED_BY(mutex);
+  // The memory budget's bookkeeping (TileIndex): the factor bytes the index counts for this
+  // tile, and whether the tile has left the index (a split or a reset replaced it; it is
+  // counted no more). `last_used` orders the leaves for eviction (least recent first).
+  std::int64_t counted_bytes ABSL_GUARDED_BY(mutex) = 0;
+  bool retired ABSL_GUARDED_BY(mutex) = false;
+  mutable std::atomic<std::uint64_t> last_used{0};
+};
+
+// The memory budget's counters (TileIndex::factor_statistics()).
+struct FactorStatistics {
+  std::int64_t resident_factors = 0;  // leaves whose Cholesky factor is in memory
+  std::int64_t resident_bytes = 0;    // the bytes of those factors
+  std::int64_t evictions = 0;         // factors released to stay within the budget
+  std::int64_t rebuilds = 0;          // released factors rebuilt because a leaf was used
 };
 
 // The shared hyperparameters, immutable once published.
@@ -77,10 +93,17 @@ struct QueryExperts {
   std::vector<double> weights;
 };
 
+// The memory budget (OccupancyMapOptions::memory_budget): the index counts the bytes of the
+// leaves' resident Cholesky factors. A leaf that is used (an insert offers it candidates, a
+// query asks it) gets its factor back if it was released (Use()); EnforceBudget() releases the
+// factors of the least recently used leaves until the count is below the budget again. A
+// released factor keeps the observations and their noise, so rebuilding it gives the same
+// answers (to rounding).
 class TileIndex {
  public:
+  // `factor_budget` bytes of resident factors; 0 for no budget.
   TileIndex(double tile_size, int max_split_depth, SubmapOptions submap_options,
-            std::shared_ptr<const MapModel> model);
+            std::shared_ptr<const MapModel> model, std::int64_t factor_budget = 0);
 
   double SideAt(int level) const;
   // The cell at `level` holding (x, y); clamped, so that points far beyond the map's extent
@@ -110,6 +133,20 @@ class TileIndex {
   QueryExperts CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points, double margin) const
       ABSL_LOCKS_EXCLUDED(mutex_);
 
+  // The memory budget (see the class comment). Use(): marks the leaf used and rebuilds its
+  // factor if it was released (errors: RestoreFactor()'s). Touch(): marks it used. Account():
+  // counts the leaf's factor bytes after its submap changed (nothing for a retired tile).
+  // Retire(): the tile left the index; its factor is released and no longer counted.
+  absl::Status Use(Tile& tile) ABSL_EXCLUSIVE_LOCKS_REQUIRED(tile.mutex);
+  void Touch(const Tile& tile) const;
+  void Account(Tile& tile) ABSL_EXCLUSIVE_LOCKS_REQUIRED(tile.mutex);
+  void Retire(Tile& tile) ABSL_EXCLUSIVE_LOCKS_REQUIRED(tile.mutex);
+  // Releases least recently used factors until the resident bytes are at most 90 % of the
+  // budget (leaves locked by others are skipped; one caller evicts at a time, others return).
+  void EnforceBudget() ABSL_LOCKS_EXCLUDED(mutex_);
+  std::int64_t factor_budget() const { return factor_budget_; }
+  FactorStatistics factor_statistics() const;
+
  private:
   Tile* FindLeafLocked(double x, double y) const ABSL_SHARED_LOCKS_REQUIRED(mutex_);
   struct Box {
@@ -125,6 +162,10 @@ class TileIndex {
   const double tile_size_;
   const int max_split_depth_;
   const SubmapOptions submap_options_;
+  const std::int64_t factor_budget_;
+  mutable std::atomic<std::uint64_t> clock_{0};  // ticks once per use of a leaf
+  std::atomic<std::int64_t> resident_bytes_{0}, resident_factors_{0}, evictions_{0}, rebuilds_{0};
+  absl::Mutex eviction_mutex_;  // held by the one caller that evicts
   mutable absl::Mutex mutex_;
   std::map<TileKey, std::shared_ptr<Tile>> tiles_ ABSL_GUARDED_BY(mutex_);
   std::shared_ptr<const MapModel> model_ ABSL_GUARDED_BY(mutex_);

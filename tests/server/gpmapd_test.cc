@@ -489,6 +489,9 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_NE(metrics.find("gpmap_ingest_queue_capacity 1024"), std::string::npos);
   EXPECT_NE(metrics.find("gpmap_held_out_records 0"), std::string::npos);  // no scan yet
   EXPECT_NE(metrics.find("gpmap_held_out_log_loss 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_resident_factors 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_factor_evictions_total 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_factor_rebuilds_total 0"), std::string::npos);
   // Reflection lists the services.
   auto channel = grpc::CreateChannel(daemon->address(), grpc::InsecureChannelCredentials());
   auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel);

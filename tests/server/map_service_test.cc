@@ -377,6 +377,9 @@ TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
 
   MapInstanceOptions options;
   options.data_directory = directory_.File("data");
+  // The snapshot's map options come back, but the memory budget is this process's: a budget
+  // far below the map's factors, and the recovered map still answers as before.
+  options.map.memory_budget = std::int64_t{1} << 20;
   std::int64_t last_progress = 0;
   auto reopened = MapInstance::Open(options, [&](std::int64_t done, std::int64_t total) {
     last_progress = done;
@@ -387,12 +390,15 @@ TEST_F(MapServiceTest, RecoveryIsTheNewestSnapshotPlusTheScansAfterIt) {
   EXPECT_EQ((*reopened)->Statistics().recovered_scans, 15);
   EXPECT_EQ((*reopened)->map().Statistics().scans, statistics.scans);
   EXPECT_EQ((*reopened)->map().Statistics().observations, statistics.observations);
+  EXPECT_EQ((*reopened)->map().options().memory_budget, options.map.memory_budget);
   auto after = (*reopened)->map().Query(ProbePoints());
   ASSERT_TRUE(after.ok());
   for (int i = 0; i < 60; ++i) {
     EXPECT_NEAR(after->probability[i], before->probability[i], 1e-9) << i;
     EXPECT_NEAR(after->variance[i], before->variance[i], 1e-9) << i;
   }
+  EXPECT_GT((*reopened)->map().Statistics().factor_rebuilds, 0);  // loaded released
+  EXPECT_LE((*reopened)->map().Statistics().resident_factor_bytes, options.map.memory_budget);
 }
 
 // By default the daemon trains itself: scans arrive, the housekeeping thread starts a

@@ -20,6 +20,7 @@
 #define GPMAP_GP_GAUSSIAN_PROCESS_H_
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -84,6 +85,24 @@ class GaussianProcess {
   void Reserve(int capacity);
   // Refactorises the current observations, e.g. after new hyperparameters.
   absl::Status Refactor();
+  // Frees the Cholesky factor and keeps everything it is rebuilt from: the observations and
+  // their effective noise (jitter included). Until RestoreFactor(), only size(),
+  // observations(), effective_noise(), the hyperparameters and factor_resident() may be used.
+  // How a map under a memory budget drops the factor of a submap nobody uses.
+  void ReleaseFactor();
+  // Factorises K + diag(effective_noise()) from scratch (O(n^3)), at exactly size() capacity,
+  // and recomputes z from it. The result equals the released factor up to rounding (the same
+  // matrix, factored in one pass instead of row by row). If rounding makes it indefinite,
+  // jitter is added as in Fit(). Errors: kFailedPrecondition as Fit() (the factor stays
+  // released).
+  absl::Status RestoreFactor();
+  // False between ReleaseFactor() and RestoreFactor() (a GP without observations has nothing
+  // to release and is always resident).
+  bool factor_resident() const { return resident_; }
+  // Bytes of the factor's storage (its capacity squared).
+  std::int64_t factor_bytes() const {
+    return static_cast<std::int64_t>(factor_storage_.size()) * sizeof(double);
+  }
 
   // Hyperparameters: the kernel's log-space parameters followed by log noise variance.
   int num_hyperparameters() const { return kernel_->num_parameters() + 1; }
@@ -138,6 +157,7 @@ class GaussianProcess {
   Eigen::MatrixXd factor_storage_;  // capacity x capacity; top-left size() block is L
   Eigen::VectorXd z_;               // L^-1 (y - m)
   Eigen::VectorXd noise_;           // effective noise per observation
+  bool resident_ = true;            // false while the factor is released
   FactorizationReport report_;
 };
 

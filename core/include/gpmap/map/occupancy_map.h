@@ -50,6 +50,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -104,6 +105,13 @@ struct MapStatistics {
   // beta — how well the map's probabilities have predicted what it then saw.
   std::int64_t held_out_records = 0;
   double held_out_log_loss = 0.0;
+  // The memory budget (OccupancyMapOptions::memory_budget): submaps whose Cholesky factor is in
+  // memory and its bytes, factors released to stay within the budget, and released factors
+  // rebuilt because their submap was used again.
+  std::int64_t resident_factors = 0;
+  std::int64_t resident_factor_bytes = 0;
+  std::int64_t factor_evictions = 0;
+  std::int64_t factor_rebuilds = 0;
 };
 
 struct OccupancyQueryResult {
@@ -166,6 +174,11 @@ struct TrainingSummary {
   int sampled_submaps = 0;
   double learning_seconds = 0.0;
   double refactor_seconds = 0.0;
+};
+
+// What the process loading a snapshot decides instead of the snapshot: its own resources.
+struct SnapshotLoadOptions {
+  std::optional<std::int64_t> memory_budget;  // replaces the stored map.memory_budget
 };
 
 namespace map_internal {
@@ -267,11 +280,13 @@ class OccupancyMap {
   std::string SerializeSnapshot() const;
   // Errors: kDataLoss for a truncated or corrupt snapshot (checksum), kUnimplemented for an
   // unknown version, and Create()'s errors.
-  static absl::StatusOr<std::unique_ptr<OccupancyMap>> DeserializeSnapshot(std::string_view bytes);
+  static absl::StatusOr<std::unique_ptr<OccupancyMap>> DeserializeSnapshot(
+      std::string_view bytes, const SnapshotLoadOptions& load = {});
   // Writes to a temporary file beside `path`, fsyncs it and renames it over `path`.
   // Errors: kInternal naming the path and the system error.
   absl::Status SaveSnapshot(const std::string& path) const;
-  static absl::StatusOr<std::unique_ptr<OccupancyMap>> LoadSnapshot(const std::string& path);
+  static absl::StatusOr<std::unique_ptr<OccupancyMap>> LoadSnapshot(
+      const std::string& path, const SnapshotLoadOptions& load = {});
 
  private:
   // Everything else: the tile index, the model, sensor models, the training reservoir,

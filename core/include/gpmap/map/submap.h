@@ -16,6 +16,7 @@
 #ifndef GPMAP_MAP_SUBMAP_H_
 #define GPMAP_MAP_SUBMAP_H_
 
+#include <cstdint>
 #include <memory>
 
 #include "absl/status/status.h"
@@ -55,6 +56,13 @@ class Submap {
 
   // Replaces all observations (snapshot loading); factorises from scratch.
   absl::Status Load(const Observations& observations);
+
+  // The factor can be released and rebuilt (GaussianProcess::ReleaseFactor): Offer() and
+  // Predict() need it resident.
+  bool resident() const { return gp_.factor_resident(); }
+  void ReleaseFactor() { gp_.ReleaseFactor(); }
+  absl::Status RestoreFactor() { return gp_.RestoreFactor(); }
+  std::int64_t factor_bytes() const { return gp_.factor_bytes(); }
 
   Prediction Predict(const Observations& queries) const { return gp_.Predict(queries); }
 

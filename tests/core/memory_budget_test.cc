@@ -1,0 +1,208 @@
+// The memory budget (OccupancyMapOptions::memory_budget): a released Cholesky factor is rebuilt
+// to the same predictions; a map under a budget far smaller than its factors keeps them within
+// it, evicts and rebuilds, and answers what the unbounded map answers, through inserts, queries
+// from other threads, new hyperparameters and snapshots.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <thread>
+#include <vector>
+
+#include "gpmap/gp/kernel_spec.h"
+#include "gpmap/map/occupancy_map.h"
+#include "gpmap/sim/simulator.h"
+
+namespace gpmap {
+namespace {
+
+GaussianProcess MakeGaussianProcess() {
+  auto kernel = ParseKernelSpec("matern3(ell=0.7,sf2=1.5)+matern3(ell=2,sf2=0.5)", 2);
+  EXPECT_TRUE(kernel.ok());
+  GaussianProcessOptions options;
+  options.noise_variance = 0.02;
+  return GaussianProcess(std::move(*kernel), options);
+}
+
+Observations Ring(int n, double radius, double phase) {
+  Observations o(2);
+  for (int i = 0; i < n; ++i) {
+    const double angle = phase + 2.0 * M_PI * i / n;
+    const double p[2] = {radius * std::cos(angle), radius * std::sin(angle)};
+    o.AddPoint(p, i % 4 == 0 ? 1.0 : -1.0);
+  }
+  return o;
+}
+
+TEST(MemoryBudgetTest, ARebuiltFactorPredictsWhatTheIncrementalOneDid) {
+  GaussianProcess incremental = MakeGaussianProcess();
+  // Built row by row, as a submap grows.
+  for (int batch = 0; batch < 6; ++batch) {
+    ASSERT_TRUE(incremental.Append(Ring(20, 1.0 + 0.3 * batch, 0.1 * batch)).ok());
+  }
+  GaussianProcess released = incremental;
+  ASSERT_GT(released.factor_bytes(), 0);
+  released.ReleaseFactor();
+  EXPECT_FALSE(released.factor_resident());
+  EXPECT_EQ(released.factor_bytes(), 0);
+  EXPECT_EQ(released.size(), incremental.size());
+  ASSERT_TRUE(released.RestoreFactor().ok());
+  EXPECT_TRUE(released.factor_resident());
+  EXPECT_EQ(released.factor_bytes(),
+            static_cast<std::int64_t>(sizeof(double)) * released.size() * released.size());
+  const Observations queries = Ring(50, 1.7, 0.05);
+  const Prediction a = incremental.Predict(queries);
+  const Prediction b = released.Predict(queries);
+  EXPECT_LT((a.mean - b.mean).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT((a.variance - b.variance).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_NEAR(incremental.LogMarginalLikelihood(), released.LogMarginalLikelihood(), 1e-9);
+  // It grows on from there as the other does.
+  const Observations more = Ring(15, 3.0, 0.2);
+  ASSERT_TRUE(incremental.Append(more).ok());
+  ASSERT_TRUE(released.Append(more).ok());
+  const Prediction c = incremental.Predict(queries);
+  const Prediction d = released.Predict(queries);
+  EXPECT_LT((c.mean - d.mean).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT((c.variance - d.variance).cwiseAbs().maxCoeff(), 1e-12);
+}
+
+TEST(MemoryBudgetTest, AnEmptyProcessHasNothingToRelease) {
+  GaussianProcess gp = MakeGaussianProcess();
+  gp.ReleaseFactor();
+  EXPECT_TRUE(gp.factor_resident());
+  ASSERT_TRUE(gp.Append(Ring(5, 1.0, 0.0)).ok());
+  EXPECT_EQ(gp.size(), 5);
+}
+
+std::vector<LaserScan> RoomScans(int count) {
+  SimulatedLaser laser;
+  laser.beams = 120;
+  return SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(count), laser, 7);
+}
+
+OccupancyMapOptions Options(std::int64_t budget) {
+  OccupancyMapOptions options;
+  options.memory_budget = budget;
+  return options;
+}
+
+std::unique_ptr<OccupancyMap> MakeMap(std::int64_t budget) {
+  auto map = OccupancyMap::Create(Options(budget));
+  EXPECT_TRUE(map.ok()) << map.status();
+  return std::move(*map);
+}
+
+void ExpectSameAnswers(const OccupancyMap& a, const OccupancyMap& b) {
+  const GridSpec grid = GridSpec::Covering(-1.0, -1.0, 11.0, 11.0, 0.1);
+  auto x = a.QueryGrid(grid);
+  auto y = b.QueryGrid(grid);
+  ASSERT_TRUE(x.ok() && y.ok());
+  EXPECT_LT((x->mean - y->mean).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((x->variance - y->variance).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((x->probability - y->probability).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+constexpr std::int64_t kSmallBudget = 2 << 20;
+
+TEST(MemoryBudgetTest, AMapUnderABudgetAnswersWhatTheUnboundedMapAnswers) {
+  const std::vector<LaserScan> scans = RoomScans(120);
+  auto unbounded = MakeMap(0);
+  auto bounded = MakeMap(kSmallBudget);
+  for (const LaserScan& scan : scans) {
+    ASSERT_TRUE(unbounded->Insert(scan).ok());
+    ASSERT_TRUE(bounded->Insert(scan).ok());
+    // Each insert ends within the budget.
+    ASSERT_LE(bounded->Statistics().resident_factor_bytes, kSmallBudget);
+  }
+  const MapStatistics u = unbounded->Statistics();
+  const MapStatistics b = bounded->Statistics();
+  // The unbounded map holds several times the budget; the bounded one evicted and rebuilt.
+  EXPECT_GT(u.resident_factor_bytes, 3 * kSmallBudget);
+  EXPECT_EQ(u.resident_factors, u.submaps);
+  EXPECT_EQ(u.factor_evictions, 0);
+  EXPECT_GT(b.factor_evictions, 0);
+  EXPECT_GT(b.factor_rebuilds, 0);
+  EXPECT_LT(b.resident_factors, b.submaps);
+  // The same observations were kept: active sampling saw the same beliefs.
+  EXPECT_EQ(b.observations, u.observations);
+  EXPECT_EQ(b.submaps, u.submaps);
+  EXPECT_NEAR(b.held_out_log_loss, u.held_out_log_loss, 1e-9);
+  ExpectSameAnswers(*bounded, *unbounded);
+  // A grid over the whole map needs every factor once; it ends within the budget too.
+  EXPECT_LE(bounded->Statistics().resident_factor_bytes, kSmallBudget);
+}
+
+TEST(MemoryBudgetTest, NewHyperparametersUnderABudgetAnswerAsTheUnboundedMap) {
+  const std::vector<LaserScan> scans = RoomScans(80);
+  auto unbounded = MakeMap(0);
+  auto bounded = MakeMap(kSmallBudget);
+  for (const LaserScan& scan : scans) {
+    ASSERT_TRUE(unbounded->Insert(scan).ok());
+    ASSERT_TRUE(bounded->Insert(scan).ok());
+  }
+  MapHyperparameters h = unbounded->hyperparameters();
+  h.gp[1] = std::log(0.6);  // the first term's length scale
+  h.gp[h.gp.size() - 1] = std::log(0.03);
+  const std::int64_t resident_before = bounded->Statistics().resident_factors;
+  ASSERT_TRUE(unbounded->SetHyperparameters(h).ok());
+  ASSERT_TRUE(bounded->SetHyperparameters(h).ok());
+  // Released factors stay released: refitting does not bring the whole map into memory.
+  EXPECT_LE(bounded->Statistics().resident_factors, resident_before);
+  EXPECT_LE(bounded->Statistics().resident_factor_bytes, kSmallBudget);
+  ExpectSameAnswers(*bounded, *unbounded);
+}
+
+TEST(MemoryBudgetTest, QueriesFromOtherThreadsRebuildWhatTheyNeed) {
+  const std::vector<LaserScan> scans = RoomScans(80);
+  auto unbounded = MakeMap(0);
+  auto bounded = MakeMap(kSmallBudget / 4);
+  for (const LaserScan& scan : scans) ASSERT_TRUE(unbounded->Insert(scan).ok());
+  std::atomic<bool> done{false};
+  std::atomic<int> failures{0};
+  std::vector<std::thread> readers;
+  for (int r = 0; r < 2; ++r) {
+    readers.emplace_back([&, r] {
+      const GridSpec grid = GridSpec::Covering(r, 0.0, 10.0, 10.0 - r, 0.3);
+      while (!done) {
+        auto result = bounded->QueryGrid(grid);
+        if (!result.ok() || !result->probability.allFinite()) ++failures;
+      }
+    });
+  }
+  for (const LaserScan& scan : scans) ASSERT_TRUE(bounded->Insert(scan).ok());
+  done = true;
+  for (std::thread& reader : readers) reader.join();
+  EXPECT_EQ(failures, 0);
+  EXPECT_EQ(bounded->Statistics().observations, unbounded->Statistics().observations);
+  ExpectSameAnswers(*bounded, *unbounded);
+}
+
+TEST(MemoryBudgetTest, ASnapshotLoadsWithItsFactorsReleasedAndTheLoadersBudget) {
+  const std::vector<LaserScan> scans = RoomScans(60);
+  auto original = MakeMap(0);
+  for (const LaserScan& scan : scans) ASSERT_TRUE(original->Insert(scan).ok());
+  const std::string bytes = original->SerializeSnapshot();
+  // The loader's budget replaces the stored one (none here).
+  auto bounded = OccupancyMap::DeserializeSnapshot(bytes, {.memory_budget = kSmallBudget});
+  ASSERT_TRUE(bounded.ok()) << bounded.status();
+  EXPECT_EQ((*bounded)->options().memory_budget, kSmallBudget);
+  EXPECT_EQ((*bounded)->Statistics().resident_factors, 0);
+  ExpectSameAnswers(**bounded, *original);
+  EXPECT_GT((*bounded)->Statistics().factor_rebuilds, 0);
+  EXPECT_LE((*bounded)->Statistics().resident_factor_bytes, kSmallBudget);
+  // Without an override the snapshot's own budget (0: none) stays, and every factor is loaded.
+  auto stored = OccupancyMap::DeserializeSnapshot(bytes);
+  ASSERT_TRUE(stored.ok());
+  EXPECT_EQ((*stored)->options().memory_budget, 0);
+  EXPECT_EQ((*stored)->Statistics().resident_factors, (*stored)->Statistics().submaps);
+}
+
+TEST(MemoryBudgetTest, ANegativeBudgetIsRefusedByName) {
+  auto map = OccupancyMap::Create(Options(-1));
+  ASSERT_FALSE(map.ok());
+  EXPECT_EQ(map.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(map.status().message().find("memory_budget"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace gpmap
