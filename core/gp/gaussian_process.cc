@@ -63,6 +63,9 @@ void ParallelLowerSolveInPlace(const Lower& lower, Eigen::MatrixXd& b) {
   });
 }
 
+// Up to this many query columns, Predict() solves them one vector at a time.
+constexpr int kVectorSolveColumns = 4;
+
 }  // namespace
 
 absl::Status GaussianProcessOptions::Validate() const {
@@ -351,7 +354,19 @@ Prediction GaussianProcess::Predict(const Observations& queries, bool full_covar
     for (int i = 0; i < count; ++i) indices[i] = begin + i;
     const Observations chunk = queries.Subset(indices);
     Eigen::MatrixXd v = covariance_.Cross(observations_, chunk);
-    lower.solveInPlace(v);  // BLAS-3 triangular solve with `count` right-hand sides
+    if (count <= kVectorSolveColumns) {
+      // A few columns, as a committee asks of most of its experts: one vector solve each. The
+      // BLAS-3 solve would first copy all of L into its packed layout, which costs more than
+      // the solve itself for one right-hand side.
+      Eigen::VectorXd column(n);
+      for (int j = 0; j < count; ++j) {
+        column = v.col(j);
+        lower.solveInPlace(column);
+        v.col(j) = column;
+      }
+    } else {
+      lower.solveInPlace(v);  // BLAS-3 triangular solve with `count` right-hand sides
+    }
     prediction.mean.segment(begin, count).noalias() += v.transpose() * z_;
     prediction.variance.segment(begin, count) -= v.colwise().squaredNorm().transpose();
   });

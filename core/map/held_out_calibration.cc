@@ -162,9 +162,16 @@ std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration&
   const Eigen::Vector2d from = start.alpha <= options_.max_alpha
                                    ? Eigen::Vector2d(start.alpha, start.beta)
                                    : Eigen::Vector2d(1.0, 0.0);
-  OptimizerSummary summary = Minimize(
-      objective, from.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds), optimizer);
+  const Eigen::VectorXd initial =
+      from.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds);
+  OptimizerSummary summary = Minimize(objective, initial, optimizer);
   if (summary.IsSolutionUsable()) PolishByNewton(objective, optimizer, &summary);
+  // Started at the optimum (the last refit's), rounding may leave the polished point a few ulps
+  // above it: then the start is the answer.
+  if (summary.IsSolutionUsable() && summary.final_cost > summary.initial_cost) {
+    summary.x = initial;
+    summary.final_cost = summary.initial_cost;
+  }
   return summary;
 }
 
