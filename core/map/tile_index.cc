@@ -232,7 +232,8 @@ absl::Status TileIndex::SplitLeaf(const std::shared_ptr<Tile>& leaf) {
   }
   for (const std::shared_ptr<Tile>& child : children) {
     absl::MutexLock child_lock(&child->mutex);
-    Use(*child).IgnoreError();  // resident already: this counts and marks it
+    Touch(*child);
+    Account(*child);
   }
   {
     absl::MutexLock leaf_lock(&leaf->mutex);

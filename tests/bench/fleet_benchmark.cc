@@ -227,11 +227,12 @@ int main(int argc, char** argv) {
               query_failures.load(), Percentile(latencies, 0.5), Percentile(latencies, 0.99),
               Percentile(latencies, 1.0));
   const gpmap::MapStatistics stats = server.instance->map().Statistics();
-  std::printf("\npeak RSS %.0f MB; %lld observations in %d submaps; %lld factors resident, "
-              "%lld evictions, %lld rebuilds\n",
-              PeakRssMegabytes(), static_cast<long long>(stats.observations), stats.submaps,
-              static_cast<long long>(stats.resident_factors),
-              static_cast<long long>(stats.factor_evictions),
-              static_cast<long long>(stats.factor_rebuilds));
+  std::printf(
+      "\npeak RSS %.0f MB; %lld observations in %d submaps; %lld factors resident, "
+      "%lld evictions, %lld rebuilds\n",
+      PeakRssMegabytes(), static_cast<long long>(stats.observations), stats.submaps,
+      static_cast<long long>(stats.resident_factors),
+      static_cast<long long>(stats.factor_evictions),
+      static_cast<long long>(stats.factor_rebuilds));
   return 0;
 }

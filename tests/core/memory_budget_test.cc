@@ -197,6 +197,37 @@ TEST(MemoryBudgetTest, ASnapshotLoadsWithItsFactorsReleasedAndTheLoadersBudget) 
   EXPECT_EQ((*stored)->Statistics().resident_factors, (*stored)->Statistics().submaps);
 }
 
+// After a split every child that holds observations is counted, also those no candidate of
+// the splitting batch reached; the count is the factors' exact size.
+TEST(MemoryBudgetTest, TheChildrenOfASplitAreCountedAtOnce) {
+  OccupancyMapOptions options = Options(0);
+  options.submap.kl_threshold = 0.0;
+  options.submap.max_observations = 40;
+  auto map = OccupancyMap::Create(options);
+  ASSERT_TRUE(map.ok());
+  Observations spread(2), corner(2);
+  for (int i = 0; i < 40; ++i) {  // fills the tile [0, 2)^2 evenly
+    const double p[2] = {0.05 + 0.3 * (i % 6), 0.05 + 0.3 * (i / 6 % 6)};
+    spread.AddPoint(p, i % 2 ? 1.0 : -1.0);
+  }
+  for (int i = 0; i < 5; ++i) {  // then more in one quadrant only
+    const double p[2] = {0.1 + 0.1 * i, 0.2};
+    corner.AddPoint(p, -1.0);
+  }
+  ASSERT_TRUE((*map)->InsertObservations(spread).ok());
+  ASSERT_TRUE((*map)->InsertObservations(corner).ok());
+  std::int64_t holding = 0, bytes = 0;
+  for (const SubmapInfo& info : (*map)->Submaps()) {
+    if (info.observations == 0) continue;
+    ++holding;
+    bytes += static_cast<std::int64_t>(sizeof(double)) * info.observations * info.observations;
+  }
+  const MapStatistics stats = (*map)->Statistics();
+  EXPECT_EQ(stats.submaps, 4);
+  EXPECT_EQ(stats.resident_factors, holding);
+  EXPECT_GE(stats.resident_factor_bytes, bytes);  // at least n^2 doubles each (room to grow)
+}
+
 TEST(MemoryBudgetTest, ANegativeBudgetIsRefusedByName) {
   auto map = OccupancyMap::Create(Options(-1));
   ASSERT_FALSE(map.ok());
