@@ -20,8 +20,10 @@ using map_internal::Tile;
 using map_internal::TileIndex;
 
 // `predict(submap)` under the tile's reader lock; if the memory budget released its factor, the
-// factor is rebuilt and `predict` runs under the writer lock instead. A factor that cannot be
-// rebuilt (not seen in practice: it was factorised before) makes the expert answer its prior.
+// factor is rebuilt and `predict` runs under the writer lock instead, and then the budget is
+// enforced at once, so that a query over many cold submaps (a grid over the whole map) holds
+// little more than the budget at any time. A factor that cannot be rebuilt (not seen in
+// practice: it was factorised before) makes the expert answer its prior.
 template <class Predict>
 Prediction PredictWith(TileIndex& index, Tile& tile, const MapModel& model,
                        const Predict& predict) {
@@ -32,9 +34,15 @@ Prediction PredictWith(TileIndex& index, Tile& tile, const MapModel& model,
       return predict(tile.submap);
     }
   }
-  absl::MutexLock lock(&tile.mutex);
-  if (index.Use(tile).ok()) return predict(tile.submap);
-  return predict(Submap(model.PrototypeFor(tile.key), tile.submap.options()));
+  Prediction prediction;
+  {
+    absl::MutexLock lock(&tile.mutex);
+    prediction = index.Use(tile).ok()
+                     ? predict(tile.submap)
+                     : predict(Submap(model.PrototypeFor(tile.key), tile.submap.options()));
+  }
+  index.EnforceBudget();
+  return prediction;
 }
 
 // The latent prior variance at each query point; one value for all of them unless the full

@@ -125,14 +125,17 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
     std::vector<int> first_refused(batches.size());
     tbb::parallel_for(0, static_cast<int>(batches.size()), [&](int w) {
       Tile& tile = *batches[w].first;
-      absl::MutexLock lock(&tile.mutex);
-      // A full leaf refuses without looking at its factor: no need to bring it back.
-      if (tile.submap.size() < options.submap.max_observations) {
-        statuses[w] = index.Use(tile);
-        if (!statuses[w].ok()) return;
+      {
+        absl::MutexLock lock(&tile.mutex);
+        // A full leaf refuses without looking at its factor: no need to bring it back.
+        if (tile.submap.size() < options.submap.max_observations) {
+          statuses[w] = index.Use(tile);
+          if (!statuses[w].ok()) return;
+        }
+        statuses[w] = tile.submap.Offer(batches[w].second, &summaries[w], &first_refused[w]);
+        index.Account(tile);
       }
-      statuses[w] = tile.submap.Offer(batches[w].second, &summaries[w], &first_refused[w]);
-      index.Account(tile);
+      index.EnforceBudget();  // as it goes: a scan over many cold leaves stays near the budget
     });
     for (size_t w = 0; w < batches.size(); ++w) {
       if (!statuses[w].ok()) return statuses[w];

@@ -102,7 +102,7 @@ struct OccupancyMapOptions {
   int max_candidates_per_scan = 100'000;
   // Bytes of Cholesky factors the map keeps in memory; 0 for no budget. A submap always keeps
   // its observations (about 60 bytes each); its factor (8 n^2 bytes for n observations, most of
-  // a map's memory) is kept only while the submap is in use: after each insert and query the
+  // a map's memory) is kept only while the submap is in use: as inserts and queries go, the
   // factors of the least recently used submaps are released until they fit in the budget, and
   // a released factor is rebuilt from the same observations when its submap is used again
   // (O(n^3), about a millisecond for a full submap). Answers are the unbounded map's, to
