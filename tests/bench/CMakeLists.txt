@@ -42,3 +42,7 @@ target_compile_definitions(fleet_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJ
 # The worst scans the default limits admit: insertion time and memory (docs/security.md).
 add_executable(admissible_scan_benchmark admissible_scan_benchmark.cc)
 target_link_libraries(admissible_scan_benchmark PRIVATE gpmap::core benchmark::benchmark)
+
+# How well a lattice of mean and variance would answer p: the design input of a query cache.
+add_executable(lattice_interpolation_benchmark lattice_interpolation_benchmark.cc)
+target_link_libraries(lattice_interpolation_benchmark PRIVATE gpmap::core)
