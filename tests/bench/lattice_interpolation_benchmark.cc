@@ -18,7 +18,8 @@ namespace {
 
 // Catmull-Rom through p1 (t = 0) and p2 (t = 1).
 double CatmullRom(double t, double p0, double p1, double p2, double p3) {
-  return p1 + 0.5 * t * (p2 - p0 + t * (2 * p0 - 5 * p1 + 4 * p2 - p3 + t * (3 * (p1 - p2) + p3 - p0)));
+  return p1 +
+         0.5 * t * (p2 - p0 + t * (2 * p0 - 5 * p1 + 4 * p2 - p3 + t * (3 * (p1 - p2) + p3 - p0)));
 }
 
 void Report(double spacing, const char* method, std::vector<double> errors) {
@@ -69,10 +70,13 @@ int main(int argc, char** argv) {
       auto at_nodes = (*map)->Query(lattice);
       std::uniform_real_distribution<double> uniform(0.0, side);
       Eigen::Matrix2Xd probes(2, 500);
-      for (int k = 0; k < probes.cols(); ++k) probes.col(k) << x0 + uniform(random), y0 + uniform(random);
+      for (int k = 0; k < probes.cols(); ++k)
+        probes.col(k) << x0 + uniform(random), y0 + uniform(random);
       auto exact = (*map)->Query(probes);
       if (!at_nodes.ok() || !exact.ok()) return 1;
-      auto node = [&](const Eigen::VectorXd& v, int i, int j) { return v[(j + 1) * nodes + i + 1]; };
+      auto node = [&](const Eigen::VectorXd& v, int i, int j) {
+        return v[(j + 1) * nodes + i + 1];
+      };
       for (int k = 0; k < probes.cols(); ++k) {
         const double fx = (probes(0, k) - x0) / spacing, fy = (probes(1, k) - y0) / spacing;
         const int i = std::min(cells - 1, static_cast<int>(fx));
