@@ -141,24 +141,14 @@ Eigen::Ref<const Eigen::MatrixXd> GaussianProcess::factor() const {
   return factor_storage_.topLeftCorner(size(), size());
 }
 
-absl::Status GaussianProcess::Fit(const Observations& observations) {
-  if (observations.dimension() != kernel_->dimension()) {
-    return absl::InvalidArgumentError("observation dimension does not match the kernel");
-  }
+bool GaussianProcess::FactorFromScratch(const Observations& observations, Eigen::VectorXd noise) {
   const int n = observations.size();
   Eigen::MatrixXd k = covariance_.Matrix(observations);
-  Eigen::VectorXd noise(n);
-  for (int i = 0; i < n; ++i) noise[i] = NoiseOf(observations, i);
   const double base =
       options_.initial_relative_jitter * std::max(n > 0 ? k.diagonal().mean() : 1.0, 1e-300);
   k.diagonal() += noise;
   FactorizationReport report;
-  if (n > 0 && !FactorInPlace(k, base, options_.max_jitter_attempts, &report)) {
-    return absl::FailedPreconditionError(
-        "covariance matrix is not positive definite even with the largest jitter; "
-        "check for duplicate observations with zero noise or invalid hyperparameters");
-  }
-  observations_ = observations;
+  if (n > 0 && !FactorInPlace(k, base, options_.max_jitter_attempts, &report)) return false;
   factor_storage_.swap(k);  // k now holds L; its capacity is exactly n
   resident_ = true;
   noise_ = noise.array() + report.jitter;
@@ -166,6 +156,21 @@ absl::Status GaussianProcess::Fit(const Observations& observations) {
   z_ = n > 0 ? Eigen::VectorXd(factor_storage_.triangularView<Eigen::Lower>().solve(residual))
              : Eigen::VectorXd();
   report_ = report;
+  return true;
+}
+
+absl::Status GaussianProcess::Fit(const Observations& observations) {
+  if (observations.dimension() != kernel_->dimension()) {
+    return absl::InvalidArgumentError("observation dimension does not match the kernel");
+  }
+  Eigen::VectorXd noise(observations.size());
+  for (int i = 0; i < observations.size(); ++i) noise[i] = NoiseOf(observations, i);
+  if (!FactorFromScratch(observations, std::move(noise))) {
+    return absl::FailedPreconditionError(
+        "covariance matrix is not positive definite even with the largest jitter; "
+        "check for duplicate observations with zero noise or invalid hyperparameters");
+  }
+  observations_ = observations;
   return absl::OkStatus();
 }
 
@@ -284,21 +289,11 @@ void GaussianProcess::ReleaseFactor() {
 
 absl::Status GaussianProcess::RestoreFactor() {
   if (resident_) return absl::OkStatus();
-  Eigen::MatrixXd k = covariance_.Matrix(observations_);
-  const double base = options_.initial_relative_jitter * std::max(k.diagonal().mean(), 1e-300);
-  k.diagonal() += noise_;
-  FactorizationReport report;
-  if (!FactorInPlace(k, base, options_.max_jitter_attempts, &report)) {
+  if (!FactorFromScratch(observations_, noise_)) {
     return absl::FailedPreconditionError(
         "the released factor cannot be rebuilt: the covariance matrix is not positive definite "
         "even with the largest jitter");
   }
-  factor_storage_.swap(k);
-  noise_.array() += report.jitter;
-  const Eigen::VectorXd residual = observations_.Targets() - mean_->EvaluateAll(observations_);
-  z_ = factor_storage_.triangularView<Eigen::Lower>().solve(residual);
-  report_ = report;
-  resident_ = true;
   return absl::OkStatus();
 }
 

@@ -156,6 +156,7 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
     batches = refused.empty() ? std::vector<TileIndex::Batch>{} : index.GroupByLeaf(refused);
   }
   counters.refused_full += total.refused_full;
+  // Once more with no leaf locked: the passes above skip the leaves other workers hold.
   index.EnforceBudget();
   return total;
 }
@@ -193,15 +194,11 @@ absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparam
   if (fields == nullptr && hyperparameters.gp == current->prototype->GetHyperparameters()) {
     return PublishCalibration(hyperparameters.calibration);  // the submaps stay as they are
   }
-  LengthScaleOffsets kept;
-  if (fields == nullptr) {
-    kept = FieldOffsets(*current);
-    fields = &kept;
-  }
+  const LengthScaleOffsets previous_fields = FieldOffsets(*current);
+  if (fields == nullptr) fields = &previous_fields;
   absl::StatusOr<std::shared_ptr<const MapModel>> model =
       BuildModel(options, *current, hyperparameters, *fields);
   if (!model.ok()) return model.status();
-  const LengthScaleOffsets previous_fields = FieldOffsets(*current);
   index.Publish(*model);
   // Refit the submaps' observations under the new model a chunk of leaves at a time, outside
   // their locks (only the observations are copied; the old factor is not needed), and swap each

@@ -28,9 +28,8 @@
 #include <thread>
 #include <vector>
 
+#include "benchmark_scans.h"
 #include "conversions.h"
-#include "gpmap/io/carmen_log.h"
-#include "gpmap/sim/simulator.h"
 #include "gpmap_client.h"
 #include "map_instance.h"
 #include "map_service.h"
@@ -44,21 +43,6 @@ double Seconds(Clock::time_point start) {
 }
 
 constexpr double kSpacing = 60.0;  // metres between the robots' copies of the log
-
-std::vector<gpmap::LaserScan> LoadScans(int limit, std::string* name) {
-  const std::string log = std::string(GPMAP_SHARED_DATA_DIR) + "/intel.gfs.log.gz";
-  auto scans = gpmap::ReadCarmenLog(log);
-  if (scans.ok()) {
-    *name = "Intel";
-    if (limit > 0 && static_cast<int>(scans->size()) > limit) scans->resize(limit);
-    return *scans;
-  }
-  *name = "simulated room";
-  gpmap::SimulatedLaser laser;
-  laser.beams = 180;
-  return gpmap::SimulateScans(gpmap::SimulatedWorld::ThesisRoom(),
-                              gpmap::ThesisTrajectory(limit > 0 ? limit : 900), laser, 1);
-}
 
 // The log as robot `robot` sends it: its own source_id, its poses shifted.
 std::vector<gpmap::v1::LaserScan> RobotScans(const std::vector<gpmap::LaserScan>& scans,
@@ -153,7 +137,7 @@ int main(int argc, char** argv) {
     if (flag == "--memory-budget") memory_budget = std::stoll(value);
   }
   std::string name;
-  const std::vector<gpmap::LaserScan> scans = LoadScans(limit, &name);
+  const std::vector<gpmap::LaserScan> scans = gpmap::bench::IntelOrSimulatedScans(limit, &name);
   long beams = 0;
   for (const auto& scan : scans) beams += static_cast<long>(scan.ranges.size());
 
@@ -213,7 +197,7 @@ int main(int argc, char** argv) {
 
   const double solo_rate = scans.size() / solo.seconds;
   const double fleet_rate = robots * scans.size() / fleet_seconds;
-  std::printf("%s log: %zu scans, %ld beams per robot\n", name.c_str(), scans.size(), beams);
+  std::printf("%s: %zu scans, %ld beams per robot\n", name.c_str(), scans.size(), beams);
   std::printf("| run | scans/s | beams/s | of one robot | seconds | reconnects |\n");
   std::printf("|---|---|---|---|---|---|\n");
   std::printf("| one robot alone | %.1f | %.3g | 100 %% | %.1f | %d |\n", solo_rate,

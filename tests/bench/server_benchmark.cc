@@ -17,9 +17,8 @@
 #include <thread>
 #include <vector>
 
+#include "benchmark_scans.h"
 #include "conversions.h"
-#include "gpmap/io/carmen_log.h"
-#include "gpmap/sim/simulator.h"
 #include "gpmap_client.h"
 #include "map_instance.h"
 #include "map_service.h"
@@ -41,21 +40,6 @@ struct Latencies {
                                  static_cast<size_t>(q * milliseconds.size()))];
   }
 };
-
-std::vector<gpmap::LaserScan> LoadScans(int limit, std::string* name) {
-  const std::string log = std::string(GPMAP_SHARED_DATA_DIR) + "/intel.gfs.log.gz";
-  auto scans = gpmap::ReadCarmenLog(log);
-  if (scans.ok()) {
-    *name = "Intel (180 beams)";
-    if (limit > 0 && static_cast<int>(scans->size()) > limit) scans->resize(limit);
-    return *scans;
-  }
-  *name = "simulated room (180 beams)";
-  gpmap::SimulatedLaser laser;
-  laser.beams = 180;
-  return gpmap::SimulateScans(gpmap::SimulatedWorld::ThesisRoom(),
-                              gpmap::ThesisTrajectory(limit > 0 ? limit : 900), laser, 1);
-}
 
 // Streams `scans` as source `source`; returns seconds.
 double Stream(gpmap::client::MapClient& client, const std::vector<gpmap::v1::LaserScan>& scans) {
@@ -103,7 +87,7 @@ int main(int argc, char** argv) {
     if (std::string(argv[i]) == "--scans") limit = std::stoi(argv[i + 1]);
   }
   std::string name;
-  const std::vector<gpmap::LaserScan> scans = LoadScans(limit, &name);
+  const std::vector<gpmap::LaserScan> scans = gpmap::bench::IntelOrSimulatedScans(limit, &name);
   long beams = 0;
   for (const auto& scan : scans) beams += static_cast<long>(scan.ranges.size());
   std::vector<gpmap::v1::LaserScan> wire(scans.size());

@@ -148,6 +148,10 @@ class GaussianProcess {
   double NoiseOf(const Observations& observations, int i) const;
   // Grows the factor's storage to hold n rows, keeping the leading `current` x `current` block.
   void ReserveFactor(int n, int current);
+  // Factorises K(observations) + diag(noise) in one pass (escalating jitter if needed) and, on
+  // success, makes it the factor, with that noise and z; false leaves the model unchanged.
+  // Fit() and RestoreFactor() share it; the caller keeps observations_ in step.
+  bool FactorFromScratch(const Observations& observations, Eigen::VectorXd noise);
 
   std::unique_ptr<Kernel> kernel_;
   GaussianProcessOptions options_;
