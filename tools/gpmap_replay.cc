@@ -1,4 +1,3 @@
-#include <malloc.h>
 // gpmap-replay: runs the mapping engine in-process over a CARMEN log, exactly as gpmapd will
 // (one OccupancyMap, scans inserted in log order), optionally trains the hyperparameters, answers
 // point queries and writes grid pictures. Prints a JSON summary on stdout; a progress bar on
@@ -288,6 +287,5 @@ int main(int argc, char** argv) {
       return Fail(std::string(status.message()));
   }
   PrintSummary(map, timings);
-  malloc_stats();
   return 0;
 }
