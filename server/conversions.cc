@@ -92,6 +92,19 @@ void ToProto(const OccupancyQueryResult& result, v1::QueryPointsResponse* out) {
     out->add_variance(result.variance[i]);
     out->add_classes(ToProto(result.classes[i]));
   }
+  // Gradients, when the query asked for them: (d/dx, d/dy) per point.
+  const auto add_pairs = [n](const Eigen::Matrix2Xd& gradient,
+                             google::protobuf::RepeatedField<double>* field) {
+    if (gradient.cols() != n) return;
+    field->Reserve(2 * n);
+    for (int i = 0; i < n; ++i) {
+      field->Add(gradient(0, i));
+      field->Add(gradient(1, i));
+    }
+  };
+  add_pairs(result.mean_gradient, out->mutable_mean_gradient());
+  add_pairs(result.variance_gradient, out->mutable_variance_gradient());
+  add_pairs(result.probability_gradient, out->mutable_probability_gradient());
 }
 
 absl::StatusOr<GridSpec> FromProto(const v1::GridSpec& grid, std::int64_t max_cells) {

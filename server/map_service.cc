@@ -162,11 +162,21 @@ grpc::Status MapService::QueryPoints(grpc::ServerContext* context,
                         "at most " + std::to_string(options_.max_query_points) +
                             " points per query; got " + std::to_string(request->points_size()));
   }
+  // Gradients triple the answer; a third of the points keeps it as small as a plain one.
+  const int max_gradient_points = std::max(1, options_.max_query_points / 3);
+  if (request->with_gradients() && request->points_size() > max_gradient_points) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "points: at most " + std::to_string(max_gradient_points) +
+                            " per query with_gradients (a third of server.max_query_points); "
+                            "got " +
+                            std::to_string(request->points_size()));
+  }
   Eigen::Matrix2Xd points(2, request->points_size());
   for (int i = 0; i < request->points_size(); ++i) {
     points.col(i) << request->points(i).x(), request->points(i).y();
   }
-  absl::StatusOr<OccupancyQueryResult> result = instance->map().Query(points);
+  absl::StatusOr<OccupancyQueryResult> result =
+      instance->map().Query(points, {.gradients = request->with_gradients()});
   if (!result.ok()) return ToGrpcStatus(result.status());
   ToProto(*result, response);
   if (request->with_class_probabilities()) {

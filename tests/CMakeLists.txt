@@ -44,6 +44,7 @@ target_include_directories(gpmap_evaluation PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/b
 target_link_libraries(gpmap_evaluation PUBLIC gpmap::core)
 gpmap_test(occupancy_map_test core/occupancy_map_test.cc)
 gpmap_test(memory_budget_test core/memory_budget_test.cc)
+gpmap_test(query_gradient_test core/query_gradient_test.cc)
 gpmap_test(scan_limits_test core/scan_limits_test.cc)
 gpmap_test(self_training_test core/self_training_test.cc)
 target_link_libraries(occupancy_map_test PRIVATE gpmap_evaluation)

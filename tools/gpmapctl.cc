@@ -6,7 +6,9 @@
 //     push --log FILE | --bag FILE [--topic T] [--tf | --odom T] [--fixed-frame F]
 //          [--source-id ID] [--rate HZ] [--max-scans N]
 //     train [--wait] [--sample-size N] [--optimizer NAME] [--max-evaluations N]
-//     query --points FILE --out FILE [--classes]   lines "x y" in, "p mean var [c1 .. cN]" out
+//     query --points FILE --out FILE [--gradient] [--classes]
+//                                 lines "x y" in, "p mean var" out, then with --gradient
+//                                 "dmean_dx dmean_dy dp_dx dp_dy", then with --classes "c1 .. cN"
 //     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
 //     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
 //                                 (kernel lengths and variances as they are, not their logs)
@@ -187,17 +189,20 @@ int Train(MapClient& client, bool wait, int sample_size, const std::string& opti
 }
 
 int Query(MapClient& client, const std::string& points_path, const std::string& out_path,
-          int max_points, bool with_classes) {
+          int max_points, bool with_gradients, bool with_classes) {
   absl::StatusOr<std::vector<double>> read = gpmap::tools::ReadPointsFile(points_path);
   if (!read.ok()) return Usage("query", std::string(read.status().message()));
   std::vector<std::pair<double, double>> points;
   for (size_t i = 0; i + 1 < read->size(); i += 2) points.emplace_back((*read)[i], (*read)[i + 1]);
   std::ofstream out(out_path);
   if (!out) return Usage("query", "cannot write " + out_path);
-  char buffer[96];
+  char buffer[160];
+  // The server takes a third of its max_query_points per request with gradients.
+  if (with_gradients) max_points = std::min(max_points, 20000);
   for (size_t first = 0; first < points.size(); first += max_points) {
     gpmap::v1::QueryPointsRequest request;
     request.set_with_class_probabilities(with_classes);
+    request.set_with_gradients(with_gradients);
     const size_t last = std::min(points.size(), first + max_points);
     for (size_t i = first; i < last; ++i) {
       gpmap::v1::Point2D* point = request.add_points();
@@ -206,11 +211,23 @@ int Query(MapClient& client, const std::string& points_path, const std::string& 
     }
     absl::StatusOr<gpmap::v1::QueryPointsResponse> answer = client.QueryPoints(request);
     if (!answer.ok()) return Fail("query", answer.status());
+    if (with_gradients && (answer->mean_gradient_size() != 2 * answer->probability_size() ||
+                           answer->probability_gradient_size() != 2 * answer->probability_size())) {
+      return Fail("query", absl::UnimplementedError(
+                               "the server answered without gradients (a gpmapd older than "
+                               "QueryPointsRequest.with_gradients?)"));
+    }
     const int classes = static_cast<int>(answer->num_classes());
     for (int i = 0; i < answer->probability_size(); ++i) {
       std::snprintf(buffer, sizeof buffer, "%.9g %.9g %.9g", answer->probability(i),
                     answer->mean(i), answer->variance(i));
       out << buffer;
+      if (with_gradients) {
+        std::snprintf(buffer, sizeof buffer, " %.9g %.9g %.9g %.9g", answer->mean_gradient(2 * i),
+                      answer->mean_gradient(2 * i + 1), answer->probability_gradient(2 * i),
+                      answer->probability_gradient(2 * i + 1));
+        out << buffer;
+      }
       for (int c = 0; with_classes && c < classes; ++c) {
         std::snprintf(buffer, sizeof buffer, " %.6g", answer->class_probabilities(i * classes + c));
         out << buffer;
@@ -423,7 +440,7 @@ struct Commands {
   double train_timeout = 3600.0;
   std::string points_path, out_path;
   int max_points = 50000;
-  bool with_classes = false;
+  bool with_classes = false, with_gradients = false;
   std::string bbox, grid_out, variance_out;
   double resolution = 0.1, occupied_threshold = 0.7, free_threshold = 0.3;
   bool yes = false;
@@ -465,6 +482,8 @@ void AddQueries(CLI::App& app, Commands* c) {
   c->query->add_option("--points", c->points_path, "input file")->required();
   c->query->add_option("--out", c->out_path, "output file")->required();
   c->query->add_option("--batch", c->max_points, "points per request")->check(CLI::PositiveNumber);
+  c->query->add_flag("--gradient", c->with_gradients,
+                     "also dmean/dx dmean/dy dp/dx dp/dy after 'p mean var' (analytic)");
   c->query->add_flag(
       "--classes", c->with_classes,
       "also P(class c | occupied) for c = 1..N after 'p mean var' (maps with map.classes)");
@@ -543,7 +562,7 @@ int Dispatch(const Commands& c, const Connection& connection,
   if (c.train->parsed())
     return Train(client, c.wait, c.sample_size, c.optimizer, c.max_evaluations, c.train_timeout);
   if (c.query->parsed())
-    return Query(client, c.points_path, c.out_path, c.max_points, c.with_classes);
+    return Query(client, c.points_path, c.out_path, c.max_points, c.with_gradients, c.with_classes);
   if (c.grid->parsed()) {
     return Grid(client, c.bbox, c.resolution, c.grid_out, c.variance_out, c.occupied_threshold,
                 c.free_threshold);

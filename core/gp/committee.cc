@@ -58,6 +58,54 @@ FusedEstimate FusePoint(const double* means, const double* variances, int count,
   return {weighted / precision, 1.0 / precision};
 }
 
+FusedEstimate FusePointWithGradient(const double* means, const double* variances,
+                                    const double* mean_gradients, const double* variance_gradients,
+                                    int count, int dimension, double prior_variance,
+                                    FusionKind kind, const double* weights,
+                                    const double* weight_gradients, double* fused_mean_gradient,
+                                    double* fused_variance_gradient) {
+  // With b_i the expert's effective weight (its committee weight, times the robust BCM's
+  // entropy difference), P = sum b_i / s_i - (sum b_i - 1) / s0 and W = sum b_i m_i / s_i
+  // (prior mean 0): mean = W / P, variance = 1 / P; differentiate each sum term by term.
+  const double prior_precision = 1.0 / prior_variance;
+  double precision = 0.0, weighted = 0.0, weight_sum = 0.0;
+  double d_precision[16] = {}, d_weighted[16] = {};
+  assert(dimension <= 16);
+  for (int i = 0; i < count; ++i) {
+    const double variance = std::max(variances[i], 1e-300);
+    const bool floored = variances[i] < 1e-300;
+    const double committee = weights != nullptr ? weights[i] : 1.0;
+    const double entropy =
+        kind != FusionKind::kRobust ? 1.0 : 0.5 * (std::log(prior_variance) - std::log(variance));
+    const double weight = entropy * committee;
+    precision += weight / variance;
+    weighted += weight * means[i] / variance;
+    weight_sum += weight;
+    for (int k = 0; k < dimension; ++k) {
+      const double d_variance = floored ? 0.0 : variance_gradients[i * dimension + k];
+      const double d_committee =
+          weight_gradients != nullptr ? weight_gradients[i * dimension + k] : 0.0;
+      const double d_entropy = kind != FusionKind::kRobust ? 0.0 : -0.5 * d_variance / variance;
+      const double d_weight = d_entropy * committee + entropy * d_committee;
+      d_precision[k] += d_weight / variance - weight * d_variance / (variance * variance) -
+                        d_weight * prior_precision;
+      d_weighted[k] += d_weight * means[i] / variance +
+                       weight * mean_gradients[i * dimension + k] / variance -
+                       weight * means[i] * d_variance / (variance * variance);
+    }
+  }
+  precision -= (weight_sum - 1.0) * prior_precision;
+  const bool floored = precision < 1e-300;
+  precision = std::max(precision, 1e-300);
+  const FusedEstimate fused{weighted / precision, 1.0 / precision};
+  for (int k = 0; k < dimension; ++k) {
+    fused_mean_gradient[k] =
+        floored ? 0.0 : (d_weighted[k] - fused.mean * d_precision[k]) / precision;
+    fused_variance_gradient[k] = floored ? 0.0 : -d_precision[k] / (precision * precision);
+  }
+  return fused;
+}
+
 Prediction FuseDiagonal(const std::vector<Prediction>& experts,
                         const Eigen::VectorXd& prior_variance, FusionKind kind,
                         const Eigen::VectorXd& prior_mean) {

@@ -370,6 +370,92 @@ Prediction GaussianProcess::Predict(const Observations& queries, bool full_covar
   return prediction;
 }
 
+absl::StatusOr<Prediction> GaussianProcess::PredictWithGradients(
+    const Observations& queries, Eigen::MatrixXd* mean_gradient,
+    Eigen::MatrixXd* variance_gradient) const {
+  assert(queries.dimension() == kernel_->dimension());
+  assert(resident_);
+  if (!kernel_->HasInputGradient()) {
+    return absl::FailedPreconditionError("the kernel " + kernel_->Describe() +
+                                         " has no gradient with respect to its inputs");
+  }
+  for (int j = 0; j < queries.size(); ++j) {
+    if (queries.is_segment(j))
+      return absl::FailedPreconditionError("gradients are taken at points, not segments");
+  }
+  for (int i = 0; i < size(); ++i) {
+    if (observations_.is_segment(i)) {
+      return absl::FailedPreconditionError(
+          "gradients need point observations (free space as points, not segments)");
+    }
+  }
+  const int d = kernel_->dimension(), m = queries.size(), n = size();
+  Prediction prediction;
+  prediction.mean = mean_->EvaluateAll(queries);
+  prediction.variance = covariance_.PriorVariances(queries);
+  mean_gradient->setZero(d, m);
+  variance_gradient->setZero(d, m);
+  // The prior's part: dm/dx, and d k(x, x)/dx = 2 dk(a, b)/da at a = b = x (0 when stationary).
+  for (int j = 0; j < m; ++j) {
+    mean_->AddInputGradient(queries.start(j), mean_gradient->col(j).data());
+    kernel_->InputGradient(queries.start(j), queries.start(j), variance_gradient->col(j).data());
+    variance_gradient->col(j) *= 2.0;
+  }
+  if (n == 0 || m == 0) return prediction;
+  // With k = K(X, x), G = dk/dx (n x d), alpha = K^-1 (y - m) and v = L^-1 k:
+  //   mean = m + v^T z, var = k(x, x) - |v|^2, dmean/dx = G^T alpha, dvar/dx = -2 G^T L^-T v.
+  const auto lower = factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>();
+  const Eigen::VectorXd alpha = lower.transpose().solve(z_);
+  // In blocks of queries, as Predict(): V = L^-1 K(X, Q) and then L^-T V by triangular solves
+  // (vector solves for a few columns, BLAS-3 beyond), G per query.
+  const int block = options_.prediction_block_size;
+  const int blocks = (m + block - 1) / block;
+  tbb::parallel_for(0, blocks, [&](int b) {
+    const int begin = b * block;
+    const int count = std::min(block, m - begin);
+    std::vector<int> indices(count);
+    for (int i = 0; i < count; ++i) indices[i] = begin + i;
+    Eigen::MatrixXd v = covariance_.Cross(observations_, queries.Subset(indices));
+    auto solve = [&](auto triangular) {
+      if (count <= kVectorSolveColumns) {
+        Eigen::VectorXd column(n);
+        for (int j = 0; j < count; ++j) {
+          column = v.col(j);
+          triangular.solveInPlace(column);
+          v.col(j) = column;
+        }
+      } else {
+        triangular.solveInPlace(v);
+      }
+    };
+    solve(lower);
+    prediction.mean.segment(begin, count).noalias() += v.transpose() * z_;
+    prediction.variance.segment(begin, count) -= v.colwise().squaredNorm().transpose();
+    solve(lower.transpose());  // now K^-1 K(X, Q)
+    double row[16], mean_sum[16], variance_sum[16];
+    assert(d <= 16);
+    for (int j = 0; j < count; ++j) {
+      const double* x = queries.start(begin + j);
+      const double* weights = v.col(j).data();
+      std::fill(mean_sum, mean_sum + d, 0.0);
+      std::fill(variance_sum, variance_sum + d, 0.0);
+      for (int i = 0; i < n; ++i) {
+        kernel_->InputGradient(x, observations_.start(i), row);
+        for (int k = 0; k < d; ++k) {
+          mean_sum[k] += row[k] * alpha[i];
+          variance_sum[k] += row[k] * weights[i];
+        }
+      }
+      for (int k = 0; k < d; ++k) {
+        (*mean_gradient)(k, begin + j) += mean_sum[k];
+        (*variance_gradient)(k, begin + j) -= 2.0 * variance_sum[k];
+      }
+    }
+  });
+  prediction.variance = prediction.variance.cwiseMax(0.0);
+  return prediction;
+}
+
 Prediction GaussianProcess::PredictWhitened(const Observations& queries,
                                             Eigen::MatrixXd* whitened) const {
   assert(queries.dimension() == kernel_->dimension());

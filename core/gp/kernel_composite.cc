@@ -82,6 +82,38 @@ double CompositeKernel::EvaluateWithGradient(const double* a, const double* b,
   return value;
 }
 
+bool CompositeKernel::HasInputGradient() const {
+  return std::all_of(terms_.begin(), terms_.end(),
+                     [](const std::unique_ptr<Kernel>& term) { return term->HasInputGradient(); });
+}
+
+void CompositeKernel::InputGradient(const double* a, const double* b, double* gradient) const {
+  const int d = dimension();
+  assert(d <= 16);
+  std::fill(gradient, gradient + d, 0.0);
+  double term_gradient[16];
+  if (operation_ == Operation::kSum) {
+    for (const std::unique_ptr<Kernel>& term : terms_) {
+      term->InputGradient(a, b, term_gradient);
+      for (int k = 0; k < d; ++k) gradient[k] += term_gradient[k];
+    }
+    return;
+  }
+  // Product rule, again without dividing by a term that may be zero.
+  const int n = num_terms();
+  double values[32];
+  assert(n <= 32);
+  for (int i = 0; i < n; ++i) values[i] = terms_[i]->Evaluate(a, b);
+  for (int i = 0; i < n; ++i) {
+    double others = 1.0;
+    for (int j = 0; j < n; ++j) {
+      if (j != i) others *= values[j];
+    }
+    terms_[i]->InputGradient(a, b, term_gradient);
+    for (int k = 0; k < d; ++k) gradient[k] += others * term_gradient[k];
+  }
+}
+
 void CompositeKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                                const Eigen::Ref<const Eigen::MatrixXd>& b,
                                Eigen::Ref<Eigen::MatrixXd> out) const {

@@ -52,6 +52,20 @@ double DotProductKernel::Evaluate(const double* a, const double* b) const {
   return EvaluateWithGradient(a, b, gradient);
 }
 
+void DotProductKernel::InputGradient(const double* a, const double* b, double* gradient) const {
+  const int d = dimension();
+  if (form_ == Form::kNeuralNetwork) {
+    Kernel::InputGradient(a, b, gradient);
+    return;
+  }
+  // dq/da = M b for q(a, b) = a^T M b.
+  length_scale_.MetricTimes(b, gradient);
+  if (form_ == Form::kPolynomial) {
+    const double outer = degree_ * std::pow(sf2_ + length_scale_.Bilinear(a, b), degree_ - 1);
+    for (int k = 0; k < d; ++k) gradient[k] *= outer;
+  }
+}
+
 double DotProductKernel::EvaluateWithGradient(const double* a, const double* b,
                                               double* gradient) const {
   const int m = length_scale_.num_parameters();

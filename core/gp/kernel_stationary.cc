@@ -1,4 +1,5 @@
 // Stationary kernels: Matern 1/3/5, squared exponential, rational quadratic, sparse.
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <limits>
@@ -128,6 +129,27 @@ double StationaryKernel::Evaluate(const double* a, const double* b) const {
   return sf2_ * EvaluateProfile(length_scale_.SquaredDistance(a, b), &unused);
 }
 
+void StationaryKernel::InputGradient(const double* a, const double* b, double* gradient) const {
+  const int d = dimension();
+  double difference[16];
+  assert(d <= 16);
+  bool coincide = true;
+  for (int i = 0; i < d; ++i) {
+    difference[i] = a[i] - b[i];
+    coincide = coincide && difference[i] == 0.0;
+  }
+  if (coincide) {
+    // The gradient of an even function at its centre (Matern 1/2's cusp included: its
+    // one-sided slopes cancel).
+    std::fill(gradient, gradient + d, 0.0);
+    return;
+  }
+  double derivative;
+  EvaluateProfile(length_scale_.SquaredDistance(a, b), &derivative);
+  length_scale_.MetricTimes(difference, gradient);
+  for (int i = 0; i < d; ++i) gradient[i] *= 2.0 * sf2_ * derivative;
+}
+
 double StationaryKernel::EvaluateWithGradient(const double* a, const double* b,
                                               double* gradient) const {
   const int d = dimension();
@@ -148,6 +170,10 @@ double StationaryKernel::EvaluateWithGradient(const double* a, const double* b,
     gradient[m + 1] = k * alpha_ * (-std::log1p(z) + z / (1.0 + z));
   }
   return k;
+}
+
+void Kernel::InputGradient(const double*, const double*, double* gradient) const {
+  std::fill(gradient, gradient + dimension(), std::numeric_limits<double>::quiet_NaN());
 }
 
 void Kernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,

@@ -166,6 +166,31 @@ double LengthScale::SquaredDistance(const double* a, const double* b) const {
   return sum;
 }
 
+void LengthScale::MetricTimes(const double* d, double* out) const {
+  switch (kind_) {
+    case Kind::kIsotropic: {
+      const double inverse = 1.0 / (ell_[0] * ell_[0]);
+      for (int i = 0; i < dimension_; ++i) out[i] = d[i] * inverse;
+      return;
+    }
+    case Kind::kArd:
+      for (int i = 0; i < dimension_; ++i) out[i] = d[i] / (ell_[i] * ell_[i]);
+      return;
+    case Kind::kFull: {
+      // M d = L (L^T d) = L u.
+      double u[16];
+      assert(dimension_ <= 16);
+      Transform(d, u);
+      for (int i = 0; i < dimension_; ++i) {
+        double sum = 0.0;
+        for (int j = 0; j <= i; ++j) sum += factor_(i, j) * u[j];
+        out[i] = sum;
+      }
+      return;
+    }
+  }
+}
+
 void LengthScale::SquaredDistanceGradient(const double* d, double* gradient) const {
   switch (kind_) {
     case Kind::kIsotropic: {

@@ -88,6 +88,16 @@ double ProbitProbability(double mean, double variance, const ProbitCalibration& 
   return NormalCdf((a * mean + calibration.beta) / std::sqrt(1.0 + a * a * variance));
 }
 
+double ProbitProbabilityDerivative(double mean, double variance, double d_mean, double d_variance,
+                                   const ProbitCalibration& calibration) {
+  // p = Phi(z), z = (a mu + b) / s, s = sqrt(1 + a^2 var).
+  const double a = calibration.alpha;
+  const double s = std::sqrt(1.0 + a * a * variance);
+  const double numerator = a * mean + calibration.beta;
+  const double d_z = a * d_mean / s - numerator * a * a * d_variance / (2.0 * s * s * s);
+  return NormalPdf(numerator / s) * d_z;
+}
+
 Eigen::VectorXd ProbitProbability(const Prediction& prediction,
                                   const ProbitCalibration& calibration) {
   Eigen::VectorXd p(prediction.mean.size());

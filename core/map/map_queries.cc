@@ -104,6 +104,57 @@ void FusePerPoint(TileIndex& index, const QueryExperts& experts,
   }
 }
 
+// FusePerPoint() with the gradients: each expert predicts its points with the gradients of its
+// mean and variance, and each point fuses them with those of its committee weights.
+absl::Status FusePerPointWithGradients(TileIndex& index, const QueryExperts& experts,
+                                       const Eigen::Ref<const Eigen::Matrix2Xd>& points,
+                                       double prior_variance, FusionKind kind,
+                                       OccupancyQueryResult* result) {
+  const int m = static_cast<int>(points.cols());
+  const int slots = experts.offsets[m];
+  std::vector<double> means(slots), variances(slots), mean_gradients(2 * slots),
+      variance_gradients(2 * slots);
+  std::vector<absl::Status> statuses(experts.tiles.size());
+  tbb::parallel_for(0, static_cast<int>(experts.tiles.size()), [&](int e) {
+    const std::vector<int>& queries = experts.queries[e];
+    Observations batch(2);
+    for (int q : queries) batch.AddPoint(points.col(q).data(), 0.0);
+    Eigen::MatrixXd mean_gradient, variance_gradient;
+    const Prediction prediction =
+        PredictWith(index, *experts.tiles[e], *experts.model, [&](const Submap& submap) {
+          absl::StatusOr<Prediction> predicted =
+              submap.gp().PredictWithGradients(batch, &mean_gradient, &variance_gradient);
+          if (predicted.ok()) return *std::move(predicted);
+          statuses[e] = predicted.status();
+          return Prediction{};
+        });
+    if (!statuses[e].ok()) return;
+    for (size_t i = 0; i < queries.size(); ++i) {
+      const int at = experts.slots[e][i];
+      means[at] = prediction.mean[i];
+      variances[at] = prediction.variance[i];
+      for (int k = 0; k < 2; ++k) {
+        mean_gradients[2 * at + k] = mean_gradient(k, i);
+        variance_gradients[2 * at + k] = variance_gradient(k, i);
+      }
+    }
+  });
+  for (const absl::Status& status : statuses) {
+    if (!status.ok()) return status;
+  }
+  for (int q = 0; q < m; ++q) {
+    const int first = experts.offsets[q], count = experts.offsets[q + 1] - first;
+    const FusedEstimate estimate = FusePointWithGradient(
+        means.data() + first, variances.data() + first, mean_gradients.data() + 2 * first,
+        variance_gradients.data() + 2 * first, count, 2, prior_variance, kind,
+        experts.weights.data() + first, experts.weight_gradients.data() + 2 * first,
+        result->mean_gradient.col(q).data(), result->variance_gradient.col(q).data());
+    result->mean[q] = estimate.mean;
+    result->variance[q] = estimate.variance;
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 double OccupancyMap::Probability(double mean, double variance) const {
@@ -118,7 +169,7 @@ OccupancyClass OccupancyMap::Classify(double probability) const {
 }
 
 absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
-    const Eigen::Ref<const Eigen::Matrix2Xd>& points) const {
+    const Eigen::Ref<const Eigen::Matrix2Xd>& points, const QueryOptions& query) const {
   const OccupancyMapOptions& options = state_->options;
   const int m = static_cast<int>(points.cols());
   if (!points.allFinite()) return absl::InvalidArgumentError("query points must be finite");
@@ -128,7 +179,16 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
                                       std::to_string(options.max_full_fusion_points) +
                                       " points per query; split the batch or use slim");
   }
-  const QueryExperts experts = state_->index.CollectExperts(points, options.committee_margin);
+  if (query.gradients && full) {
+    return absl::FailedPreconditionError(
+        "gradients need map.fusion slim or robust (the full BCM fuses points jointly)");
+  }
+  if (query.gradients && options.non_stationary.enabled) {
+    return absl::FailedPreconditionError(
+        "gradients are not available on a non-stationary map (map.non_stationary.enabled)");
+  }
+  const QueryExperts experts =
+      state_->index.CollectExperts(points, options.committee_margin, query.gradients);
   Observations all(2);
   if (full) {
     for (int q = 0; q < m; ++q) all.AddPoint(points.col(q).data(), 0.0);
@@ -143,6 +203,14 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
   if (full) {
     if (absl::Status status = FuseJointly(state_->index, experts, all, &result); !status.ok())
       return status;
+  } else if (query.gradients) {
+    result.mean_gradient.setZero(2, m);
+    result.variance_gradient.setZero(2, m);
+    if (absl::Status status = FusePerPointWithGradients(state_->index, experts, points,
+                                                        prior_variance[0], options.fusion, &result);
+        !status.ok()) {
+      return status;
+    }
   } else {
     FusePerPoint(state_->index, experts, points, prior_variance, options.fusion, &result);
   }
@@ -153,6 +221,16 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
     result.probability[q] =
         ProbitProbability(result.mean[q], result.variance[q], experts.model->calibration);
     result.classes[q] = Classify(result.probability[q]);
+  }
+  if (query.gradients) {
+    result.probability_gradient.resize(2, m);
+    for (int q = 0; q < m; ++q) {
+      for (int k = 0; k < 2; ++k) {
+        result.probability_gradient(k, q) = ProbitProbabilityDerivative(
+            result.mean[q], result.variance[q], result.mean_gradient(k, q),
+            result.variance_gradient(k, q), experts.model->calibration);
+      }
+    }
   }
   return result;
 }

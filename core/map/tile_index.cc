@@ -253,7 +253,7 @@ absl::Status TileIndex::SplitLeaf(const std::shared_ptr<Tile>& leaf) {
 constexpr double kFadeFraction = 0.5;
 
 QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points,
-                                       double margin) const {
+                                       double margin, bool with_weight_gradients) const {
   const int m = static_cast<int>(points.cols());
   QueryExperts experts;
   experts.offsets.assign(m + 1, 0);
@@ -274,12 +274,21 @@ QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>&
       const double dx = std::max({tile->key.x * side - x, 0.0, x - (tile->key.x + 1) * side});
       const double dy = std::max({tile->key.y * side - y, 0.0, y - (tile->key.y + 1) * side});
       const double distance = std::max(dx, dy);
-      double weight = 1.0;
+      double weight = 1.0, d_weight = 0.0;  // d_weight: d weight / d distance
       if (distance > margin) {
         const double t = std::min(1.0, (distance - margin) / (kFadeFraction * margin));
         weight = 1.0 - t * t * (3.0 - 2.0 * t);  // smoothstep from 1 to 0
+        if (t < 1.0) d_weight = -6.0 * t * (1.0 - t) / (kFadeFraction * margin);
       }
       experts.weights.push_back(weight);
+      if (with_weight_gradients) {
+        // The distance is the larger of the axis distances; each grows away from the square.
+        double gx = 0.0, gy = 0.0;
+        if (dx >= dy && dx > 0.0) gx = x < tile->key.x * side ? -1.0 : 1.0;
+        if (dy > dx && dy > 0.0) gy = y < tile->key.y * side ? -1.0 : 1.0;
+        experts.weight_gradients.push_back(d_weight * gx);
+        experts.weight_gradients.push_back(d_weight * gy);
+      }
       auto [entry, inserted] = expert_index.try_emplace(tile, experts.tiles.size());
       if (inserted) {
         experts.tiles.push_back(tiles_.at(tile->key));

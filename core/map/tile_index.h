@@ -91,6 +91,8 @@ struct QueryExperts {
   // point, falling smoothly to 0 over the next half margin, so that a point's committee changes
   // continuously as it moves (no seams where a neighbour enters it).
   std::vector<double> weights;
+  // Per slot, when asked for: d weight / dx and d weight / dy (two values per slot).
+  std::vector<double> weight_gradients;
 };
 
 // The memory budget (OccupancyMapOptions::memory_budget): the index counts the bytes of the
@@ -129,9 +131,9 @@ class TileIndex {
   absl::Status SplitLeaf(const std::shared_ptr<Tile>& leaf) ABSL_LOCKS_EXCLUDED(mutex_);
 
   // For each point, every leaf that meets the square of half-side 1.5 `margin` around it, with
-  // its weight (QueryExperts::weights).
-  QueryExperts CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points, double margin) const
-      ABSL_LOCKS_EXCLUDED(mutex_);
+  // its weight (QueryExperts::weights) and, if asked, the weight's gradient.
+  QueryExperts CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points, double margin,
+                              bool with_weight_gradients = false) const ABSL_LOCKS_EXCLUDED(mutex_);
 
   // The memory budget (see the class comment). Use(): marks the leaf used and rebuilds its
   // factor if it was released (errors: RestoreFactor()'s). Touch(): marks it used. Account():

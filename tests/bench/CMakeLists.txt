@@ -46,3 +46,6 @@ target_link_libraries(admissible_scan_benchmark PRIVATE gpmap::core benchmark::b
 # How well a lattice of mean and variance would answer p: the design input of a query cache.
 add_executable(lattice_interpolation_benchmark lattice_interpolation_benchmark.cc)
 target_link_libraries(lattice_interpolation_benchmark PRIVATE gpmap::core)
+
+add_executable(gradient_query_benchmark gradient_query_benchmark.cc)
+target_link_libraries(gradient_query_benchmark PRIVATE gpmap::core)

@@ -3,7 +3,10 @@
 // lattices of spacing 5, 2.5 and 1.25 cm over each, and compares p from a bilinear and from a
 // Catmull-Rom bicubic interpolation of mean and variance with the exact p at 500 random points
 // per tile. Prints the median, 99th percentile and largest |p - p_exact| and the share above
-// 1e-3 (the bar). tests/bench/README.md quotes it.
+// 1e-3 (the bar); then the same for bilinear interpolation only in the cells whose
+// interpolated centre is within a tolerance of the exact p at the centre (a cache that leaves
+// the other cells to the GP), with the share of points that would be left to the GP.
+// tests/bench/README.md quotes it.
 // Usage: lattice_interpolation_benchmark SNAPSHOT   (e.g. gpmap-replay --save-snapshot)
 #include <algorithm>
 #include <cmath>
@@ -21,6 +24,8 @@ double CatmullRom(double t, double p0, double p1, double p2, double p3) {
   return p1 +
          0.5 * t * (p2 - p0 + t * (2 * p0 - 5 * p1 + 4 * p2 - p3 + t * (3 * (p1 - p2) + p3 - p0)));
 }
+
+constexpr double kTolerances[3] = {1e-4, 2.5e-4, 5e-4};
 
 void Report(double spacing, const char* method, std::vector<double> errors) {
   std::sort(errors.begin(), errors.end());
@@ -60,6 +65,10 @@ int main(int argc, char** argv) {
     const int cells = static_cast<int>(std::lround(side / spacing));
     const int nodes = cells + 3;  // one more ring on each side for the bicubic stencil
     std::vector<double> bilinear, bicubic;
+    // Cells whose interpolated centre is within a tolerance of the exact p there: the errors of
+    // the probes in them, and how many probes fell in the other cells (left to the GP).
+    std::vector<double> checked[3];
+    int left_to_gp[3] = {0, 0, 0};
     for (const auto& [tx, ty] : tiles) {
       const double x0 = tx * side, y0 = ty * side;
       Eigen::Matrix2Xd lattice(2, nodes * nodes);
@@ -68,6 +77,13 @@ int main(int argc, char** argv) {
           lattice.col(j * nodes + i) << x0 + (i - 1) * spacing, y0 + (j - 1) * spacing;
       }
       auto at_nodes = (*map)->Query(lattice);
+      Eigen::Matrix2Xd centres(2, cells * cells);
+      for (int j = 0; j < cells; ++j) {
+        for (int i = 0; i < cells; ++i)
+          centres.col(j * cells + i) << x0 + (i + 0.5) * spacing, y0 + (j + 0.5) * spacing;
+      }
+      auto at_centres = (*map)->Query(centres);
+      std::vector<double> centre_error(cells * cells);
       std::uniform_real_distribution<double> uniform(0.0, side);
       Eigen::Matrix2Xd probes(2, 500);
       for (int k = 0; k < probes.cols(); ++k)
@@ -77,6 +93,17 @@ int main(int argc, char** argv) {
       auto node = [&](const Eigen::VectorXd& v, int i, int j) {
         return v[(j + 1) * nodes + i + 1];
       };
+      for (int j = 0; j < cells; ++j) {
+        for (int i = 0; i < cells; ++i) {
+          auto avg = [&](const Eigen::VectorXd& v) {
+            return 0.25 *
+                   (node(v, i, j) + node(v, i + 1, j) + node(v, i, j + 1) + node(v, i + 1, j + 1));
+          };
+          centre_error[j * cells + i] =
+              std::abs((*map)->Probability(avg(at_nodes->mean), avg(at_nodes->variance)) -
+                       at_centres->probability[j * cells + i]);
+        }
+      }
       for (int k = 0; k < probes.cols(); ++k) {
         const double fx = (probes(0, k) - x0) / spacing, fy = (probes(1, k) - y0) / spacing;
         const int i = std::min(cells - 1, static_cast<int>(fx));
@@ -95,9 +122,16 @@ int main(int argc, char** argv) {
           return CatmullRom(b, rows[0], rows[1], rows[2], rows[3]);
         };
         const double p = exact->probability[k];
-        bilinear.push_back(std::abs(
+        const double linear_error = std::abs(
             (*map)->Probability(linear(at_nodes->mean), std::max(0.0, linear(at_nodes->variance))) -
-            p));
+            p);
+        bilinear.push_back(linear_error);
+        for (int t = 0; t < 3; ++t) {
+          if (centre_error[j * cells + i] <= kTolerances[t])
+            checked[t].push_back(linear_error);
+          else
+            ++left_to_gp[t];
+        }
         bicubic.push_back(std::abs(
             (*map)->Probability(cubic(at_nodes->mean), std::max(0.0, cubic(at_nodes->variance))) -
             p));
@@ -105,6 +139,15 @@ int main(int argc, char** argv) {
     }
     Report(spacing, "bilinear", bilinear);
     Report(spacing, "bicubic (Catmull-Rom)", bicubic);
+    for (int t = 0; t < 3; ++t) {
+      char method[128];
+      std::snprintf(
+          method, sizeof(method),
+          "bilinear where the centre is within %.1e (%.1f %% of points left to the GP)",
+          kTolerances[t],
+          100.0 * left_to_gp[t] / (left_to_gp[t] + static_cast<double>(checked[t].size())));
+      Report(spacing, method, checked[t]);
+    }
   }
   return 0;
 }

@@ -8,6 +8,7 @@
 #include <sys/socket.h>
 #include <sys/un.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -623,6 +624,89 @@ TEST_F(GpmapdTest, LabelledScansGiveClassProbabilities) {
   unknown.set_seq(1000);
   unknown.set_beam_classes(0, 3);
   EXPECT_EQ(client.PushScan(unknown).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// QueryPoints with_gradients over the wire: the gradients of mean and p match central finite
+// differences of plain QueryPoints, gpmapctl query --gradient prints them, and a request beyond
+// a third of max_query_points is refused by name.
+TEST_F(GpmapdTest, GradientsMatchFiniteDifferencesOfQueryPoints) {
+  WriteConfig("server:\n  max_query_points: 300\n");
+  auto daemon = StartDaemon(0, true);
+  MapClient client(daemon->address());
+  auto stream = client.OpenScanStream();
+  for (const v1::LaserScan& scan : SimulatedScans("robot", 30, 6))
+    ASSERT_TRUE(stream->Write(scan).ok());
+  ASSERT_TRUE(stream->Finish().ok());
+  const std::vector<std::pair<double, double>> probes = {{0.4, 5.0}, {2.1, 3.3}, {5.0, 5.0},
+                                                         {7.9, 1.2}, {9.5, 8.7}, {4.13, 6.02},
+                                                         {0.2, 2.0}, {9.8, 3.0}, {5.0, 0.2}};
+  auto request_at = [&](double dx, double dy, bool gradients) {
+    v1::QueryPointsRequest request;
+    request.set_with_gradients(gradients);
+    for (const auto& [x, y] : probes) {
+      v1::Point2D* point = request.add_points();
+      point->set_x(x + dx);
+      point->set_y(y + dy);
+    }
+    return request;
+  };
+  absl::StatusOr<v1::QueryPointsResponse> answer = client.QueryPoints(request_at(0, 0, true));
+  ASSERT_TRUE(answer.ok()) << answer.status();
+  const int n = static_cast<int>(probes.size());
+  ASSERT_EQ(answer->mean_gradient_size(), 2 * n);
+  ASSERT_EQ(answer->variance_gradient_size(), 2 * n);
+  ASSERT_EQ(answer->probability_gradient_size(), 2 * n);
+  constexpr double kStep = 1e-5;
+  int moving = 0;
+  for (int axis = 0; axis < 2; ++axis) {
+    auto up = client.QueryPoints(request_at(axis == 0 ? kStep : 0, axis == 1 ? kStep : 0, false));
+    auto down =
+        client.QueryPoints(request_at(axis == 0 ? -kStep : 0, axis == 1 ? -kStep : 0, false));
+    ASSERT_TRUE(up.ok() && down.ok());
+    EXPECT_EQ(up->mean_gradient_size(), 0);  // only when asked
+    for (int i = 0; i < n; ++i) {
+      const double d_mean = (up->mean(i) - down->mean(i)) / (2 * kStep);
+      const double d_p = (up->probability(i) - down->probability(i)) / (2 * kStep);
+      const double mean_gradient = answer->mean_gradient(2 * i + axis);
+      const double p_gradient = answer->probability_gradient(2 * i + axis);
+      EXPECT_LE(std::abs(mean_gradient - d_mean),
+                1e-5 * std::max({std::abs(mean_gradient), std::abs(d_mean), 1e-2}))
+          << "point " << i << " axis " << axis;
+      EXPECT_LE(std::abs(p_gradient - d_p),
+                1e-5 * std::max({std::abs(p_gradient), std::abs(d_p), 1e-2}))
+          << "point " << i << " axis " << axis;
+      if (std::abs(d_mean) > 0.1) ++moving;
+    }
+  }
+  EXPECT_GE(moving, 3);
+  // gpmapctl query --gradient: "p mean var dmean_dx dmean_dy dp_dx dp_dy".
+  {
+    std::ofstream points(directory_.File("gradient_points.txt"));
+    for (const auto& [x, y] : probes) points << x << " " << y << "\n";
+  }
+  auto query =
+      RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " query --gradient --points " +
+                                   directory_.File("gradient_points.txt") + " --out " +
+                                   directory_.File("gradients.txt"));
+  ASSERT_EQ(query.exit_code, 0) << query.output;
+  std::ifstream lines(directory_.File("gradients.txt"));
+  for (int i = 0; i < n; ++i) {
+    double p, mean, variance, dmean_dx, dmean_dy, dp_dx, dp_dy;
+    ASSERT_TRUE(lines >> p >> mean >> variance >> dmean_dx >> dmean_dy >> dp_dx >> dp_dy);
+    EXPECT_NEAR(dmean_dx, answer->mean_gradient(2 * i), 1e-7 + 1e-8 * std::abs(dmean_dx));
+    EXPECT_NEAR(dmean_dy, answer->mean_gradient(2 * i + 1), 1e-7 + 1e-8 * std::abs(dmean_dy));
+    EXPECT_NEAR(dp_dx, answer->probability_gradient(2 * i), 1e-7 + 1e-8 * std::abs(dp_dx));
+    EXPECT_NEAR(dp_dy, answer->probability_gradient(2 * i + 1), 1e-7 + 1e-8 * std::abs(dp_dy));
+  }
+  // A third of max_query_points (300) with gradients.
+  v1::QueryPointsRequest too_many;
+  too_many.set_with_gradients(true);
+  for (int i = 0; i < 101; ++i) too_many.add_points()->set_x(0.01 * i);
+  absl::StatusOr<v1::QueryPointsResponse> refused = client.QueryPoints(too_many);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("points"), std::string::npos);
+  too_many.mutable_points()->RemoveLast();
+  EXPECT_TRUE(client.QueryPoints(too_many).ok());
 }
 
 // Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.

@@ -46,6 +46,18 @@ FusedEstimate FusePoint(const double* means, const double* variances, int count,
                         double prior_variance, FusionKind kind, double prior_mean = 0.0,
                         const double* weights = nullptr);
 
+// FusePoint() with its gradient with respect to the query point's `dimension` coordinates,
+// given each expert's: mean_gradients, variance_gradients and weight_gradients hold `dimension`
+// values per expert, expert after expert (weight_gradients null: the weights do not move). The
+// prior variance is taken as constant (a stationary prior). Writes the fused mean's and
+// variance's gradients to fused_mean_gradient and fused_variance_gradient (`dimension` each).
+FusedEstimate FusePointWithGradient(const double* means, const double* variances,
+                                    const double* mean_gradients, const double* variance_gradients,
+                                    int count, int dimension, double prior_variance,
+                                    FusionKind kind, const double* weights,
+                                    const double* weight_gradients, double* fused_mean_gradient,
+                                    double* fused_variance_gradient);
+
 // Per-point fusion. Every expert's mean/variance has one entry per query; `prior_variance`
 // likewise (and `prior_mean`, if not empty).
 Prediction FuseDiagonal(const std::vector<Prediction>& experts,

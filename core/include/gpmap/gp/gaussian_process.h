@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "gpmap/gp/kernel.h"
 #include "gpmap/gp/mean_function.h"
 #include "gpmap/gp/observation.h"
@@ -112,6 +113,14 @@ class GaussianProcess {
 
   // Latent mean and variance at the query observations (points or segments).
   Prediction Predict(const Observations& queries, bool full_covariance = false) const;
+
+  // Predict() at point queries, with the gradients of the mean and of the variance with
+  // respect to each query's coordinates: column j of *mean_gradient and *variance_gradient
+  // (dimension() x m) for query j. Errors: kFailedPrecondition if the kernel has no input
+  // gradient (Kernel::HasInputGradient) or a query or an observation is a segment.
+  absl::StatusOr<Prediction> PredictWithGradients(const Observations& queries,
+                                                  Eigen::MatrixXd* mean_gradient,
+                                                  Eigen::MatrixXd* variance_gradient) const;
 
   // The same prediction, also returning V = L^-1 K(X, Q) (size() x queries.size()) in
   // *whitened. Active sampling updates V row by row as it accepts observations (see Submap).

@@ -39,6 +39,13 @@ class Kernel {
   // Returns k(a, b) and writes dk/dtheta for every parameter into gradient[0..num_parameters).
   virtual double EvaluateWithGradient(const double* a, const double* b, double* gradient) const = 0;
 
+  // Whether InputGradient() is available: stationary kernels, the linear and polynomial
+  // kernels, and sums and products of kernels that have it.
+  virtual bool HasInputGradient() const { return false; }
+  // dk(a, b)/da into gradient[0..dimension()) (the gradient in the first argument; in the
+  // second it is the same by symmetry). Kernels without it write NaN.
+  virtual void InputGradient(const double* a, const double* b, double* gradient) const;
+
   // Adds k(a_i, b_j) to out(i, j) for points stored as the columns of `a` and `b`
   // (dimension() rows each). The default loops over Evaluate(); stationary kernels and sums
   // override it with vectorised array code. Thread-safe; `out` must not be shared.
@@ -94,6 +101,9 @@ class StationaryKernel : public Kernel {
   std::vector<std::string> ParameterNames() const override;
   double Evaluate(const double* a, const double* b) const override;
   double EvaluateWithGradient(const double* a, const double* b, double* gradient) const override;
+  // sf2 g'(r^2) 2 M (a - b).
+  bool HasInputGradient() const override { return true; }
+  void InputGradient(const double* a, const double* b, double* gradient) const override;
   void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                 const Eigen::Ref<const Eigen::MatrixXd>& b,
                 Eigen::Ref<Eigen::MatrixXd> out) const override;
@@ -129,6 +139,9 @@ class DotProductKernel : public Kernel {
   std::vector<std::string> ParameterNames() const override;
   double Evaluate(const double* a, const double* b) const override;
   double EvaluateWithGradient(const double* a, const double* b, double* gradient) const override;
+  // Linear and polynomial only (the neural-network kernel has none).
+  bool HasInputGradient() const override { return form_ != Form::kNeuralNetwork; }
+  void InputGradient(const double* a, const double* b, double* gradient) const override;
   double CharacteristicLength() const override;
   std::unique_ptr<Kernel> Clone() const override;
   std::string Describe() const override;
@@ -162,6 +175,9 @@ class CompositeKernel : public Kernel {
   std::vector<std::string> ParameterNames() const override;
   double Evaluate(const double* a, const double* b) const override;
   double EvaluateWithGradient(const double* a, const double* b, double* gradient) const override;
+  // When every term has one: the sum of the terms' gradients, or the product rule.
+  bool HasInputGradient() const override;
+  void InputGradient(const double* a, const double* b, double* gradient) const override;
   // Sums add their terms' blocks; products use the default loop.
   void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                 const Eigen::Ref<const Eigen::MatrixXd>& b,

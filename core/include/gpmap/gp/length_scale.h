@@ -40,6 +40,8 @@ class LengthScale {
   // jacobian[p * dimension() + k] = d u_k / d parameter p for u = Transform(d).
   void TransformJacobian(const double* d, double* jacobian) const;
   double SquaredDistance(const double* a, const double* b) const;
+  // out = M d: half the gradient of r^2 = d^T M d with respect to d.
+  void MetricTimes(const double* d, double* out) const;
   // Gradient of r^2 with respect to the parameters, given d = a - b.
   void SquaredDistanceGradient(const double* d, double* gradient) const;
   // a^T M b and its gradient with respect to the parameters.

@@ -19,6 +19,8 @@ class MeanFunction {
   virtual double Evaluate(const Observations& observations, int i) const = 0;
   virtual std::unique_ptr<MeanFunction> Clone() const = 0;
   Eigen::VectorXd EvaluateAll(const Observations& observations) const;
+  // Adds dm/dx at a point to gradient[0..dimension) (nothing for a constant).
+  virtual void AddInputGradient(const double* point, double* gradient) const {}
 };
 
 // m(x) = value.
@@ -42,6 +44,9 @@ class LinearMean : public MeanFunction {
   double Evaluate(const Observations& observations, int i) const override;
   std::unique_ptr<MeanFunction> Clone() const override {
     return std::make_unique<LinearMean>(weights_, bias_);
+  }
+  void AddInputGradient(const double*, double* gradient) const override {
+    for (Eigen::Index k = 0; k < weights_.size(); ++k) gradient[k] += weights_[k];
   }
 
  private:

@@ -24,6 +24,10 @@ struct ProbitCalibration {
 double ProbitProbability(double mean, double variance, const ProbitCalibration& calibration);
 Eigen::VectorXd ProbitProbability(const Prediction& prediction,
                                   const ProbitCalibration& calibration);
+// The change of ProbitProbability(mean, variance) along a direction in which the mean changes
+// by d_mean and the variance by d_variance (the chain rule through eq 2.37).
+double ProbitProbabilityDerivative(double mean, double variance, double d_mean, double d_variance,
+                                   const ProbitCalibration& calibration);
 
 // sum_i w_i log p(y_i) of predictions (mean_i, variance_i) of labels y_i in {-1, +1} under the
 // probit of eq 2.37 with `calibration`, and, if `gradient` is not null, its derivatives with

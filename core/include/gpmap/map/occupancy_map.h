@@ -119,6 +119,17 @@ struct OccupancyQueryResult {
   Eigen::VectorXd mean;      // latent mean (BCM-fused)
   Eigen::VectorXd variance;  // latent variance (BCM-fused)
   std::vector<OccupancyClass> classes;
+  // With QueryOptions::gradients, column q holds (d/dx, d/dy) at point q; empty otherwise.
+  Eigen::Matrix2Xd mean_gradient;
+  Eigen::Matrix2Xd variance_gradient;
+  Eigen::Matrix2Xd probability_gradient;
+};
+
+// What a query answers besides p, mean, variance and class.
+struct QueryOptions {
+  // The gradients of the latent mean, of its variance and of p with respect to x and y at
+  // every point, analytic from the kernels through the committee and the probit.
+  bool gradients = false;
 };
 
 // An axis-aligned grid: cell (i, j) has its centre at (min_x + (i + 0.5) resolution,
@@ -233,9 +244,10 @@ class OccupancyMap {
 
   // Points beyond max_extent (+ sensor.max_range) hold no data and answer the prior.
   // Errors: kInvalidArgument for non-finite points, or more than max_full_fusion_points with
-  // FusionKind::kFull.
-  absl::StatusOr<OccupancyQueryResult> Query(
-      const Eigen::Ref<const Eigen::Matrix2Xd>& points) const;
+  // FusionKind::kFull; with gradients, kFailedPrecondition on a map whose fusion is full, that
+  // is non-stationary, whose kernel has no input gradient or that holds segment observations.
+  absl::StatusOr<OccupancyQueryResult> Query(const Eigen::Ref<const Eigen::Matrix2Xd>& points,
+                                             const QueryOptions& query = {}) const;
   // Errors: kInvalidArgument for a non-positive resolution or size, or more than max_cells.
   absl::StatusOr<OccupancyQueryResult> QueryGrid(const GridSpec& grid,
                                                  std::int64_t max_cells = 100'000'000) const;
