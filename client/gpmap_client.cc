@@ -171,6 +171,10 @@ absl::StatusOr<v1::QueryPointsResponse> MapClient::QueryPoints(
   return Unary(*stub_, &v1::MapService::Stub::QueryPoints, request);
 }
 
+absl::StatusOr<v1::QueryPathsResponse> MapClient::QueryPaths(const v1::QueryPathsRequest& request) {
+  return Unary(*stub_, &v1::MapService::Stub::QueryPaths, request);
+}
+
 absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
   Grid grid;
   absl::Status status =

@@ -62,6 +62,7 @@ add_library(gpmap_map
   map/held_out_calibration.cc
   map/occupancy_map.cc
   map/map_queries.cc
+  map/map_paths.cc
   map/map_training.cc
   map/map_snapshot.cc
   map/self_training.cc

@@ -70,6 +70,8 @@ absl::Status DaemonConfig::Validate() const {
     return absl::InvalidArgumentError("server.max_query_points must be >= 1");
   if (service.max_grid_cells < 1)
     return absl::InvalidArgumentError("server.max_grid_cells must be >= 1");
+  if (service.max_path_samples < 1)
+    return absl::InvalidArgumentError("server.max_path_samples must be >= 1");
   if (service.grid_chunk_cells < 1)
     return absl::InvalidArgumentError("server.grid_chunk_cells must be >= 1");
   if (!(service.queue_wait_seconds >= 0.0)) {
@@ -90,6 +92,7 @@ absl::Status ReadServer(const YAML::Node& node, DaemonConfig& config) {
   GPMAP_RETURN_IF_ERROR(server.Read("shutdown_grace_seconds", &config.shutdown_grace_seconds));
   GPMAP_RETURN_IF_ERROR(server.Read("max_query_points", &config.service.max_query_points));
   GPMAP_RETURN_IF_ERROR(server.Read("max_grid_cells", &config.service.max_grid_cells));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_path_samples", &config.service.max_path_samples));
   GPMAP_RETURN_IF_ERROR(server.Read("grid_chunk_cells", &config.service.grid_chunk_cells));
   GPMAP_RETURN_IF_ERROR(server.Read("queue_wait_seconds", &config.service.queue_wait_seconds));
   GPMAP_RETURN_IF_ERROR(
@@ -227,6 +230,8 @@ void AppendServerReference(const DaemonConfig& d, std::string& out) {
                       "per QueryPoints call");
   AppendReferenceLine(&out, "  max_grid_cells: " + std::to_string(d.service.max_grid_cells),
                       "per QueryGrid call");
+  AppendReferenceLine(&out, "  max_path_samples: " + std::to_string(d.service.max_path_samples),
+                      "per QueryPaths call: samples and cells crossed");
   AppendReferenceLine(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells),
                       "cells per streamed grid chunk");
   AppendReferenceLine(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds),

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <future>
 #include <mutex>
 #include <thread>
@@ -214,6 +215,55 @@ grpc::Status MapService::QueryGrid(grpc::ServerContext* context,
     chunk.set_rows(static_cast<std::uint32_t>(part.height));
     AppendCells(*result, *request, &chunk);
     if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status MapService::QueryPaths(grpc::ServerContext* context,
+                                    const v1::QueryPathsRequest* request,
+                                    v1::QueryPathsResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryPaths"); !allowed.ok())
+    return allowed;
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  const double spacing = request->spacing() == 0.0 ? 0.05 : request->spacing();
+  if (!(spacing > 0.0) || !std::isfinite(spacing)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "spacing must be positive and finite (or 0 for 0.05 m)");
+  }
+  // Every vertex is a sample: refuse a request with more vertices than samples allowed before
+  // copying them.
+  std::int64_t vertices = 0;
+  for (const v1::Path& path : request->paths()) vertices += path.vertices_size();
+  if (vertices > options_.max_path_samples) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "paths: " + std::to_string(vertices) + " vertices; at most " +
+                            std::to_string(options_.max_path_samples) +
+                            " samples per call (server.max_path_samples)");
+  }
+  std::vector<Eigen::Matrix2Xd> paths;
+  paths.reserve(request->paths_size());
+  for (const v1::Path& path : request->paths()) {
+    Eigen::Matrix2Xd vertices_of(2, path.vertices_size());
+    for (int i = 0; i < path.vertices_size(); ++i)
+      vertices_of.col(i) << path.vertices(i).x(), path.vertices(i).y();
+    paths.push_back(std::move(vertices_of));
+  }
+  absl::StatusOr<std::vector<PathQueryResult>> results =
+      instance->map().QueryPaths(paths, spacing, options_.max_path_samples);
+  if (!results.ok()) return ToGrpcStatus(results.status());
+  for (const PathQueryResult& result : *results) {
+    v1::PathAnswer* answer = response->add_paths();
+    answer->set_max_probability(result.max_probability);
+    if (!std::isnan(result.first_occupied_x)) {
+      answer->set_reaches_occupied(true);
+      answer->mutable_first_occupied()->set_x(result.first_occupied_x);
+      answer->mutable_first_occupied()->set_y(result.first_occupied_y);
+    }
+    for (size_t k = 0; k < result.segment_mean.size(); ++k) {
+      answer->add_segment_mean(result.segment_mean[k]);
+      answer->add_segment_variance(result.segment_variance[k]);
+      answer->add_segment_free_probability(result.segment_free_probability[k]);
+    }
   }
   return grpc::Status::OK;
 }

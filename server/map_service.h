@@ -49,6 +49,8 @@ class MapService final : public v1::MapService::Service {
                            v1::QueryPointsResponse* response) override;
   grpc::Status QueryGrid(grpc::ServerContext* context, const v1::QueryGridRequest* request,
                          grpc::ServerWriter<v1::GridChunk>* writer) override;
+  grpc::Status QueryPaths(grpc::ServerContext* context, const v1::QueryPathsRequest* request,
+                          v1::QueryPathsResponse* response) override;
   grpc::Status GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest* request,
                          v1::GetBoundsResponse* response) override;
   grpc::Status ListSubmaps(grpc::ServerContext* context, const v1::ListSubmapsRequest* request,

@@ -9,6 +9,10 @@
 //     query --points FILE --out FILE [--gradient] [--classes]
 //                                 lines "x y" in, "p mean var" out, then with --gradient
 //                                 "dmean_dx dmean_dy dp_dx dp_dy", then with --classes "c1 .. cN"
+//     path --paths FILE --out FILE [--spacing S]
+//                                 lines "x0 y0 x1 y1 ..." in; per path "max_p x_first y_first"
+//                                 ("nan nan" if p never reaches the occupied threshold), then
+//                                 "mean variance p_free" per segment
 //     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
 //     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
 //                                 (kernel lengths and variances as they are, not their logs)
@@ -240,6 +244,56 @@ int Query(MapClient& client, const std::string& points_path, const std::string& 
   return 0;
 }
 
+int Paths(MapClient& client, const std::string& paths_path, const std::string& out_path,
+          double spacing) {
+  absl::StatusOr<std::vector<std::vector<double>>> read = gpmap::tools::ReadPathsFile(paths_path);
+  if (!read.ok()) return Usage("path", std::string(read.status().message()));
+  std::ofstream out(out_path);
+  if (!out) return Usage("path", "cannot write " + out_path);
+  char buffer[96];
+  // Requests of at most 50,000 vertices (about 1 MiB).
+  for (size_t first = 0; first < read->size();) {
+    gpmap::v1::QueryPathsRequest request;
+    request.set_spacing(spacing);
+    size_t last = first, vertices = 0;
+    while (last < read->size() && (last == first || vertices + (*read)[last].size() / 2 <= 50000)) {
+      vertices += (*read)[last].size() / 2;
+      gpmap::v1::Path* path = request.add_paths();
+      for (size_t i = 0; i + 1 < (*read)[last].size(); i += 2) {
+        gpmap::v1::Point2D* vertex = path->add_vertices();
+        vertex->set_x((*read)[last][i]);
+        vertex->set_y((*read)[last][i + 1]);
+      }
+      ++last;
+    }
+    absl::StatusOr<gpmap::v1::QueryPathsResponse> answer = client.QueryPaths(request);
+    if (!answer.ok()) return Fail("path", answer.status());
+    if (answer->paths_size() != request.paths_size())
+      return Fail("path", absl::InternalError("the server answered for another number of paths"));
+    for (const gpmap::v1::PathAnswer& path : answer->paths()) {
+      if (path.reaches_occupied()) {
+        std::snprintf(buffer, sizeof buffer, "%.9g %.9g %.9g", path.max_probability(),
+                      path.first_occupied().x(), path.first_occupied().y());
+      } else {
+        std::snprintf(buffer, sizeof buffer, "%.9g nan nan", path.max_probability());
+      }
+      out << buffer;
+      for (int k = 0; k < path.segment_mean_size(); ++k) {
+        std::snprintf(
+            buffer, sizeof buffer, " %.9g %.9g %.9g", path.segment_mean(k),
+            k < path.segment_variance_size() ? path.segment_variance(k) : NAN,
+            k < path.segment_free_probability_size() ? path.segment_free_probability(k) : NAN);
+        out << buffer;
+      }
+      out << "\n";
+    }
+    first = last;
+  }
+  if (!out) return Usage("path", "cannot write " + out_path);
+  std::fprintf(stderr, "checked %zu paths\n", read->size());
+  return 0;
+}
+
 int Grid(MapClient& client, const std::string& bbox, double resolution, const std::string& out_path,
          const std::string& variance_path, double occupied_threshold, double free_threshold) {
   double x0, y0, x1, y1;
@@ -429,7 +483,7 @@ std::optional<int> ClientOptionsFrom(const Connection& c, gpmap::client::ClientO
 
 // Every subcommand's settings, filled by the command line.
 struct Commands {
-  CLI::App *health, *push, *train, *query, *grid, *stats, *snapshot, *reset, *hyper;
+  CLI::App *health, *push, *train, *query, *path, *grid, *stats, *snapshot, *reset, *hyper;
   PushSource source;
   double rate = 0.0;
   long max_scans = 0;
@@ -438,7 +492,8 @@ struct Commands {
   int sample_size = 0, max_evaluations = 0;
   std::string optimizer;
   double train_timeout = 3600.0;
-  std::string points_path, out_path;
+  std::string points_path, out_path, paths_path;
+  double spacing = 0.05;
   int max_points = 50000;
   bool with_classes = false, with_gradients = false;
   std::string bbox, grid_out, variance_out;
@@ -487,6 +542,14 @@ void AddQueries(CLI::App& app, Commands* c) {
   c->query->add_flag(
       "--classes", c->with_classes,
       "also P(class c | occupied) for c = 1..N after 'p mean var' (maps with map.classes)");
+  c->path =
+      app.add_subcommand("path",
+                         "path checks: lines 'x0 y0 x1 y1 ...' in; 'max_p x_first y_first' and "
+                         "'mean variance p_free' per segment out");
+  c->path->add_option("--paths", c->paths_path, "input file")->required();
+  c->path->add_option("--out", c->out_path, "output file")->required();
+  c->path->add_option("--spacing", c->spacing, "metres between samples along each segment")
+      ->check(CLI::PositiveNumber);
   c->grid = app.add_subcommand(
       "grid", "write the map over a box as PNG (classes) or PGM + map_server YAML");
   CLI::App* grid = c->grid;
@@ -563,6 +626,7 @@ int Dispatch(const Commands& c, const Connection& connection,
     return Train(client, c.wait, c.sample_size, c.optimizer, c.max_evaluations, c.train_timeout);
   if (c.query->parsed())
     return Query(client, c.points_path, c.out_path, c.max_points, c.with_gradients, c.with_classes);
+  if (c.path->parsed()) return Paths(client, c.paths_path, c.out_path, c.spacing);
   if (c.grid->parsed()) {
     return Grid(client, c.bbox, c.resolution, c.grid_out, c.variance_out, c.occupied_threshold,
                 c.free_threshold);

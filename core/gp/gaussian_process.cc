@@ -322,18 +322,28 @@ absl::Status GaussianProcess::SetHyperparameters(const Eigen::VectorXd& theta) {
 }
 
 Prediction GaussianProcess::Predict(const Observations& queries, bool full_covariance) const {
+  return PredictUsing(covariance_, queries, full_covariance);
+}
+
+Prediction GaussianProcess::Predict(const Observations& queries,
+                                    const QuadratureOptions& quadrature) const {
+  return PredictUsing(ObservationCovariance(*kernel_, quadrature), queries, false);
+}
+
+Prediction GaussianProcess::PredictUsing(const ObservationCovariance& covariance,
+                                         const Observations& queries, bool full_covariance) const {
   assert(queries.dimension() == kernel_->dimension());
   assert(resident_);
   const int m = queries.size();
   const int n = size();
   Prediction prediction;
   prediction.mean = mean_->EvaluateAll(queries);
-  prediction.variance = covariance_.PriorVariances(queries);
-  if (full_covariance) prediction.covariance = covariance_.Matrix(queries);
+  prediction.variance = covariance.PriorVariances(queries);
+  if (full_covariance) prediction.covariance = covariance.Matrix(queries);
   if (n == 0 || m == 0) return prediction;
   const auto lower = factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>();
   if (full_covariance) {
-    Eigen::MatrixXd v = covariance_.Cross(observations_, queries);
+    Eigen::MatrixXd v = covariance.Cross(observations_, queries);
     lower.solveInPlace(v);
     prediction.mean.noalias() += v.transpose() * z_;
     prediction.covariance.noalias() -= v.transpose() * v;
@@ -348,7 +358,7 @@ Prediction GaussianProcess::Predict(const Observations& queries, bool full_covar
     std::vector<int> indices(count);
     for (int i = 0; i < count; ++i) indices[i] = begin + i;
     const Observations chunk = queries.Subset(indices);
-    Eigen::MatrixXd v = covariance_.Cross(observations_, chunk);
+    Eigen::MatrixXd v = covariance.Cross(observations_, chunk);
     if (count <= kVectorSolveColumns) {
       // A few columns, as a committee asks of most of its experts: one vector solve each. The
       // BLAS-3 solve would first copy all of L into its packed layout, which costs more than

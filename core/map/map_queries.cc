@@ -15,35 +15,10 @@ namespace gpmap {
 namespace {
 
 using map_internal::MapModel;
+using map_internal::PredictWith;
 using map_internal::QueryExperts;
 using map_internal::Tile;
 using map_internal::TileIndex;
-
-// `predict(submap)` under the tile's reader lock; if the memory budget released its factor, the
-// factor is rebuilt and `predict` runs under the writer lock instead, and then the budget is
-// enforced at once, so that a query over many cold submaps (a grid over the whole map) holds
-// little more than the budget at any time. A factor that cannot be rebuilt (not seen in
-// practice: it was factorised before) makes the expert answer its prior.
-template <class Predict>
-Prediction PredictWith(TileIndex& index, Tile& tile, const MapModel& model,
-                       const Predict& predict) {
-  {
-    absl::ReaderMutexLock lock(&tile.mutex);
-    if (tile.submap.resident()) {
-      index.Touch(tile);
-      return predict(tile.submap);
-    }
-  }
-  Prediction prediction;
-  {
-    absl::MutexLock lock(&tile.mutex);
-    prediction = index.Use(tile).ok()
-                     ? predict(tile.submap)
-                     : predict(Submap(model.PrototypeFor(tile.key), tile.submap.options()));
-  }
-  index.EnforceBudget();
-  return prediction;
-}
 
 // The latent prior variance at each query point; one value for all of them unless the full
 // BCM needs the prior at every point (stationary kernels have the same everywhere).

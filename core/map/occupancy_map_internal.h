@@ -4,6 +4,7 @@
 //   occupancy_map.cc   creation, insertion (scan -> sensor model -> candidates -> submaps),
 //                      hyperparameters, statistics, reset
 //   map_queries.cc     queries: collect the experts, predict, fuse (BCM), probit, classify
+//   map_paths.cc       path checks: samples along polylines, latent averages along segments
 //   map_training.cc    Train(): sample local GPs, kernel, length-scale fields, calibration,
 //                      classes, then publish
 //   map_snapshot.cc    the binary snapshot
@@ -91,6 +92,32 @@ struct MapState {
   MapCounters counters;
   std::unique_ptr<ClassLayer> class_layer;  // null without classes; thread-safe itself
 };
+
+// `predict(submap)` under the tile's reader lock; if the memory budget released its factor, the
+// factor is rebuilt and `predict` runs under the writer lock instead, and then the budget is
+// enforced at once, so that a query over many cold submaps (a grid over the whole map) holds
+// little more than the budget at any time. A factor that cannot be rebuilt (not seen in
+// practice: it was factorised before) makes the expert answer its prior.
+template <class Predict>
+Prediction PredictWith(TileIndex& index, Tile& tile, const MapModel& model,
+                       const Predict& predict) {
+  {
+    absl::ReaderMutexLock lock(&tile.mutex);
+    if (tile.submap.resident()) {
+      index.Touch(tile);
+      return predict(tile.submap);
+    }
+  }
+  Prediction prediction;
+  {
+    absl::MutexLock lock(&tile.mutex);
+    prediction = index.Use(tile).ok()
+                     ? predict(tile.submap)
+                     : predict(Submap(model.PrototypeFor(tile.key), tile.submap.options()));
+  }
+  index.EnforceBudget();
+  return prediction;
+}
 
 }  // namespace map_internal
 }  // namespace gpmap

@@ -303,4 +303,86 @@ QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>&
   return experts;
 }
 
+namespace {
+
+// The committee weight of a leaf at Chebyshev `distance` from a query (see CollectExperts).
+double FadeWeight(double distance, double margin) {
+  if (distance <= margin) return 1.0;
+  const double t = std::min(1.0, (distance - margin) / (kFadeFraction * margin));
+  return 1.0 - t * t * (3.0 - 2.0 * t);
+}
+
+// The Chebyshev distance from the point (x, y) to the square [x0, x1] x [y0, y1].
+double SquareDistance(double x, double y, double x0, double y0, double x1, double y1) {
+  return std::max(std::max({x0 - x, 0.0, x - x1}), std::max({y0 - y, 0.0, y - y1}));
+}
+
+}  // namespace
+
+QueryExperts TileIndex::CollectSegmentExperts(const Eigen::Ref<const Eigen::Matrix4Xd>& segments,
+                                              double margin) const {
+  const int m = static_cast<int>(segments.cols());
+  QueryExperts experts;
+  experts.offsets.assign(m + 1, 0);
+  absl::ReaderMutexLock lock(&mutex_);
+  experts.model = model_;
+  std::unordered_map<const Tile*, int> expert_index;
+  std::vector<Tile*> found;
+  const double reach = (1.0 + kFadeFraction) * margin;
+  int slot = 0;
+  for (int q = 0; q < m; ++q) {
+    const double ax = segments(0, q), ay = segments(1, q), bx = segments(2, q), by = segments(3, q);
+    // The leaves near pieces of at most a tile's side (a long diagonal's bounding box would hold
+    // far more), each once.
+    found.clear();
+    const int pieces =
+        std::max(1, static_cast<int>(std::ceil(std::hypot(bx - ax, by - ay) / tile_size_)));
+    for (int p = 0; p < pieces; ++p) {
+      const double t0 = static_cast<double>(p) / pieces, t1 = static_cast<double>(p + 1) / pieces;
+      const double x0 = ax + t0 * (bx - ax), y0 = ay + t0 * (by - ay);
+      const double x1 = ax + t1 * (bx - ax), y1 = ay + t1 * (by - ay);
+      CollectLeavesLocked({std::min(x0, x1) - reach, std::min(y0, y1) - reach,
+                           std::max(x0, x1) + reach, std::max(y0, y1) + reach},
+                          &found);
+    }
+    std::sort(found.begin(), found.end(),
+              [](const Tile* a, const Tile* b) { return a->key < b->key; });
+    found.erase(std::unique(found.begin(), found.end()), found.end());
+    experts.offsets[q] = slot;
+    for (Tile* tile : found) {
+      const double side = SideAt(tile->key.level);
+      const double sx0 = tile->key.x * side, sy0 = tile->key.y * side;
+      const double sx1 = sx0 + side, sy1 = sy0 + side;
+      // The distance along the segment is convex in t (a maximum of convex functions): ternary
+      // search for its minimum.
+      auto distance_at = [&](double t) {
+        return SquareDistance(ax + t * (bx - ax), ay + t * (by - ay), sx0, sy0, sx1, sy1);
+      };
+      double low = 0.0, high = 1.0;
+      for (int iteration = 0; iteration < 100; ++iteration) {
+        const double a = low + (high - low) / 3.0, b = high - (high - low) / 3.0;
+        if (distance_at(a) <= distance_at(b)) {
+          high = b;
+        } else {
+          low = a;
+        }
+      }
+      const double distance =
+          std::min({distance_at(0.0), distance_at(1.0), distance_at(0.5 * (low + high))});
+      if (distance > reach) continue;
+      experts.weights.push_back(FadeWeight(distance, margin));
+      auto [entry, inserted] = expert_index.try_emplace(tile, experts.tiles.size());
+      if (inserted) {
+        experts.tiles.push_back(tiles_.at(tile->key));
+        experts.queries.emplace_back();
+        experts.slots.emplace_back();
+      }
+      experts.queries[entry->second].push_back(q);
+      experts.slots[entry->second].push_back(slot++);
+    }
+  }
+  experts.offsets[m] = slot;
+  return experts;
+}
+
 }  // namespace gpmap::map_internal

@@ -135,6 +135,12 @@ class TileIndex {
   QueryExperts CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points, double margin,
                               bool with_weight_gradients = false) const ABSL_LOCKS_EXCLUDED(mutex_);
 
+  // For each segment (columns: x0, y0, x1, y1), every leaf within 1.5 `margin` of it, with the
+  // weight CollectExperts() gives a point at the segment's nearest approach to the leaf's square
+  // (QueryExperts's `queries` index the segments).
+  QueryExperts CollectSegmentExperts(const Eigen::Ref<const Eigen::Matrix4Xd>& segments,
+                                     double margin) const ABSL_LOCKS_EXCLUDED(mutex_);
+
   // The memory budget (see the class comment). Use(): marks the leaf used and rebuilds its
   // factor if it was released (errors: RestoreFactor()'s). Touch(): marks it used. Account():
   // counts the leaf's factor bytes after its submap changed (nothing for a retired tile).

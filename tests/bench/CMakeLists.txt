@@ -47,5 +47,5 @@ target_link_libraries(admissible_scan_benchmark PRIVATE gpmap::core benchmark::b
 add_executable(lattice_interpolation_benchmark lattice_interpolation_benchmark.cc)
 target_link_libraries(lattice_interpolation_benchmark PRIVATE gpmap::core)
 
-add_executable(gradient_query_benchmark gradient_query_benchmark.cc)
-target_link_libraries(gradient_query_benchmark PRIVATE gpmap::core)
+add_executable(planner_query_benchmark planner_query_benchmark.cc)
+target_link_libraries(planner_query_benchmark PRIVATE gpmap::core)

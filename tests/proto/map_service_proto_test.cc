@@ -28,6 +28,7 @@ TEST(MapServiceProtoTest, TheServiceHasItsMethodsWithTheirStreamingKinds) {
       {"PushScan", false, false},
       {"QueryPoints", false, false},
       {"QueryGrid", false, true},
+      {"QueryPaths", false, false},
       {"GetBounds", false, false},
       {"ListSubmaps", false, false},
       {"StartTraining", false, false},

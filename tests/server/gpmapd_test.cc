@@ -709,6 +709,121 @@ TEST_F(GpmapdTest, GradientsMatchFiniteDifferencesOfQueryPoints) {
   EXPECT_TRUE(client.QueryPoints(too_many).ok());
 }
 
+// QueryPaths over the wire: the largest p and the first occupied sample agree with
+// QueryPoints at the same samples, gpmapctl path prints what the call answers ("nan nan" for a
+// clear path), and bad requests are refused by name.
+TEST_F(GpmapdTest, PathChecksAgreeWithQueryPointsAndGpmapctlPrintsThem) {
+  WriteConfig("server:\n  max_path_samples: 5000\n");
+  auto daemon = StartDaemon(0, true);
+  MapClient client(daemon->address());
+  auto stream = client.OpenScanStream();
+  for (const v1::LaserScan& scan : SimulatedScans("robot", 30, 6))
+    ASSERT_TRUE(stream->Write(scan).ok());
+  ASSERT_TRUE(stream->Finish().ok());
+  // A clear path in the room and one through its right wall (x = 10), 0.1 m samples.
+  const std::vector<std::vector<std::pair<double, double>>> paths = {
+      {{1.0, 5.0}, {5.0, 5.0}, {5.0, 6.5}}, {{5.0, 5.0}, {12.0, 5.0}}};
+  v1::QueryPathsRequest request;
+  request.set_spacing(0.1);
+  for (const auto& vertices : paths) {
+    v1::Path* path = request.add_paths();
+    for (const auto& [x, y] : vertices) {
+      v1::Point2D* vertex = path->add_vertices();
+      vertex->set_x(x);
+      vertex->set_y(y);
+    }
+  }
+  absl::StatusOr<v1::QueryPathsResponse> answer = client.QueryPaths(request);
+  ASSERT_TRUE(answer.ok()) << answer.status();
+  ASSERT_EQ(answer->paths_size(), 2);
+  for (size_t p = 0; p < paths.size(); ++p) {
+    // The same samples through QueryPoints: every vertex and ceil(length / 0.1) steps between.
+    v1::QueryPointsRequest points;
+    for (size_t k = 0; k + 1 < paths[p].size(); ++k) {
+      const auto [ax, ay] = paths[p][k];
+      const auto [bx, by] = paths[p][k + 1];
+      const int steps = static_cast<int>(std::ceil(std::hypot(bx - ax, by - ay) / 0.1));
+      for (int i = k == 0 ? 0 : 1; i <= steps; ++i) {
+        v1::Point2D* point = points.add_points();
+        point->set_x(i == steps ? bx : ax + (bx - ax) * i / steps);
+        point->set_y(i == steps ? by : ay + (by - ay) * i / steps);
+      }
+    }
+    absl::StatusOr<v1::QueryPointsResponse> sampled = client.QueryPoints(points);
+    ASSERT_TRUE(sampled.ok());
+    double max_p = 0.0;
+    int first = -1;
+    for (int i = 0; i < sampled->probability_size(); ++i) {
+      max_p = std::max(max_p, sampled->probability(i));
+      if (first < 0 && sampled->probability(i) >= 0.7) first = i;
+    }
+    const v1::PathAnswer& path = answer->paths(static_cast<int>(p));
+    EXPECT_NEAR(path.max_probability(), max_p, 1e-12);
+    EXPECT_EQ(path.reaches_occupied(), first >= 0);
+    if (first >= 0) {
+      EXPECT_NEAR(path.first_occupied().x(), points.points(first).x(), 1e-12);
+      EXPECT_NEAR(path.first_occupied().y(), points.points(first).y(), 1e-12);
+    }
+    ASSERT_EQ(path.segment_mean_size(), static_cast<int>(paths[p].size()) - 1);
+    ASSERT_EQ(path.segment_variance_size(), path.segment_mean_size());
+    ASSERT_EQ(path.segment_free_probability_size(), path.segment_mean_size());
+  }
+  EXPECT_FALSE(answer->paths(0).reaches_occupied());
+  EXPECT_GT(answer->paths(0).segment_free_probability(0), 0.9);
+  EXPECT_TRUE(answer->paths(1).reaches_occupied());
+  EXPECT_NEAR(answer->paths(1).first_occupied().x(), 10.0, 0.3);
+  EXPECT_LT(answer->paths(1).segment_free_probability(0),
+            answer->paths(0).segment_free_probability(0));
+  // gpmapctl path: the same, one line per path.
+  {
+    std::ofstream file(directory_.File("paths.txt"));
+    file << "# x0 y0 x1 y1 ...\n1 5 5 5 5 6.5\n5 5 12 5\n";
+  }
+  auto run =
+      RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " path --spacing 0.1 --paths " +
+                                   directory_.File("paths.txt") + " --out " +
+                                   directory_.File("path_answers.txt"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  std::ifstream lines(directory_.File("path_answers.txt"));
+  std::string line;
+  for (int p = 0; p < 2; ++p) {
+    ASSERT_TRUE(std::getline(lines, line));
+    std::istringstream fields(line);
+    std::string max_p, x, y;
+    ASSERT_TRUE(fields >> max_p >> x >> y);
+    EXPECT_NEAR(std::stod(max_p), answer->paths(p).max_probability(), 1e-8);
+    if (p == 0) {
+      EXPECT_EQ(x, "nan");
+      EXPECT_EQ(y, "nan");
+    } else {
+      EXPECT_NEAR(std::stod(x), answer->paths(p).first_occupied().x(), 1e-8);
+    }
+    for (int k = 0; k < answer->paths(p).segment_mean_size(); ++k) {
+      double mean, variance, free;
+      ASSERT_TRUE(fields >> mean >> variance >> free);
+      EXPECT_NEAR(mean, answer->paths(p).segment_mean(k), 1e-8 * (1 + std::abs(mean)));
+      EXPECT_NEAR(variance, answer->paths(p).segment_variance(k), 1e-8 * (1 + variance));
+      EXPECT_NEAR(free, answer->paths(p).segment_free_probability(k), 1e-8);
+    }
+    std::string rest;
+    EXPECT_FALSE(fields >> rest) << "more than the segments: " << line;
+  }
+  // Refused by name: a negative spacing, a vertex that is not finite, too many samples.
+  v1::QueryPathsRequest bad = request;
+  bad.set_spacing(-1);
+  auto refused = client.QueryPaths(bad);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("spacing"), std::string::npos);
+  bad = request;
+  bad.mutable_paths(0)->mutable_vertices(1)->set_x(NAN);
+  EXPECT_EQ(client.QueryPaths(bad).status().code(), absl::StatusCode::kInvalidArgument);
+  bad = request;
+  bad.set_spacing(0.001);  // 15 m at 1 mm: 15,000 samples, more than 5,000
+  refused = client.QueryPaths(bad);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("at most 5000"), std::string::npos);
+}
+
 // Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.
 TEST_F(GpmapdTest, ClientRetriesIdempotentCallsUntilTheServerIsBack) {
   auto daemon = StartDaemon();

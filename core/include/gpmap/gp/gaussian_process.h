@@ -113,6 +113,10 @@ class GaussianProcess {
 
   // Latent mean and variance at the query observations (points or segments).
   Prediction Predict(const Observations& queries, bool full_covariance = false) const;
+  // The same with the queries' covariances (to the observations and their own prior
+  // variances) integrated by `quadrature` instead of the model's options: a query segment
+  // that must be averaged more accurately than the observations were (path checks).
+  Prediction Predict(const Observations& queries, const QuadratureOptions& quadrature) const;
 
   // Predict() at point queries, with the gradients of the mean and of the variance with
   // respect to each query's coordinates: column j of *mean_gradient and *variance_gradient
@@ -155,6 +159,10 @@ class GaussianProcess {
 
  private:
   double NoiseOf(const Observations& observations, int i) const;
+  // Predict() with `covariance` for the queries' rows and prior (the model's own, or another
+  // quadrature of the same kernel).
+  Prediction PredictUsing(const ObservationCovariance& covariance, const Observations& queries,
+                          bool full_covariance) const;
   // Grows the factor's storage to hold n rows, keeping the leading `current` x `current` block.
   void ReserveFactor(int n, int current);
   // Factorises K(observations) + diag(noise) in one pass (escalating jitter if needed) and, on

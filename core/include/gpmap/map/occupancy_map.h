@@ -132,6 +132,22 @@ struct QueryOptions {
   bool gradients = false;
 };
 
+// What QueryPaths() answers for one polyline.
+struct PathQueryResult {
+  // The largest p at the samples: every vertex and points at most `spacing` apart between.
+  double max_probability = 0.0;
+  // The first sample, in path order, whose p reaches the map's occupied_threshold; NaN, NaN
+  // when none does.
+  double first_occupied_x = 0.0, first_occupied_y = 0.0;
+  // Per segment (vertex i to i + 1): the mean and variance of the latent function averaged
+  // along the segment (the thesis's line observation used as a query: the submaps predict the
+  // average of each piece of the segment inside a leaf's square through their integral
+  // kernels, the committee fuses those; the variance treats the pieces as fully correlated, an
+  // upper bound), and the probability that the segment is free on average,
+  // 1 - probit(mean, variance). See core/map/map_paths.cc.
+  std::vector<double> segment_mean, segment_variance, segment_free_probability;
+};
+
 // An axis-aligned grid: cell (i, j) has its centre at (min_x + (i + 0.5) resolution,
 // min_y + (j + 0.5) resolution); results are row-major with row j = 0 at min_y.
 struct GridSpec {
@@ -251,6 +267,14 @@ class OccupancyMap {
   // Errors: kInvalidArgument for a non-positive resolution or size, or more than max_cells.
   absl::StatusOr<OccupancyQueryResult> QueryGrid(const GridSpec& grid,
                                                  std::int64_t max_cells = 100'000'000) const;
+  // Path checks: for each polyline (2 x k vertices, k >= 1), PathQueryResult. Errors:
+  // kInvalidArgument for non-finite vertices, an empty path, a spacing that is not positive and
+  // finite, or more than max_samples samples in all (naming the limit); kFailedPrecondition on
+  // a map whose fusion is full or that is non-stationary (segment averages need a committee of
+  // one prior).
+  absl::StatusOr<std::vector<PathQueryResult>> QueryPaths(
+      const std::vector<Eigen::Matrix2Xd>& paths, double spacing,
+      std::int64_t max_samples = 1'000'000) const;
   // Probit and class of a fused latent estimate.
   double Probability(double mean, double variance) const;
   OccupancyClass Classify(double probability) const;

@@ -1,8 +1,12 @@
-// What the gradients cost (issue 16, item 3): on a saved map, the same points queried plainly
-// and with QueryOptions::gradients, in batches of 100 (a planner's call) and in one batch of
-// all the points; prints points per second and the ratio. tests/bench/README.md quotes it.
-// Usage: gradient_query_benchmark SNAPSHOT [--points N]
+// What planners' queries cost (issue 16), on a saved map: the same points queried plainly and
+// with QueryOptions::gradients, in batches of 100 (a planner's call) and in one batch of all
+// the points (points per second and the ratio); then path checks (QueryPaths) of random
+// 10-segment polylines of 1 m segments at 5 cm spacing, one path per call and 100 per call
+// (paths per second). tests/bench/README.md quotes it.
+// Usage: planner_query_benchmark SNAPSHOT [--points N]
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -71,6 +75,35 @@ int main(int argc, char** argv) {
     const double plain = Rate(**map, points, batch, false);
     const double gradients = Rate(**map, points, batch, true);
     std::printf("| %d | %.3g | %.3g | %.2fx |\n", batch, plain, gradients, plain / gradients);
+  }
+  // Polylines: a random walk of 1 m steps from a random point of the mapped squares.
+  std::vector<Eigen::Matrix2Xd> paths(200, Eigen::Matrix2Xd(2, 11));
+  std::uniform_real_distribution<double> heading(0.0, 2.0 * M_PI);
+  for (Eigen::Matrix2Xd& path : paths) {
+    const gpmap::SubmapInfo& s = squares[pick(random)];
+    path.col(0) << s.min_x + unit(random) * (s.max_x - s.min_x),
+        s.min_y + unit(random) * (s.max_y - s.min_y);
+    for (int k = 1; k < path.cols(); ++k) {
+      const double angle = heading(random);
+      path.col(k) = path.col(k - 1) + Eigen::Vector2d(std::cos(angle), std::sin(angle));
+    }
+  }
+  std::printf("\n| paths per call | paths/s | ms per call |\n|---|---|---|\n");
+  for (const size_t per_call : {size_t{1}, size_t{100}}) {
+    const auto start = std::chrono::steady_clock::now();
+    for (size_t first = 0; first < paths.size(); first += per_call) {
+      const std::vector<Eigen::Matrix2Xd> batch(
+          paths.begin() + first, paths.begin() + std::min(paths.size(), first + per_call));
+      auto result = (*map)->QueryPaths(batch, 0.05);
+      if (!result.ok()) {
+        std::fprintf(stderr, "%s\n", std::string(result.status().message()).c_str());
+        return 1;
+      }
+    }
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::printf("| %zu | %.3g | %.3g |\n", per_call, paths.size() / seconds,
+                1e3 * seconds / (paths.size() / per_call));
   }
   return 0;
 }
