@@ -175,6 +175,11 @@ absl::StatusOr<v1::QueryPathsResponse> MapClient::QueryPaths(const v1::QueryPath
   return Unary(*stub_, &v1::MapService::Stub::QueryPaths, request);
 }
 
+absl::StatusOr<v1::QueryFrontiersResponse> MapClient::QueryFrontiers(
+    const v1::QueryFrontiersRequest& request) {
+  return Unary(*stub_, &v1::MapService::Stub::QueryFrontiers, request);
+}
+
 absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
   Grid grid;
   absl::Status status =

@@ -96,6 +96,8 @@ class MapClient {
   absl::StatusOr<v1::PushScanResponse> PushScan(const v1::LaserScan& scan);
   absl::StatusOr<v1::QueryPointsResponse> QueryPoints(const v1::QueryPointsRequest& request);
   absl::StatusOr<v1::QueryPathsResponse> QueryPaths(const v1::QueryPathsRequest& request);
+  absl::StatusOr<v1::QueryFrontiersResponse> QueryFrontiers(
+      const v1::QueryFrontiersRequest& request);
   absl::StatusOr<Grid> QueryGrid(const v1::QueryGridRequest& request);
   absl::StatusOr<v1::GetBoundsResponse> GetBounds();
   absl::StatusOr<v1::ListSubmapsResponse> ListSubmaps();

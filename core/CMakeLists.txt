@@ -63,6 +63,7 @@ add_library(gpmap_map
   map/occupancy_map.cc
   map/map_queries.cc
   map/map_paths.cc
+  map/frontiers.cc
   map/map_training.cc
   map/map_snapshot.cc
   map/self_training.cc

@@ -268,6 +268,44 @@ grpc::Status MapService::QueryPaths(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
+grpc::Status MapService::QueryFrontiers(grpc::ServerContext* context,
+                                        const v1::QueryFrontiersRequest* request,
+                                        v1::QueryFrontiersResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryFrontiers"); !allowed.ok())
+    return allowed;
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_grid_cells);
+  if (!grid.ok()) return ToGrpcStatus(grid.status());
+  const int min_cells = static_cast<int>(std::min<std::uint32_t>(request->min_cells(), 1u << 30));
+  absl::StatusOr<std::vector<Frontier>> frontiers =
+      instance->map().QueryFrontiers(*grid, min_cells, options_.max_grid_cells);
+  if (!frontiers.ok()) return ToGrpcStatus(frontiers.status());
+  constexpr size_t kMaxFrontiers = 100'000;
+  constexpr std::int64_t kMaxListedCells = 250'000;
+  std::int64_t listed = 0;
+  for (size_t f = 0; f < frontiers->size(); ++f) {
+    if (f == kMaxFrontiers) {
+      response->set_frontiers_truncated(true);
+      break;
+    }
+    const Frontier& frontier = (*frontiers)[f];
+    v1::FrontierAnswer* answer = response->add_frontiers();
+    answer->mutable_centroid()->set_x(frontier.centroid_x);
+    answer->mutable_centroid()->set_y(frontier.centroid_y);
+    answer->set_cells(static_cast<std::uint32_t>(frontier.cells.size()));
+    answer->set_information_gain(frontier.information_gain);
+    if (!request->with_cells()) continue;
+    if (listed + static_cast<std::int64_t>(frontier.cells.size()) > kMaxListedCells) {
+      response->set_cells_truncated(true);
+      continue;
+    }
+    listed += static_cast<std::int64_t>(frontier.cells.size());
+    for (std::int64_t cell : frontier.cells)
+      answer->add_cell_indices(static_cast<std::uint64_t>(cell));
+  }
+  return grpc::Status::OK;
+}
+
 grpc::Status MapService::GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest*,
                                    v1::GetBoundsResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "GetBounds"); !allowed.ok())

@@ -51,6 +51,9 @@ class MapService final : public v1::MapService::Service {
                          grpc::ServerWriter<v1::GridChunk>* writer) override;
   grpc::Status QueryPaths(grpc::ServerContext* context, const v1::QueryPathsRequest* request,
                           v1::QueryPathsResponse* response) override;
+  grpc::Status QueryFrontiers(grpc::ServerContext* context,
+                              const v1::QueryFrontiersRequest* request,
+                              v1::QueryFrontiersResponse* response) override;
   grpc::Status GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest* request,
                          v1::GetBoundsResponse* response) override;
   grpc::Status ListSubmaps(grpc::ServerContext* context, const v1::ListSubmapsRequest* request,

@@ -13,6 +13,8 @@
 //                                 lines "x0 y0 x1 y1 ..." in; per path "max_p x_first y_first"
 //                                 ("nan nan" if p never reaches the occupied threshold), then
 //                                 "mean variance p_free" per segment
+//     frontiers [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE [--png FILE] [--min-cells N]
+//                                 one frontier per line: "x y cells gain" (centroid, bits)
 //     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
 //     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
 //                                 (kernel lengths and variances as they are, not their logs)
@@ -34,11 +36,13 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <variant>
 #include <vector>
 
 #include "conversions.h"
 #include "gpmap/io/carmen_log.h"
 #include "gpmap/io/grid_files.h"
+#include "gpmap/io/image.h"
 #include "gpmap/map/occupancy_map.h"
 #include "gpmap_client.h"
 #include "hyperparameter_names.h"
@@ -294,37 +298,99 @@ int Paths(MapClient& client, const std::string& paths_path, const std::string& o
   return 0;
 }
 
-int Grid(MapClient& client, const std::string& bbox, double resolution, const std::string& out_path,
-         const std::string& variance_path, double occupied_threshold, double free_threshold) {
+// The grid over --bbox X0,Y0,X1,Y1, or over the map's bounds without one; an exit code when
+// the box is malformed or the bounds cannot be had.
+std::variant<gpmap::GridSpec, int> RegionGrid(MapClient& client, const char* command,
+                                              const std::string& bbox, double resolution) {
   double x0, y0, x1, y1;
   if (!bbox.empty()) {
     char c1, c2, c3;
     std::istringstream fields(bbox);
     if (!(fields >> x0 >> c1 >> y0 >> c2 >> x1 >> c3 >> y1) || c1 != ',' || c2 != ',' ||
         c3 != ',' || !(x1 > x0) || !(y1 > y0)) {
-      return Usage("grid", "--bbox must be X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0, got " + bbox);
+      return Usage(command, "--bbox must be X0,Y0,X1,Y1 with X1 > X0 and Y1 > Y0, got " + bbox);
     }
   } else {
     absl::StatusOr<gpmap::v1::GetBoundsResponse> bounds = client.GetBounds();
-    if (!bounds.ok()) return Fail("grid", bounds.status());
+    if (!bounds.ok()) return Fail(command, bounds.status());
     if (bounds->empty())
-      return Fail("grid", absl::FailedPreconditionError("the map is empty; give --bbox"));
+      return Fail(command, absl::FailedPreconditionError("the map is empty; give --bbox"));
     x0 = bounds->min_x();
     y0 = bounds->min_y();
     x1 = bounds->max_x();
     y1 = bounds->max_y();
   }
+  return gpmap::GridSpec::Covering(x0, y0, x1, y1, resolution);
+}
+
+void SetGrid(const gpmap::GridSpec& spec, gpmap::v1::GridSpec* out) {
+  out->set_min_x(spec.min_x);
+  out->set_min_y(spec.min_y);
+  out->set_resolution(spec.resolution);
+  out->set_width(static_cast<std::uint32_t>(spec.width));
+  out->set_height(static_cast<std::uint32_t>(spec.height));
+}
+
+int Frontiers(MapClient& client, const std::string& bbox, double resolution, int min_cells,
+              const std::string& out_path, const std::string& png_path) {
+  const std::variant<gpmap::GridSpec, int> region =
+      RegionGrid(client, "frontiers", bbox, resolution);
+  if (const int* code = std::get_if<int>(&region)) return *code;
+  const gpmap::GridSpec& spec = std::get<gpmap::GridSpec>(region);
+  std::ofstream out(out_path);
+  if (!out) return Usage("frontiers", "cannot write " + out_path);
+  gpmap::v1::QueryFrontiersRequest request;
+  SetGrid(spec, request.mutable_grid());
+  request.set_min_cells(static_cast<std::uint32_t>(min_cells));
+  request.set_with_cells(!png_path.empty());
+  absl::StatusOr<gpmap::v1::QueryFrontiersResponse> answer = client.QueryFrontiers(request);
+  if (!answer.ok()) return Fail("frontiers", answer.status());
+  char buffer[128];
+  for (const gpmap::v1::FrontierAnswer& frontier : answer->frontiers()) {
+    std::snprintf(buffer, sizeof buffer, "%.6f %.6f %u %.9g\n", frontier.centroid().x(),
+                  frontier.centroid().y(), frontier.cells(), frontier.information_gain());
+    out << buffer;
+  }
+  if (!out) return Usage("frontiers", "cannot write " + out_path);
+  if (answer->frontiers_truncated())
+    std::fprintf(stderr, "gpmapctl: frontiers: note: the server listed only the first frontiers\n");
+  if (!png_path.empty()) {
+    // The classified map with the frontiers' cells in yellow.
+    gpmap::v1::QueryGridRequest grid_request;
+    SetGrid(spec, grid_request.mutable_grid());
+    absl::StatusOr<gpmap::client::Grid> grid = client.QueryGrid(grid_request);
+    if (!grid.ok()) return Fail("frontiers", grid.status());
+    const Eigen::MatrixXd probability =
+        Eigen::Map<const Eigen::MatrixXf>(grid->probability.data(), spec.width, spec.height)
+            .cast<double>();
+    gpmap::RgbImage image = gpmap::ClassifiedImage(probability, 0.7, 0.7);
+    for (const gpmap::v1::FrontierAnswer& frontier : answer->frontiers()) {
+      for (std::uint64_t cell : frontier.cell_indices()) {
+        if (cell >= static_cast<std::uint64_t>(spec.cells())) continue;
+        const int x = static_cast<int>(cell % spec.width), y = static_cast<int>(cell / spec.width);
+        image.Set(x, spec.height - 1 - y, 250, 220, 0);
+      }
+    }
+    if (absl::Status written = gpmap::WritePng(png_path, image); !written.ok())
+      return Usage("frontiers", std::string(written.message()));
+    if (answer->cells_truncated())
+      std::fprintf(stderr, "gpmapctl: frontiers: note: the picture shows only some frontiers\n");
+  }
+  std::fprintf(stderr, "found %d frontiers\n", answer->frontiers_size());
+  return 0;
+}
+
+int Grid(MapClient& client, const std::string& bbox, double resolution, const std::string& out_path,
+         const std::string& variance_path, double occupied_threshold, double free_threshold) {
+  const std::variant<gpmap::GridSpec, int> region = RegionGrid(client, "grid", bbox, resolution);
+  if (const int* code = std::get_if<int>(&region)) return *code;
+  const gpmap::GridSpec& spec = std::get<gpmap::GridSpec>(region);
   if (absl::StatusOr<gpmap::GridFileFormat> format = gpmap::GridFileFormatOf(out_path);
       !format.ok()) {
     return Usage("grid", "--out: " + std::string(format.status().message()));
   }
-  const gpmap::GridSpec spec = gpmap::GridSpec::Covering(x0, y0, x1, y1, resolution);
   gpmap::v1::QueryGridRequest request;
-  request.mutable_grid()->set_min_x(spec.min_x);
-  request.mutable_grid()->set_min_y(spec.min_y);
-  request.mutable_grid()->set_resolution(spec.resolution);
-  request.mutable_grid()->set_width(static_cast<std::uint32_t>(spec.width));
-  request.mutable_grid()->set_height(static_cast<std::uint32_t>(spec.height));
+  SetGrid(spec, request.mutable_grid());
   request.set_with_variance(!variance_path.empty());
   absl::StatusOr<gpmap::client::Grid> grid = client.QueryGrid(request);
   if (!grid.ok()) return Fail("grid", grid.status());
@@ -483,7 +549,8 @@ std::optional<int> ClientOptionsFrom(const Connection& c, gpmap::client::ClientO
 
 // Every subcommand's settings, filled by the command line.
 struct Commands {
-  CLI::App *health, *push, *train, *query, *path, *grid, *stats, *snapshot, *reset, *hyper;
+  CLI::App *health, *push, *train, *query, *path, *frontiers, *grid, *stats, *snapshot, *reset,
+      *hyper;
   PushSource source;
   double rate = 0.0;
   long max_scans = 0;
@@ -496,7 +563,8 @@ struct Commands {
   double spacing = 0.05;
   int max_points = 50000;
   bool with_classes = false, with_gradients = false;
-  std::string bbox, grid_out, variance_out;
+  std::string bbox, grid_out, variance_out, frontiers_png;
+  int min_cells = 1;
   double resolution = 0.1, occupied_threshold = 0.7, free_threshold = 0.3;
   bool yes = false;
   std::vector<std::string> hyper_arguments;
@@ -549,6 +617,15 @@ void AddQueries(CLI::App& app, Commands* c) {
   c->path->add_option("--paths", c->paths_path, "input file")->required();
   c->path->add_option("--out", c->out_path, "output file")->required();
   c->path->add_option("--spacing", c->spacing, "metres between samples along each segment")
+      ->check(CLI::PositiveNumber);
+  c->frontiers = app.add_subcommand(
+      "frontiers", "frontiers for exploration: one per line, 'x y cells gain' (bits)");
+  c->frontiers->add_option("--bbox", c->bbox, "X0,Y0,X1,Y1 in metres (default: the map's bounds)");
+  c->frontiers->add_option("--resolution", c->resolution, "metres per cell")
+      ->check(CLI::PositiveNumber);
+  c->frontiers->add_option("--out", c->out_path, "output file")->required();
+  c->frontiers->add_option("--png", c->frontiers_png, "also the map with the frontiers in yellow");
+  c->frontiers->add_option("--min-cells", c->min_cells, "leave out smaller frontiers")
       ->check(CLI::PositiveNumber);
   c->grid = app.add_subcommand(
       "grid", "write the map over a box as PNG (classes) or PGM + map_server YAML");
@@ -627,6 +704,9 @@ int Dispatch(const Commands& c, const Connection& connection,
   if (c.query->parsed())
     return Query(client, c.points_path, c.out_path, c.max_points, c.with_gradients, c.with_classes);
   if (c.path->parsed()) return Paths(client, c.paths_path, c.out_path, c.spacing);
+  if (c.frontiers->parsed()) {
+    return Frontiers(client, c.bbox, c.resolution, c.min_cells, c.out_path, c.frontiers_png);
+  }
   if (c.grid->parsed()) {
     return Grid(client, c.bbox, c.resolution, c.grid_out, c.variance_out, c.occupied_threshold,
                 c.free_threshold);

@@ -281,6 +281,20 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& gri
   return result;
 }
 
+absl::StatusOr<std::vector<Frontier>> OccupancyMap::QueryFrontiers(const GridSpec& grid,
+                                                                   int min_cells,
+                                                                   std::int64_t max_cells) const {
+  absl::StatusOr<OccupancyQueryResult> values = QueryGrid(grid, max_cells);
+  if (!values.ok()) return values.status();
+  std::vector<Frontier> frontiers = FindFrontiers(
+      values->probability, grid.width, grid.height, grid.min_x, grid.min_y, grid.resolution,
+      state_->options.free_threshold, state_->options.occupied_threshold);
+  std::erase_if(frontiers, [min_cells](const Frontier& f) {
+    return static_cast<std::int64_t>(f.cells.size()) < min_cells;
+  });
+  return frontiers;
+}
+
 std::vector<TileLengthScales> OccupancyMap::LengthScaleFields() const {
   std::vector<TileLengthScales> out;
   for (const auto& [tile, field] : state_->index.model()->fields)

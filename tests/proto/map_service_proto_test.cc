@@ -29,6 +29,7 @@ TEST(MapServiceProtoTest, TheServiceHasItsMethodsWithTheirStreamingKinds) {
       {"QueryPoints", false, false},
       {"QueryGrid", false, true},
       {"QueryPaths", false, false},
+      {"QueryFrontiers", false, false},
       {"GetBounds", false, false},
       {"ListSubmaps", false, false},
       {"StartTraining", false, false},

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -822,6 +823,77 @@ TEST_F(GpmapdTest, PathChecksAgreeWithQueryPointsAndGpmapctlPrintsThem) {
   refused = client.QueryPaths(bad);
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(refused.status().message().find("at most 5000"), std::string::npos);
+}
+
+// QueryFrontiers over the wire and gpmapctl frontiers: the frontiers' cells are exactly the
+// free cells of QueryGrid's answer with an unknown 4-neighbour, and gpmapctl prints one line
+// per frontier and a picture.
+TEST_F(GpmapdTest, FrontiersMatchABruteForceScanOfQueryGrid) {
+  auto daemon = StartDaemon();
+  MapClient client(daemon->address());
+  auto stream = client.OpenScanStream();
+  for (const v1::LaserScan& scan : SimulatedScans("robot", 6, 6))
+    ASSERT_TRUE(stream->Write(scan).ok());
+  ASSERT_TRUE(stream->Finish().ok());
+  v1::QueryFrontiersRequest request;
+  v1::GridSpec* grid = request.mutable_grid();
+  grid->set_min_x(-1.0);
+  grid->set_min_y(-1.0);
+  grid->set_resolution(0.1);
+  grid->set_width(120);
+  grid->set_height(120);
+  request.set_with_cells(true);
+  absl::StatusOr<v1::QueryFrontiersResponse> answer = client.QueryFrontiers(request);
+  ASSERT_TRUE(answer.ok()) << answer.status();
+  v1::QueryGridRequest grid_request;
+  *grid_request.mutable_grid() = *grid;
+  absl::StatusOr<client::Grid> values = client.QueryGrid(grid_request);
+  ASSERT_TRUE(values.ok());
+  auto p = [&](int i, int j) { return values->probability[j * 120 + i]; };
+  auto unknown = [&](int i, int j) {
+    return i >= 0 && j >= 0 && i < 120 && j < 120 && p(i, j) > 0.3 && p(i, j) < 0.7;
+  };
+  std::set<std::uint64_t> expected, found;
+  for (int j = 0; j < 120; ++j) {
+    for (int i = 0; i < 120; ++i) {
+      // The grid travels as float: skip cells within rounding of a threshold.
+      if (std::abs(p(i, j) - 0.3) < 1e-5) continue;
+      if (p(i, j) <= 0.3 &&
+          (unknown(i - 1, j) || unknown(i + 1, j) || unknown(i, j - 1) || unknown(i, j + 1)))
+        expected.insert(static_cast<std::uint64_t>(j) * 120 + i);
+    }
+  }
+  ASSERT_GT(expected.size(), 10u);
+  for (const v1::FrontierAnswer& frontier : answer->frontiers()) {
+    EXPECT_EQ(frontier.cell_indices_size(), static_cast<int>(frontier.cells()));
+    for (std::uint64_t cell : frontier.cell_indices()) found.insert(cell);
+  }
+  EXPECT_FALSE(answer->cells_truncated());
+  for (std::uint64_t cell : expected) EXPECT_TRUE(found.count(cell)) << "cell " << cell;
+  EXPECT_LE(found.size(), expected.size() + 5);  // cells on a threshold's rounding may differ
+  for (int f = 1; f < answer->frontiers_size(); ++f) {
+    EXPECT_GE(answer->frontiers(f - 1).information_gain(), answer->frontiers(f).information_gain());
+  }
+  auto run = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() +
+                                          " frontiers --bbox -1,-1,11,11 --resolution 0.1 --out " +
+                                          directory_.File("frontiers.txt") + " --png " +
+                                          directory_.File("frontiers.png"));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  std::ifstream lines(directory_.File("frontiers.txt"));
+  for (const v1::FrontierAnswer& frontier : answer->frontiers()) {
+    double x, y, gain;
+    unsigned cells;
+    ASSERT_TRUE(lines >> x >> y >> cells >> gain);
+    EXPECT_NEAR(x, frontier.centroid().x(), 1e-5);
+    EXPECT_NEAR(y, frontier.centroid().y(), 1e-5);
+    EXPECT_EQ(cells, frontier.cells());
+    EXPECT_NEAR(gain, frontier.information_gain(), 1e-6 * (1 + gain));
+  }
+  EXPECT_GT(std::filesystem::file_size(directory_.File("frontiers.png")), 100u);
+  // A grid beyond max_grid_cells is refused as QueryGrid's is.
+  grid->set_width(100000);
+  grid->set_height(100000);
+  EXPECT_EQ(client.QueryFrontiers(request).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 // Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.

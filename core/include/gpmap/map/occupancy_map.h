@@ -64,6 +64,7 @@
 #include "gpmap/io/grid_files.h"
 #include "gpmap/io/laser_scan.h"
 #include "gpmap/map/class_layer.h"
+#include "gpmap/map/frontiers.h"
 #include "gpmap/map/local_length_scales.h"
 #include "gpmap/map/map_options.h"
 #include "gpmap/map/sensor_model.h"
@@ -275,6 +276,10 @@ class OccupancyMap {
   absl::StatusOr<std::vector<PathQueryResult>> QueryPaths(
       const std::vector<Eigen::Matrix2Xd>& paths, double spacing,
       std::int64_t max_samples = 1'000'000) const;
+  // Frontiers (frontiers.h) of QueryGrid(grid) by the map's thresholds, those of at least
+  // `min_cells` cells. Errors: QueryGrid()'s.
+  absl::StatusOr<std::vector<Frontier>> QueryFrontiers(const GridSpec& grid, int min_cells = 1,
+                                                       std::int64_t max_cells = 100'000'000) const;
   // Probit and class of a fused latent estimate.
   double Probability(double mean, double variance) const;
   OccupancyClass Classify(double probability) const;
