@@ -231,7 +231,7 @@ void AppendServerReference(const DaemonConfig& d, std::string& out) {
   AppendReferenceLine(&out, "  max_grid_cells: " + std::to_string(d.service.max_grid_cells),
                       "per QueryGrid call");
   AppendReferenceLine(&out, "  max_path_samples: " + std::to_string(d.service.max_path_samples),
-                      "per QueryPaths call: samples and cells crossed");
+                      "per QueryPaths call: samples (cells crossed: 1/100 of it)");
   AppendReferenceLine(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells),
                       "cells per streamed grid chunk");
   AppendReferenceLine(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds),

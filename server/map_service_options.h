@@ -14,7 +14,8 @@ struct MapServiceOptions {
   // Per QueryPoints call; 100,000 points keep request and answer under gRPC's 4 MiB default.
   int max_query_points = 100'000;
   std::int64_t max_grid_cells = 50'000'000;  // per QueryGrid call
-  // Per QueryPaths call: samples along the paths plus the map cells their segments cross.
+  // Per QueryPaths call: samples along the paths; their segments may cross a hundredth as many
+  // cells of the map (each costs line integrals).
   std::int64_t max_path_samples = 1'000'000;
   int grid_chunk_cells = 65'536;  // cells per GridChunk (~1 MiB with every field)
   // How long a PushScan or a PushScans stream waits for room in a full ingest queue before it

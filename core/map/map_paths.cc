@@ -32,6 +32,9 @@ namespace {
 // throughout, 24 nodes per length scale. The tabulated Matern line integrals and the default
 // 6 nodes are good to ~1e-8 of the prior variance, but K^-1 y of a smooth map multiplies that
 // error by its size; the path test asks for 1e-6 of the quadrature of point means.
+// What a piece of segment counts against max_samples.
+constexpr double kPieceCost = 100.0;
+
 QuadratureOptions PathQuadrature() {
   QuadratureOptions quadrature;
   quadrature.nodes_per_length_scale = 12.0;
@@ -83,12 +86,15 @@ absl::StatusOr<std::vector<PathQueryResult>> OccupancyMap::QueryPaths(
         " samples at this spacing; at most " + std::to_string(max_samples) +
         " (raise spacing or split the request)");
   }
-  if (total + crossings > static_cast<double>(max_samples)) {
+  // A piece costs line integrals against every observation near it, some hundred times a
+  // sample's prediction: at most a hundredth of max_samples of them.
+  if (crossings > static_cast<double>(max_samples) / kPieceCost) {
     return absl::InvalidArgumentError(
-        "the paths cross about " +
+        "the paths' segments cross about " +
         std::to_string(static_cast<std::int64_t>(std::min(crossings, 9e18))) +
-        " cells of the map besides their samples; at most " + std::to_string(max_samples) +
-        " in all (split the request)");
+        " cells of the map; at most " +
+        std::to_string(static_cast<std::int64_t>(static_cast<double>(max_samples) / kPieceCost)) +
+        " (a hundredth of the sample limit; split the request)");
   }
   // p at the samples, all paths in one query.
   Eigen::Matrix2Xd samples(2, static_cast<Eigen::Index>(total));

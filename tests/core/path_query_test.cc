@@ -170,6 +170,10 @@ TEST(PathQueryTest, BadRequestsAreRefusedByName) {
   auto far = map->QueryPaths({Path({{0, 0}, {1e6, 0}})}, 0.01);
   EXPECT_EQ(far.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(far.status().message().find("at most 1000000"), std::string::npos);
+  // 100 km at 1 km: 101 samples, but 400,000 cells of 0.25 m crossed, beyond a hundredth.
+  auto coarse = map->QueryPaths({Path({{0, 0}, {1e5, 0}})}, 1000.0);
+  EXPECT_EQ(coarse.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(coarse.status().message().find("at most 10000 "), std::string::npos) << coarse.status();
   OccupancyMapOptions full;
   full.fusion = FusionKind::kFull;
   EXPECT_EQ(RoomMap(full, 3)->QueryPaths(one, 0.1).status().code(),

@@ -270,8 +270,9 @@ class OccupancyMap {
                                                  std::int64_t max_cells = 100'000'000) const;
   // Path checks: for each polyline (2 x k vertices, k >= 1), PathQueryResult. Errors:
   // kInvalidArgument for non-finite vertices, an empty path, a spacing that is not positive and
-  // finite, or more than max_samples samples in all (naming the limit); kFailedPrecondition on
-  // a map whose fusion is full or that is non-stationary (segment averages need a committee of
+  // finite, more than max_samples samples in all, or segments crossing more than
+  // max_samples / 100 cells of the deepest quadtree level (naming the limit); kFailedPrecondition
+  // on a map whose fusion is full or that is non-stationary (segment averages need a committee of
   // one prior).
   absl::StatusOr<std::vector<PathQueryResult>> QueryPaths(
       const std::vector<Eigen::Matrix2Xd>& paths, double spacing,
