@@ -6,6 +6,7 @@ server:
   shutdown_grace_seconds: 10        # SIGTERM: in-flight calls get this long
   max_query_points: 100000          # per QueryPoints call
   max_grid_cells: 50000000          # per QueryGrid call
+  max_path_samples: 1000000         # per QueryPaths call: samples (cells crossed: 1/100 of it)
   grid_chunk_cells: 65536           # cells per streamed grid chunk
   queue_wait_seconds: 5             # wait for queue room, then RESOURCE_EXHAUSTED
   ingest_queue_capacity: 1024       # scans queued before commit, at most
