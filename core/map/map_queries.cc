@@ -164,6 +164,11 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
   }
   const QueryExperts experts =
       state_->index.CollectExperts(points, options.committee_margin, query.gradients);
+  if (query.gradients && !experts.model->prototype->kernel().HasInputGradient()) {
+    return absl::FailedPreconditionError("the map's kernel " +
+                                         experts.model->prototype->kernel().Describe() +
+                                         " has no gradient with respect to its inputs");
+  }
   Observations all(2);
   if (full) {
     for (int q = 0; q < m; ++q) all.AddPoint(points.col(q).data(), 0.0);

@@ -252,6 +252,26 @@ absl::Status TileIndex::SplitLeaf(const std::shared_ptr<Tile>& leaf) {
 // Beyond the margin an expert's weight fades to 0 over this fraction of the margin.
 constexpr double kFadeFraction = 0.5;
 
+namespace {
+
+// The committee weight of a leaf at Chebyshev `distance` from a query: 1 within the margin,
+// then a smoothstep to 0 over the fade; `derivative` (if not null) gets d weight / d distance.
+double FadeWeight(double distance, double margin, double* derivative = nullptr) {
+  if (derivative != nullptr) *derivative = 0.0;
+  if (distance <= margin) return 1.0;
+  const double t = std::min(1.0, (distance - margin) / (kFadeFraction * margin));
+  if (derivative != nullptr && t < 1.0)
+    *derivative = -6.0 * t * (1.0 - t) / (kFadeFraction * margin);
+  return 1.0 - t * t * (3.0 - 2.0 * t);
+}
+
+// The Chebyshev distance from the point (x, y) to the square [x0, x1] x [y0, y1].
+double SquareDistance(double x, double y, double x0, double y0, double x1, double y1) {
+  return std::max(std::max({x0 - x, 0.0, x - x1}), std::max({y0 - y, 0.0, y - y1}));
+}
+
+}  // namespace
+
 QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>& points,
                                        double margin, bool with_weight_gradients) const {
   const int m = static_cast<int>(points.cols());
@@ -273,14 +293,8 @@ QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>&
       const double side = SideAt(tile->key.level);
       const double dx = std::max({tile->key.x * side - x, 0.0, x - (tile->key.x + 1) * side});
       const double dy = std::max({tile->key.y * side - y, 0.0, y - (tile->key.y + 1) * side});
-      const double distance = std::max(dx, dy);
-      double weight = 1.0, d_weight = 0.0;  // d_weight: d weight / d distance
-      if (distance > margin) {
-        const double t = std::min(1.0, (distance - margin) / (kFadeFraction * margin));
-        weight = 1.0 - t * t * (3.0 - 2.0 * t);  // smoothstep from 1 to 0
-        if (t < 1.0) d_weight = -6.0 * t * (1.0 - t) / (kFadeFraction * margin);
-      }
-      experts.weights.push_back(weight);
+      double d_weight;  // d weight / d distance
+      experts.weights.push_back(FadeWeight(std::max(dx, dy), margin, &d_weight));
       if (with_weight_gradients) {
         // The distance is the larger of the axis distances; each grows away from the square.
         double gx = 0.0, gy = 0.0;
@@ -302,22 +316,6 @@ QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>&
   experts.offsets[m] = slot;
   return experts;
 }
-
-namespace {
-
-// The committee weight of a leaf at Chebyshev `distance` from a query (see CollectExperts).
-double FadeWeight(double distance, double margin) {
-  if (distance <= margin) return 1.0;
-  const double t = std::min(1.0, (distance - margin) / (kFadeFraction * margin));
-  return 1.0 - t * t * (3.0 - 2.0 * t);
-}
-
-// The Chebyshev distance from the point (x, y) to the square [x0, x1] x [y0, y1].
-double SquareDistance(double x, double y, double x0, double y0, double x1, double y1) {
-  return std::max(std::max({x0 - x, 0.0, x - x1}), std::max({y0 - y, 0.0, y - y1}));
-}
-
-}  // namespace
 
 QueryExperts TileIndex::CollectSegmentExperts(const Eigen::Ref<const Eigen::Matrix4Xd>& segments,
                                               double margin) const {

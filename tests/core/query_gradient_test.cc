@@ -263,6 +263,9 @@ TEST(MapGradientTest, MapsWhereGradientsAreNotAvailableSaySo) {
   auto c = RoomMap(network)->Query(Eigen::Matrix2Xd::Constant(2, 3, 5.0), {.gradients = true});
   EXPECT_EQ(c.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(c.status().message().find("gradient"), std::string::npos);
+  // Also where no submap answers (the prior's gradient would be zero, but the map says so).
+  auto d = RoomMap(network)->Query(Eigen::Matrix2Xd::Constant(2, 3, 500.0), {.gradients = true});
+  EXPECT_EQ(d.status().code(), absl::StatusCode::kFailedPrecondition);
 }
 
 }  // namespace
