@@ -714,7 +714,7 @@ TEST_F(GpmapdTest, GradientsMatchFiniteDifferencesOfQueryPoints) {
 // QueryPoints at the same samples, gpmapctl path prints what the call answers ("nan nan" for a
 // clear path), and bad requests are refused by name.
 TEST_F(GpmapdTest, PathChecksAgreeWithQueryPointsAndGpmapctlPrintsThem) {
-  WriteConfig("server:\n  max_path_samples: 5000\n");
+  WriteConfig("server:\n  max_path_samples: 20000\n");
   auto daemon = StartDaemon(0, true);
   MapClient client(daemon->address());
   auto stream = client.OpenScanStream();
@@ -819,10 +819,10 @@ TEST_F(GpmapdTest, PathChecksAgreeWithQueryPointsAndGpmapctlPrintsThem) {
   bad.mutable_paths(0)->mutable_vertices(1)->set_x(NAN);
   EXPECT_EQ(client.QueryPaths(bad).status().code(), absl::StatusCode::kInvalidArgument);
   bad = request;
-  bad.set_spacing(0.001);  // 15 m at 1 mm: 15,000 samples, more than 5,000
+  bad.set_spacing(0.0005);  // 15 m at 0.5 mm: 30,000 samples, more than 20,000
   refused = client.QueryPaths(bad);
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(refused.status().message().find("at most 5000"), std::string::npos);
+  EXPECT_NE(refused.status().message().find("at most 20000"), std::string::npos);
 }
 
 // QueryFrontiers over the wire and gpmapctl frontiers: the frontiers' cells are exactly the
