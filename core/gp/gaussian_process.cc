@@ -66,6 +66,24 @@ void ParallelLowerSolveInPlace(const Lower& lower, Eigen::MatrixXd& b) {
 // Up to this many query columns, Predict() solves them one vector at a time.
 constexpr int kVectorSolveColumns = 4;
 
+// Solves triangular * X = v in place for a block of query columns: a few columns, as a
+// committee asks of most of its experts, by one vector solve each (the BLAS-3 solve would first
+// copy all of the factor into its packed layout, which costs more than the solve itself for one
+// right-hand side); more by the BLAS-3 triangular solve.
+template <class Triangular>
+void SolveQueryColumns(const Triangular& triangular, Eigen::MatrixXd& v) {
+  if (v.cols() > kVectorSolveColumns) {
+    triangular.solveInPlace(v);
+    return;
+  }
+  Eigen::VectorXd column(v.rows());
+  for (Eigen::Index j = 0; j < v.cols(); ++j) {
+    column = v.col(j);
+    triangular.solveInPlace(column);
+    v.col(j) = column;
+  }
+}
+
 }  // namespace
 
 absl::Status GaussianProcessOptions::Validate() const {
@@ -359,19 +377,7 @@ Prediction GaussianProcess::PredictUsing(const ObservationCovariance& covariance
     for (int i = 0; i < count; ++i) indices[i] = begin + i;
     const Observations chunk = queries.Subset(indices);
     Eigen::MatrixXd v = covariance.Cross(observations_, chunk);
-    if (count <= kVectorSolveColumns) {
-      // A few columns, as a committee asks of most of its experts: one vector solve each. The
-      // BLAS-3 solve would first copy all of L into its packed layout, which costs more than
-      // the solve itself for one right-hand side.
-      Eigen::VectorXd column(n);
-      for (int j = 0; j < count; ++j) {
-        column = v.col(j);
-        lower.solveInPlace(column);
-        v.col(j) = column;
-      }
-    } else {
-      lower.solveInPlace(v);  // BLAS-3 triangular solve with `count` right-hand sides
-    }
+    SolveQueryColumns(lower, v);
     prediction.mean.segment(begin, count).noalias() += v.transpose() * z_;
     prediction.variance.segment(begin, count) -= v.colwise().squaredNorm().transpose();
   });
@@ -426,22 +432,10 @@ absl::StatusOr<Prediction> GaussianProcess::PredictWithGradients(
     std::vector<int> indices(count);
     for (int i = 0; i < count; ++i) indices[i] = begin + i;
     Eigen::MatrixXd v = covariance_.Cross(observations_, queries.Subset(indices));
-    auto solve = [&](auto triangular) {
-      if (count <= kVectorSolveColumns) {
-        Eigen::VectorXd column(n);
-        for (int j = 0; j < count; ++j) {
-          column = v.col(j);
-          triangular.solveInPlace(column);
-          v.col(j) = column;
-        }
-      } else {
-        triangular.solveInPlace(v);
-      }
-    };
-    solve(lower);
+    SolveQueryColumns(lower, v);
     prediction.mean.segment(begin, count).noalias() += v.transpose() * z_;
     prediction.variance.segment(begin, count) -= v.colwise().squaredNorm().transpose();
-    solve(lower.transpose());  // now K^-1 K(X, Q)
+    SolveQueryColumns(lower.transpose(), v);  // now K^-1 K(X, Q)
     double row[16], mean_sum[16], variance_sum[16];
     assert(d <= 16);
     for (int j = 0; j < count; ++j) {

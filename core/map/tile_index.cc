@@ -265,6 +265,20 @@ double FadeWeight(double distance, double margin, double* derivative = nullptr) 
   return 1.0 - t * t * (3.0 - 2.0 * t);
 }
 
+// Gives query q a slot in `tile`'s list of queries (adding the tile as an expert the first
+// time); the caller pushes the slot's weight.
+void AddSlot(const std::shared_ptr<Tile>& tile, int q,
+             std::unordered_map<const Tile*, int>* expert_index, QueryExperts* experts, int* slot) {
+  auto [entry, inserted] = expert_index->try_emplace(tile.get(), experts->tiles.size());
+  if (inserted) {
+    experts->tiles.push_back(tile);
+    experts->queries.emplace_back();
+    experts->slots.emplace_back();
+  }
+  experts->queries[entry->second].push_back(q);
+  experts->slots[entry->second].push_back((*slot)++);
+}
+
 // The Chebyshev distance from the point (x, y) to the square [x0, x1] x [y0, y1].
 double SquareDistance(double x, double y, double x0, double y0, double x1, double y1) {
   return std::max(std::max({x0 - x, 0.0, x - x1}), std::max({y0 - y, 0.0, y - y1}));
@@ -303,14 +317,7 @@ QueryExperts TileIndex::CollectExperts(const Eigen::Ref<const Eigen::Matrix2Xd>&
         experts.weight_gradients.push_back(d_weight * gx);
         experts.weight_gradients.push_back(d_weight * gy);
       }
-      auto [entry, inserted] = expert_index.try_emplace(tile, experts.tiles.size());
-      if (inserted) {
-        experts.tiles.push_back(tiles_.at(tile->key));
-        experts.queries.emplace_back();
-        experts.slots.emplace_back();
-      }
-      experts.queries[entry->second].push_back(q);
-      experts.slots[entry->second].push_back(slot++);
+      AddSlot(tiles_.at(tile->key), q, &expert_index, &experts, &slot);
     }
   }
   experts.offsets[m] = slot;
@@ -369,14 +376,7 @@ QueryExperts TileIndex::CollectSegmentExperts(const Eigen::Ref<const Eigen::Matr
           std::min({distance_at(0.0), distance_at(1.0), distance_at(0.5 * (low + high))});
       if (distance > reach) continue;
       experts.weights.push_back(FadeWeight(distance, margin));
-      auto [entry, inserted] = expert_index.try_emplace(tile, experts.tiles.size());
-      if (inserted) {
-        experts.tiles.push_back(tiles_.at(tile->key));
-        experts.queries.emplace_back();
-        experts.slots.emplace_back();
-      }
-      experts.queries[entry->second].push_back(q);
-      experts.slots[entry->second].push_back(slot++);
+      AddSlot(tiles_.at(tile->key), q, &expert_index, &experts, &slot);
     }
   }
   experts.offsets[m] = slot;
