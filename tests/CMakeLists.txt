@@ -25,6 +25,10 @@ if(EXISTS /usr/bin/python3)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/peers/multiclass_against_scikit_learn.py
                    $<TARGET_FILE:gpmap-gp>)
   set_tests_properties(MulticlassPeerTest.ReidsGpAndOneVersusRestAgainstScikitLearn PROPERTIES TIMEOUT 600)
+  # The Bayesian Hilbert map port that tests/bench/README.md scores on compare_maps' splits.
+  add_test(NAME BayesianHilbertMapPeerTest.PortMatchesTheDenseModelAndScikitLearnScores
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/bench/bayesian_hilbert_map_test.py)
+  set_tests_properties(BayesianHilbertMapPeerTest.PortMatchesTheDenseModelAndScikitLearnScores PROPERTIES TIMEOUT 300)
 endif()
 target_compile_definitions(gpmap_gp_test PRIVATE GPMAP_GP_BINARY="$<TARGET_FILE:gpmap-gp>")
 add_dependencies(gpmap_gp_test gpmap-gp)

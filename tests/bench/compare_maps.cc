@@ -4,6 +4,7 @@
 //
 //   compare_maps [--data DIR] [--seed N] [--dataset NAME]... [--config FILE]
 //                [--train-after N] [--retrain-at-end] [--usable-range R] [--no-octomap]
+//                [--reliability-dir DIR] [--export-dir DIR]
 //                [--no-gpmap]
 //                [--no-synthetic | --synthetic-only]
 //
@@ -64,7 +65,58 @@ struct Row {
   double auc = 0, nll = 0, beams_per_second = 0, points_per_second = 0, peak_mb = 0;
   std::string note;
   gpmap::evaluation::Reliability reliability;  // of the held-out predictions
+  std::vector<double> probability;             // at the test points, for --export-dir
 };
+
+// --export-dir: the split as plain text, so that another mapper (tests/bench/
+// bayesian_hilbert_map.py) can be scored on exactly the same beams and points.
+//   <dataset>_seed<N>_train.txt  one used training beam per line: x0 y0 x1 y1 (sensor, return)
+//   <dataset>_seed<N>_test.txt   a header naming the columns, then one test point per line:
+//                                x y label and each method's p
+void ExportSplit(const std::string& dir, const std::string& stem,
+                 const std::vector<gpmap::LaserScan>& scans, const std::vector<int>& train,
+                 const std::vector<gpmap::evaluation::TestPoint>& points,
+                 const std::vector<Row>& rows) {
+  std::filesystem::create_directories(dir);
+  const std::string train_path = dir + "/" + stem + "_train.txt";
+  std::FILE* out = std::fopen(train_path.c_str(), "w");
+  if (out == nullptr) {
+    std::fprintf(stderr, "compare_maps: cannot write %s\n", train_path.c_str());
+    return;
+  }
+  for (int index : train) {
+    const gpmap::LaserScan& scan = scans[index];
+    for (size_t b = 0; b < scan.ranges.size(); ++b) {
+      const double d = scan.ranges[b];
+      if (!std::isfinite(d) || d < scan.range_min || d >= scan.range_max) continue;
+      const double angle = scan.pose.theta + scan.angle_min + b * scan.angle_increment;
+      std::fprintf(out, "%.6f %.6f %.6f %.6f\n", scan.pose.x, scan.pose.y,
+                   scan.pose.x + d * std::cos(angle), scan.pose.y + d * std::sin(angle));
+    }
+  }
+  std::fclose(out);
+  const std::string test_path = dir + "/" + stem + "_test.txt";
+  out = std::fopen(test_path.c_str(), "w");
+  if (out == nullptr) {
+    std::fprintf(stderr, "compare_maps: cannot write %s\n", test_path.c_str());
+    return;
+  }
+  std::fprintf(out, "x y label");
+  for (const Row& row : rows) {
+    std::string name = row.method;
+    for (char& c : name) {
+      if (c == ' ') c = '_';
+    }
+    std::fprintf(out, " %s", name.c_str());
+  }
+  std::fprintf(out, "\n");
+  for (size_t i = 0; i < points.size(); ++i) {
+    std::fprintf(out, "%.6f %.6f %d", points[i].x, points[i].y, points[i].label);
+    for (const Row& row : rows) std::fprintf(out, " %.9g", row.probability[i]);
+    std::fprintf(out, "\n");
+  }
+  std::fclose(out);
+}
 
 // Prints the row; with a folder, writes its reliability diagram there as
 // <dataset>_<method>.png (spaces as underscores).
@@ -127,6 +179,7 @@ Row RunOctoMap(const std::vector<gpmap::LaserScan>& scans, const std::vector<int
   row.auc = gpmap::evaluation::RocAuc(p, labels);
   row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
   row.reliability = gpmap::evaluation::ReliabilityDiagram(p, labels);
+  row.probability = std::move(p);
   row.beams_per_second = beams / ingest;
   row.points_per_second = points.size() / query;
   row.peak_mb = PeakRssMegabytes();
@@ -190,12 +243,17 @@ absl::StatusOr<Row> Score(const gpmap::OccupancyMap& map,
   row.auc = gpmap::evaluation::RocAuc(p, labels);
   row.nll = gpmap::evaluation::MeanNegativeLogLikelihood(p, labels);
   row.reliability = gpmap::evaluation::ReliabilityDiagram(p, labels);
+  row.probability = std::move(p);
   const gpmap::MapStatistics stats = map.Statistics();
-  char more[200];
+  char more[300];
   std::snprintf(
-      more, sizeof(more), "; kept %lld of %lld candidates in %d submaps (%lld refused full)",
+      more, sizeof(more),
+      "; kept %lld of %lld candidates in %d submaps (%lld refused full); factors evicted %lld, "
+      "rebuilt %lld",
       static_cast<long long>(stats.observations), static_cast<long long>(stats.candidates),
-      stats.submaps, static_cast<long long>(stats.refused_full));
+      stats.submaps, static_cast<long long>(stats.refused_full),
+      static_cast<long long>(stats.factor_evictions),
+      static_cast<long long>(stats.factor_rebuilds));
   row.note += more;
   row.peak_mb = PeakRssMegabytes();
   return row;
@@ -335,7 +393,7 @@ int main(int argc, char** argv) {
   double usable_range = 0.0;
   int train_after = -1;
   gpmap::SelfTrainingOptions self_training;
-  std::string reliability_dir;
+  std::string reliability_dir, export_dir;
   bool retrain_at_end = false;
   bool no_octomap = false, no_gpmap = false, no_synthetic = false, synthetic_only = false;
   std::vector<std::string> datasets = {"intel.gfs.log.gz", "fr079-complete.gfs.log.gz",
@@ -355,6 +413,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--reliability-dir", reliability_dir,
                  "write each row's reliability diagram (10 bins, with the ECE column) here as PNG");
+  app.add_option("--export-dir", export_dir,
+                 "write each dataset's training beams and test points (with every method's p) "
+                 "here as text, for tests/bench/bayesian_hilbert_map.py");
   app.add_flag("--retrain-at-end", retrain_at_end,
                "after the last scan, learn the calibration (and non-stationary fields) again");
   app.add_option("--usable-range", usable_range, "free space for no-return readings (0: drop)")
@@ -392,11 +453,13 @@ int main(int argc, char** argv) {
     const auto points = gpmap::evaluation::MakeTestPoints(*scans, split.test, seed + 1);
     std::vector<int> labels;
     for (const auto& point : points) labels.push_back(point.label);
+    std::vector<Row> rows;
     auto finish = [&](Row row) {
       row.dataset = name.substr(0, name.find('.'));
       row.train_scans = split.train.size();
       row.test_points = points.size();
       Print(row, reliability_dir);
+      rows.push_back(std::move(row));
     };
     if (!no_octomap) {
       for (double resolution : {0.05, 0.1, 0.2}) {
@@ -412,6 +475,10 @@ int main(int argc, char** argv) {
         return 1;
       }
       finish(*row);
+    }
+    if (!export_dir.empty()) {
+      ExportSplit(export_dir, name.substr(0, name.find('.')) + "_seed" + std::to_string(seed),
+                  *scans, split.train, points, rows);
     }
   }
   if (no_synthetic) return 0;
