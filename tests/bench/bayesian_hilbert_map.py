@@ -20,6 +20,8 @@ methods in the test file scored the same way (they reproduce compare_maps' own f
 
   python3 tests/bench/bayesian_hilbert_map.py DIR/intel_seed1 [DIR/csail_seed1 ...]
       [--hinge 0.35] [--gamma 6.71] [--iterations 1]
+  python3 tests/bench/bayesian_hilbert_map.py --by-distance DIR/csail_seed1   # gpmap's ranking
+                                                    # by distance to the training evidence
 
 Needs numpy and scipy (Debian: python3-sklearn brings both). The posterior is dense (about
 8,000 hinges in reach on Intel, 14,000 on MIT CSAIL at 0.35 m): with Debian's reference BLAS a
@@ -206,6 +208,27 @@ def predict(grid, model, xy, prior_variance=1e4):
     return 1.0 / (1.0 + np.exp(-mean / np.sqrt(1.0 + math.pi * variance / 8.0)))
 
 
+def by_distance(beams, test, column, name):
+    """Prints AUC and NLL of one method's column by the test points' distance to the nearest
+    training evidence (returns and free points every 0.1 m)."""
+    from scipy.spatial import cKDTree
+
+    evidence, _ = training_points(beams, 0.1, 0.1)
+    distance, _ = cKDTree(evidence).query(test[:, :2])
+    labels = test[:, 2].astype(int)
+    p = test[:, column]
+    p_clipped = np.clip(p, 1e-3, 1 - 1e-3)
+    loss = -np.where(labels == 1, np.log(p_clipped), np.log(1 - p_clipped))
+    print(f"| {name} | distance m | points | AUC | NLL | share of the NLL |")
+    print("|---|---|---|---|---|---|")
+    for low, high in [(0, 0.05), (0.05, 0.1), (0.1, 0.2), (0.2, 0.5), (0.5, 1), (1, math.inf)]:
+        inside = (distance >= low) & (distance < high)
+        if not inside.any():
+            continue
+        print(f"| | {low}-{high} | {inside.mean():.1%} | {roc_auc(p[inside], labels[inside]):.3f} | "
+              f"{loss[inside].mean():.3f} | {loss[inside].sum() / loss.sum():.0%} |")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("stems", nargs="+", help="DIR/<dataset>_seed<N> (without _train.txt)")
@@ -217,7 +240,16 @@ def main():
     parser.add_argument("--write-predictions", action="store_true",
                         help="append a BHM column to each test file's predictions as "
                              "<stem>_bhm.txt")
+    parser.add_argument("--by-distance", action="store_true",
+                        help="instead of fitting BHM, print the last method of each test file "
+                             "(gpmap) by the distance to the nearest training evidence")
     args = parser.parse_args()
+    if args.by_distance:
+        for stem in args.stems:
+            test = np.loadtxt(stem + "_test.txt", skiprows=1, ndmin=2)
+            by_distance(np.loadtxt(stem + "_train.txt", ndmin=2), test, test.shape[1] - 1,
+                        stem.rsplit("/", 1)[-1])
+        return 0
     print("| dataset | method | test points | AUC | NLL | ECE | fit s | notes |")
     print("|---|---|---|---|---|---|---|---|")
     for stem in args.stems:
