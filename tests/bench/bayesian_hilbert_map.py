@@ -10,7 +10,7 @@ prior); prediction by the probit approximation sigmoid(mu_a / sqrt(1 + pi s2_a /
 fitted in one batch over all training beams, as in the authors' demos: not an online map.
 Hinges that no training point reaches keep their prior exactly (their block of the posterior
 decouples), so they are left out of the solve and their prior variance is added back at the
-query points; features below 1e-6 are dropped.
+query points; features below 1e-6 are dropped. AUC and NLL are scikit-learn's.
 
 Input: the files `compare_maps --export-dir DIR` writes. Training data, from every training
 beam x0 y0 x1 y1: the return (label 1) and free points every `--free-spacing` metres from the
@@ -37,28 +37,17 @@ import numpy as np
 
 
 def roc_auc(scores, labels):
-    """Mann-Whitney U with average ranks for ties (evaluation.cc's RocAuc)."""
-    order = np.argsort(scores, kind="mergesort")
-    sorted_scores = scores[order]
-    ranks = np.empty(len(scores))
-    n = len(scores)
-    # Average ranks of tied runs.
-    boundaries = np.flatnonzero(np.diff(sorted_scores)) + 1
-    starts = np.concatenate(([0], boundaries))
-    ends = np.concatenate((boundaries, [n]))
-    for start, end in zip(starts, ends):
-        ranks[order[start:end]] = 0.5 * (start + 1 + end)
-    positives = labels == 1
-    p = positives.sum()
-    q = n - p
-    if p == 0 or q == 0:
-        return 0.5
-    return (ranks[positives].sum() - 0.5 * p * (p + 1.0)) / (p * q)
+    """scikit-learn's AUC (ties count half, as evaluation.cc's RocAuc); 0.5 for one class."""
+    from sklearn.metrics import roc_auc_score
+
+    return roc_auc_score(labels, scores) if 0 < labels.sum() < len(labels) else 0.5
 
 
 def nll(probabilities, labels, clip=1e-3):
-    p = np.clip(probabilities, clip, 1.0 - clip)
-    return float(-np.mean(np.where(labels == 1, np.log(p), np.log(1.0 - p))))
+    """Mean negative log likelihood with p clipped as evaluation.cc's."""
+    from sklearn.metrics import log_loss
+
+    return log_loss(labels, np.clip(probabilities, clip, 1.0 - clip), labels=[0, 1])
 
 
 def ece(probabilities, labels, bins=10):
@@ -129,23 +118,17 @@ class HingeGrid:
         return cell[:, 0] * (self.shape[1] + 2 * r) + cell[:, 1]
 
 
-def chunks(n, size=200_000):
-    for start in range(0, n, size):
-        yield slice(start, min(n, start + size))
-
-
-def padded_features(grid, xy, columns):
-    """Each point's features over the hinges `columns` maps to (-1: not a column) as padded
-    (index, weight) arrays, the intercept (weight 1, the original's bias feature) last; plus
+def columns_of(index, weight, columns):
+    """Features (grid.features) over the hinges `columns` maps to (-1: not a column) as padded
+    (column, weight) arrays, the intercept (weight 1, the original's bias feature) last; plus
     the squared weight each point has on hinges outside the columns."""
-    index, weight = grid.features(xy)
     column = columns[index]
     outside = np.where(column < 0, weight**2, 0.0).sum(1)
     weight = np.where(column < 0, 0.0, weight)
     column = np.where(column < 0, 0, column)
     intercept = int(columns.max()) + 1
-    column = np.hstack((column, np.full((len(xy), 1), intercept)))
-    weight = np.hstack((weight, np.ones((len(xy), 1))))
+    column = np.hstack((column, np.full((len(index), 1), intercept)))
+    weight = np.hstack((weight, np.ones((len(index), 1))))
     return column, weight, outside
 
 
@@ -172,14 +155,13 @@ def fit(grid, xy, label, iterations, prior_precision=1e-4):
     import scipy.linalg
     from scipy import sparse
 
+    index, weight = grid.features(xy)
     used = np.zeros(grid.size, bool)
-    for part in chunks(len(label)):
-        index, weight = grid.features(xy[part])
-        used[index[weight > 0]] = True
+    used[index[weight > 0]] = True
     columns = np.full(grid.size, -1)
     columns[used] = np.arange(used.sum())
     dimension = int(used.sum()) + 1
-    column, weight, _ = padded_features(grid, xy, columns)
+    column, weight, _ = columns_of(index, weight, columns)
     rows = np.repeat(np.arange(len(label)), column.shape[1])
     features = sparse.csr_matrix((weight.ravel(), (rows, column.ravel())),
                                  shape=(len(label), dimension))
@@ -202,7 +184,7 @@ def fit(grid, xy, label, iterations, prior_precision=1e-4):
 
 def predict(grid, model, xy, prior_variance=1e4):
     columns, mu, covariance = model
-    column, weight, outside = padded_features(grid, xy, columns)
+    column, weight, outside = columns_of(*grid.features(xy), columns)
     mean, variance = latent(mu, covariance, column, weight, grid.cell(xy))
     variance += prior_variance * outside
     return 1.0 / (1.0 + np.exp(-mean / np.sqrt(1.0 + math.pi * variance / 8.0)))
