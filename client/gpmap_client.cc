@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <random>
@@ -290,6 +291,134 @@ absl::Status MapClient::Reset() {
 std::unique_ptr<ScanStreamWriter> MapClient::OpenScanStream(ScanStreamOptions options) {
   return std::unique_ptr<ScanStreamWriter>(
       new ScanStreamWriter(stub_.get(), options, options_.token));
+}
+
+// ---------------------------------------------------------------------------------------------
+// WatchedGrid and MapWatch
+
+absl::StatusOr<bool> WatchedGrid::Apply(const v1::MapUpdate& chunk) {
+  const v1::GridSpec& spec_of = chunk.grid();
+  if (spec_of.width() != spec.width() || spec_of.height() != spec.height() ||
+      spec_of.resolution() != spec.resolution() || spec_of.min_x() != spec.min_x() ||
+      spec_of.min_y() != spec.min_y()) {
+    return absl::DataLossError("a map update for another grid");
+  }
+  if (chunk.cell_indices_size() != chunk.probability_size() ||
+      chunk.cell_indices_size() != chunk.variance_size()) {
+    return absl::DataLossError("a map update whose cells and values differ in number");
+  }
+  if (in_update_ && (chunk.version() != pending_version_ || chunk.map_epoch() != map_epoch)) {
+    return absl::DataLossError("a map update changed version or epoch between its chunks");
+  }
+  const std::uint64_t cells = static_cast<std::uint64_t>(spec.width()) * spec.height();
+  for (int k = 0; k < chunk.cell_indices_size(); ++k) {
+    if (chunk.cell_indices(k) >= cells)
+      return absl::DataLossError("a map update's cell is out of range");
+  }
+  if (!in_update_) {
+    in_update_ = true;
+    pending_version_ = chunk.version();
+    pending_cells_ = 0;
+    map_epoch = chunk.map_epoch();
+  }
+  for (int k = 0; k < chunk.cell_indices_size(); ++k) {
+    probability[chunk.cell_indices(k)] = chunk.probability(k);
+    variance[chunk.cell_indices(k)] = chunk.variance(k);
+  }
+  pending_cells_ += static_cast<std::uint32_t>(chunk.cell_indices_size());
+  if (!chunk.last_chunk()) return false;
+  in_update_ = false;
+  version = pending_version_;
+  updated_cells = pending_cells_;
+  full_refresh = chunk.full_refresh();
+  return true;
+}
+
+std::unique_ptr<MapWatch> MapClient::Watch(const v1::GridSpec& grid, WatchOptions options) {
+  return std::unique_ptr<MapWatch>(new MapWatch(stub_.get(), grid, options, options_.token));
+}
+
+MapWatch::MapWatch(v1::MapService::Stub* stub, const v1::GridSpec& grid, WatchOptions options,
+                   std::string token)
+    : stub_(stub), options_(options), token_(std::move(token)) {
+  grid_.spec = grid;
+  // The server refuses grids beyond its limit before anything is sent; until then hold none.
+  const std::uint64_t cells = static_cast<std::uint64_t>(grid.width()) * grid.height();
+  if (cells <= (std::uint64_t{1} << 32)) {
+    grid_.probability.assign(cells, std::nan(""));
+    grid_.variance.assign(cells, std::nan(""));
+  }
+}
+
+MapWatch::~MapWatch() {
+  Cancel();
+  if (reader_ != nullptr) reader_->Finish();
+}
+
+void MapWatch::Cancel() {
+  std::lock_guard lock(mutex_);
+  cancelled_ = true;
+  if (context_ != nullptr) context_->TryCancel();
+  cancelled_changed_.notify_all();
+}
+
+absl::StatusOr<const WatchedGrid*> MapWatch::Next() {
+  const auto give_up = std::chrono::duration<double>(options_.give_up_seconds);
+  auto last_progress = std::chrono::steady_clock::now();
+  double backoff = options_.initial_backoff_seconds;
+  for (;;) {
+    if (reader_ == nullptr) {
+      std::lock_guard lock(mutex_);
+      if (cancelled_) return absl::CancelledError("the watch was cancelled");
+      if (grid_.probability.empty())
+        return absl::InvalidArgumentError("grid: more cells than a watch can number");
+      context_ = std::make_unique<grpc::ClientContext>();
+      Authorize(context_.get(), token_);
+      v1::WatchMapRequest request;
+      *request.mutable_grid() = grid_.spec;
+      request.set_min_interval_seconds(options_.min_interval_seconds);
+      request.set_min_change(options_.min_change);
+      if (grid_.version > 0) {
+        request.set_map_epoch(grid_.map_epoch);
+        request.set_since_version(grid_.version);
+      }
+      reader_ = stub_->WatchMap(context_.get(), request);
+    }
+    v1::MapUpdate chunk;
+    while (reader_->Read(&chunk)) {
+      last_progress = std::chrono::steady_clock::now();
+      absl::StatusOr<bool> applied = grid_.Apply(chunk);
+      if (!applied.ok()) {
+        context_->TryCancel();
+        reader_->Finish();
+        reader_.reset();
+        return applied.status();
+      }
+      if (*applied) return &grid_;
+    }
+    const grpc::Status status = reader_->Finish();
+    reader_.reset();
+    {
+      std::unique_lock lock(mutex_);
+      context_.reset();
+      if (cancelled_) return absl::CancelledError("the watch was cancelled");
+      // A cancelled call the client did not cancel is the server's drain or a dropped
+      // connection: resume like after UNAVAILABLE.
+      const bool transient = Retryable(status.error_code()) ||
+                             status.error_code() == grpc::StatusCode::CANCELLED || status.ok();
+      if (!transient) return ToAbsl(status);
+      if (std::chrono::steady_clock::now() - last_progress > give_up) {
+        return absl::UnavailableError("no map update for " +
+                                      std::to_string(options_.give_up_seconds) +
+                                      " s: " + status.error_message());
+      }
+      cancelled_changed_.wait_for(lock, std::chrono::duration<double>(Jittered(backoff)),
+                                  [this] { return cancelled_; });
+      if (cancelled_) return absl::CancelledError("the watch was cancelled");
+    }
+    backoff = std::min(2.0 * backoff, options_.max_backoff_seconds);
+    ++reconnects_;
+  }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,10 +1,12 @@
 // MapClient: the C++ client of gpmapd (gpmap.v1.MapService over gRPC): every call with a
 // deadline, idempotent calls retried with exponential backoff while the server is unavailable
 // (starting, restarting, draining) or its ingest queue is full, grids assembled from their
-// chunks, and ScanStreamWriter, a robot's scan stream that survives reconnects.
+// chunks, ScanStreamWriter, a robot's scan stream that survives reconnects, and MapWatch, a
+// watched grid kept up to date from WatchMap's updates across reconnects.
 //
 // Idempotent and therefore retried: PushScan (scans are keyed by (source_id, seq)), every
-// query, GetTraining, Get/SetHyperparameters, GetStats, Snapshot, Health. Not retried:
+// query, GetTraining, Get/SetHyperparameters, GetStats, Snapshot, Health (a watch resumes
+// from its last version). Not retried:
 // StartTraining and Reset (a retry could run them twice).
 //
 // Errors are the server's status (absl codes equal gRPC's); a server that cannot be reached
@@ -12,7 +14,7 @@
 //
 // Ownership: a MapClient owns its channel. Thread-safety: MapClient's methods may be called
 // from any thread at once. A ScanStreamWriter is used from one thread (its own threads talk to
-// the server).
+// the server); so is a MapWatch, whose Cancel() alone may be called from any thread.
 #ifndef GPMAP_CLIENT_GPMAP_CLIENT_H_
 #define GPMAP_CLIENT_GPMAP_CLIENT_H_
 
@@ -81,6 +83,41 @@ struct ScanStreamOptions {
   double give_up_seconds = 60.0;
 };
 
+// A watched grid as WatchMap's updates leave it: cell (i, j) at index i + j * width, row 0 at
+// min_y; NaN until the first update fills it.
+struct WatchedGrid {
+  v1::GridSpec spec;
+  std::string map_epoch;
+  std::uint64_t version = 0;  // of the last complete update
+  std::vector<double> probability;
+  std::vector<double> variance;
+  // The last complete update: how many cells it changed, and whether it was a full refresh.
+  std::uint32_t updated_cells = 0;
+  bool full_refresh = false;
+
+  // Applies one MapUpdate chunk; true once it completed an update. Errors: kDataLoss for a
+  // chunk of another grid or epoch mid-update, mismatched arrays or a cell out of range (the
+  // grid keeps what it had applied).
+  absl::StatusOr<bool> Apply(const v1::MapUpdate& chunk);
+
+ private:
+  bool in_update_ = false;
+  std::uint64_t pending_version_ = 0;
+  std::uint32_t pending_cells_ = 0;
+};
+
+struct WatchOptions {
+  double min_interval_seconds = 0.0;  // WatchMapRequest.min_interval_seconds
+  double min_change = 0.0;            // WatchMapRequest.min_change
+  // A watch that fails (server restart, drain, too many watches) reconnects after a backoff
+  // and resumes from its last version; it gives up with kUnavailable after this long without
+  // an update.
+  double initial_backoff_seconds = 0.1;
+  double max_backoff_seconds = 5.0;
+  double give_up_seconds = 60.0;
+};
+
+class MapWatch;
 class ScanStreamWriter;
 
 class MapClient {
@@ -118,6 +155,8 @@ class MapClient {
 
   // A scan stream for one robot; see ScanStreamWriter.
   std::unique_ptr<ScanStreamWriter> OpenScanStream(ScanStreamOptions options = {});
+  // A watch of `grid` (WatchMap); see MapWatch. Nothing is sent until its first Next().
+  std::unique_ptr<MapWatch> Watch(const v1::GridSpec& grid, WatchOptions options = {});
 
   // The generated stub, for calls this class does not wrap (tests send through it what a
   // buggy or hostile client would).
@@ -191,6 +230,43 @@ class ScanStreamWriter {
   absl::Status error_;
   grpc::ClientContext* context_ = nullptr;  // of the current stream, for cancelling
   std::thread thread_;
+};
+
+// A watched grid (WatchMap) kept up to date: Next() blocks until the next complete update has
+// been applied and returns the grid. The watch reconnects by itself (UNAVAILABLE,
+// RESOURCE_EXHAUSTED, a dropped connection) and resumes from the version it holds, so the grid
+// stays the map's across daemon restarts and drains.
+class MapWatch {
+ public:
+  ~MapWatch();  // Cancel()s
+  MapWatch(const MapWatch&) = delete;
+  MapWatch& operator=(const MapWatch&) = delete;
+
+  // Errors: kCancelled after Cancel(); the server's permanent error (INVALID_ARGUMENT for a
+  // grid beyond its limits, PERMISSION_DENIED, ...); kDataLoss for a malformed update;
+  // kUnavailable after give_up_seconds without an update.
+  absl::StatusOr<const WatchedGrid*> Next();
+  // Ends a Next() in progress (and every later one) with kCancelled. Any thread.
+  void Cancel();
+
+  const WatchedGrid& grid() const { return grid_; }
+  int reconnects() const { return reconnects_; }
+
+ private:
+  friend class MapClient;
+  MapWatch(v1::MapService::Stub* stub, const v1::GridSpec& grid, WatchOptions options,
+           std::string token);
+
+  v1::MapService::Stub* const stub_;
+  const WatchOptions options_;
+  const std::string token_;
+  WatchedGrid grid_;
+  std::unique_ptr<grpc::ClientContext> context_;  // of the open call, if any
+  std::unique_ptr<grpc::ClientReader<v1::MapUpdate>> reader_;
+  int reconnects_ = 0;
+  std::mutex mutex_;  // guards cancelled_ and the context pointer against Cancel()
+  std::condition_variable cancelled_changed_;
+  bool cancelled_ = false;
 };
 
 }  // namespace gpmap::client

@@ -57,6 +57,7 @@ add_library(gpmap_map
   map/map_options.cc
   map/map_option_table.cc
   map/tile_index.cc
+  map/change_journal.cc
   map/candidates.cc
   map/training_reservoir.cc
   map/held_out_calibration.cc
@@ -72,7 +73,7 @@ add_library(gpmap_map
   map/map_config.cc
 )
 add_library(gpmap::map ALIAS gpmap_map)
-target_link_libraries(gpmap_map PUBLIC gpmap::gp gpmap::io absl::synchronization
+target_link_libraries(gpmap_map PUBLIC gpmap::gp gpmap::io absl::synchronization absl::cleanup
   PRIVATE TBB::tbb ZLIB::ZLIB)
 # The map's locking rules are Abseil thread annotations; clang checks them (the fuzz build in
 # the test command compiles with clang).

@@ -29,8 +29,8 @@ add_library(gpmap::map_instance ALIAS gpmap_map_instance)
 target_link_libraries(gpmap_map_instance PUBLIC gpmap::ingest PRIVATE spdlog::spdlog)
 
 # The gpmap.v1.MapService implementation over a MapInstance, and who may call what.
-add_library(gpmap_map_service map_service.cc push_scans_session.cc service_conversions.cc
-            access_control.cc)
+add_library(gpmap_map_service map_service.cc push_scans_session.cc watch_session.cc
+            service_conversions.cc access_control.cc)
 add_library(gpmap::map_service ALIAS gpmap_map_service)
 target_link_libraries(gpmap_map_service PUBLIC gpmap::map_instance gpmap::proto)
 

@@ -2,8 +2,8 @@
 // metadata (`authorization: Bearer TOKEN`); the tokens file (auth.tokens_file) gives each token
 // one role. Roles are ordered — admin includes write, write includes read:
 //
-//   read    QueryPoints, QueryGrid, GetBounds, ListSubmaps, GetHyperparameters, GetTraining,
-//           GetStats, grpc.health.v1 Check/Watch
+//   read    QueryPoints, QueryGrid, QueryPaths, QueryFrontiers, WatchMap, GetBounds,
+//           ListSubmaps, GetHyperparameters, GetTraining, GetStats, grpc.health.v1 Check/Watch
 //   write   PushScans, PushScan
 //   admin   StartTraining, SetHyperparameters, Snapshot, Reset
 //

@@ -74,6 +74,11 @@ absl::Status DaemonConfig::Validate() const {
     return absl::InvalidArgumentError("server.max_path_samples must be >= 1");
   if (service.grid_chunk_cells < 1)
     return absl::InvalidArgumentError("server.grid_chunk_cells must be >= 1");
+  if (service.max_watches < 0) return absl::InvalidArgumentError("server.max_watches must be >= 0");
+  // Watched cells are numbered by 32-bit indices (MapUpdate.cell_indices).
+  if (service.max_watch_cells < 1 || service.max_watch_cells > 4'000'000'000LL) {
+    return absl::InvalidArgumentError("server.max_watch_cells must be in [1, 4000000000]");
+  }
   if (!(service.queue_wait_seconds >= 0.0)) {
     return absl::InvalidArgumentError("server.queue_wait_seconds must be >= 0");
   }
@@ -94,6 +99,8 @@ absl::Status ReadServer(const YAML::Node& node, DaemonConfig& config) {
   GPMAP_RETURN_IF_ERROR(server.Read("max_grid_cells", &config.service.max_grid_cells));
   GPMAP_RETURN_IF_ERROR(server.Read("max_path_samples", &config.service.max_path_samples));
   GPMAP_RETURN_IF_ERROR(server.Read("grid_chunk_cells", &config.service.grid_chunk_cells));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_watches", &config.service.max_watches));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_watch_cells", &config.service.max_watch_cells));
   GPMAP_RETURN_IF_ERROR(server.Read("queue_wait_seconds", &config.service.queue_wait_seconds));
   GPMAP_RETURN_IF_ERROR(
       server.Read("ingest_queue_capacity", &config.instance.ingest.queue_capacity));
@@ -233,7 +240,11 @@ void AppendServerReference(const DaemonConfig& d, std::string& out) {
   AppendReferenceLine(&out, "  max_path_samples: " + std::to_string(d.service.max_path_samples),
                       "per QueryPaths call: samples (cells crossed: 1/100 of it)");
   AppendReferenceLine(&out, "  grid_chunk_cells: " + std::to_string(d.service.grid_chunk_cells),
-                      "cells per streamed grid chunk");
+                      "cells per streamed grid chunk or map update");
+  AppendReferenceLine(&out, "  max_watches: " + std::to_string(d.service.max_watches),
+                      "WatchMap calls at once (0: none)");
+  AppendReferenceLine(&out, "  max_watch_cells: " + std::to_string(d.service.max_watch_cells),
+                      "per WatchMap call (24 bytes each while it lasts)");
   AppendReferenceLine(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds),
                       "wait for queue room, then RESOURCE_EXHAUSTED");
   AppendReferenceLine(

@@ -345,6 +345,7 @@ absl::StatusOr<std::vector<ScanStore::QuarantinedScan>> MapInstance::RecentQuara
 std::int64_t MapInstance::StoredScans() { return store_->CountScans(); }
 
 void MapInstance::StopAccepting() {
+  accepting_.store(false);
   pipeline_->StopAccepting();
   training_->Cancel();
 }
@@ -445,6 +446,7 @@ void MapInstance::Shutdown() {
     std::lock_guard lock(state_mutex_);
     stopping_ = true;
   }
+  accepting_.store(false);
   stop_housekeeping_.notify_all();
   if (housekeeping_.joinable()) housekeeping_.join();
   training_->Cancel();

@@ -33,6 +33,7 @@
 #ifndef GPMAP_SERVER_MAP_INSTANCE_H_
 #define GPMAP_SERVER_MAP_INSTANCE_H_
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -131,6 +132,8 @@ class MapInstance {
   // The first step of a shutdown: new scans are refused (kUnavailable), a training is
   // cancelled; what is queued is still committed. Shutdown() finishes.
   void StopAccepting();
+  // False once StopAccepting() or Shutdown() ran.
+  bool accepting() const { return accepting_.load(); }
 
   // Errors: kInternal if the file cannot be written (the previous snapshots stay).
   absl::StatusOr<SnapshotInfo> Snapshot();
@@ -172,6 +175,7 @@ class MapInstance {
   std::unique_ptr<IngestPipeline> pipeline_;
   std::unique_ptr<TrainingJob> training_;
 
+  std::atomic<bool> accepting_{true};
   std::mutex admin_mutex_;  // Snapshot, Reset, SetHyperparameters, Shutdown
   mutable std::mutex state_mutex_;
   std::int64_t snapshot_row_ = 0;  // the newest snapshot's row

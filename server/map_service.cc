@@ -4,13 +4,16 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <future>
 #include <mutex>
+#include <random>
 #include <thread>
 
 #include "conversions.h"
 #include "push_scans_session.h"
 #include "service_conversions.h"
+#include "watch_session.h"
 
 namespace gpmap::server {
 
@@ -18,6 +21,18 @@ namespace {
 
 const grpc::Status kStarting(grpc::StatusCode::UNAVAILABLE,
                              "gpmapd is starting (recovering its map); retry shortly");
+
+// 64 random bits in hex: a new epoch per daemon run, so that a version of an earlier run (whose
+// map object counted from 0 too) is never taken for one of this run.
+std::string NewMapEpoch() {
+  std::random_device device;
+  std::mt19937_64 generator(
+      (static_cast<std::uint64_t>(device()) << 32) ^ device() ^
+      static_cast<std::uint64_t>(std::chrono::system_clock::now().time_since_epoch().count()));
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(generator()));
+  return text;
+}
 
 }  // namespace
 
@@ -27,7 +42,7 @@ const grpc::Status kStarting(grpc::StatusCode::UNAVAILABLE,
   if (name == nullptr) return kStarting
 
 MapService::MapService(MapServiceOptions options, const AccessControl* access)
-    : options_(options), access_(access) {
+    : options_(options), access_(access), map_epoch_(NewMapEpoch()) {
   if (options_.stream_idle_seconds > 0.0) watchdog_ = std::thread([this] { WatchIdleStreams(); });
 }
 
@@ -117,6 +132,7 @@ grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushSc
   if (!status.ok()) return ToGrpcStatus(status);
   instance->WaitInserted(ticket);  // read-your-writes: a query now sees the scan
   response->set_inserted(inserted);
+  response->set_map_version(instance->map().version());
   auto durable = instance->DurableSeq(request->scan().source_id());
   if (durable.ok() && durable->has_value()) response->set_durable_seq(**durable);
   return grpc::Status::OK;
@@ -304,6 +320,43 @@ grpc::Status MapService::QueryFrontiers(grpc::ServerContext* context,
       answer->add_cell_indices(static_cast<std::uint64_t>(cell));
   }
   return grpc::Status::OK;
+}
+
+grpc::Status MapService::WatchMap(grpc::ServerContext* context, const v1::WatchMapRequest* request,
+                                  grpc::ServerWriter<v1::MapUpdate>* writer) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "WatchMap"); !allowed.ok())
+    return allowed;
+  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_watch_cells);
+  if (!grid.ok()) {
+    return grpc::Status(
+        grpc::StatusCode::INVALID_ARGUMENT,
+        "grid: " + std::string(grid.status().message()) + " (server.max_watch_cells for a watch)");
+  }
+  const double interval = request->min_interval_seconds();
+  if (!(interval >= 0.0) || !(interval <= 3600.0)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "min_interval_seconds must be in [0, 3600]");
+  }
+  if (!(request->min_change() >= 0.0) || !(request->min_change() <= 1.0)) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "min_change must be in [0, 1]");
+  }
+  if (active_watches_.fetch_add(1) >= options_.max_watches) {
+    active_watches_.fetch_sub(1);
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        "gpmapd already serves " + std::to_string(options_.max_watches) +
+                            " WatchMap calls (server.max_watches); retry later");
+  }
+  struct WatchSlot {
+    std::atomic<int>* watches;
+    ~WatchSlot() { watches->fetch_sub(1); }
+  } slot{&active_watches_};
+  WatchSessionOptions session_options;
+  session_options.map_epoch = map_epoch_;
+  session_options.chunk_cells = options_.grid_chunk_cells;
+  WatchSession session(instance->map(), *grid, *request, session_options,
+                       [instance] { return !instance->accepting(); });
+  return session.Run(context, writer);
 }
 
 grpc::Status MapService::GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest*,

@@ -7,8 +7,9 @@
 //
 // Every call first passes the AccessControl (the role each method needs is listed in
 // access_control.h). Limits, each in the config: at most max_streams PushScans streams at once
-// (RESOURCE_EXHAUSTED beyond), a stream that sends nothing for stream_idle_seconds is cancelled,
-// one source_id per stream, and the per-request caps below.
+// (RESOURCE_EXHAUSTED beyond), as many WatchMap calls as max_watches, each of at most
+// max_watch_cells cells (WatchSession), a stream that sends nothing for stream_idle_seconds is
+// cancelled, one source_id per stream, and the per-request caps below.
 //
 // Ownership: borrows the instance and the access control, which must outlive the server that
 // serves this service. Thread-safety: gRPC calls the methods from its thread pool; everything
@@ -22,6 +23,7 @@
 #include <cstdint>
 #include <map>
 #include <mutex>
+#include <string>
 #include <string_view>
 #include <thread>
 
@@ -54,6 +56,8 @@ class MapService final : public v1::MapService::Service {
   grpc::Status QueryFrontiers(grpc::ServerContext* context,
                               const v1::QueryFrontiersRequest* request,
                               v1::QueryFrontiersResponse* response) override;
+  grpc::Status WatchMap(grpc::ServerContext* context, const v1::WatchMapRequest* request,
+                        grpc::ServerWriter<v1::MapUpdate>* writer) override;
   grpc::Status GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest* request,
                          v1::GetBoundsResponse* response) override;
   grpc::Status ListSubmaps(grpc::ServerContext* context, const v1::ListSubmapsRequest* request,
@@ -92,6 +96,9 @@ class MapService final : public v1::MapService::Service {
   const AccessControl* const access_;
   std::atomic<MapInstance*> instance_{nullptr};
   std::atomic<int> active_streams_{0};
+  std::atomic<int> active_watches_{0};
+  // This daemon run's map epoch (MapUpdate.map_epoch): versions of its map count within it.
+  const std::string map_epoch_;
   struct OpenStream {
     grpc::ServerContext* context;
     std::chrono::steady_clock::time_point last_read;

@@ -17,7 +17,11 @@ struct MapServiceOptions {
   // Per QueryPaths call: samples along the paths; their segments may cross a hundredth as many
   // cells of the map (each costs line integrals).
   std::int64_t max_path_samples = 1'000'000;
-  int grid_chunk_cells = 65'536;  // cells per GridChunk (~1 MiB with every field)
+  int grid_chunk_cells = 65'536;  // cells per GridChunk and per MapUpdate (~1.3 MiB)
+  // WatchMap: watches open at once, at most (each holds a gRPC thread and 24 bytes per watched
+  // cell), and the cells of one watch (1,000 x 1,000: 50 m square at 5 cm).
+  int max_watches = 8;
+  std::int64_t max_watch_cells = 1'000'000;
   // How long a PushScan or a PushScans stream waits for room in a full ingest queue before it
   // answers RESOURCE_EXHAUSTED.
   double queue_wait_seconds = 5.0;

@@ -16,6 +16,9 @@
 //     frontiers [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE [--png FILE] [--min-cells N]
 //                                 one frontier per line: "x y cells gain" (centroid, bits)
 //     grid [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.png|FILE.pgm [--variance-out FILE.png]
+//     watch [--bbox X0,Y0,X1,Y1] [--resolution R] --out FILE.pgm|FILE.png [--updates N]
+//           [--interval S]        live updates (WatchMap): the grid is rewritten after each one;
+//                                 one line per update: "version cells full|delta"
 //     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
 //                                 (kernel lengths and variances as they are, not their logs)
 //
@@ -415,6 +418,40 @@ int Grid(MapClient& client, const std::string& bbox, double resolution, const st
   return 0;
 }
 
+// The grid kept from WatchMap's updates, rewritten (temporary file, rename) after each one.
+int Watch(MapClient& client, const std::string& bbox, double resolution,
+          const std::string& out_path, long updates, double interval, double timeout,
+          double occupied_threshold, double free_threshold) {
+  if (absl::StatusOr<gpmap::GridFileFormat> format = gpmap::GridFileFormatOf(out_path);
+      !format.ok()) {
+    return Usage("watch", "--out: " + std::string(format.status().message()));
+  }
+  const std::variant<gpmap::GridSpec, int> region = RegionGrid(client, "watch", bbox, resolution);
+  if (const int* code = std::get_if<int>(&region)) return *code;
+  const gpmap::GridSpec& spec = std::get<gpmap::GridSpec>(region);
+  gpmap::v1::GridSpec wire;
+  SetGrid(spec, &wire);
+  gpmap::client::WatchOptions options;
+  options.min_interval_seconds = interval;
+  options.give_up_seconds = timeout;
+  std::unique_ptr<gpmap::client::MapWatch> watch = client.Watch(wire, options);
+  gpmap::GridValues values = spec.Values();
+  values.occupied_threshold = occupied_threshold;
+  values.free_threshold = free_threshold;
+  for (long received = 0; updates == 0 || received < updates; ++received) {
+    absl::StatusOr<const gpmap::client::WatchedGrid*> grid = watch->Next();
+    if (!grid.ok()) return Fail("watch", grid.status());
+    values.probability = Eigen::Map<const Eigen::VectorXd>(
+        (*grid)->probability.data(), static_cast<Eigen::Index>((*grid)->probability.size()));
+    if (absl::Status written = gpmap::WriteGridFile(out_path, values); !written.ok())
+      return Usage("watch", std::string(written.message()));
+    std::printf("%llu %u %s\n", static_cast<unsigned long long>((*grid)->version),
+                (*grid)->updated_cells, (*grid)->full_refresh ? "full" : "delta");
+    std::fflush(stdout);
+  }
+  return 0;
+}
+
 int Stats(MapClient& client) {
   absl::StatusOr<gpmap::v1::Stats> stats = client.GetStats();
   if (!stats.ok()) return Fail("stats", stats.status());
@@ -549,8 +586,10 @@ std::optional<int> ClientOptionsFrom(const Connection& c, gpmap::client::ClientO
 
 // Every subcommand's settings, filled by the command line.
 struct Commands {
-  CLI::App *health, *push, *train, *query, *path, *frontiers, *grid, *stats, *snapshot, *reset,
-      *hyper;
+  CLI::App *health, *push, *train, *query, *path, *frontiers, *grid, *watch, *stats, *snapshot,
+      *reset, *hyper;
+  long updates = 0;
+  double interval = 0.0;
   PushSource source;
   double rate = 0.0;
   long max_scans = 0;
@@ -638,6 +677,19 @@ void AddQueries(CLI::App& app, Commands* c) {
   grid->add_option("--occupied-threshold", c->occupied_threshold,
                    "p at or above: occupied (picture, YAML)");
   grid->add_option("--free-threshold", c->free_threshold, "p at or below: free (picture, YAML)");
+  c->watch = app.add_subcommand(
+      "watch", "live updates of a box: FILE.pgm + YAML (or FILE.png) rewritten after each one");
+  CLI::App* watch = c->watch;
+  watch->add_option("--bbox", c->bbox, "X0,Y0,X1,Y1 in metres (default: the map's bounds now)");
+  watch->add_option("--resolution", c->resolution, "metres per cell")->check(CLI::PositiveNumber);
+  watch->add_option("--out", c->grid_out, "FILE.pgm (FILE.yaml beside it) or FILE.png")->required();
+  watch->add_option("--updates", c->updates, "exit after N updates (default: run until stopped)")
+      ->check(CLI::NonNegativeNumber);
+  watch->add_option("--interval", c->interval, "seconds between updates, at least (default 0)")
+      ->check(CLI::Range(0.0, 3600.0));
+  watch->add_option("--occupied-threshold", c->occupied_threshold,
+                    "p at or above: occupied (picture, YAML)");
+  watch->add_option("--free-threshold", c->free_threshold, "p at or below: free (picture, YAML)");
 }
 
 void AddTrain(CLI::App& app, Commands* c) {
@@ -710,6 +762,10 @@ int Dispatch(const Commands& c, const Connection& connection,
   if (c.grid->parsed()) {
     return Grid(client, c.bbox, c.resolution, c.grid_out, c.variance_out, c.occupied_threshold,
                 c.free_threshold);
+  }
+  if (c.watch->parsed()) {
+    return Watch(client, c.bbox, c.resolution, c.grid_out, c.updates, c.interval,
+                 connection.timeout, c.occupied_threshold, c.free_threshold);
   }
   if (c.stats->parsed()) return Stats(client);
   if (c.snapshot->parsed()) return Snapshot(client);

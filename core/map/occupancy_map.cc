@@ -14,6 +14,7 @@
 #include <utility>
 #include <vector>
 
+#include "absl/cleanup/cleanup.h"
 #include "candidates.h"
 #include "gpmap/gp/kernel_spec.h"
 #include "occupancy_map_internal.h"
@@ -119,6 +120,10 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
   total.offered = candidates.size();
   counters.candidates += candidates.size();
   std::vector<TileIndex::Batch> batches = index.GroupByLeaf(candidates);
+  // The leaves whose data this offer changed, journalled however it ends (an error keeps what
+  // was accepted before it).
+  std::vector<TileKey> changed;
+  absl::Cleanup record = [&] { journal.RecordLeaves(std::move(changed)); };
   while (!batches.empty()) {
     std::vector<OfferSummary> summaries(batches.size());
     std::vector<absl::Status> statuses(batches.size());
@@ -138,6 +143,9 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
       index.EnforceBudget();  // as it goes: a scan over many cold leaves stays near the budget
     });
     for (size_t w = 0; w < batches.size(); ++w) {
+      if (summaries[w].kept > 0) changed.push_back(batches[w].first->key);
+    }
+    for (size_t w = 0; w < batches.size(); ++w) {
       if (!statuses[w].ok()) return statuses[w];
       total.kept += summaries[w].kept;
     }
@@ -150,6 +158,7 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
         total.refused_full += batch.size() - first_refused[w];
         continue;
       }
+      changed.push_back(batches[w].first->key);  // its data move to its children
       if (absl::Status status = index.SplitLeaf(batches[w].first); !status.ok()) return status;
       for (int i = first_refused[w]; i < batch.size(); ++i) refused.AddFrom(batch, i);
     }
@@ -173,6 +182,7 @@ absl::Status MapState::PublishCalibration(const ProbitCalibration& calibration) 
       BuildModel(options, *current, hyperparameters, FieldOffsets(*current));
   if (!model.ok()) return model.status();
   index.Publish(*std::move(model));
+  journal.RecordCalibration();
   return absl::OkStatus();
 }
 
@@ -200,6 +210,7 @@ absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparam
       BuildModel(options, *current, hyperparameters, *fields);
   if (!model.ok()) return model.status();
   index.Publish(*model);
+  absl::Cleanup record = [this] { journal.RecordEverything(); };
   // Refit the submaps' observations under the new model a chunk of leaves at a time, outside
   // their locks (only the observations are copied; the old factor is not needed), and swap each
   // chunk in as it is done, so that the old and the new factors are never all in memory at
@@ -524,6 +535,31 @@ void OccupancyMap::Reset() {
   state.held_out.Clear();
   state.counters.Store({});
   if (state.class_layer != nullptr) state.class_layer->Reset();
+  state.journal.RecordEverything();
+}
+
+std::uint64_t OccupancyMap::version() const { return state_->journal.version(); }
+
+MapChanges OccupancyMap::ChangesSince(std::uint64_t since) const {
+  const map_internal::ChangeJournal::Since journalled = state_->journal.ChangesSince(since);
+  MapChanges changes;
+  changes.version = journalled.version;
+  changes.everything = journalled.everything;
+  changes.calibration = journalled.calibration;
+  // A query asks every leaf that meets the square of half-side 1.5 committee_margin around its
+  // point (tile_index.h), so a leaf's data reach that far beyond its square; a hair more keeps
+  // points on the edge inside.
+  const double reach = 1.5 * state_->options.committee_margin + 1e-9;
+  for (const map_internal::TileKey& key : journalled.leaves) {
+    const double side = state_->index.SideAt(key.level);
+    changes.regions.push_back({key.x * side - reach, key.y * side - reach,
+                               (key.x + 1) * side + reach, (key.y + 1) * side + reach});
+  }
+  return changes;
+}
+
+std::uint64_t OccupancyMap::WaitForChange(std::uint64_t since, double timeout_seconds) const {
+  return state_->journal.WaitForChange(since, absl::Seconds(std::max(0.0, timeout_seconds)));
 }
 
 }  // namespace gpmap

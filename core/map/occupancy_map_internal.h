@@ -33,6 +33,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
+#include "change_journal.h"
 #include "gpmap/map/occupancy_map.h"
 #include "held_out_calibration.h"
 #include "tile_index.h"
@@ -63,19 +64,21 @@ struct MapState {
   MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapModel> model);
 
   // Offers map-frame candidates to the leaves that hold them; full leaves split and pass what
-  // they refused to their children (occupancy_map.cc).
+  // they refused to their children (occupancy_map.cc). The leaves that kept a candidate and the
+  // ones that split are recorded in the change journal.
   absl::StatusOr<OfferSummary> Offer(const Observations& candidates)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // Publishes a new model and refactorises every submap with it, a chunk of submaps at a time
   // (queries meanwhile may see some submaps refitted and others not yet); `fields` null keeps
   // the current length-scale fields. If a submap cannot be factorised, the previous model is
-  // applied again (`revert_on_failure`) and the error returned (occupancy_map.cc).
+  // applied again (`revert_on_failure`) and the error returned (occupancy_map.cc). Journalled
+  // as a change of everything once a new model was published.
   absl::Status ApplyHyperparameters(const MapHyperparameters& hyperparameters,
                                     const LengthScaleOffsets* fields = nullptr,
                                     bool revert_on_failure = true)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // Publishes the current model with `calibration` (nothing is refactorised: the submaps do not
-  // depend on alpha and beta).
+  // depend on alpha and beta). Journalled as a calibration change.
   absl::Status PublishCalibration(const ProbitCalibration& calibration)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // Alpha and beta refitted to the held-out records and published, once there are enough.
@@ -90,6 +93,7 @@ struct MapState {
   TrainingReservoir reservoir;
   HeldOutCalibration held_out;
   MapCounters counters;
+  ChangeJournal journal{16'384};
   std::unique_ptr<ClassLayer> class_layer;  // null without classes; thread-safe itself
 };
 

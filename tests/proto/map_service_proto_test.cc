@@ -30,6 +30,7 @@ TEST(MapServiceProtoTest, TheServiceHasItsMethodsWithTheirStreamingKinds) {
       {"QueryGrid", false, true},
       {"QueryPaths", false, false},
       {"QueryFrontiers", false, false},
+      {"WatchMap", false, true},
       {"GetBounds", false, false},
       {"ListSubmaps", false, false},
       {"StartTraining", false, false},

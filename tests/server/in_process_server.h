@@ -1,7 +1,8 @@
 // Test helper: gpmapd's service in this process — a MapInstance on a data directory, its
 // MapService on 127.0.0.1 with a port the system picks (plaintext), and a stub connected to it.
-// Stop() (or the destructor) shuts the server, then the instance, down; the data directory
-// stays for a test that reopens it.
+// Stop() (or the destructor) shuts the server, then the instance, down, as gpmapd drains (new
+// scans refused first, so that open watches end); the data directory stays for a test that
+// reopens it.
 #ifndef GPMAP_TESTS_SERVER_IN_PROCESS_SERVER_H_
 #define GPMAP_TESTS_SERVER_IN_PROCESS_SERVER_H_
 
@@ -38,8 +39,9 @@ inline MapInstanceOptions TestInstanceOptions(const std::string& data_directory,
 class InProcessServer {
  public:
   // Check started() (with ASSERT_TRUE) before using it.
+  // `port` 0: one the system picks.
   InProcessServer(const MapInstanceOptions& options, const MapServiceOptions& service_options = {},
-                  const AccessControl* access = nullptr) {
+                  const AccessControl* access = nullptr, int port = 0) {
     absl::StatusOr<std::unique_ptr<MapInstance>> opened = MapInstance::Open(options);
     if (!opened.ok()) {
       ADD_FAILURE() << opened.status();
@@ -49,7 +51,8 @@ class InProcessServer {
     service_ = std::make_unique<MapService>(service_options, access);
     service_->Attach(instance_.get());
     grpc::ServerBuilder builder;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+    builder.AddListeningPort("127.0.0.1:" + std::to_string(port), grpc::InsecureServerCredentials(),
+                             &port_);
     builder.RegisterService(service_.get());
     server_ = builder.BuildAndStart();
     if (server_ == nullptr || port_ == 0) return;
@@ -62,6 +65,7 @@ class InProcessServer {
 
   bool started() const { return stub_ != nullptr; }
   void Stop() {
+    if (instance_) instance_->StopAccepting();
     if (server_) server_->Shutdown();
     if (instance_) instance_->Shutdown();
   }

@@ -79,6 +79,23 @@ struct MapHyperparameters {
   ProbitCalibration calibration;
 };
 
+// An axis-aligned box of the map frame.
+struct MapRegion {
+  double min_x = 0.0, min_y = 0.0, max_x = 0.0, max_y = 0.0;
+};
+
+// What changed in the map's answers after a version (OccupancyMap::ChangesSince): outside
+// `regions` the latent mean and variance at every point are what they were at that version,
+// and so is p unless `calibration` is set (alpha and beta changed, which moves p everywhere
+// but neither mean nor variance). With `everything`, any answer may have changed (new kernel
+// hyperparameters, a reset, or a version older than the journal keeps).
+struct MapChanges {
+  std::uint64_t version = 0;  // the map's version now
+  bool everything = false;
+  bool calibration = false;
+  std::vector<MapRegion> regions;  // may overlap
+};
+
 // What one Insert() did.
 struct InsertSummary {
   int beams_used = 0;
@@ -294,6 +311,18 @@ class OccupancyMap {
 
   MapBounds Bounds() const;
   std::vector<SubmapInfo> Submaps() const;
+
+  // The map's version: it grows by one with every change of its answers (an insertion that
+  // changed a submap, a new calibration, new hyperparameters, a reset) and never otherwise
+  // (releasing and rebuilding factors under the memory budget changes no answer). It starts at
+  // 0 with each map object, a loaded snapshot included.
+  std::uint64_t version() const;
+  // Where the answers may have changed after version `since` (the newest 16,384 changes are
+  // kept; an older or a future `since` answers everything). A change is recorded once it is
+  // complete: answers read after ChangesSince() returned version v reflect every change up to v.
+  MapChanges ChangesSince(std::uint64_t since) const;
+  // Blocks until version() > since or `timeout_seconds` passed; returns version().
+  std::uint64_t WaitForChange(std::uint64_t since, double timeout_seconds) const;
   MapStatistics Statistics() const;
 
   MapHyperparameters hyperparameters() const;
