@@ -896,6 +896,83 @@ TEST_F(GpmapdTest, FrontiersMatchABruteForceScanOfQueryGrid) {
   EXPECT_EQ(client.QueryFrontiers(request).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+// A PGM's gray levels (P5, 8 bits), row by row as written; empty if it does not parse.
+std::vector<unsigned char> ReadPgm(const std::string& path, int* width, int* height) {
+  std::ifstream in(path, std::ios::binary);
+  std::string magic;
+  int maximum = 0;
+  if (!(in >> magic >> *width >> *height >> maximum) || magic != "P5" || maximum != 255) return {};
+  in.get();  // the one whitespace after the header
+  std::vector<unsigned char> pixels(static_cast<size_t>(*width) * *height);
+  in.read(reinterpret_cast<char*>(pixels.data()), static_cast<std::streamsize>(pixels.size()));
+  return in ? pixels : std::vector<unsigned char>{};
+}
+
+// gpmapctl watch: one line per update ("version cells full|delta"), the picture rewritten after
+// each; a watch of the pushed map draws what gpmapctl grid draws.
+TEST_F(GpmapdTest, GpmapctlWatchFollowsAPushAndDrawsWhatGridDraws) {
+  auto daemon = StartDaemon();
+  const std::string server = "--server " + daemon->address() + " ";
+  const std::string watched = directory_.File("watched.pgm");
+  const std::string box = "--bbox -0.5,-0.5,11.5,11.5 --resolution 0.1 ";
+  testing::ToolRun live;
+  std::thread watcher([&] {
+    live = RunTool(GPMAPCTL_BINARY, server + "watch " + box + "--out " + watched + " --updates 2");
+  });
+  // The first update (the empty map) is written before anything is pushed.
+  for (int wait = 0; wait < 600 && !std::filesystem::exists(watched); ++wait)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_TRUE(std::filesystem::exists(watched));
+  MapClient client(daemon->address());
+  std::uint64_t version = 0;
+  for (const v1::LaserScan& scan : SimulatedScans("robot", 40, 3)) {
+    absl::StatusOr<v1::PushScanResponse> pushed = client.PushScan(scan);
+    ASSERT_TRUE(pushed.ok()) << pushed.status();
+    EXPECT_GT(pushed->map_version(), version);
+    version = pushed->map_version();
+  }
+  watcher.join();
+  ASSERT_EQ(live.exit_code, 0) << live.output;
+  std::istringstream lines(live.output);
+  std::uint64_t first_version = 0, second_version = 0;
+  std::uint32_t first_cells = 0, second_cells = 0;
+  std::string first_kind, second_kind;
+  ASSERT_TRUE(lines >> first_version >> first_cells >> first_kind) << live.output;
+  ASSERT_TRUE(lines >> second_version >> second_cells >> second_kind) << live.output;
+  EXPECT_EQ(first_cells, 120u * 120u);
+  EXPECT_EQ(first_kind, "full");
+  EXPECT_GT(second_version, first_version);
+  EXPECT_LE(second_version, version);
+  EXPECT_GT(second_cells, 0u);
+  EXPECT_TRUE(std::filesystem::exists(directory_.File("watched.yaml")));
+
+  // Now, with the map still: a watch's picture and the grid's agree (to the one gray level the
+  // wire's float in QueryGrid can move a cell across).
+  auto now = RunTool(GPMAPCTL_BINARY, server + "watch " + box + "--out " +
+                                          directory_.File("now.pgm") + " --updates 1");
+  ASSERT_EQ(now.exit_code, 0) << now.output;
+  EXPECT_EQ(std::stoull(now.output), version) << now.output;
+  auto grid =
+      RunTool(GPMAPCTL_BINARY, server + "grid " + box + "--out " + directory_.File("grid.pgm"));
+  ASSERT_EQ(grid.exit_code, 0) << grid.output;
+  int width = 0, height = 0, grid_width = 0, grid_height = 0;
+  const std::vector<unsigned char> drawn = ReadPgm(directory_.File("now.pgm"), &width, &height);
+  const std::vector<unsigned char> expected =
+      ReadPgm(directory_.File("grid.pgm"), &grid_width, &grid_height);
+  ASSERT_EQ(width, 120);
+  ASSERT_EQ(height, 120);
+  ASSERT_EQ(drawn.size(), expected.size());
+  int different = 0, levels = 0;
+  for (size_t i = 0; i < drawn.size(); ++i) {
+    different += drawn[i] != expected[i];
+    levels = std::max(levels, std::abs(drawn[i] - expected[i]));
+  }
+  EXPECT_LE(levels, 1);
+  EXPECT_LT(different, 20);
+  std::set<unsigned char> distinct(drawn.begin(), drawn.end());
+  EXPECT_GT(distinct.size(), 10u);  // a picture of the room, not a flat prior
+}
+
 // Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.
 TEST_F(GpmapdTest, ClientRetriesIdempotentCallsUntilTheServerIsBack) {
   auto daemon = StartDaemon();
