@@ -18,7 +18,7 @@ packages=(
 if [ "${GPMAP_WITHOUT_ROS:-0}" != "1" ]; then
   packages+=(
     ros-core catkin libroscpp-dev librosbag-dev python3-rosbag libsensor-msgs-dev libnav-msgs-dev
-    libgeometry-msgs-dev libstd-srvs-dev libtf2-ros-dev libtf2-msgs-dev
+    libgeometry-msgs-dev libstd-srvs-dev libtf2-ros-dev libtf2-msgs-dev libmap-msgs-dev
   )
 fi
 sudo=""

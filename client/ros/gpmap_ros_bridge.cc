@@ -2,8 +2,9 @@
 // sensor_msgs/LaserScan, looks up each scan's sensor pose in the fixed frame through tf2 and
 // streams the scans to gpmapd (libgpmap_client's ScanStreamWriter: reconnects and resends, and
 // (source_id, seq = stamp in ns) lets gpmapd drop what it already has); it publishes the map as
-// nav_msgs/OccupancyGrid (latched) with its variance as a second grid, and offers train,
-// snapshot, reset and status services. Parameters and topics: client/ros/README.md.
+// nav_msgs/OccupancyGrid (latched) with its variance as a second grid, and between full grids
+// the cells that changed as map_msgs/OccupancyGridUpdate (from gpmapd's WatchMap), and offers
+// train, snapshot, reset and status services. Parameters and topics: client/ros/README.md.
 //
 // Every scan is accounted for: ROS's subscription queues follow queue_size and tf_queue_size;
 // a scan ROS dropped before the callback (a gap in its publisher's header.seq) is counted as
@@ -14,8 +15,12 @@
 //
 // Threads: the subscriber callback only copies the scan into a bounded queue (full: the scan
 // is dropped and counted), so ROS callbacks never wait for the network; one sender thread does
-// the tf lookups (bounded wait) and writes the stream; one publisher thread queries the grid at
-// publish_rate; services run on the spinner's threads.
+// the tf lookups (bounded wait) and writes the stream; with update_rate > 0 one watcher thread
+// keeps a watch of the map's bounds (reopened when they grow) and publishes from it the full
+// grids and the updates, and the publisher thread asks it for a full grid at publish_rate when
+// updates were published since the last one; with update_rate 0 the publisher thread queries
+// the grid at publish_rate. Services run on the spinner's threads.
+#include <map_msgs/OccupancyGridUpdate.h>
 #include <nav_msgs/MapMetaData.h>
 #include <nav_msgs/OccupancyGrid.h>
 #include <ros/ros.h>
@@ -36,6 +41,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -58,7 +64,11 @@ struct BridgeParameters {
   int tf_queue_size = 2000;   // ROS's queue of /tf (and /tf_static) messages
   double resolution = 0.05;   // of the published grids, metres
   double publish_rate = 0.5;  // Hz; 0: publish only when asked (~publish service)
-  int max_grid_cells = 4'000'000;  // a larger map is published at a coarser resolution
+  // Hz of map_updates (the cells changed since the last full grid or update); 0: none, and full
+  // grids come from QueryGrid at publish_rate instead of from a watch.
+  double update_rate = 5.0;
+  int max_watch_cells = 1'000'000;  // gpmapd's server.max_watch_cells; coarser beyond
+  int max_grid_cells = 4'000'000;   // a larger map is published at a coarser resolution
   double unknown_variance_fraction = 0.95;
   bool publish_variance = true;
   // TLS (the CA that signed gpmapd's certificate; a client certificate and key for mutual TLS)
@@ -81,6 +91,8 @@ struct BridgeParameters {
     node.param("tf_queue_size", tf_queue_size, tf_queue_size);
     node.param("resolution", resolution, resolution);
     node.param("publish_rate", publish_rate, publish_rate);
+    node.param("update_rate", update_rate, update_rate);
+    node.param("max_watch_cells", max_watch_cells, max_watch_cells);
     node.param("max_grid_cells", max_grid_cells, max_grid_cells);
     node.param("unknown_variance_fraction", unknown_variance_fraction, unknown_variance_fraction);
     node.param("publish_variance", publish_variance, publish_variance);
@@ -131,6 +143,13 @@ class Bridge {
     writer_ = OpenStream();
     map_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map", 1, /*latch=*/true);
     metadata_publisher_ = node.advertise<nav_msgs::MapMetaData>("map_metadata", 1, /*latch=*/true);
+    if (parameters_.update_rate > 0.0) {
+      updates_publisher_ = node.advertise<map_msgs::OccupancyGridUpdate>("map_updates", 10);
+      if (parameters_.publish_variance) {
+        variance_updates_publisher_ =
+            node.advertise<map_msgs::OccupancyGridUpdate>("map_variance_updates", 10);
+      }
+    }
     if (parameters_.publish_variance) {
       variance_publisher_ =
           node.advertise<nav_msgs::OccupancyGrid>("map_variance", 1, /*latch=*/true);
@@ -144,16 +163,19 @@ class Bridge {
     services_.push_back(private_node.advertiseService("status", &Bridge::Status, this));
     sender_ = std::thread([this] { SendLoop(); });
     publisher_ = std::thread([this] { PublishLoop(); });
+    if (parameters_.update_rate > 0.0) watcher_ = std::thread([this] { WatchLoop(); });
   }
 
   ~Bridge() {
     {
       std::lock_guard lock(mutex_);
       stopping_ = true;
+      if (watch_ != nullptr) watch_->Cancel();
     }
     changed_.notify_all();
     sender_.join();
     publisher_.join();
+    if (watcher_.joinable()) watcher_.join();
     // A few seconds for what was written to be acknowledged; then the writer abandons the rest
     // (gpmapd would have them again from the robot's next run only if they are replayed).
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
@@ -273,6 +295,10 @@ class Bridge {
   }
 
   void PublishLoop() {
+    if (parameters_.update_rate > 0.0) {
+      FullGridTimer();
+      return;
+    }
     auto next = std::chrono::steady_clock::now();
     while (true) {
       {
@@ -298,26 +324,45 @@ class Bridge {
     }
   }
 
-  // One grid over the map's bounds; false with the reason if there was nothing to publish.
-  bool Publish(std::string* error) {
+  // With updates, the watcher publishes; every 1 / publish_rate this asks it for a full grid if
+  // updates went out since the last one (the latched grid is what a late subscriber gets).
+  void FullGridTimer() {
+    std::unique_lock lock(mutex_);
+    while (!stopping_) {
+      if (parameters_.publish_rate > 0.0) {
+        changed_.wait_for(lock, std::chrono::duration<double>(1.0 / parameters_.publish_rate),
+                          [&] { return stopping_; });
+      } else {
+        changed_.wait(lock, [&] { return stopping_; });
+      }
+      if (stopping_) return;
+      if (updates_since_full_ && watch_ != nullptr) {
+        full_requested_ = true;
+        watch_->Cancel();  // the watcher reopens; a first update is published as full grids
+      }
+    }
+  }
+
+  // The grid over the map's bounds at the configured resolution, coarser until it has at most
+  // `max_cells` cells; nullopt with the reason if there is none (no answer, an empty map).
+  std::optional<v1::GridSpec> BoundsGrid(double max_cells, std::string* error) {
     absl::StatusOr<v1::GetBoundsResponse> bounds = client_.GetBounds();
     if (!bounds.ok()) {
       *error = std::string(bounds.status().message());
-      return false;
+      return std::nullopt;
     }
     if (bounds->empty()) {
       *error = "the map is empty";
-      return false;
+      return std::nullopt;
     }
     double resolution = parameters_.resolution;
     const double width_m = bounds->max_x() - bounds->min_x(),
                  height_m = bounds->max_y() - bounds->min_y();
     while ((std::ceil(width_m / resolution) + 1) * (std::ceil(height_m / resolution) + 1) >
-           parameters_.max_grid_cells) {
+           max_cells) {
       resolution *= 2.0;
     }
-    v1::QueryGridRequest request;
-    v1::GridSpec& spec = *request.mutable_grid();
+    v1::GridSpec spec;
     // Cells aligned to multiples of the resolution, so that consecutive grids line up.
     spec.set_min_x(std::floor(bounds->min_x() / resolution) * resolution);
     spec.set_min_y(std::floor(bounds->min_y() / resolution) * resolution);
@@ -326,36 +371,175 @@ class Bridge {
         static_cast<std::uint32_t>(std::ceil((bounds->max_x() - spec.min_x()) / resolution)) + 1);
     spec.set_height(
         static_cast<std::uint32_t>(std::ceil((bounds->max_y() - spec.min_y()) / resolution)) + 1);
+    return spec;
+  }
+
+  // The prior variance: the map's answer far from every observation.
+  std::optional<double> PriorVariance(std::string* error) {
+    v1::QueryPointsRequest far;
+    v1::Point2D* point = far.add_points();
+    point->set_x(1e7);
+    point->set_y(1e7);
+    absl::StatusOr<v1::QueryPointsResponse> prior = client_.QueryPoints(far);
+    if (!prior.ok() || prior->variance_size() != 1) {
+      *error =
+          prior.ok() ? "no prior variance in the answer" : std::string(prior.status().message());
+      return std::nullopt;
+    }
+    return prior->variance(0);
+  }
+
+  void PublishFull(const nav_msgs::OccupancyGrid& map, const nav_msgs::OccupancyGrid* variance) {
+    metadata_publisher_.publish(map.info);
+    map_publisher_.publish(map);
+    if (variance != nullptr) variance_publisher_.publish(*variance);
+    ++published_;
+  }
+
+  // One grid over the map's bounds; false with the reason if there was nothing to publish.
+  bool Publish(std::string* error) {
+    std::optional<v1::GridSpec> spec = BoundsGrid(parameters_.max_grid_cells, error);
+    if (!spec.has_value()) return false;
+    v1::QueryGridRequest request;
+    *request.mutable_grid() = *spec;
     request.set_with_variance(true);
     absl::StatusOr<client::Grid> grid = client_.QueryGrid(request);
     if (!grid.ok()) {
       *error = std::string(grid.status().message());
       return false;
     }
-    // The prior variance: the map's answer far from every observation.
-    v1::QueryPointsRequest far;
-    v1::Point2D* point = far.add_points();
-    point->set_x(bounds->max_x() + 1e6);
-    point->set_y(bounds->max_y() + 1e6);
-    absl::StatusOr<v1::QueryPointsResponse> prior = client_.QueryPoints(far);
-    if (!prior.ok() || prior->variance_size() != 1) {
-      *error =
-          prior.ok() ? "no prior variance in the answer" : std::string(prior.status().message());
-      return false;
-    }
+    const std::optional<double> prior = PriorVariance(error);
+    if (!prior.has_value()) return false;
     const ros::Time now = ros::Time::now();
-    nav_msgs::OccupancyGrid map =
-        ToOccupancyGrid(*grid, GridLayer::kProbability, prior->variance(0),
+    const nav_msgs::OccupancyGrid map =
+        ToOccupancyGrid(*grid, GridLayer::kProbability, *prior,
                         parameters_.unknown_variance_fraction, parameters_.frame_id, now);
-    metadata_publisher_.publish(map.info);
-    map_publisher_.publish(map);
     if (parameters_.publish_variance) {
-      variance_publisher_.publish(ToOccupancyGrid(*grid, GridLayer::kVariance, prior->variance(0),
-                                                  parameters_.unknown_variance_fraction,
-                                                  parameters_.frame_id, now));
+      const nav_msgs::OccupancyGrid variance =
+          ToOccupancyGrid(*grid, GridLayer::kVariance, *prior,
+                          parameters_.unknown_variance_fraction, parameters_.frame_id, now);
+      PublishFull(map, &variance);
+    } else {
+      PublishFull(map, nullptr);
     }
-    ++published_;
     return true;
+  }
+
+  // Whether `inner` lies within `outer` on the same lattice.
+  static bool Covers(const v1::GridSpec& outer, const v1::GridSpec& inner) {
+    const double r = outer.resolution();
+    return inner.resolution() == r && inner.min_x() >= outer.min_x() - 1e-9 &&
+           inner.min_y() >= outer.min_y() - 1e-9 &&
+           inner.min_x() + inner.width() * r <= outer.min_x() + outer.width() * r + 1e-9 &&
+           inner.min_y() + inner.height() * r <= outer.min_y() + outer.height() * r + 1e-9;
+  }
+
+  // The watcher thread (update_rate > 0): a watch of the map's bounds; its first update (and
+  // every full refresh) is published as full grids, the others as map_updates. Reopened when
+  // the bounds outgrow it or the publisher thread asks for a full grid.
+  void WatchLoop() {
+    const double max_cells = std::min(parameters_.max_grid_cells, parameters_.max_watch_cells);
+    while (true) {
+      {
+        std::lock_guard lock(mutex_);
+        if (stopping_) return;
+      }
+      std::string error;
+      std::optional<v1::GridSpec> spec = BoundsGrid(max_cells, &error);
+      std::optional<double> prior = spec.has_value() ? PriorVariance(&error) : std::nullopt;
+      if (!spec.has_value() || !prior.has_value()) {
+        ROS_WARN_THROTTLE(10.0, "gpmap_ros_bridge: no map published: %s", error.c_str());
+        std::unique_lock lock(mutex_);
+        if (publish_requested_) {  // nothing to publish: the round ends without a grid
+          publish_requested_ = false;
+          ++publish_rounds_;
+          changed_.notify_all();
+        }
+        changed_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_; });
+        continue;
+      }
+      client::WatchOptions options;
+      options.min_interval_seconds = 1.0 / parameters_.update_rate;
+      options.give_up_seconds = 1e12;  // the watch resumes while gpmapd is away
+      std::unique_ptr<client::MapWatch> watch = client_.Watch(*spec, options);
+      {
+        std::lock_guard lock(mutex_);
+        if (stopping_) return;
+        watch_ = watch.get();
+        full_requested_ = false;
+      }
+      WatchUpdates(*watch, *spec, *prior);
+      std::lock_guard lock(mutex_);
+      watch_ = nullptr;
+    }
+  }
+
+  // Publishes the updates of one watch until it ends (cancelled, or outgrown by the bounds).
+  void WatchUpdates(client::MapWatch& watch, const v1::GridSpec& spec, double prior) {
+    nav_msgs::OccupancyGrid held_map, held_variance;  // as the subscribers have them
+    bool have_full = false;
+    auto bounds_checked = std::chrono::steady_clock::now();
+    for (;;) {
+      absl::StatusOr<const client::WatchedGrid*> grid = watch.Next();
+      if (!grid.ok()) {
+        if (grid.status().code() != absl::StatusCode::kCancelled) {
+          ROS_WARN_THROTTLE(10.0, "gpmap_ros_bridge: map watch: %s",
+                            std::string(grid.status().message()).c_str());
+        }
+        return;
+      }
+      std::string error;
+      if ((*grid)->full_refresh && have_full) {
+        // New hyperparameters: the prior variance may have changed too.
+        if (std::optional<double> again = PriorVariance(&error)) prior = *again;
+      }
+      const ros::Time now = ros::Time::now();
+      const double fraction = parameters_.unknown_variance_fraction;
+      nav_msgs::OccupancyGrid map = ToOccupancyGrid(**grid, GridLayer::kProbability, prior,
+                                                    fraction, parameters_.frame_id, now);
+      std::optional<nav_msgs::OccupancyGrid> variance;
+      if (parameters_.publish_variance) {
+        variance = ToOccupancyGrid(**grid, GridLayer::kVariance, prior, fraction,
+                                   parameters_.frame_id, now);
+      }
+      if (!have_full || (*grid)->full_refresh) {
+        PublishFull(map, variance ? &*variance : nullptr);
+        held_map = std::move(map);
+        if (variance) held_variance = std::move(*variance);
+        have_full = true;
+        std::lock_guard lock(mutex_);
+        updates_since_full_ = false;
+        if (publish_requested_) {
+          publish_requested_ = false;
+          ++publish_rounds_;
+          changed_.notify_all();
+        }
+      } else {
+        if (std::optional<map_msgs::OccupancyGridUpdate> update = GridUpdate(held_map, map)) {
+          updates_publisher_.publish(*update);
+          ApplyGridUpdate(*update, &held_map);
+          ++published_updates_;
+          std::lock_guard lock(mutex_);
+          updates_since_full_ = true;
+        }
+        if (variance) {
+          if (std::optional<map_msgs::OccupancyGridUpdate> update =
+                  GridUpdate(held_variance, *variance)) {
+            variance_updates_publisher_.publish(*update);
+            ApplyGridUpdate(*update, &held_variance);
+          }
+        }
+      }
+      // A map that grew beyond the watched grid: a new watch over its new bounds.
+      if (std::chrono::steady_clock::now() - bounds_checked > std::chrono::seconds(2)) {
+        bounds_checked = std::chrono::steady_clock::now();
+        const double max_cells = std::min(parameters_.max_grid_cells, parameters_.max_watch_cells);
+        std::optional<v1::GridSpec> now_spec = BoundsGrid(max_cells, &error);
+        if (now_spec.has_value() && !Covers(spec, *now_spec)) return;
+      }
+      std::lock_guard lock(mutex_);
+      if (stopping_ || full_requested_) return;
+    }
   }
 
   bool Train(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& response) {
@@ -386,6 +570,11 @@ class Bridge {
     std::unique_lock lock(mutex_);
     const std::uint64_t round = publish_rounds_;
     publish_requested_ = true;
+    // A watch in progress is reopened: its first update is published as full grids.
+    if (watch_ != nullptr) {
+      full_requested_ = true;
+      watch_->Cancel();
+    }
     changed_.notify_all();
     changed_.wait_for(lock, std::chrono::seconds(60),
                       [&] { return stopping_ || publish_rounds_ > round; });
@@ -419,6 +608,7 @@ class Bridge {
         << "\ndropped_no_transform=" << dropped_no_transform_.load()
         << "\ndropped_out_of_order=" << dropped_out_of_order_.load()
         << "\nrefused=" << refused_.load() << "\npublished=" << published_.load()
+        << "\npublished_updates=" << published_updates_.load()
         << "\ntransforms_received=" << transforms_received_.load()
         << "\ngpmapd_serving=" << (serving.ok() && *serving ? 1 : 0) << "\n";
     response.success = true;
@@ -435,6 +625,7 @@ class Bridge {
   tf2_ros::Buffer tf_buffer_;
   ros::Subscriber tf_subscriber_, tf_static_subscriber_;
   ros::Publisher map_publisher_, metadata_publisher_, variance_publisher_;
+  ros::Publisher updates_publisher_, variance_updates_publisher_;
   ros::Subscriber subscriber_;
   std::vector<ros::ServiceServer> services_;
 
@@ -447,11 +638,15 @@ class Bridge {
   bool stopping_ = false;                               // guarded by mutex_
   bool publish_requested_ = false;                      // guarded by mutex_
   std::uint64_t publish_rounds_ = 0;                    // guarded by mutex_
-  ros::Time last_stamp_;                                // sender thread only
+  client::MapWatch* watch_ = nullptr;  // the watcher's open watch; guarded by mutex_
+  bool full_requested_ = false;        // the watch was cancelled for a full grid; mutex_
+  bool updates_since_full_ = false;    // guarded by mutex_
+  ros::Time last_stamp_;               // sender thread only
   bool have_last_stamp_ = false;
   std::atomic<std::int64_t> received_{0}, sent_{0}, dropped_no_transform_{0},
-      dropped_out_of_order_{0}, refused_{0}, published_{0}, transforms_received_{0};
-  std::thread sender_, publisher_;
+      dropped_out_of_order_{0}, refused_{0}, published_{0}, published_updates_{0},
+      transforms_received_{0};
+  std::thread sender_, publisher_, watcher_;
 };
 
 }  // namespace

@@ -1,16 +1,19 @@
 // Conversions between ROS 1 messages and gpmap's wire types: a sensor_msgs/LaserScan with its
-// sensor pose to a gpmap.v1.LaserScan and back, a tf transform to a 2D pose, and a grid of the
-// map to nav_msgs/OccupancyGrid the way map_server publishes maps.
+// sensor pose to a gpmap.v1.LaserScan and back, a tf transform to a 2D pose, a grid of the
+// map to nav_msgs/OccupancyGrid the way map_server publishes maps, and the difference of two
+// such grids as a map_msgs/OccupancyGridUpdate (what costmaps subscribe to between full maps).
 //
 // C++17 only (ROS 1's message headers do not compile as C++20). Stateless; thread-safe.
 #ifndef GPMAP_CLIENT_ROS_ROS_CONVERSIONS_H_
 #define GPMAP_CLIENT_ROS_ROS_CONVERSIONS_H_
 
 #include <geometry_msgs/Transform.h>
+#include <map_msgs/OccupancyGridUpdate.h>
 #include <nav_msgs/OccupancyGrid.h>
 #include <sensor_msgs/LaserScan.h>
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "gpmap/v1/map_service.pb.h"
@@ -41,6 +44,18 @@ enum class GridLayer { kProbability, kVariance };
 nav_msgs::OccupancyGrid ToOccupancyGrid(const client::Grid& grid, GridLayer layer,
                                         double prior_variance, double unknown_variance_fraction,
                                         const std::string& frame_id, const ros::Time& stamp);
+// The same of a grid kept by a watch (WatchMap).
+nav_msgs::OccupancyGrid ToOccupancyGrid(const client::WatchedGrid& grid, GridLayer layer,
+                                        double prior_variance, double unknown_variance_fraction,
+                                        const std::string& frame_id, const ros::Time& stamp);
+
+// The smallest window (x, y, width, height in cells) holding every cell where `now` differs
+// from `held`, with now's values there; nullopt where they do not differ. Both grids must have
+// the same size (checked: nullopt otherwise).
+std::optional<map_msgs::OccupancyGridUpdate> GridUpdate(const nav_msgs::OccupancyGrid& held,
+                                                        const nav_msgs::OccupancyGrid& now);
+// Writes the update's window into `grid`; false (and `grid` unchanged) if it does not fit.
+bool ApplyGridUpdate(const map_msgs::OccupancyGridUpdate& update, nav_msgs::OccupancyGrid* grid);
 
 }  // namespace gpmap::ros_bridge
 

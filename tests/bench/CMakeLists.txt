@@ -39,6 +39,11 @@ add_executable(fleet_benchmark fleet_benchmark.cc)
 target_link_libraries(fleet_benchmark PRIVATE gpmap::map_service gpmap::client)
 target_compile_definitions(fleet_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 
+# Live updates under a full-rate push: WatchMap's latency (issue 16).
+add_executable(watch_benchmark watch_benchmark.cc)
+target_link_libraries(watch_benchmark PRIVATE gpmap::map_service gpmap::client)
+target_compile_definitions(watch_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+
 # The worst scans the default limits admit: insertion time and memory (docs/security.md).
 add_executable(admissible_scan_benchmark admissible_scan_benchmark.cc)
 target_link_libraries(admissible_scan_benchmark PRIVATE gpmap::core benchmark::benchmark)

@@ -8,7 +8,9 @@
 //   - the grids' values (closed forms of the conversion);
 //   - the Intel log through rosbag play and the bridge, gpmapd killed and restarted a third of
 //     the way: every scan stored once, gpmapd's map answers as gpmap-replay on the same scans,
-//     and the published OccupancyGrid agrees with gpmapctl's grid of its region;
+//     and the published OccupancyGrid agrees with gpmapctl's grid of its region; the last full
+//     grid with the map_msgs/OccupancyGridUpdate messages after it equals the next full grid;
+//   - an update's window and values (closed forms);
 //   - missing transforms, out-of-order stamps and a gpmapd kill -9 and restart in the middle:
 //     counted drops, and exactly the valid scans in gpmapd, none twice.
 //
@@ -16,6 +18,7 @@
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <gtest/gtest.h>
+#include <map_msgs/OccupancyGridUpdate.h>
 #include <nav_msgs/OccupancyGrid.h>
 #include <netinet/in.h>
 #include <ros/ros.h>
@@ -394,6 +397,80 @@ TEST_F(RosBridgeTest, OccupancyGridValuesFollowTheProbabilityAndTheUnknownRule) 
             (std::vector<int>{5, 50, -1, 0, 25, -1}));
 }
 
+// The window of the cells that differ, with the new values, written back onto the old grid.
+TEST_F(RosBridgeTest, AnUpdateIsTheWindowOfTheChangedCellsAndAppliesBack) {
+  nav_msgs::OccupancyGrid held;
+  held.info.width = 4;
+  held.info.height = 3;
+  held.data = {0, 0, 0, 0,  //
+               0, 0, 0, 0,  //
+               0, 0, 0, 0};
+  nav_msgs::OccupancyGrid now = held;
+  EXPECT_FALSE(GridUpdate(held, now).has_value());
+  now.data[1 * 4 + 1] = 50;  // (1, 1)
+  now.data[2 * 4 + 2] = -1;  // (2, 2)
+  const std::optional<map_msgs::OccupancyGridUpdate> update = GridUpdate(held, now);
+  ASSERT_TRUE(update.has_value());
+  EXPECT_EQ(update->x, 1);
+  EXPECT_EQ(update->y, 1);
+  EXPECT_EQ(update->width, 2u);
+  EXPECT_EQ(update->height, 2u);
+  EXPECT_EQ(std::vector<int>(update->data.begin(), update->data.end()),
+            (std::vector<int>{50, 0, 0, -1}));
+  ASSERT_TRUE(ApplyGridUpdate(*update, &held));
+  EXPECT_EQ(held.data, now.data);
+  // A window beyond the grid, or a grid of another size, is refused.
+  map_msgs::OccupancyGridUpdate outside = *update;
+  outside.x = 3;
+  EXPECT_FALSE(ApplyGridUpdate(outside, &held));
+  nav_msgs::OccupancyGrid other = now;
+  other.info.width = 3;
+  EXPECT_FALSE(GridUpdate(held, other).has_value());
+}
+
+// The latest full grid of a latched topic with the updates after it, and the state that held
+// just before the latest full grid arrived.
+class AssembledGrid {
+ public:
+  AssembledGrid() {
+    full_subscriber_ = handle_.subscribe<nav_msgs::OccupancyGrid>(
+        "/map", 1, [this](const nav_msgs::OccupancyGrid::ConstPtr& grid) {
+          std::lock_guard lock(mutex_);
+          before_last_full_ = assembled_;
+          assembled_ = *grid;
+          ++fulls_;
+        });
+    update_subscriber_ = handle_.subscribe<map_msgs::OccupancyGridUpdate>(
+        "/map_updates", 100, [this](const map_msgs::OccupancyGridUpdate::ConstPtr& update) {
+          std::lock_guard lock(mutex_);
+          if (assembled_.has_value() && ApplyGridUpdate(*update, &*assembled_)) ++updates_;
+        });
+  }
+  int fulls() {
+    std::lock_guard lock(mutex_);
+    return fulls_;
+  }
+  int updates() {
+    std::lock_guard lock(mutex_);
+    return updates_;
+  }
+  std::optional<nav_msgs::OccupancyGrid> assembled() {
+    std::lock_guard lock(mutex_);
+    return assembled_;
+  }
+  std::optional<nav_msgs::OccupancyGrid> before_last_full() {
+    std::lock_guard lock(mutex_);
+    return before_last_full_;
+  }
+
+ private:
+  ros::NodeHandle handle_;
+  ros::Subscriber full_subscriber_, update_subscriber_;
+  std::mutex mutex_;
+  std::optional<nav_msgs::OccupancyGrid> assembled_, before_last_full_;
+  int fulls_ = 0, updates_ = 0;
+};
+
 // The latest message of a latched grid topic.
 class GridListener {
  public:
@@ -452,6 +529,7 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
                                              {"transform_timeout", "1.0"},
                                              {"queue_size", "1000"}});
   GridListener map_listener("/map"), variance_listener("/map_variance");
+  AssembledGrid assembled;
   // -d: time for the bridge to connect to every advertised topic before the first message.
   ChildProcess play({"rosbag", "play", "-q", "-d", "2", "-r", "50", bag}, File("play.log"));
   // gpmapd is killed a third of the way through the bag and restarted on the same port: the
@@ -523,12 +601,49 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
   std::printf("bridge vs replay: max |dp| %.3g\n", worst);
   for (size_t i = 0; i < daemon_p.size(); ++i) EXPECT_NEAR(daemon_p[i], replay_p[i], 1e-7) << i;
 
+  // Between full grids the bridge published the changed cells (update_rate, 5 Hz by default).
+  EXPECT_GT(status["published_updates"], 0);
+  EXPECT_GT(assembled.updates(), 0);
+
   // The published grid, after asking for one now that every scan is in.
+  const int fulls_before = assembled.fulls();
+  const ros::Time asked = ros::Time::now();
   std_srvs::Trigger publish;
   ASSERT_TRUE(ros::service::call("/bridge_intel/publish", publish));
   ASSERT_TRUE(publish.response.success) << publish.response.message;
-  ASSERT_TRUE(WaitFor([&] { return map_listener.latest() && variance_listener.latest(); }, 30.0));
+  // Full grids went out before (the watch's first update); wait for the one just asked for.
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        return map_listener.latest() && variance_listener.latest() &&
+               map_listener.latest()->header.stamp >= asked &&
+               variance_listener.latest()->header.stamp >= asked;
+      },
+      30.0));
   const nav_msgs::OccupancyGrid::ConstPtr map = map_listener.latest();
+  // What a costmap assembled from the grid before and the updates after it is this grid.
+  ASSERT_TRUE(WaitFor([&] { return assembled.fulls() > fulls_before; }, 30.0));
+  // The bounds may have grown since the watch opened (the new grid is larger, on the same
+  // lattice): the cells the older grid has must agree.
+  const std::optional<nav_msgs::OccupancyGrid> before = assembled.before_last_full();
+  ASSERT_TRUE(before.has_value());
+  ASSERT_FLOAT_EQ(before->info.resolution, map->info.resolution);
+  const double cell = map->info.resolution;
+  const long dx =
+      std::lround((before->info.origin.position.x - map->info.origin.position.x) / cell);
+  const long dy =
+      std::lround((before->info.origin.position.y - map->info.origin.position.y) / cell);
+  ASSERT_GE(dx, 0);
+  ASSERT_GE(dy, 0);
+  ASSERT_LE(dx + before->info.width, map->info.width);
+  ASSERT_LE(dy + before->info.height, map->info.height);
+  int disagree = 0;
+  for (std::uint32_t y = 0; y < before->info.height; ++y) {
+    for (std::uint32_t x = 0; x < before->info.width; ++x) {
+      disagree += before->data[y * before->info.width + x] !=
+                  map->data[(y + dy) * map->info.width + x + dx];
+    }
+  }
+  EXPECT_EQ(disagree, 0) << "the full grid and the updates before it disagree";
   EXPECT_EQ(map->header.frame_id, "map");
   EXPECT_FLOAT_EQ(map->info.resolution, 0.1f);
   const int width = map->info.width, height = map->info.height;
