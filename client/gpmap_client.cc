@@ -141,11 +141,21 @@ template <typename Stub, typename Request, typename Response>
 absl::StatusOr<Response> MapClient::Unary(Stub& stub, UnaryMethod<Stub, Request, Response> method,
                                           const Request& request, Retry retry,
                                           double extra_seconds) {
+  // The client's map, for a request of the map service that names none.
+  const Request* sent = &request;
+  Request with_map;
+  if constexpr (requires(Request r) { r.set_map_id(r.map_id()); }) {
+    if (request.map_id().empty() && !options_.map_id.empty()) {
+      with_map = request;
+      with_map.set_map_id(options_.map_id);
+      sent = &with_map;
+    }
+  }
   Response response;
   absl::Status status = WithRetries(retry, options_.deadline_seconds + extra_seconds,
                                     [&](grpc::ClientContext* context) {
                                       response.Clear();
-                                      return (stub.*method)(context, request, &response);
+                                      return (stub.*method)(context, *sent, &response);
                                     });
   if (!status.ok()) return status;
   return response;
@@ -190,7 +200,9 @@ absl::StatusOr<Grid> MapClient::QueryGrid(const v1::QueryGridRequest& request) {
         const size_t cells = static_cast<size_t>(request.grid().width()) * request.grid().height();
         grid.probability.reserve(
             std::min<size_t>(cells, size_t{1} << 24));  // the server checks the size
-        auto reader = stub_->QueryGrid(context, request);
+        v1::QueryGridRequest sent = request;
+        if (sent.map_id().empty()) sent.set_map_id(options_.map_id);
+        auto reader = stub_->QueryGrid(context, sent);
         v1::GridChunk chunk;
         std::uint32_t next_row = 0;
         while (reader->Read(&chunk)) {
@@ -282,6 +294,23 @@ absl::StatusOr<v1::SnapshotResponse> MapClient::Snapshot() {
   return Unary(*stub_, &v1::MapService::Stub::Snapshot, v1::SnapshotRequest{});
 }
 
+absl::Status MapClient::CreateMap(const std::string& map_id) {
+  v1::CreateMapRequest request;
+  request.set_map_id(map_id);
+  return Unary(*stub_, &v1::MapService::Stub::CreateMap, request, Retry::kOnce).status();
+}
+
+absl::StatusOr<v1::ListMapsResponse> MapClient::ListMaps() {
+  return Unary(*stub_, &v1::MapService::Stub::ListMaps, v1::ListMapsRequest{});
+}
+
+absl::Status MapClient::DeleteMap(const std::string& map_id) {
+  v1::DeleteMapRequest request;
+  request.set_map_id(map_id);
+  request.set_confirm(true);
+  return Unary(*stub_, &v1::MapService::Stub::DeleteMap, request, Retry::kOnce).status();
+}
+
 absl::Status MapClient::Reset() {
   v1::ResetRequest request;
   request.set_confirm(true);
@@ -290,7 +319,7 @@ absl::Status MapClient::Reset() {
 
 std::unique_ptr<ScanStreamWriter> MapClient::OpenScanStream(ScanStreamOptions options) {
   return std::unique_ptr<ScanStreamWriter>(
-      new ScanStreamWriter(stub_.get(), options, options_.token));
+      new ScanStreamWriter(stub_.get(), options, options_.token, options_.map_id));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -335,12 +364,13 @@ absl::StatusOr<bool> WatchedGrid::Apply(const v1::MapUpdate& chunk) {
 }
 
 std::unique_ptr<MapWatch> MapClient::Watch(const v1::GridSpec& grid, WatchOptions options) {
-  return std::unique_ptr<MapWatch>(new MapWatch(stub_.get(), grid, options, options_.token));
+  return std::unique_ptr<MapWatch>(
+      new MapWatch(stub_.get(), grid, options, options_.token, options_.map_id));
 }
 
 MapWatch::MapWatch(v1::MapService::Stub* stub, const v1::GridSpec& grid, WatchOptions options,
-                   std::string token)
-    : stub_(stub), options_(options), token_(std::move(token)) {
+                   std::string token, std::string map_id)
+    : stub_(stub), options_(options), token_(std::move(token)), map_id_(std::move(map_id)) {
   grid_.spec = grid;
   // The server refuses grids beyond its limit before anything is sent; until then hold none.
   const std::uint64_t cells = static_cast<std::uint64_t>(grid.width()) * grid.height();
@@ -376,6 +406,7 @@ absl::StatusOr<const WatchedGrid*> MapWatch::Next() {
       Authorize(context_.get(), token_);
       v1::WatchMapRequest request;
       *request.mutable_grid() = grid_.spec;
+      request.set_map_id(map_id_);
       request.set_min_interval_seconds(options_.min_interval_seconds);
       request.set_min_change(options_.min_change);
       if (grid_.version > 0) {
@@ -425,8 +456,8 @@ absl::StatusOr<const WatchedGrid*> MapWatch::Next() {
 // ScanStreamWriter
 
 ScanStreamWriter::ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options,
-                                   std::string token)
-    : stub_(stub), options_(options), token_(std::move(token)) {
+                                   std::string token, std::string map_id)
+    : stub_(stub), options_(options), token_(std::move(token)), map_id_(std::move(map_id)) {
   thread_ = std::thread([this] { Run(); });
 }
 
@@ -530,6 +561,7 @@ grpc::Status ScanStreamWriter::RunStream() {
   bool writes_done = false;
   for (;;) {
     v1::PushScansRequest request;
+    request.set_map_id(map_id_);
     {
       std::unique_lock lock(mutex_);
       changed_.wait(lock, [&] {

@@ -47,6 +47,9 @@ struct ClientOptions {
   std::shared_ptr<grpc::ChannelCredentials> credentials = nullptr;
   // Sent as "authorization: Bearer TOKEN" with every call (streams too) when not empty.
   std::string token = "";
+  // The map every call names when its request names none (CreateMap makes maps); empty: the
+  // daemon's default map.
+  std::string map_id = "";
 };
 
 // PEM files of a TLS connection: the CA that signed the server's certificate, and for mutual
@@ -152,6 +155,10 @@ class MapClient {
   absl::StatusOr<v1::Stats> GetStats();
   absl::StatusOr<v1::SnapshotResponse> Snapshot();
   absl::Status Reset();
+  // Maps of the daemon (not retried: CreateMap and DeleteMap are not idempotent).
+  absl::Status CreateMap(const std::string& map_id);
+  absl::StatusOr<v1::ListMapsResponse> ListMaps();
+  absl::Status DeleteMap(const std::string& map_id);
 
   // A scan stream for one robot; see ScanStreamWriter.
   std::unique_ptr<ScanStreamWriter> OpenScanStream(ScanStreamOptions options = {});
@@ -206,7 +213,8 @@ class ScanStreamWriter {
 
  private:
   friend class MapClient;
-  ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options, std::string token);
+  ScanStreamWriter(v1::MapService::Stub* stub, ScanStreamOptions options, std::string token,
+                   std::string map_id);
   void Run();
   // One stream: sends pending scans and reads acks until it ends; returns its status.
   grpc::Status RunStream();
@@ -214,6 +222,7 @@ class ScanStreamWriter {
   v1::MapService::Stub* stub_;
   const ScanStreamOptions options_;
   const std::string token_;
+  const std::string map_id_;
   mutable std::mutex mutex_;
   std::condition_variable changed_;
   std::deque<v1::LaserScan> pending_;  // written, not yet acknowledged, in order
@@ -255,11 +264,12 @@ class MapWatch {
  private:
   friend class MapClient;
   MapWatch(v1::MapService::Stub* stub, const v1::GridSpec& grid, WatchOptions options,
-           std::string token);
+           std::string token, std::string map_id);
 
   v1::MapService::Stub* const stub_;
   const WatchOptions options_;
   const std::string token_;
+  const std::string map_id_;
   WatchedGrid grid_;
   std::unique_ptr<grpc::ClientContext> context_;  // of the open call, if any
   std::unique_ptr<grpc::ClientReader<v1::MapUpdate>> reader_;

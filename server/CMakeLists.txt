@@ -24,7 +24,7 @@ target_link_libraries(gpmap_ingest PUBLIC gpmap::scan_store gpmap::conversions T
 
 # The daemon's state: map + store + pipeline + snapshots + background training, and the lock
 # that keeps one process per data directory.
-add_library(gpmap_map_instance map_instance.cc training_job.cc data_directory_lock.cc)
+add_library(gpmap_map_instance map_instance.cc map_registry.cc training_job.cc data_directory_lock.cc)
 add_library(gpmap::map_instance ALIAS gpmap_map_instance)
 target_link_libraries(gpmap_map_instance PUBLIC gpmap::ingest PRIVATE spdlog::spdlog)
 

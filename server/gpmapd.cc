@@ -301,18 +301,18 @@ class SignalWatcher {
   std::thread thread_;
 };
 
-absl::StatusOr<std::unique_ptr<MapInstance>> Recover(const DaemonConfig& config,
+absl::StatusOr<std::unique_ptr<MapRegistry>> Recover(const DaemonConfig& config,
                                                      std::unique_ptr<DataDirectoryLock> lock) {
-  Notify("STATUS=recovering the map");
+  Notify("STATUS=recovering the maps");
   auto last_report = std::chrono::steady_clock::now();
-  return MapInstance::Open(
+  return MapRegistry::Open(
       config.instance,
-      [&](std::int64_t done, std::int64_t total) {
+      [&](const std::string& map, std::int64_t done, std::int64_t total) {
         const auto now = std::chrono::steady_clock::now();
         if (now - last_report > std::chrono::seconds(2) || done == total) {
           last_report = now;
-          spdlog::info("recovery: replayed {} of {} scans", done, total);
-          Notify("STATUS=recovery: replayed " + std::to_string(done) + " of " +
+          spdlog::info("recovery of map {}: replayed {} of {} scans", map, done, total);
+          Notify("STATUS=recovery of map " + map + ": replayed " + std::to_string(done) + " of " +
                  std::to_string(total) + " scans");
         }
       },
@@ -343,15 +343,15 @@ class ReadyInstance {
 // SIGTERM's way out: NOT_SERVING, no new scans, no training, in-flight calls get the grace
 // period, then everything queued is committed and a last snapshot written.
 void Drain(const DaemonConfig& config, grpc::Server& server, HealthService& health,
-           MapInstance& instance) {
+           MapRegistry& maps) {
   Notify("STOPPING=1\nSTATUS=draining");
   health.ShutDown();
-  instance.StopAccepting();
+  maps.StopAccepting();
   const auto grace = std::chrono::duration_cast<std::chrono::system_clock::duration>(
       std::chrono::duration<double>(config.shutdown_grace_seconds));
   server.Shutdown(std::chrono::system_clock::now() + grace);
   server.Wait();
-  instance.Shutdown();
+  maps.Shutdown();
 }
 
 int Run(int argc, char** argv) {
@@ -399,22 +399,25 @@ int Run(int argc, char** argv) {
     }
   }
   SignalWatcher watcher(signals, security.tokens.get(), config.tokens_file);
-  absl::StatusOr<std::unique_ptr<MapInstance>> opened = Recover(config, std::move(*lock));
+  absl::StatusOr<std::unique_ptr<MapRegistry>> opened = Recover(config, std::move(*lock));
   if (!opened.ok()) {
     (*server)->Shutdown();
     return fail(absl::UnavailableError("cannot open the data directory: " +
                                        std::string(opened.status().message())));
   }
-  std::unique_ptr<MapInstance> instance = std::move(*opened);
-  service.Attach(instance.get());
-  ready.Set(instance.get());
+  std::unique_ptr<MapRegistry> maps = std::move(*opened);
+  MapInstance* const instance = &maps->default_map();
+  service.Attach(maps.get());
+  ready.Set(instance);
   health.SetServing(true);
-  const MapStatistics statistics = instance->map().Statistics();
-  spdlog::info("serving: {} scans, {} observations in {} submaps", statistics.scans,
-               statistics.observations, statistics.submaps);
+  for (const auto& [name, map] : maps->List()) {
+    const MapStatistics statistics = map->map().Statistics();
+    spdlog::info("serving map {}: {} scans, {} observations in {} submaps", name, statistics.scans,
+                 statistics.observations, statistics.submaps);
+  }
   Notify("READY=1\nSTATUS=serving on port " + std::to_string(port));
   watcher.WaitForStop();
-  Drain(config, **server, health, *instance);
+  Drain(config, **server, health, *maps);
   ready.Set(nullptr);
   const IngestCounters counters = instance->Statistics().ingest;
   spdlog::info("stopped cleanly: {} scans committed by this process, {} duplicates",

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <vector>
 
 #include "conversions.h"
@@ -206,11 +207,24 @@ absl::StatusOr<std::unique_ptr<MapInstance>> MapInstance::Open(
                                                       snapshot_row, *replayed, self_trained_at));
 }
 
+// 64 random bits in hex: the versions of a map object count from 0, so each instance (a daemon
+// run, a map created again) has its own epoch and no version of another is taken for its own.
+std::string MapInstance::NewEpoch() {
+  std::random_device device;
+  std::mt19937_64 generator(
+      (static_cast<std::uint64_t>(device()) << 32) ^ device() ^
+      static_cast<std::uint64_t>(std::chrono::system_clock::now().time_since_epoch().count()));
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(generator()));
+  return text;
+}
+
 MapInstance::MapInstance(MapInstanceOptions options, std::unique_ptr<DataDirectoryLock> lock,
                          std::unique_ptr<ScanStore> store, std::unique_ptr<OccupancyMap> map,
                          std::int64_t snapshot_row, std::int64_t recovered_scans,
                          std::int64_t self_trained_at_scans)
     : options_(std::move(options)),
+      epoch_(NewEpoch()),
       lock_(std::move(lock)),
       store_(std::move(store)),
       map_(std::move(map)),

@@ -115,6 +115,8 @@ class MapInstance {
   // Queries: the map, read-only; every change goes through the methods below.
   const OccupancyMap& map() const { return *map_; }
   const MapInstanceOptions& options() const { return options_; }
+  // This instance's epoch (WatchMap's map_epoch): its map's versions count within it.
+  const std::string& epoch() const { return epoch_; }
 
   // Ingestion, by the pipeline's rules (IngestPipeline::Submit): `done` runs once the scan is
   // committed to the store (or refused); WaitInserted(ticket) returns once it is in the map.
@@ -168,7 +170,10 @@ class MapInstance {
   // inserted.
   void MaybeSelfTrain(std::int64_t scans);
 
+  static std::string NewEpoch();
+
   const MapInstanceOptions options_;
+  const std::string epoch_;
   std::unique_ptr<DataDirectoryLock> lock_;  // released by Shutdown(), or last
   std::unique_ptr<ScanStore> store_;
   std::unique_ptr<OccupancyMap> map_;

@@ -22,27 +22,19 @@ namespace {
 const grpc::Status kStarting(grpc::StatusCode::UNAVAILABLE,
                              "gpmapd is starting (recovering its map); retry shortly");
 
-// 64 random bits in hex: a new epoch per daemon run, so that a version of an earlier run (whose
-// map object counted from 0 too) is never taken for one of this run.
-std::string NewMapEpoch() {
-  std::random_device device;
-  std::mt19937_64 generator(
-      (static_cast<std::uint64_t>(device()) << 32) ^ device() ^
-      static_cast<std::uint64_t>(std::chrono::system_clock::now().time_since_epoch().count()));
-  char text[17];
-  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(generator()));
-  return text;
-}
-
 }  // namespace
 
-// Resolves the instance or answers UNAVAILABLE while the daemon starts.
-#define GPMAP_INSTANCE_OR_UNAVAILABLE(name)   \
-  MapInstance* const name = instance_.load(); \
-  if (name == nullptr) return kStarting
+// Resolves the request's map (held for the call) or answers UNAVAILABLE while the daemon
+// starts, NOT_FOUND for a map it does not serve, INVALID_ARGUMENT for a malformed map_id.
+#define GPMAP_MAP_OR_ERROR(name, map_id)                                                    \
+  MapRegistry* const name##_registry = registry_.load();                                    \
+  if (name##_registry == nullptr) return kStarting;                                         \
+  absl::StatusOr<std::shared_ptr<MapInstance>> name##_held = name##_registry->Find(map_id); \
+  if (!name##_held.ok()) return ToGrpcStatus(name##_held.status());                         \
+  MapInstance* const name = name##_held->get()
 
 MapService::MapService(MapServiceOptions options, const AccessControl* access)
-    : options_(options), access_(access), map_epoch_(NewMapEpoch()) {
+    : options_(options), access_(access) {
   if (options_.stream_idle_seconds > 0.0) watchdog_ = std::thread([this] { WatchIdleStreams(); });
 }
 
@@ -55,7 +47,12 @@ MapService::~MapService() {
   if (watchdog_.joinable()) watchdog_.join();
 }
 
-void MapService::Attach(MapInstance* instance) { instance_.store(instance); }
+void MapService::Attach(MapInstance* instance) {
+  owned_registry_ = std::make_unique<MapRegistry>(instance);
+  registry_.store(owned_registry_.get());
+}
+
+void MapService::Attach(MapRegistry* registry) { registry_.store(registry); }
 
 grpc::Status MapService::Allow(const grpc::ServerContext& context, Role needed,
                                std::string_view method) const {
@@ -99,13 +96,13 @@ void MapService::WatchIdleStreams() {
   }
 }
 
-absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context,
+absl::Status MapService::SubmitWithBackpressure(grpc::ServerContext* context, MapInstance* instance,
                                                 const v1::LaserScan& scan,
                                                 IngestPipeline::Done done, std::uint64_t* ticket) {
   const auto deadline =
       std::chrono::steady_clock::now() + std::chrono::duration<double>(options_.queue_wait_seconds);
   for (;;) {
-    absl::Status status = instance_.load()->Submit(scan, done, ticket);
+    absl::Status status = instance->Submit(scan, done, ticket);
     if (status.code() != absl::StatusCode::kResourceExhausted) return status;
     if (context->IsCancelled()) return absl::CancelledError("the call was cancelled");
     if (std::chrono::steady_clock::now() >= deadline) return status;
@@ -117,12 +114,12 @@ grpc::Status MapService::PushScan(grpc::ServerContext* context, const v1::PushSc
                                   v1::PushScanResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScan"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   auto promise = std::make_shared<std::promise<std::pair<absl::Status, bool>>>();
   std::future<std::pair<absl::Status, bool>> committed = promise->get_future();
   std::uint64_t ticket = 0;
   absl::Status submitted = SubmitWithBackpressure(
-      context, request->scan(),
+      context, instance, request->scan(),
       [promise](const absl::Status& status, bool inserted) {
         promise->set_value({status, inserted});
       },
@@ -143,7 +140,7 @@ grpc::Status MapService::PushScans(
     grpc::ServerReaderWriter<v1::PushScansAck, v1::PushScansRequest>* stream) {
   if (grpc::Status allowed = Allow(*context, Role::kWrite, "PushScans"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  if (registry_.load() == nullptr) return kStarting;
   if (active_streams_.fetch_add(1) >= options_.max_streams) {
     active_streams_.fetch_sub(1);
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
@@ -159,12 +156,20 @@ grpc::Status MapService::PushScans(
       service->active_streams_.fetch_sub(1);
     }
   } slot{this, stream_id};
+  // The first message names the stream's map (an empty stream is the default map's).
+  std::optional<v1::PushScansRequest> first;
+  if (v1::PushScansRequest request; stream->Read(&request)) first = std::move(request);
+  absl::StatusOr<std::shared_ptr<MapInstance>> held =
+      registry_.load()->Find(first.has_value() ? first->map_id() : "");
+  if (!held.ok()) return ToGrpcStatus(held.status());
+  MapInstance* const instance = held->get();
   PushScansSession session(
       stream, instance,
-      [this, context](const v1::LaserScan& scan, IngestPipeline::Done done, std::uint64_t* ticket) {
-        return SubmitWithBackpressure(context, scan, std::move(done), ticket);
+      [this, context, instance](const v1::LaserScan& scan, IngestPipeline::Done done,
+                                std::uint64_t* ticket) {
+        return SubmitWithBackpressure(context, instance, scan, std::move(done), ticket);
       },
-      [this, stream_id] { TouchStream(stream_id); });
+      [this, stream_id] { TouchStream(stream_id); }, std::move(first));
   return session.Run();
 }
 
@@ -173,7 +178,7 @@ grpc::Status MapService::QueryPoints(grpc::ServerContext* context,
                                      v1::QueryPointsResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryPoints"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   if (request->points_size() > options_.max_query_points) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "at most " + std::to_string(options_.max_query_points) +
@@ -214,7 +219,7 @@ grpc::Status MapService::QueryGrid(grpc::ServerContext* context,
                                    grpc::ServerWriter<v1::GridChunk>* writer) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryGrid"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_grid_cells);
   if (!grid.ok()) return ToGrpcStatus(grid.status());
   const int rows_per_chunk = std::max(1, options_.grid_chunk_cells / grid->width);
@@ -240,7 +245,7 @@ grpc::Status MapService::QueryPaths(grpc::ServerContext* context,
                                     v1::QueryPathsResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryPaths"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   const double spacing = request->spacing() == 0.0 ? 0.05 : request->spacing();
   if (!(spacing > 0.0) || !std::isfinite(spacing)) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -289,7 +294,7 @@ grpc::Status MapService::QueryFrontiers(grpc::ServerContext* context,
                                         v1::QueryFrontiersResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "QueryFrontiers"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_grid_cells);
   if (!grid.ok()) return ToGrpcStatus(grid.status());
   const int min_cells = static_cast<int>(std::min<std::uint32_t>(request->min_cells(), 1u << 30));
@@ -326,7 +331,7 @@ grpc::Status MapService::WatchMap(grpc::ServerContext* context, const v1::WatchM
                                   grpc::ServerWriter<v1::MapUpdate>* writer) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "WatchMap"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   absl::StatusOr<GridSpec> grid = FromProto(request->grid(), options_.max_watch_cells);
   if (!grid.ok()) {
     return grpc::Status(
@@ -352,37 +357,39 @@ grpc::Status MapService::WatchMap(grpc::ServerContext* context, const v1::WatchM
     ~WatchSlot() { watches->fetch_sub(1); }
   } slot{&active_watches_};
   WatchSessionOptions session_options;
-  session_options.map_epoch = map_epoch_;
+  session_options.map_epoch = instance->epoch();
   session_options.chunk_cells = options_.grid_chunk_cells;
   WatchSession session(instance->map(), *grid, *request, session_options,
                        [instance] { return !instance->accepting(); });
   return session.Run(context, writer);
 }
 
-grpc::Status MapService::GetBounds(grpc::ServerContext* context, const v1::GetBoundsRequest*,
+grpc::Status MapService::GetBounds(grpc::ServerContext* context,
+                                   const v1::GetBoundsRequest* request,
                                    v1::GetBoundsResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "GetBounds"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   ToProto(instance->map().Bounds(), response);
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::ListSubmaps(grpc::ServerContext* context, const v1::ListSubmapsRequest*,
+grpc::Status MapService::ListSubmaps(grpc::ServerContext* context,
+                                     const v1::ListSubmapsRequest* request,
                                      v1::ListSubmapsResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "ListSubmaps"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   for (const SubmapInfo& info : instance->map().Submaps()) ToProto(info, response->add_submaps());
   return grpc::Status::OK;
 }
 
 grpc::Status MapService::GetHyperparameters(grpc::ServerContext* context,
-                                            const v1::GetHyperparametersRequest*,
+                                            const v1::GetHyperparametersRequest* request,
                                             v1::Hyperparameters* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "GetHyperparameters"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   ToProto(instance->map().hyperparameters(), instance->map().HyperparameterNames(), response);
   return grpc::Status::OK;
 }
@@ -392,7 +399,7 @@ grpc::Status MapService::SetHyperparameters(grpc::ServerContext* context,
                                             v1::Hyperparameters* response) {
   if (grpc::Status allowed = Allow(*context, Role::kAdmin, "SetHyperparameters"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   const OccupancyMap& map = instance->map();
   absl::StatusOr<MapHyperparameters> hyperparameters =
       FromProto(request->hyperparameters(), map.HyperparameterNames());
@@ -409,7 +416,7 @@ grpc::Status MapService::StartTraining(grpc::ServerContext* context,
                                        v1::StartTrainingResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kAdmin, "StartTraining"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   absl::StatusOr<TrainingOptions> options =
       FromProto(*request, instance->options().training, options_.max_training_sample,
                 options_.max_training_evaluations);
@@ -425,7 +432,7 @@ grpc::Status MapService::GetTraining(grpc::ServerContext* context,
                                      v1::TrainingStatus* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "GetTraining"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   if (!(request->wait_seconds() >= 0.0) || request->wait_seconds() > 3600.0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "wait_seconds must be in [0, 3600]");
   }
@@ -443,11 +450,11 @@ grpc::Status MapService::GetTraining(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::GetStats(grpc::ServerContext* context, const v1::GetStatsRequest*,
+grpc::Status MapService::GetStats(grpc::ServerContext* context, const v1::GetStatsRequest* request,
                                   v1::Stats* response) {
   if (grpc::Status allowed = Allow(*context, Role::kRead, "GetStats"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   InstanceStatistics stats = instance->Statistics();
   stats.active_streams = active_streams_.load();
   std::vector<ScanStore::QuarantinedScan> recent;
@@ -460,11 +467,11 @@ grpc::Status MapService::GetStats(grpc::ServerContext* context, const v1::GetSta
   return grpc::Status::OK;
 }
 
-grpc::Status MapService::Snapshot(grpc::ServerContext* context, const v1::SnapshotRequest*,
+grpc::Status MapService::Snapshot(grpc::ServerContext* context, const v1::SnapshotRequest* request,
                                   v1::SnapshotResponse* response) {
   if (grpc::Status allowed = Allow(*context, Role::kAdmin, "Snapshot"); !allowed.ok())
     return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   absl::StatusOr<SnapshotInfo> snapshot = instance->Snapshot();
   if (!snapshot.ok()) return ToGrpcStatus(snapshot.status());
   response->set_path(snapshot->path);
@@ -476,12 +483,52 @@ grpc::Status MapService::Snapshot(grpc::ServerContext* context, const v1::Snapsh
 grpc::Status MapService::Reset(grpc::ServerContext* context, const v1::ResetRequest* request,
                                v1::ResetResponse*) {
   if (grpc::Status allowed = Allow(*context, Role::kAdmin, "Reset"); !allowed.ok()) return allowed;
-  GPMAP_INSTANCE_OR_UNAVAILABLE(instance);
+  GPMAP_MAP_OR_ERROR(instance, request->map_id());
   if (!request->confirm()) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "reset drops every observation and stored scan; set confirm to do it");
   }
   return ToGrpcStatus(instance->Reset());
+}
+
+grpc::Status MapService::CreateMap(grpc::ServerContext* context,
+                                   const v1::CreateMapRequest* request, v1::CreateMapResponse*) {
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "CreateMap"); !allowed.ok())
+    return allowed;
+  MapRegistry* const registry = registry_.load();
+  if (registry == nullptr) return kStarting;
+  return ToGrpcStatus(registry->Create(request->map_id()).status());
+}
+
+grpc::Status MapService::ListMaps(grpc::ServerContext* context, const v1::ListMapsRequest*,
+                                  v1::ListMapsResponse* response) {
+  if (grpc::Status allowed = Allow(*context, Role::kRead, "ListMaps"); !allowed.ok())
+    return allowed;
+  MapRegistry* const registry = registry_.load();
+  if (registry == nullptr) return kStarting;
+  for (const auto& [name, instance] : registry->List()) {
+    const MapStatistics statistics = instance->map().Statistics();
+    v1::MapInfo* info = response->add_maps();
+    info->set_map_id(name);
+    info->set_scans(static_cast<std::uint64_t>(statistics.scans));
+    info->set_observations(static_cast<std::uint64_t>(statistics.observations));
+    info->set_submaps(static_cast<std::uint32_t>(statistics.submaps));
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status MapService::DeleteMap(grpc::ServerContext* context,
+                                   const v1::DeleteMapRequest* request, v1::DeleteMapResponse*) {
+  if (grpc::Status allowed = Allow(*context, Role::kAdmin, "DeleteMap"); !allowed.ok())
+    return allowed;
+  MapRegistry* const registry = registry_.load();
+  if (registry == nullptr) return kStarting;
+  if (!request->confirm()) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "deleting drops every scan, snapshot and hyperparameter of the map; set "
+                        "confirm to do it");
+  }
+  return ToGrpcStatus(registry->Delete(request->map_id()));
 }
 
 }  // namespace gpmap::server

@@ -22,6 +22,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <string_view>
@@ -30,6 +31,7 @@
 #include "access_control.h"
 #include "gpmap/v1/map_service.grpc.pb.h"
 #include "map_instance.h"
+#include "map_registry.h"
 #include "map_service_options.h"
 
 namespace gpmap::server {
@@ -39,7 +41,10 @@ class MapService final : public v1::MapService::Service {
   // `access` null: every call is allowed.
   explicit MapService(MapServiceOptions options = {}, const AccessControl* access = nullptr);
   ~MapService() override;
+  // The maps to serve: one instance (the default map; CreateMap then answers
+  // FAILED_PRECONDITION), or a registry of several.
   void Attach(MapInstance* instance);
+  void Attach(MapRegistry* registry);
   int active_streams() const { return active_streams_.load(); }
 
   grpc::Status PushScans(
@@ -78,11 +83,18 @@ class MapService final : public v1::MapService::Service {
                         v1::SnapshotResponse* response) override;
   grpc::Status Reset(grpc::ServerContext* context, const v1::ResetRequest* request,
                      v1::ResetResponse* response) override;
+  grpc::Status CreateMap(grpc::ServerContext* context, const v1::CreateMapRequest* request,
+                         v1::CreateMapResponse* response) override;
+  grpc::Status ListMaps(grpc::ServerContext* context, const v1::ListMapsRequest* request,
+                        v1::ListMapsResponse* response) override;
+  grpc::Status DeleteMap(grpc::ServerContext* context, const v1::DeleteMapRequest* request,
+                         v1::DeleteMapResponse* response) override;
 
  private:
   // Submits, waiting for queue room up to queue_wait_seconds (or the call's cancellation).
-  absl::Status SubmitWithBackpressure(grpc::ServerContext* context, const v1::LaserScan& scan,
-                                      IngestPipeline::Done done, std::uint64_t* ticket);
+  absl::Status SubmitWithBackpressure(grpc::ServerContext* context, MapInstance* instance,
+                                      const v1::LaserScan& scan, IngestPipeline::Done done,
+                                      std::uint64_t* ticket);
 
   grpc::Status Allow(const grpc::ServerContext& context, Role needed,
                      std::string_view method) const;
@@ -94,11 +106,10 @@ class MapService final : public v1::MapService::Service {
 
   const MapServiceOptions options_;
   const AccessControl* const access_;
-  std::atomic<MapInstance*> instance_{nullptr};
+  std::atomic<MapRegistry*> registry_{nullptr};
+  std::unique_ptr<MapRegistry> owned_registry_;  // Attach(MapInstance*)'s
   std::atomic<int> active_streams_{0};
   std::atomic<int> active_watches_{0};
-  // This daemon run's map epoch (MapUpdate.map_epoch): versions of its map count within it.
-  const std::string map_epoch_;
   struct OpenStream {
     grpc::ServerContext* context;
     std::chrono::steady_clock::time_point last_read;

@@ -21,11 +21,13 @@ struct PushScansSession::Progress {
 };
 
 PushScansSession::PushScansSession(Stream* stream, MapInstance* instance, Submit submit,
-                                   std::function<void()> after_read)
+                                   std::function<void()> after_read,
+                                   std::optional<v1::PushScansRequest> first)
     : stream_(stream),
       instance_(instance),
       submit_(std::move(submit)),
       after_read_(std::move(after_read)),
+      first_(std::move(first)),
       progress_(std::make_shared<Progress>()) {}
 
 PushScansSession::~PushScansSession() {
@@ -119,8 +121,22 @@ grpc::Status PushScansSession::Run() {
   v1::PushScansRequest request;
   std::uint64_t last_ticket = 0;
   std::string stream_source;  // the one source_id this stream carries
-  while (stream_->Read(&request)) {
+  // "" and "default" name the same map.
+  auto map_of = [](const v1::PushScansRequest& r) {
+    return r.map_id().empty() ? std::string("default") : r.map_id();
+  };
+  const std::string stream_map = first_.has_value() ? map_of(*first_) : "default";
+  bool have_first = first_.has_value();
+  if (have_first) request = *std::move(first_);
+  while (have_first || stream_->Read(&request)) {
+    have_first = false;
     if (after_read_) after_read_();
+    if (map_of(request) != stream_map) {
+      return Finish(
+          absl::InvalidArgumentError("map_id: this PushScans stream writes the map \"" +
+                                     stream_map.substr(0, 64) + "\"; open one stream per map"),
+          last_ticket);
+    }
     const v1::LaserScan& scan = request.scan();
     if (stream_source.empty()) stream_source = scan.source_id();
     if (scan.source_id() != stream_source) {

@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "absl/status/status.h"
@@ -35,9 +36,12 @@ class PushScansSession {
   using Submit = std::function<absl::Status(const v1::LaserScan& scan, IngestPipeline::Done done,
                                             std::uint64_t* ticket)>;
 
-  // `after_read` runs after every scan read (the service's idle-stream watchdog).
+  // `after_read` runs after every scan read (the service's idle-stream watchdog). `first`, if
+  // given, is the stream's first message, which the service read to find the map: the stream
+  // then carries that message's map_id only.
   PushScansSession(Stream* stream, MapInstance* instance, Submit submit,
-                   std::function<void()> after_read);
+                   std::function<void()> after_read,
+                   std::optional<v1::PushScansRequest> first = std::nullopt);
   ~PushScansSession();
   PushScansSession(const PushScansSession&) = delete;
   PushScansSession& operator=(const PushScansSession&) = delete;
@@ -63,6 +67,7 @@ class PushScansSession {
   MapInstance* const instance_;
   const Submit submit_;
   const std::function<void()> after_read_;
+  std::optional<v1::PushScansRequest> first_;
   std::shared_ptr<Progress> progress_;
   std::uint64_t acked_ = 0;  // accepted + duplicates in the last ack written; under the lock
   bool stop_acks_ = false;   // under the progress lock

@@ -202,6 +202,7 @@ grpc::Status WatchSession::Run(grpc::ServerContext* context,
   if (!Send(writer, version, full)) return gone;
   auto last_sent = Clock::now();
   auto last_start = last_sent;
+  std::uint64_t sent_version = version;  // the client's version
 
   const auto interval = std::chrono::duration<double>(request_.min_interval_seconds());
   const auto idle_update = std::chrono::duration<double>(options_.idle_update_seconds);
@@ -216,6 +217,13 @@ grpc::Status WatchSession::Run(grpc::ServerContext* context,
     while (map_.WaitForChange(version, kPollSeconds) <= version) {
       if (context->IsCancelled()) return cancelled;
       if (stopping_()) return draining;
+      // Changes that moved no cell of the grid (elsewhere, or below min_change) were not sent:
+      // once the map is quiet, an update without cells tells the client its version.
+      if (sent_version < version && Clock::now() - last_sent >= idle_update) {
+        if (!Send(writer, version, false)) return gone;
+        sent_version = version;
+        last_sent = Clock::now();
+      }
     }
     if (context->IsCancelled()) return cancelled;
     if (stopping_()) return draining;
@@ -237,6 +245,7 @@ grpc::Status WatchSession::Run(grpc::ServerContext* context,
     }
     if (!Send(writer, changes.version, changes.everything)) return gone;
     version = changes.version;
+    sent_version = version;
     last_sent = Clock::now();
   }
 }

@@ -30,8 +30,9 @@ struct WatchSessionOptions {
   std::string map_epoch;              // this daemon run's epoch (MapUpdate.map_epoch)
   double min_interval_seconds = 0.0;  // between the starts of two updates
   int chunk_cells = 65'536;           // cells per MapUpdate message, at most
-  // An update without cells (the map changed elsewhere) is sent at most this often, so that a
-  // client's version stays recent for a resume.
+  // Changes that move no cell of the grid (elsewhere, or below min_change) are not sent at
+  // once: an update without cells says the version once they stopped for this long, or with
+  // the next change this long after the last update, so that a client's version catches up.
   double idle_update_seconds = 1.0;
 };
 

@@ -1,7 +1,7 @@
 // gpmapctl: the operator's command line for gpmapd, over libgpmap_client.
 //
 //   gpmapctl [--server HOST:PORT] [--timeout S] [--tls-ca FILE [--tls-cert FILE --tls-key FILE]]
-//            [--token-file FILE] COMMAND ...        (the token also from $GPMAP_TOKEN)
+//            [--token-file FILE] [--map NAME] COMMAND ...   (the token also from $GPMAP_TOKEN)
 //     health                      SERVING or NOT_SERVING
 //     push --log FILE | --bag FILE [--topic T] [--tf | --odom T] [--fixed-frame F]
 //          [--source-id ID] [--rate HZ] [--max-scans N]
@@ -21,6 +21,9 @@
 //                                 one line per update: "version cells full|delta"
 //     stats | snapshot | reset --yes | hyperparameters [get | set NAME=VALUE ...]
 //                                 (kernel lengths and variances as they are, not their logs)
+//     maps [list] | maps create NAME | maps delete NAME --yes
+//                                 several maps per gpmapd; --map NAME ($GPMAP_MAP) picks the map
+//                                 every other command works on
 //
 // Exit codes: 0 success; 1 the server answered with an error (or is not serving); 2 bad
 // command line or input file; 3 the server cannot be reached. Errors go to stderr as
@@ -539,6 +542,7 @@ struct Connection {
   double timeout = 30.0;
   gpmap::client::TlsFiles tls;
   std::string token_file;
+  std::string map_id = std::getenv("GPMAP_MAP") ? std::getenv("GPMAP_MAP") : "";
 };
 
 void AddConnectionOptions(CLI::App& app, Connection* c) {
@@ -563,11 +567,14 @@ void AddConnectionOptions(CLI::App& app, Connection* c) {
   app.add_option("--token-file", c->token_file,
                  "bearer token for gpmapd's auth (default: $GPMAP_TOKEN)")
       ->check(CLI::ExistingFile);
+  app.add_option("--map", c->map_id,
+                 "the map every command works on (default $GPMAP_MAP, else gpmapd's default map)");
 }
 
 // The client's options from the connection settings; a usage error as an exit code.
 std::optional<int> ClientOptionsFrom(const Connection& c, gpmap::client::ClientOptions* options) {
   options->deadline_seconds = c.timeout;
+  options->map_id = c.map_id;
   if (!c.tls.ca_file.empty()) {
     absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials =
         gpmap::client::ChannelCredentialsFor(c.tls);
@@ -587,7 +594,8 @@ std::optional<int> ClientOptionsFrom(const Connection& c, gpmap::client::ClientO
 // Every subcommand's settings, filled by the command line.
 struct Commands {
   CLI::App *health, *push, *train, *query, *path, *frontiers, *grid, *watch, *stats, *snapshot,
-      *reset, *hyper;
+      *reset, *hyper, *maps;
+  std::vector<std::string> maps_arguments;
   long updates = 0;
   double interval = 0.0;
   PushSource source;
@@ -714,6 +722,10 @@ void AddAdministration(CLI::App& app, Commands* c) {
   c->hyper = app.add_subcommand(
       "hyperparameters", "get, or set NAME=VALUE ... (lengths in metres and variances, not logs)");
   c->hyper->add_option("arguments", c->hyper_arguments, "get | set NAME=VALUE ...");
+  c->maps =
+      app.add_subcommand("maps", "list the maps (default), or create NAME, delete NAME --yes");
+  c->maps->add_option("arguments", c->maps_arguments, "[list] | create NAME | delete NAME");
+  c->maps->add_flag("--yes", c->yes, "confirm a delete");
 }
 
 int Health(const Connection& connection, gpmap::client::ClientOptions options) {
@@ -731,6 +743,35 @@ int Snapshot(MapClient& client) {
   if (!written.ok()) return Fail("snapshot", written.status());
   std::printf("%s %llu bytes %.3f s\n", written->path().c_str(),
               static_cast<unsigned long long>(written->bytes()), written->seconds());
+  return 0;
+}
+
+// maps [list]: one line per map, "map_id scans observations submaps"; create NAME; delete NAME.
+int Maps(MapClient& client, const std::vector<std::string>& arguments, bool yes) {
+  const std::string verb = arguments.empty() ? "list" : arguments[0];
+  if (verb == "list" && arguments.size() <= 1) {
+    absl::StatusOr<gpmap::v1::ListMapsResponse> maps = client.ListMaps();
+    if (!maps.ok()) return Fail("maps", maps.status());
+    for (const gpmap::v1::MapInfo& map : maps->maps()) {
+      std::printf("%s %llu %llu %u\n", map.map_id().c_str(),
+                  static_cast<unsigned long long>(map.scans()),
+                  static_cast<unsigned long long>(map.observations()), map.submaps());
+    }
+    return 0;
+  }
+  if ((verb != "create" && verb != "delete") || arguments.size() != 2)
+    return Usage("maps", "give nothing or list, create NAME, or delete NAME --yes");
+  if (verb == "create") {
+    if (absl::Status status = client.CreateMap(arguments[1]); !status.ok())
+      return Fail("maps", status);
+    std::printf("created %s\n", arguments[1].c_str());
+    return 0;
+  }
+  if (!yes)
+    return Usage("maps", "this drops every scan and snapshot of " + arguments[1] + "; add --yes");
+  if (absl::Status status = client.DeleteMap(arguments[1]); !status.ok())
+    return Fail("maps", status);
+  std::printf("deleted %s\n", arguments[1].c_str());
   return 0;
 }
 
@@ -771,6 +812,7 @@ int Dispatch(const Commands& c, const Connection& connection,
   if (c.snapshot->parsed()) return Snapshot(client);
   if (c.reset->parsed()) return Reset(client, c.yes);
   if (c.hyper->parsed()) return Hyperparameters(client, c.hyper_arguments);
+  if (c.maps->parsed()) return Maps(client, c.maps_arguments, c.yes);
   return kUsage;
 }
 

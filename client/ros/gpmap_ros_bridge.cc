@@ -74,6 +74,7 @@ struct BridgeParameters {
   // TLS (the CA that signed gpmapd's certificate; a client certificate and key for mutual TLS)
   // and the bearer token gpmapd's auth asks for (a file, or $GPMAP_TOKEN).
   std::string tls_ca, tls_cert, tls_key, token_file;
+  std::string map_id;  // gpmapd's map (several per daemon); empty: its default map
 
   void Read(ros::NodeHandle& node) {
     node.param("gpmapd", gpmapd, gpmapd);
@@ -81,6 +82,7 @@ struct BridgeParameters {
     node.param("tls_cert", tls_cert, tls_cert);
     node.param("tls_key", tls_key, tls_key);
     node.param("token_file", token_file, token_file);
+    node.param("map_id", map_id, map_id);
     node.param("scan_topic", scan_topic, scan_topic);
     node.param("frame_id", frame_id, frame_id);
     node.param("source_id", source_id, ros::this_node::getName());
@@ -109,6 +111,7 @@ absl::StatusOr<client::ClientOptions> BridgeClientOptions(const BridgeParameters
   client::ClientOptions options;
   options.deadline_seconds = 10.0;
   options.max_attempts = 3;
+  options.map_id = parameters.map_id;
   if (!parameters.tls_ca.empty()) {
     absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials =
         client::ChannelCredentialsFor({parameters.tls_ca, parameters.tls_cert, parameters.tls_key});

@@ -40,6 +40,9 @@ TEST(MapServiceProtoTest, TheServiceHasItsMethodsWithTheirStreamingKinds) {
       {"GetStats", false, false},
       {"Snapshot", false, false},
       {"Reset", false, false},
+      {"CreateMap", false, false},
+      {"ListMaps", false, false},
+      {"DeleteMap", false, false},
   };
   EXPECT_EQ(service->method_count(), static_cast<int>(std::size(expected)));
   for (const Expected& e : expected) {

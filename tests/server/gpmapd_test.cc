@@ -973,6 +973,53 @@ TEST_F(GpmapdTest, GpmapctlWatchFollowsAPushAndDrawsWhatGridDraws) {
   EXPECT_GT(distinct.size(), 10u);  // a picture of the room, not a flat prior
 }
 
+// gpmapctl maps and --map: a second map of the daemon process, its own scans, listed, deleted;
+// and it is back after a kill -9 and restart of the process.
+TEST_F(GpmapdTest, GpmapctlManagesSeveralMapsOfOneDaemon) {
+  auto daemon = StartDaemon();
+  const std::string server = "--server " + daemon->address() + " ";
+  auto created = RunTool(GPMAPCTL_BINARY, server + "maps create floor2");
+  ASSERT_EQ(created.exit_code, 0) << created.output;
+  EXPECT_EQ(RunTool(GPMAPCTL_BINARY, server + "maps create floor2").exit_code, 1);
+  {
+    client::ClientOptions options;
+    options.map_id = "floor2";
+    MapClient floor2(daemon->address(), options);
+    for (const v1::LaserScan& scan : SimulatedScans("robot", 12, 5))
+      ASSERT_TRUE(floor2.PushScan(scan).ok());
+  }
+  auto stats = RunTool(GPMAPCTL_BINARY, server + "--map floor2 stats");
+  ASSERT_EQ(stats.exit_code, 0) << stats.output;
+  EXPECT_NE(stats.output.find("scans 12\n"), std::string::npos) << stats.output;
+  auto default_stats = RunTool(GPMAPCTL_BINARY, server + "stats");
+  EXPECT_NE(default_stats.output.find("scans 0\n"), std::string::npos) << default_stats.output;
+  auto missing = RunTool(GPMAPCTL_BINARY, server + "--map floor9 stats");
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.output.find("NOT_FOUND"), std::string::npos) << missing.output;
+
+  // kill -9: the second map's acknowledged scans are recovered like the default map's.
+  const int port = daemon->port();
+  daemon->KillNow();
+  daemon = StartDaemon(port);
+  auto listed = RunTool(GPMAPCTL_BINARY, server + "maps");
+  ASSERT_EQ(listed.exit_code, 0) << listed.output;
+  std::istringstream lines(listed.output);
+  std::string name;
+  unsigned long long scans = 0, observations = 0, submaps = 0;
+  ASSERT_TRUE(lines >> name >> scans >> observations >> submaps) << listed.output;
+  EXPECT_EQ(name, "default");
+  EXPECT_EQ(scans, 0u);
+  ASSERT_TRUE(lines >> name >> scans >> observations >> submaps) << listed.output;
+  EXPECT_EQ(name, "floor2");
+  EXPECT_EQ(scans, 12u);
+  EXPECT_GT(observations, 0u);
+
+  EXPECT_EQ(RunTool(GPMAPCTL_BINARY, server + "maps delete floor2").exit_code, 2);  // no --yes
+  auto deleted = RunTool(GPMAPCTL_BINARY, server + "maps delete floor2 --yes");
+  ASSERT_EQ(deleted.exit_code, 0) << deleted.output;
+  EXPECT_EQ(RunTool(GPMAPCTL_BINARY, server + "--map floor2 stats").exit_code, 1);
+}
+
 // Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.
 TEST_F(GpmapdTest, ClientRetriesIdempotentCallsUntilTheServerIsBack) {
   auto daemon = StartDaemon();

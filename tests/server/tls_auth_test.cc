@@ -106,6 +106,10 @@ TEST_F(TlsAuthTest, PlaintextTokenlessAndWrongRoleClientsAreRefusedTheRightOnesS
   EXPECT_EQ(reader.PushScan(Scan(1)).status().code(), absl::StatusCode::kPermissionDenied);
   EXPECT_EQ(reader.Reset().code(), absl::StatusCode::kPermissionDenied);
   EXPECT_EQ(reader.Snapshot().status().code(), absl::StatusCode::kPermissionDenied);
+  // Maps: listing is reading, creating and deleting are administration.
+  EXPECT_TRUE(reader.ListMaps().ok());
+  EXPECT_EQ(reader.CreateMap("floor2").code(), absl::StatusCode::kPermissionDenied);
+  EXPECT_EQ(reader.DeleteMap("floor2").code(), absl::StatusCode::kPermissionDenied);
   // The write role: a robot's stream.
   MapClient robot(daemon->address(), Options(kWrite));
   auto stream = robot.OpenScanStream();
@@ -113,6 +117,7 @@ TEST_F(TlsAuthTest, PlaintextTokenlessAndWrongRoleClientsAreRefusedTheRightOnesS
   ASSERT_TRUE(stream->Finish().ok());
   EXPECT_EQ(stream->durable_seq(), std::optional<std::uint64_t>(20));
   EXPECT_EQ(robot.Snapshot().status().code(), absl::StatusCode::kPermissionDenied);
+  EXPECT_EQ(robot.CreateMap("floor2").code(), absl::StatusCode::kPermissionDenied);
   absl::StatusOr<v1::Stats> stats = reader.GetStats();
   ASSERT_TRUE(stats.ok());
   EXPECT_EQ(stats->scans(), 20u);
