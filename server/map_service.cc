@@ -4,10 +4,8 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <future>
 #include <mutex>
-#include <random>
 #include <thread>
 
 #include "conversions.h"

@@ -48,7 +48,8 @@ std::int64_t WatchSession::MarkRegions(const MapChanges& changes) {
         CellRange(region.min_y, region.max_y, grid_.min_y, grid_.resolution, grid_.height);
     for (int j = j0; j <= j1; ++j) {
       for (int i = i0; i <= i1; ++i) {
-        const std::uint32_t cell = static_cast<std::uint32_t>(i + j * grid_.width);
+        const auto cell =
+            static_cast<std::uint32_t>(i + static_cast<std::int64_t>(j) * grid_.width);
         if (marked_[cell] != 0) continue;
         marked_[cell] = 1;
         changed_.push_back(cell);  // the cells to recompute, for now
