@@ -54,3 +54,8 @@ target_link_libraries(lattice_interpolation_benchmark PRIVATE gpmap::core)
 
 add_executable(planner_query_benchmark planner_query_benchmark.cc)
 target_link_libraries(planner_query_benchmark PRIVATE gpmap::core)
+
+# A map that grows: a simulated building ten times Freiburg 079's area, four robots (issue 15).
+add_executable(large_world_benchmark large_world_benchmark.cc)
+target_link_libraries(large_world_benchmark PRIVATE gpmap::core)
+target_compile_definitions(large_world_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
