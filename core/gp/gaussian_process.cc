@@ -436,20 +436,16 @@ absl::StatusOr<Prediction> GaussianProcess::PredictWithGradients(
     prediction.mean.segment(begin, count).noalias() += v.transpose() * z_;
     prediction.variance.segment(begin, count) -= v.colwise().squaredNorm().transpose();
     SolveQueryColumns(lower.transpose(), v);  // now K^-1 K(X, Q)
-    double row[16], mean_sum[16], variance_sum[16];
+    double mean_sum[16], variance_sum[16];
     assert(d <= 16);
+    // The observations' points as columns (point observations: their starts).
+    const Eigen::Map<const Eigen::MatrixXd> points(observations_.start(0), d, n);
     for (int j = 0; j < count; ++j) {
       const double* x = queries.start(begin + j);
-      const double* weights = v.col(j).data();
       std::fill(mean_sum, mean_sum + d, 0.0);
       std::fill(variance_sum, variance_sum + d, 0.0);
-      for (int i = 0; i < n; ++i) {
-        kernel_->InputGradient(x, observations_.start(i), row);
-        for (int k = 0; k < d; ++k) {
-          mean_sum[k] += row[k] * alpha[i];
-          variance_sum[k] += row[k] * weights[i];
-        }
-      }
+      kernel_->AddWeightedInputGradients(x, points, alpha.data(), v.col(j).data(), mean_sum,
+                                         variance_sum);
       for (int k = 0; k < d; ++k) {
         (*mean_gradient)(k, begin + j) += mean_sum[k];
         (*variance_gradient)(k, begin + j) -= 2.0 * variance_sum[k];

@@ -114,6 +114,18 @@ void CompositeKernel::InputGradient(const double* a, const double* b, double* gr
   }
 }
 
+void CompositeKernel::AddWeightedInputGradients(const double* x,
+                                                const Eigen::Ref<const Eigen::MatrixXd>& points,
+                                                const double* w1, const double* w2, double* sum1,
+                                                double* sum2) const {
+  if (operation_ == Operation::kProduct) {
+    Kernel::AddWeightedInputGradients(x, points, w1, w2, sum1, sum2);
+    return;
+  }
+  for (const std::unique_ptr<Kernel>& term : terms_)
+    term->AddWeightedInputGradients(x, points, w1, w2, sum1, sum2);
+}
+
 void CompositeKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                                const Eigen::Ref<const Eigen::MatrixXd>& b,
                                Eigen::Ref<Eigen::MatrixXd> out) const {

@@ -176,6 +176,55 @@ void Kernel::InputGradient(const double*, const double*, double* gradient) const
   std::fill(gradient, gradient + dimension(), std::numeric_limits<double>::quiet_NaN());
 }
 
+void Kernel::AddWeightedInputGradients(const double* x,
+                                       const Eigen::Ref<const Eigen::MatrixXd>& points,
+                                       const double* w1, const double* w2, double* sum1,
+                                       double* sum2) const {
+  const int d = dimension();
+  double row[16];
+  assert(d <= 16);
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    InputGradient(x, points.col(i).data(), row);
+    for (int k = 0; k < d; ++k) {
+      sum1[k] += w1[i] * row[k];
+      sum2[k] += w2[i] * row[k];
+    }
+  }
+}
+
+void StationaryKernel::AddWeightedInputGradients(const double* x,
+                                                 const Eigen::Ref<const Eigen::MatrixXd>& points,
+                                                 const double* w1, const double* w2, double* sum1,
+                                                 double* sum2) const {
+  // dk(x, b)/dx = 2 sf2 g'(r^2) M (x - b), and M is linear: M applied once to the weighted sums
+  // of the differences.
+  const int d = dimension();
+  double difference[16], weighted1[16] = {0.0}, weighted2[16] = {0.0};
+  assert(d <= 16);
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    const double* b = points.col(i).data();
+    bool coincide = true;
+    for (int k = 0; k < d; ++k) {
+      difference[k] = x[k] - b[k];
+      coincide = coincide && difference[k] == 0.0;
+    }
+    if (coincide) continue;  // an even function's gradient at its centre (as InputGradient)
+    double derivative;
+    EvaluateProfile(length_scale_.SquaredDistance(x, b), &derivative);
+    const double scale = 2.0 * sf2_ * derivative;
+    const double c1 = scale * w1[i], c2 = scale * w2[i];
+    for (int k = 0; k < d; ++k) {
+      weighted1[k] += c1 * difference[k];
+      weighted2[k] += c2 * difference[k];
+    }
+  }
+  double metric[16];
+  length_scale_.MetricTimes(weighted1, metric);
+  for (int k = 0; k < d; ++k) sum1[k] += metric[k];
+  length_scale_.MetricTimes(weighted2, metric);
+  for (int k = 0; k < d; ++k) sum2[k] += metric[k];
+}
+
 void Kernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                       const Eigen::Ref<const Eigen::MatrixXd>& b,
                       Eigen::Ref<Eigen::MatrixXd> out) const {

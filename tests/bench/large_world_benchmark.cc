@@ -138,8 +138,8 @@ int main(int argc, char** argv) {
   // Freiburg 079's area, for the ratio: the box of its beams' end points.
   double fr079_area = 0.0;
   {
-    auto log = gpmap::ReadCarmenLog(std::string(GPMAP_SHARED_DATA_DIR) +
-                                    "/fr079-complete.gfs.log.gz");
+    auto log =
+        gpmap::ReadCarmenLog(std::string(GPMAP_SHARED_DATA_DIR) + "/fr079-complete.gfs.log.gz");
     if (log.ok()) {
       double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
       for (const gpmap::LaserScan& scan : *log) {
@@ -158,18 +158,19 @@ int main(int argc, char** argv) {
   gpmap::OccupancyMapOptions options;
   if (budget >= 0) options.memory_budget = budget;
   auto map = std::move(*gpmap::OccupancyMap::Create(options));
-  std::printf("building %.0f x %.0f m (%.0f m^2%s), %zu scans of 4 robots, %d beams, %.0f m range, "
-              "memory budget %lld bytes\n",
-              kWidth, kHeight, kWidth * kHeight,
-              fr079_area > 0.0
-                  ? (", " + std::to_string(static_cast<int>(kWidth * kHeight / fr079_area + 0.5)) +
-                     "x Freiburg 079's " + std::to_string(static_cast<int>(fr079_area)) + " m^2")
-                        .c_str()
-                  : "",
-              scans.size(), laser.beams, laser.range_max,
-              static_cast<long long>(options.memory_budget));
-  std::printf("| tenth | beams/s | observations | submaps | resident factors MB | RSS MB |\n"
-              "|---|---|---|---|---|---|\n");
+  std::printf(
+      "building %.0f x %.0f m (%.0f m^2%s), %zu scans of 4 robots, %d beams, %.0f m range, "
+      "memory budget %lld bytes\n",
+      kWidth, kHeight, kWidth * kHeight,
+      fr079_area > 0.0
+          ? (", " + std::to_string(static_cast<int>(kWidth * kHeight / fr079_area + 0.5)) +
+             "x Freiburg 079's " + std::to_string(static_cast<int>(fr079_area)) + " m^2")
+                .c_str()
+          : "",
+      scans.size(), laser.beams, laser.range_max, static_cast<long long>(options.memory_budget));
+  std::printf(
+      "| tenth | beams/s | observations | submaps | resident factors MB | RSS MB |\n"
+      "|---|---|---|---|---|---|\n");
 
   // The same query points, over the area the first robot's first tenth covered, in the 4 m south
   // of its corridor's middle (which no other robot sees: the corridor's walls hide it from the
@@ -214,10 +215,11 @@ int main(int argc, char** argv) {
   const double last_query_rate = query_rate();
   struct rusage usage;
   getrusage(RUSAGE_SELF, &usage);
-  std::printf("\nlast tenth / first tenth ingest: %.2f; peak RSS %.0f MB\n", rates.back() / rates[0],
-              usage.ru_maxrss / 1024.0);
-  std::printf("exact point queries south of the first corridor's first %.0f m: %.3g points/s after "
-              "it, %.3g at the end (%.2f)\n",
-              first_tenth_x, first_query_rate, last_query_rate, last_query_rate / first_query_rate);
+  std::printf("\nlast tenth / first tenth ingest: %.2f; peak RSS %.0f MB\n",
+              rates.back() / rates[0], usage.ru_maxrss / 1024.0);
+  std::printf(
+      "exact point queries south of the first corridor's first %.0f m: %.3g points/s after "
+      "it, %.3g at the end (%.2f)\n",
+      first_tenth_x, first_query_rate, last_query_rate, last_query_rate / first_query_rate);
   return 0;
 }

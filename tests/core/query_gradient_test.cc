@@ -68,6 +68,54 @@ TEST(KernelInputGradientTest, MatchesFiniteDifferencesForEveryKernelThatHasOne) 
   }
 }
 
+// The weighted sums a GP's gradients take (one pass, the metric applied once) equal the sums of
+// the per-pair gradients, a point coinciding with x included.
+TEST(KernelInputGradientTest, WeightedSumsEqualTheSumsOfThePairGradients) {
+  const char* specs[] = {
+      "matern1(ell=0.8,sf2=1.3)",
+      "matern5(ell=[0.4,1.1],sf2=1)",
+      "matern3(L=[1.2,0.3,0.8],sf2=1.1)",
+      "rq(ell=0.6,sf2=1.2,alpha=2)",
+      "sparse(ell=2.5,sf2=1)",
+      "matern3(ell=1.15,sf2=2.3)+se(ell=1.7,sf2=1.4)",
+      "se(ell=0.9,sf2=1)*matern3(ell=1.5,sf2=2)",
+      "linear(ell=0.8,sf2=0.5)",
+  };
+  std::mt19937 random(5);
+  std::uniform_real_distribution<double> coordinate(-1.0, 1.0);
+  for (const char* spec : specs) {
+    auto kernel = ParseKernelSpec(spec, 2);
+    ASSERT_TRUE(kernel.ok()) << spec;
+    const int n = 40;
+    Eigen::MatrixXd points(2, n);
+    Eigen::VectorXd w1(n), w2(n);
+    for (int i = 0; i < n; ++i) {
+      points.col(i) << coordinate(random), coordinate(random);
+      w1[i] = coordinate(random);
+      w2[i] = coordinate(random);
+    }
+    const double x[2] = {points(0, 7), points(1, 7)};  // x is one of the points
+    double expected1[2] = {0.0, 0.0}, expected2[2] = {0.0, 0.0}, row[2];
+    for (int i = 0; i < n; ++i) {
+      (*kernel)->InputGradient(x, points.col(i).data(), row);
+      for (int k = 0; k < 2; ++k) {
+        expected1[k] += w1[i] * row[k];
+        expected2[k] += w2[i] * row[k];
+      }
+    }
+    double sum1[2] = {0.5, -0.25}, sum2[2] = {1.0, 2.0};  // added to, not overwritten
+    (*kernel)->AddWeightedInputGradients(x, points, w1.data(), w2.data(), sum1, sum2);
+    for (int k = 0; k < 2; ++k) {
+      EXPECT_NEAR(sum1[k] - (k == 0 ? 0.5 : -0.25), expected1[k],
+                  1e-12 * (1 + std::abs(expected1[k])))
+          << spec;
+      EXPECT_NEAR(sum2[k] - (k == 0 ? 1.0 : 2.0), expected2[k],
+                  1e-12 * (1 + std::abs(expected2[k])))
+          << spec;
+    }
+  }
+}
+
 TEST(KernelInputGradientTest, TheNeuralNetworkKernelSaysItHasNone) {
   auto kernel = ParseKernelSpec("nn(ell=1,sf2=1)", 2);
   ASSERT_TRUE(kernel.ok()) << kernel.status();

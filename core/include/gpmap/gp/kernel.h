@@ -45,6 +45,15 @@ class Kernel {
   // dk(a, b)/da into gradient[0..dimension()) (the gradient in the first argument; in the
   // second it is the same by symmetry). Kernels without it write NaN.
   virtual void InputGradient(const double* a, const double* b, double* gradient) const;
+  // For a point x and the points b_i (the columns of `points`, dimension() rows): adds
+  // sum_i w1_i dk(x, b_i)/dx to sum1[0..dimension()) and sum_i w2_i dk(x, b_i)/dx to sum2 —
+  // what a GP's mean and variance gradients need (w1 = K^-1 y, w2 = K^-1 k). The default loops
+  // over InputGradient(); stationary kernels and sums override it with one pass and no call per
+  // point.
+  virtual void AddWeightedInputGradients(const double* x,
+                                         const Eigen::Ref<const Eigen::MatrixXd>& points,
+                                         const double* w1, const double* w2, double* sum1,
+                                         double* sum2) const;
 
   // Adds k(a_i, b_j) to out(i, j) for points stored as the columns of `a` and `b`
   // (dimension() rows each). The default loops over Evaluate(); stationary kernels and sums
@@ -104,6 +113,10 @@ class StationaryKernel : public Kernel {
   // sf2 g'(r^2) 2 M (a - b).
   bool HasInputGradient() const override { return true; }
   void InputGradient(const double* a, const double* b, double* gradient) const override;
+  // The metric applied once to the weighted sum of differences (it is linear).
+  void AddWeightedInputGradients(const double* x, const Eigen::Ref<const Eigen::MatrixXd>& points,
+                                 const double* w1, const double* w2, double* sum1,
+                                 double* sum2) const override;
   void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                 const Eigen::Ref<const Eigen::MatrixXd>& b,
                 Eigen::Ref<Eigen::MatrixXd> out) const override;
@@ -178,6 +191,10 @@ class CompositeKernel : public Kernel {
   // When every term has one: the sum of the terms' gradients, or the product rule.
   bool HasInputGradient() const override;
   void InputGradient(const double* a, const double* b, double* gradient) const override;
+  // Sums add their terms' sums; products use the default loop.
+  void AddWeightedInputGradients(const double* x, const Eigen::Ref<const Eigen::MatrixXd>& points,
+                                 const double* w1, const double* w2, double* sum1,
+                                 double* sum2) const override;
   // Sums add their terms' blocks; products use the default loop.
   void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                 const Eigen::Ref<const Eigen::MatrixXd>& b,
