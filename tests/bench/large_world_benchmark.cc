@@ -106,6 +106,19 @@ std::vector<gpmap::Pose2> Sweep(int robot, double spacing) {
   return poses;
 }
 
+// Observations kept in the leaves that meet the query region (x in [1, x_max], 4 m south of
+// the first corridor's middle), grown by the committee's reach.
+long long LocalObservations(const gpmap::OccupancyMap& map, double x_max) {
+  const double reach = 1.5 * map.options().committee_margin;
+  long long total = 0;
+  for (const gpmap::SubmapInfo& info : map.Submaps()) {
+    if (info.max_x < 1.0 - reach || info.min_x > x_max + reach) continue;
+    if (info.max_y < kCorridorsY[0] - 4.0 - reach || info.min_y > kCorridorsY[0] + reach) continue;
+    total += info.observations;
+  }
+  return total;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -184,15 +197,19 @@ int main(int argc, char** argv) {
         y(kCorridorsY[0] - 4.0, kCorridorsY[0]);
     for (Eigen::Index i = 0; i < points.cols(); ++i) points.col(i) << x(random), y(random);
   }
-  auto query_rate = [&] {
+  // Best of three passes; *rebuilds counts the factors the passes rebuilt.
+  auto query_rate = [&](long long* rebuilds) {
     double best = 0.0;
+    const long long before = map->Statistics().factor_rebuilds;
     for (int repeat = 0; repeat < 3; ++repeat) {
       const auto start = Clock::now();
       if (!map->Query(points).ok()) std::fprintf(stderr, "query failed\n");
       best = std::max(best, points.cols() / Seconds(start));
     }
+    *rebuilds = map->Statistics().factor_rebuilds - before;
     return best;
   };
+  long long first_rebuilds = 0, last_rebuilds = 0, first_local = 0;
   double first_query_rate = 0.0;
   std::vector<double> rates;
   for (int part = 0; part < 10; ++part) {
@@ -210,16 +227,21 @@ int main(int argc, char** argv) {
                 static_cast<long long>(stats.observations), stats.submaps,
                 stats.resident_factor_bytes / 1048576.0, ResidentMegabytes());
     std::fflush(stdout);
-    if (part == 0) first_query_rate = query_rate();
+    if (part == 0) {
+      first_query_rate = query_rate(&first_rebuilds);
+      first_local = LocalObservations(*map, first_tenth_x);
+    }
   }
-  const double last_query_rate = query_rate();
+  const double last_query_rate = query_rate(&last_rebuilds);
   struct rusage usage;
   getrusage(RUSAGE_SELF, &usage);
   std::printf("\nlast tenth / first tenth ingest: %.2f; peak RSS %.0f MB\n",
               rates.back() / rates[0], usage.ru_maxrss / 1024.0);
   std::printf(
-      "exact point queries south of the first corridor's first %.0f m: %.3g points/s after "
-      "it, %.3g at the end (%.2f)\n",
-      first_tenth_x, first_query_rate, last_query_rate, last_query_rate / first_query_rate);
+      "exact point queries south of the first corridor's first %.0f m: %.3g points/s after it "
+      "(%lld factors rebuilt, %lld observations in the submaps there), %.3g at the end (%lld "
+      "rebuilt, %lld observations; %.2f)\n",
+      first_tenth_x, first_query_rate, first_rebuilds, first_local, last_query_rate, last_rebuilds,
+      LocalObservations(*map, first_tenth_x), last_query_rate / first_query_rate);
   return 0;
 }
