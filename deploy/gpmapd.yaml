@@ -7,7 +7,7 @@
 # a trial; your own CA for a real deployment) and what each token role may do.
 server:
   listen: 0.0.0.0:50051           # gRPC, TLS only; robots and planners connect here
-  data_dir: /var/lib/gpmap        # scans.sqlite + snapshots/ + LOCK; systemd's StateDirectory
+  data_dir: /var/lib/gpmap        # scans.sqlite + snapshots/ + LOCK (+ maps/NAME/ per extra map); systemd's StateDirectory
   metrics_listen: 127.0.0.1:9464  # Prometheus /metrics (no secrets, but keep it local unless scraped remotely)
   log_level: info
   shutdown_grace_seconds: 10      # keep below the supervisor's stop timeout
@@ -17,6 +17,8 @@ server:
   snapshots_kept: 2
   max_streams: 64                 # robots streaming at once
   stream_idle_seconds: 120
+  max_watches: 8                  # WatchMap calls at once (planners and ROS bridges keeping a live grid)
+  max_watch_cells: 1000000        # per watch; 24 bytes a cell while it lasts
   max_threads: 256
 tls:
   cert_file: /etc/gpmap/tls/server.pem
