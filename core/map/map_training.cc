@@ -16,6 +16,7 @@
 #include <numeric>
 #include <optional>
 #include <random>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -38,10 +39,14 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 
 // Both labels, the rarer at least 5 %: where the occupancy does not change, a constant explains
 // the data and the marginal likelihood has nothing to learn from.
+bool HoldsBothLabels(int size, int positives) {
+  return std::min(positives, size - positives) >= 0.05 * size;
+}
+
 bool HoldsBothLabels(const Observations& observations) {
   int positives = 0;
   for (int i = 0; i < observations.size(); ++i) positives += observations.target(i) > 0.0 ? 1 : 0;
-  return std::min(positives, observations.size() - positives) >= 0.05 * observations.size();
+  return HoldsBothLabels(observations.size(), positives);
 }
 
 // `count` of the observations drawn without replacement, kept in their order.
@@ -124,36 +129,63 @@ struct LocalSample {
   std::vector<TileKey> tiles;
 };
 
-// Local groups of observations: the reservoir's candidates by level-0 tile or, without a
-// reservoir, the kept observations of each leaf (with its level-0 tile).
-std::vector<std::pair<TileKey, Observations>> LocalGroups(const MapState& state) {
+// Without a reservoir: the kept observations of each leaf (with its level-0 tile).
+std::vector<std::pair<TileKey, Observations>> LeafGroups(const MapState& state) {
   std::vector<std::pair<TileKey, Observations>> groups;
-  for (auto& [key, group] : state.ReservoirByTile()) groups.emplace_back(key, std::move(group));
-  if (groups.empty()) {
-    for (const std::shared_ptr<map_internal::Tile>& tile : state.index.Leaves()) {
-      absl::ReaderMutexLock lock(&tile->mutex);
-      groups.emplace_back(tile->key.LevelZero(), tile->submap.gp().observations());
-    }
+  for (const std::shared_ptr<map_internal::Tile>& tile : state.index.Leaves()) {
+    absl::ReaderMutexLock lock(&tile->mutex);
+    groups.emplace_back(tile->key.LevelZero(), tile->submap.gp().observations());
   }
   return groups;
 }
 
+// The local groups of the sample: the reservoir's candidates by level-0 tile (or, without a
+// reservoir, each leaf's observations), in a random order, those with both labels, each cut to
+// max_per_submap, until sample_size. The reservoir's groups are counted first and only the
+// chosen ones built (their candidates are most of a training's memory otherwise); the draws
+// are the same as if all had been built.
 absl::StatusOr<LocalSample> SampleLocalGps(const MapState& state, const TrainingOptions& options,
                                            TrainingSummary* summary) {
-  std::vector<std::pair<TileKey, Observations>> groups = LocalGroups(state);
   std::mt19937_64 random(options.seed);
-  std::shuffle(groups.begin(), groups.end(), random);
+  std::vector<std::pair<TileKey, MapState::TileCount>> counts;
+  for (const auto& [key, count] : state.ReservoirTileCounts()) counts.emplace_back(key, count);
+  std::vector<std::pair<TileKey, Observations>> leaves;
+  if (counts.empty()) {
+    leaves = LeafGroups(state);
+    for (const auto& [key, group] : leaves) {
+      int positives = 0;
+      for (int i = 0; i < group.size(); ++i) positives += group.target(i) > 0.0 ? 1 : 0;
+      counts.push_back({key, {group.size(), positives}});
+    }
+  }
+  // One permutation of the groups (as shuffling the groups themselves would draw it).
+  std::vector<int> order(counts.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), random);
+  std::vector<std::pair<int, int>> chosen;  // group, observations taken
+  int sampled = 0;
+  for (int g : order) {
+    if (sampled >= options.sample_size) break;
+    const MapState::TileCount& count = counts[g].second;
+    if (count.size < 2 || !HoldsBothLabels(count.size, count.positives)) continue;
+    const int take = std::min({count.size, options.max_per_submap, options.sample_size - sampled});
+    if (take < 2) break;
+    chosen.push_back({g, take});
+    sampled += take;
+  }
+  std::map<TileKey, Observations> built;
+  if (leaves.empty()) {
+    std::set<TileKey> wanted;
+    for (const auto& [g, take] : chosen) wanted.insert(counts[g].first);
+    built = state.ReservoirByTile(&wanted);
+  }
   const std::shared_ptr<const map_internal::MapModel> model = state.index.model();
   LocalSample sample;
-  for (const auto& [tile, all] : groups) {
-    if (summary->sampled_observations >= options.sample_size) break;
-    if (all.size() < 2 || !HoldsBothLabels(all)) continue;
-    const int take = std::min(
-        {all.size(), options.max_per_submap, options.sample_size - summary->sampled_observations});
-    if (take < 2) break;
+  for (const auto& [g, take] : chosen) {
+    const Observations& all = leaves.empty() ? built.at(counts[g].first) : leaves[g].second;
     const Observations observations = RandomSubset(all, take, random);
     sample.gps.emplace_back(*model->prototype);
-    sample.tiles.push_back(tile);
+    sample.tiles.push_back(counts[g].first);
     summary->sampled_observations += take;
     ++summary->sampled_submaps;
     if (absl::Status status = sample.gps.back().Fit(observations); !status.ok()) return status;
@@ -388,10 +420,19 @@ absl::Status LearnClasses(ClassLayer& layer, const TrainingOptions& options,
 }  // namespace
 
 int OccupancyMap::TrainableObservations(const TrainingOptions& options) const {
+  std::vector<MapState::TileCount> counts;
+  for (const auto& [tile, count] : state_->ReservoirTileCounts()) counts.push_back(count);
+  if (counts.empty()) {
+    for (const auto& [tile, group] : LeafGroups(*state_)) {
+      int positives = 0;
+      for (int i = 0; i < group.size(); ++i) positives += group.target(i) > 0.0 ? 1 : 0;
+      counts.push_back({group.size(), positives});
+    }
+  }
   int total = 0;
-  for (const auto& [tile, group] : LocalGroups(*state_)) {
-    if (group.size() < 2 || !HoldsBothLabels(group)) continue;
-    total += std::min(group.size(), options.max_per_submap);
+  for (const MapState::TileCount& count : counts) {
+    if (count.size < 2 || !HoldsBothLabels(count.size, count.positives)) continue;
+    total += std::min(count.size, options.max_per_submap);
     if (total >= options.sample_size) return options.sample_size;
   }
   return total;
@@ -399,17 +440,34 @@ int OccupancyMap::TrainableObservations(const TrainingOptions& options) const {
 
 namespace map_internal {
 
-std::map<TileKey, Observations> MapState::ReservoirByTile() const {
+std::map<TileKey, Observations> MapState::ReservoirByTile(const std::set<TileKey>* only) const {
   std::map<TileKey, Observations> by_tile;
   for (const Observations& scan : reservoir.Scans()) {
     const Observations candidates = MakeCandidates(options, scan);
     for (int i = 0; i < candidates.size(); ++i) {
       const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
       const double y = 0.5 * (candidates.start(i)[1] + candidates.end(i)[1]);
-      by_tile.try_emplace(index.KeyAt(0, x, y), 2).first->second.AddFrom(candidates, i);
+      const TileKey key = index.KeyAt(0, x, y);
+      if (only != nullptr && only->count(key) == 0) continue;
+      by_tile.try_emplace(key, 2).first->second.AddFrom(candidates, i);
     }
   }
   return by_tile;
+}
+
+std::map<TileKey, MapState::TileCount> MapState::ReservoirTileCounts() const {
+  std::map<TileKey, TileCount> counts;
+  for (const Observations& scan : reservoir.Scans()) {
+    const Observations candidates = MakeCandidates(options, scan);
+    for (int i = 0; i < candidates.size(); ++i) {
+      const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
+      const double y = 0.5 * (candidates.start(i)[1] + candidates.end(i)[1]);
+      TileCount& count = counts[index.KeyAt(0, x, y)];
+      ++count.size;
+      count.positives += candidates.target(i) > 0.0 ? 1 : 0;
+    }
+  }
+  return counts;
 }
 
 }  // namespace map_internal

@@ -26,6 +26,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -83,8 +84,16 @@ struct MapState {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // Alpha and beta refitted to the held-out records and published, once there are enough.
   absl::Status RefitCalibration() ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
-  // The training reservoir's scans as candidates, grouped by level-0 tile (map_training.cc).
-  std::map<TileKey, Observations> ReservoirByTile() const;
+  // The training reservoir's scans as candidates, grouped by level-0 tile, all of them or only
+  // those of the tiles in `only` (map_training.cc).
+  std::map<TileKey, Observations> ReservoirByTile(const std::set<TileKey>* only = nullptr) const;
+  // How many of the reservoir's candidates each level-0 tile holds, and how many of them are
+  // occupied, without keeping the candidates (map_training.cc).
+  struct TileCount {
+    int size = 0;
+    int positives = 0;
+  };
+  std::map<TileKey, TileCount> ReservoirTileCounts() const;
 
   const OccupancyMapOptions options;
   absl::Mutex writer_mutex;  // serialises Insert, SetHyperparameters, Train's last step, Reset
