@@ -139,6 +139,22 @@ std::vector<std::pair<TileKey, Observations>> LeafGroups(const MapState& state) 
   return groups;
 }
 
+// The training groups' sizes and occupied counts: the reservoir's tiles (counted, not built)
+// or, without a reservoir, the leaves of `*leaves` (filled then).
+std::vector<std::pair<TileKey, MapState::TileCount>> GroupCounts(
+    const MapState& state, std::vector<std::pair<TileKey, Observations>>* leaves) {
+  std::vector<std::pair<TileKey, MapState::TileCount>> counts;
+  for (const auto& [key, count] : state.ReservoirTileCounts()) counts.emplace_back(key, count);
+  if (!counts.empty()) return counts;
+  *leaves = LeafGroups(state);
+  for (const auto& [key, group] : *leaves) {
+    int positives = 0;
+    for (int i = 0; i < group.size(); ++i) positives += group.target(i) > 0.0 ? 1 : 0;
+    counts.push_back({key, {group.size(), positives}});
+  }
+  return counts;
+}
+
 // The local groups of the sample: the reservoir's candidates by level-0 tile (or, without a
 // reservoir, each leaf's observations), in a random order, those with both labels, each cut to
 // max_per_submap, until sample_size. The reservoir's groups are counted first and only the
@@ -147,17 +163,8 @@ std::vector<std::pair<TileKey, Observations>> LeafGroups(const MapState& state) 
 absl::StatusOr<LocalSample> SampleLocalGps(const MapState& state, const TrainingOptions& options,
                                            TrainingSummary* summary) {
   std::mt19937_64 random(options.seed);
-  std::vector<std::pair<TileKey, MapState::TileCount>> counts;
-  for (const auto& [key, count] : state.ReservoirTileCounts()) counts.emplace_back(key, count);
   std::vector<std::pair<TileKey, Observations>> leaves;
-  if (counts.empty()) {
-    leaves = LeafGroups(state);
-    for (const auto& [key, group] : leaves) {
-      int positives = 0;
-      for (int i = 0; i < group.size(); ++i) positives += group.target(i) > 0.0 ? 1 : 0;
-      counts.push_back({key, {group.size(), positives}});
-    }
-  }
+  const std::vector<std::pair<TileKey, MapState::TileCount>> counts = GroupCounts(state, &leaves);
   // One permutation of the groups (as shuffling the groups themselves would draw it).
   std::vector<int> order(counts.size());
   std::iota(order.begin(), order.end(), 0);
@@ -420,17 +427,9 @@ absl::Status LearnClasses(ClassLayer& layer, const TrainingOptions& options,
 }  // namespace
 
 int OccupancyMap::TrainableObservations(const TrainingOptions& options) const {
-  std::vector<MapState::TileCount> counts;
-  for (const auto& [tile, count] : state_->ReservoirTileCounts()) counts.push_back(count);
-  if (counts.empty()) {
-    for (const auto& [tile, group] : LeafGroups(*state_)) {
-      int positives = 0;
-      for (int i = 0; i < group.size(); ++i) positives += group.target(i) > 0.0 ? 1 : 0;
-      counts.push_back({group.size(), positives});
-    }
-  }
+  std::vector<std::pair<TileKey, Observations>> leaves;
   int total = 0;
-  for (const MapState::TileCount& count : counts) {
+  for (const auto& [tile, count] : GroupCounts(*state_, &leaves)) {
     if (count.size < 2 || !HoldsBothLabels(count.size, count.positives)) continue;
     total += std::min(count.size, options.max_per_submap);
     if (total >= options.sample_size) return options.sample_size;
@@ -440,33 +439,39 @@ int OccupancyMap::TrainableObservations(const TrainingOptions& options) const {
 
 namespace map_internal {
 
-std::map<TileKey, Observations> MapState::ReservoirByTile(const std::set<TileKey>* only) const {
-  std::map<TileKey, Observations> by_tile;
-  for (const Observations& scan : reservoir.Scans()) {
-    const Observations candidates = MakeCandidates(options, scan);
+namespace {
+
+// visit(level-0 tile, candidates, i) for every candidate of the reservoir's scans, in order.
+template <typename Visit>
+void ForEachReservoirCandidate(const MapState& state, const Visit& visit) {
+  for (const Observations& scan : state.reservoir.Scans()) {
+    const Observations candidates = MakeCandidates(state.options, scan);
     for (int i = 0; i < candidates.size(); ++i) {
       const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
       const double y = 0.5 * (candidates.start(i)[1] + candidates.end(i)[1]);
-      const TileKey key = index.KeyAt(0, x, y);
-      if (only != nullptr && only->count(key) == 0) continue;
-      by_tile.try_emplace(key, 2).first->second.AddFrom(candidates, i);
+      visit(state.index.KeyAt(0, x, y), candidates, i);
     }
   }
+}
+
+}  // namespace
+
+std::map<TileKey, Observations> MapState::ReservoirByTile(const std::set<TileKey>* only) const {
+  std::map<TileKey, Observations> by_tile;
+  ForEachReservoirCandidate(*this, [&](const TileKey& key, const Observations& candidates, int i) {
+    if (only != nullptr && only->count(key) == 0) return;
+    by_tile.try_emplace(key, 2).first->second.AddFrom(candidates, i);
+  });
   return by_tile;
 }
 
 std::map<TileKey, MapState::TileCount> MapState::ReservoirTileCounts() const {
   std::map<TileKey, TileCount> counts;
-  for (const Observations& scan : reservoir.Scans()) {
-    const Observations candidates = MakeCandidates(options, scan);
-    for (int i = 0; i < candidates.size(); ++i) {
-      const double x = 0.5 * (candidates.start(i)[0] + candidates.end(i)[0]);
-      const double y = 0.5 * (candidates.start(i)[1] + candidates.end(i)[1]);
-      TileCount& count = counts[index.KeyAt(0, x, y)];
-      ++count.size;
-      count.positives += candidates.target(i) > 0.0 ? 1 : 0;
-    }
-  }
+  ForEachReservoirCandidate(*this, [&](const TileKey& key, const Observations& candidates, int i) {
+    TileCount& count = counts[key];
+    ++count.size;
+    count.positives += candidates.target(i) > 0.0 ? 1 : 0;
+  });
   return counts;
 }
 

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "benchmark_scans.h"
+#include "benchmark_server.h"
 #include "conversions.h"
 #include "gpmap_client.h"
 #include "map_instance.h"
@@ -36,10 +37,19 @@
 
 namespace {
 
+using gpmap::bench::BenchmarkServer;
+using gpmap::bench::Percentile;
+using gpmap::bench::StreamResult;
 using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// A robot of its own: its own client (channel), as robots are.
+StreamResult Stream(const std::string& address, const std::vector<gpmap::v1::LaserScan>& scans) {
+  gpmap::client::MapClient client(address);
+  return gpmap::bench::StreamScans(client, scans);
 }
 
 constexpr double kSpacing = 60.0;  // metres between the robots' copies of the log
@@ -56,65 +66,6 @@ std::vector<gpmap::v1::LaserScan> RobotScans(const std::vector<gpmap::LaserScan>
     gpmap::server::ToProto(scan, &wire[i]);
   }
   return wire;
-}
-
-// A served map on a fresh data directory, listening on 127.0.0.1:0.
-struct Server {
-  Server(const std::string& tag, std::int64_t memory_budget) {
-    directory = std::filesystem::temp_directory_path() /
-                ("gpmap_fleet_benchmark_" + std::to_string(::getpid()) + "_" + tag);
-    gpmap::server::MapInstanceOptions options;
-    options.data_directory = directory.string();
-    options.snapshot_interval_seconds = 0;
-    options.snapshot_every_scans = 0;
-    if (memory_budget >= 0) options.map.memory_budget = memory_budget;
-    instance = std::move(*gpmap::server::MapInstance::Open(options));
-    service.Attach(instance.get());
-    grpc::ServerBuilder builder;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-    builder.RegisterService(&service);
-    server = builder.BuildAndStart();
-  }
-  ~Server() {
-    server->Shutdown();
-    instance->Shutdown();
-    std::error_code ignored;
-    std::filesystem::remove_all(directory, ignored);
-  }
-  std::string address() const { return "127.0.0.1:" + std::to_string(port); }
-
-  std::filesystem::path directory;
-  std::unique_ptr<gpmap::server::MapInstance> instance;
-  gpmap::server::MapService service;
-  int port = 0;
-  std::unique_ptr<grpc::Server> server;
-};
-
-struct StreamResult {
-  double seconds = 0.0;
-  int reconnects = 0;
-};
-
-StreamResult Stream(const std::string& address, const std::vector<gpmap::v1::LaserScan>& scans) {
-  gpmap::client::MapClient client(address);
-  const auto start = Clock::now();
-  auto stream = client.OpenScanStream();
-  for (const auto& scan : scans) {
-    if (absl::Status status = stream->Write(scan); !status.ok()) {
-      std::fprintf(stderr, "write failed: %s\n", std::string(status.message()).c_str());
-      break;
-    }
-  }
-  if (absl::Status status = stream->Finish(); !status.ok()) {
-    std::fprintf(stderr, "stream failed: %s\n", std::string(status.message()).c_str());
-  }
-  return {Seconds(start), stream->reconnects()};
-}
-
-double Percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  return values[std::min(values.size() - 1, static_cast<size_t>(q * values.size()))];
 }
 
 double PeakRssMegabytes() {
@@ -145,14 +96,14 @@ int main(int argc, char** argv) {
   StreamResult solo;
   gpmap::MapBounds bounds;
   {
-    Server server("solo", memory_budget);
+    BenchmarkServer server("solo", memory_budget);
     solo = Stream(server.address(), RobotScans(scans, 0));
     server.instance->WaitIdle();
     bounds = server.instance->map().Bounds();
   }
 
   // 2. The fleet, with planners querying.
-  Server server("fleet", memory_budget);
+  BenchmarkServer server("fleet", memory_budget);
   std::vector<std::vector<gpmap::v1::LaserScan>> fleet;
   for (int r = 0; r < robots; ++r) fleet.push_back(RobotScans(scans, r));
   gpmap::v1::QueryPointsRequest request;

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "benchmark_scans.h"
+#include "benchmark_server.h"
 #include "conversions.h"
 #include "gpmap_client.h"
 #include "map_instance.h"
@@ -36,61 +37,12 @@
 
 namespace {
 
+using gpmap::bench::BenchmarkServer;
+using gpmap::bench::Percentile;
 using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-double Percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  return values[std::min(values.size() - 1, static_cast<size_t>(q * values.size()))];
-}
-
-// gpmapd's service on 127.0.0.1 over a fresh data directory.
-struct Daemon {
-  explicit Daemon(const std::string& name) {
-    directory = std::filesystem::temp_directory_path() /
-                ("gpmap_watch_benchmark_" + name + "_" + std::to_string(::getpid()));
-    std::filesystem::remove_all(directory);
-    gpmap::server::MapInstanceOptions options;
-    options.data_directory = directory.string();
-    options.snapshot_interval_seconds = 0;
-    options.snapshot_every_scans = 0;
-    instance = std::move(*gpmap::server::MapInstance::Open(options));
-    service.Attach(instance.get());
-    grpc::ServerBuilder builder;
-    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-    builder.RegisterService(&service);
-    server = builder.BuildAndStart();
-  }
-  ~Daemon() {
-    instance->StopAccepting();
-    server->Shutdown();
-    instance->Shutdown();
-    std::error_code ignored;
-    std::filesystem::remove_all(directory, ignored);
-  }
-  std::string address() const { return "127.0.0.1:" + std::to_string(port); }
-
-  std::filesystem::path directory;
-  std::unique_ptr<gpmap::server::MapInstance> instance;
-  gpmap::server::MapService service;
-  std::unique_ptr<grpc::Server> server;
-  int port = 0;
-};
-
-double Stream(gpmap::client::MapClient& client, const std::vector<gpmap::v1::LaserScan>& scans) {
-  const auto start = Clock::now();
-  auto stream = client.OpenScanStream();
-  for (const auto& scan : scans) {
-    if (!stream->Write(scan).ok()) std::fprintf(stderr, "write failed\n");
-  }
-  if (absl::Status status = stream->Finish(); !status.ok()) {
-    std::fprintf(stderr, "stream failed: %s\n", std::string(status.message()).c_str());
-  }
-  return Seconds(start);
 }
 
 }  // namespace
@@ -125,13 +77,13 @@ int main(int argc, char** argv) {
   // 1. The stream alone.
   double alone = 0.0;
   {
-    Daemon daemon("alone");
+    BenchmarkServer daemon("watch_alone");
     gpmap::client::MapClient client(daemon.address());
-    alone = Stream(client, wire);
+    alone = gpmap::bench::StreamScans(client, wire).seconds;
   }
 
   // 2. The stream, a watcher of the whole area and a probe robot.
-  Daemon daemon("watched");
+  BenchmarkServer daemon("watched");
   gpmap::client::MapClient client(daemon.address());
   const double margin = 8.0;  // the sensor's reach beyond the poses
   const gpmap::GridSpec spec = gpmap::GridSpec::Covering(
@@ -186,7 +138,7 @@ int main(int argc, char** argv) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
   });
-  const double watched = Stream(client, wire);
+  const double watched = gpmap::bench::StreamScans(client, wire).seconds;
   streaming = false;
   probe.join();
   recorder.join();
