@@ -428,47 +428,76 @@ TEST_F(RosBridgeTest, AnUpdateIsTheWindowOfTheChangedCellsAndAppliesBack) {
   EXPECT_FALSE(GridUpdate(held, other).has_value());
 }
 
-// The latest full grid of a latched topic with the updates after it, and the state that held
-// just before the latest full grid arrived.
+// What a costmap subscribed to /map and /map_updates assembles: the full grids and the updates,
+// kept in the order the bridge made them (their header stamps), since ROS orders the messages of
+// one topic but not those of two (the test's two spinner threads may run an update's callback
+// before that of the full grid published just before it).
 class AssembledGrid {
  public:
   AssembledGrid() {
     full_subscriber_ = handle_.subscribe<nav_msgs::OccupancyGrid>(
-        "/map", 1, [this](const nav_msgs::OccupancyGrid::ConstPtr& grid) {
+        "/map", 100, [this](const nav_msgs::OccupancyGrid::ConstPtr& grid) {
           std::lock_guard lock(mutex_);
-          before_last_full_ = assembled_;
-          assembled_ = *grid;
-          ++fulls_;
+          fulls_.push_back(grid);
         });
     update_subscriber_ = handle_.subscribe<map_msgs::OccupancyGridUpdate>(
-        "/map_updates", 100, [this](const map_msgs::OccupancyGridUpdate::ConstPtr& update) {
+        "/map_updates", 1000, [this](const map_msgs::OccupancyGridUpdate::ConstPtr& update) {
           std::lock_guard lock(mutex_);
-          if (assembled_.has_value() && ApplyGridUpdate(*update, &*assembled_)) ++updates_;
+          updates_.push_back(update);
         });
   }
-  int fulls() {
+  // The latest full grid received, if any.
+  nav_msgs::OccupancyGrid::ConstPtr latest_full() {
     std::lock_guard lock(mutex_);
-    return fulls_;
+    nav_msgs::OccupancyGrid::ConstPtr latest;
+    for (const auto& full : fulls_)
+      if (latest == nullptr || full->header.stamp > latest->header.stamp) latest = full;
+    return latest;
   }
-  int updates() {
+  // How many updates applied to the full grid made just before them.
+  int applied_updates() {
     std::lock_guard lock(mutex_);
-    return updates_;
+    int applied = 0;
+    for (const auto& update : updates_) {
+      std::optional<nav_msgs::OccupancyGrid> base = Before(update->header.stamp);
+      applied += base.has_value() && ApplyGridUpdate(*update, &*base);
+    }
+    return applied;
   }
-  std::optional<nav_msgs::OccupancyGrid> assembled() {
-    std::lock_guard lock(mutex_);
-    return assembled_;
+  // The grid a subscriber held just before the full grid stamped `stamp`: the full grid made
+  // before it with every update made between the two applied, in order; nullopt if there is no
+  // earlier full grid, or an update does not fit it.
+  std::optional<nav_msgs::OccupancyGrid> Before(const ros::Time& stamp) {
+    nav_msgs::OccupancyGrid::ConstPtr base;
+    for (const auto& full : fulls_) {
+      if (full->header.stamp < stamp &&
+          (base == nullptr || full->header.stamp > base->header.stamp))
+        base = full;
+    }
+    if (base == nullptr) return std::nullopt;
+    std::vector<map_msgs::OccupancyGridUpdate::ConstPtr> between;
+    for (const auto& update : updates_) {
+      if (update->header.stamp > base->header.stamp && update->header.stamp < stamp)
+        between.push_back(update);
+    }
+    std::sort(between.begin(), between.end(),
+              [](const auto& a, const auto& b) { return a->header.stamp < b->header.stamp; });
+    nav_msgs::OccupancyGrid assembled = *base;
+    for (const auto& update : between)
+      if (!ApplyGridUpdate(*update, &assembled)) return std::nullopt;
+    return assembled;
   }
-  std::optional<nav_msgs::OccupancyGrid> before_last_full() {
+  std::optional<nav_msgs::OccupancyGrid> BeforeFull(const ros::Time& stamp) {
     std::lock_guard lock(mutex_);
-    return before_last_full_;
+    return Before(stamp);
   }
 
  private:
   ros::NodeHandle handle_;
   ros::Subscriber full_subscriber_, update_subscriber_;
   std::mutex mutex_;
-  std::optional<nav_msgs::OccupancyGrid> assembled_, before_last_full_;
-  int fulls_ = 0, updates_ = 0;
+  std::vector<nav_msgs::OccupancyGrid::ConstPtr> fulls_;          // guarded by mutex_
+  std::vector<map_msgs::OccupancyGridUpdate::ConstPtr> updates_;  // guarded by mutex_
 };
 
 // The latest message of a latched grid topic.
@@ -603,10 +632,9 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
 
   // Between full grids the bridge published the changed cells (update_rate, 5 Hz by default).
   EXPECT_GT(status["published_updates"], 0);
-  EXPECT_GT(assembled.updates(), 0);
+  EXPECT_GT(assembled.applied_updates(), 0);
 
   // The published grid, after asking for one now that every scan is in.
-  const int fulls_before = assembled.fulls();
   const ros::Time asked = ros::Time::now();
   std_srvs::Trigger publish;
   ASSERT_TRUE(ros::service::call("/bridge_intel/publish", publish));
@@ -621,10 +649,15 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
       30.0));
   const nav_msgs::OccupancyGrid::ConstPtr map = map_listener.latest();
   // What a costmap assembled from the grid before and the updates after it is this grid.
-  ASSERT_TRUE(WaitFor([&] { return assembled.fulls() > fulls_before; }, 30.0));
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        return assembled.latest_full() != nullptr &&
+               assembled.latest_full()->header.stamp == map->header.stamp;
+      },
+      30.0));
   // The bounds may have grown since the watch opened (the new grid is larger, on the same
   // lattice): the cells the older grid has must agree.
-  const std::optional<nav_msgs::OccupancyGrid> before = assembled.before_last_full();
+  const std::optional<nav_msgs::OccupancyGrid> before = assembled.BeforeFull(map->header.stamp);
   ASSERT_TRUE(before.has_value());
   ASSERT_FLOAT_EQ(before->info.resolution, map->info.resolution);
   const double cell = map->info.resolution;
