@@ -319,25 +319,30 @@ absl::StatusOr<std::unique_ptr<MapRegistry>> Recover(const DaemonConfig& config,
       std::move(lock));
 }
 
-// What the metrics read: the instance once recovered, under a lock so that a scrape never
-// outlives it.
-class ReadyInstance {
+// What the metrics read: every map once recovered, under a lock so that a scrape never
+// outlives the registry.
+class ReadyMaps {
  public:
-  void Set(MapInstance* instance) {
+  void Set(MapRegistry* maps) {
     std::unique_lock lock(mutex_);
-    instance_ = instance;
+    maps_ = maps;
   }
-  std::optional<InstanceStatistics> Statistics(const MapService& service) {
+  std::optional<DaemonStatistics> Statistics(const MapService& service) {
     std::shared_lock lock(mutex_);
-    if (instance_ == nullptr) return std::nullopt;
-    InstanceStatistics statistics = instance_->Statistics();
+    if (maps_ == nullptr) return std::nullopt;
+    DaemonStatistics statistics;
+    for (const auto& [name, map] : maps_->List())
+      statistics.maps.emplace_back(name, map->Statistics());
     statistics.active_streams = service.active_streams();
+    // The process's, the same in every map's statistics.
+    if (!statistics.maps.empty())
+      statistics.resident_memory_bytes = statistics.maps.front().second.resident_memory_bytes;
     return statistics;
   }
 
  private:
   std::shared_mutex mutex_;
-  MapInstance* instance_ = nullptr;
+  MapRegistry* maps_ = nullptr;
 };
 
 // SIGTERM's way out: NOT_SERVING, no new scans, no training, in-flight calls get the grace
@@ -378,7 +383,7 @@ int Run(int argc, char** argv) {
   Security security;
   if (absl::Status status = LoadSecurity(config, &security); !status.ok()) return fail(status);
   MapService service(config.service, security.access());
-  ReadyInstance ready;
+  ReadyMaps ready;
   ServerMetrics metrics([&] { return ready.Statistics(service); });
   if (absl::Status status = ExposeMetrics(config, line.metrics_port_file, metrics); !status.ok())
     return fail(status);
@@ -408,7 +413,7 @@ int Run(int argc, char** argv) {
   std::unique_ptr<MapRegistry> maps = std::move(*opened);
   MapInstance* const instance = &maps->default_map();
   service.Attach(maps.get());
-  ready.Set(instance);
+  ready.Set(maps.get());
   health.SetServing(true);
   for (const auto& [name, map] : maps->List()) {
     const MapStatistics statistics = map->map().Statistics();

@@ -96,115 +96,139 @@ class CallInterceptorFactory final : public grpc::experimental::ServerIntercepto
   ServerMetrics* metrics_;
 };
 
-prometheus::MetricFamily Family(const char* name, const char* help, prometheus::MetricType type,
-                                double value) {
+prometheus::MetricFamily Family(const char* name, const char* help, prometheus::MetricType type) {
   prometheus::MetricFamily family;
   family.name = name;
   family.help = help;
   family.type = type;
+  return family;
+}
+
+void AddValue(prometheus::MetricFamily* family, double value,
+              std::vector<prometheus::ClientMetric::Label> labels = {}) {
   prometheus::ClientMetric metric;
-  if (type == prometheus::MetricType::Counter) {
+  metric.label = std::move(labels);
+  if (family->type == prometheus::MetricType::Counter) {
     metric.counter.value = value;
   } else {
     metric.gauge.value = value;
   }
-  family.metric.push_back(metric);
+  family->metric.push_back(std::move(metric));
+}
+
+prometheus::MetricFamily Family(const char* name, const char* help, prometheus::MetricType type,
+                                double value) {
+  prometheus::MetricFamily family = Family(name, help, type);
+  AddValue(&family, value);
+  return family;
+}
+
+// One family with a series per map (label map="NAME"), the value read by `value`.
+template <typename Read>
+prometheus::MetricFamily PerMap(const char* name, const char* help, prometheus::MetricType type,
+                                const DaemonStatistics& daemon, Read value) {
+  prometheus::MetricFamily family = Family(name, help, type);
+  for (const auto& [map, statistics] : daemon.maps)
+    AddValue(&family, static_cast<double>(value(statistics)), {{"map", map}});
   return family;
 }
 
 }  // namespace
 
-// The map's counters, read at scrape time from the instance.
+// Every map's counters, read at scrape time from the instances.
 class ServerMetrics::StatisticsCollector final : public prometheus::Collectable {
  public:
-  explicit StatisticsCollector(std::function<std::optional<InstanceStatistics>()> statistics)
+  explicit StatisticsCollector(std::function<std::optional<DaemonStatistics>()> statistics)
       : statistics_(std::move(statistics)) {}
   std::vector<prometheus::MetricFamily> Collect() const override {
     using prometheus::MetricType;
-    const std::optional<InstanceStatistics> stats = statistics_();
+    const std::optional<DaemonStatistics> daemon = statistics_();
     std::vector<prometheus::MetricFamily> families;
-    families.push_back(Family("gpmap_ready", "1 once the map is recovered and served",
-                              MetricType::Gauge, stats.has_value() ? 1.0 : 0.0));
-    if (!stats) return families;
-    const InstanceStatistics& s = *stats;
+    families.push_back(Family("gpmap_ready", "1 once the maps are recovered and served",
+                              MetricType::Gauge, daemon.has_value() ? 1.0 : 0.0));
+    if (!daemon) return families;
+    const DaemonStatistics& d = *daemon;
     const auto counter = MetricType::Counter;
     const auto gauge = MetricType::Gauge;
-    families.push_back(
-        Family("gpmap_scans_ingested_total", "Scans inserted into the map", counter, s.map.scans));
-    families.push_back(Family("gpmap_scans_duplicate_total",
-                              "Re-sent scans recognised and not inserted again", counter,
-                              s.ingest.duplicates));
-    families.push_back(
-        Family("gpmap_beams_ingested_total", "Laser beams used", counter, s.map.beams_used));
-    families.push_back(Family("gpmap_invalid_readings_total",
-                              "Readings that were NaN, infinite or too short", counter,
-                              s.map.invalid_readings));
-    families.push_back(Family("gpmap_candidates_total", "Observations offered to submaps", counter,
-                              s.map.candidates));
-    families.push_back(Family("gpmap_observations_kept", "Observations kept by active sampling",
-                              gauge, s.map.observations));
-    families.push_back(Family("gpmap_refused_full_total",
-                              "Candidates refused by full submaps at the deepest level", counter,
-                              s.map.refused_full));
-    families.push_back(Family("gpmap_submaps", "Submaps (quadtree leaves)", gauge, s.map.submaps));
-    families.push_back(Family("gpmap_held_out_records",
-                              "Predictions of scans made before inserting them (kept)", gauge,
-                              static_cast<double>(s.map.held_out_records)));
-    families.push_back(Family("gpmap_held_out_log_loss",
-                              "Their weighted mean negative log probability under alpha, beta",
-                              gauge, s.map.held_out_log_loss));
-    families.push_back(Family("gpmap_resident_factors",
-                              "Submaps whose Cholesky factor is in memory (map.memory_budget)",
-                              gauge, static_cast<double>(s.map.resident_factors)));
-    families.push_back(Family("gpmap_resident_factor_bytes", "Bytes of those factors", gauge,
-                              static_cast<double>(s.map.resident_factor_bytes)));
-    families.push_back(Family("gpmap_factor_evictions_total",
-                              "Factors released to stay within the memory budget", counter,
-                              static_cast<double>(s.map.factor_evictions)));
-    families.push_back(Family("gpmap_factor_rebuilds_total",
-                              "Released factors rebuilt because their submap was used", counter,
-                              static_cast<double>(s.map.factor_rebuilds)));
-    families.push_back(
-        Family("gpmap_ingest_queue_depth", "Scans waiting to be committed", gauge, s.queue_depth));
-    families.push_back(Family("gpmap_ingest_queue_capacity", "Capacity of the ingest queue", gauge,
-                              s.queue_capacity));
-    families.push_back(Family("gpmap_ingest_beams_per_second",
-                              "Beams ingested per second over the last minute", gauge,
-                              s.beams_per_second));
-    families.push_back(Family("gpmap_store_failures_total",
-                              "Batches the scan store could not commit", counter,
-                              s.ingest.store_failures));
-    families.push_back(Family("gpmap_quarantined_scans",
-                              "Stored scans the map could not take (skipped)", gauge,
-                              static_cast<double>(s.quarantined_scans)));
-    families.push_back(Family("gpmap_map_insert_failures_total",
-                              "Committed scans this process could not insert (quarantined)",
-                              counter, s.ingest.map_failures));
+    using S = InstanceStatistics;
+    families.push_back(Family("gpmap_maps", "Maps served", gauge, d.maps.size()));
     families.push_back(Family("gpmap_active_scan_streams", "PushScans streams open now", gauge,
-                              static_cast<double>(s.active_streams)));
+                              static_cast<double>(d.active_streams)));
     families.push_back(Family("gpmap_resident_memory_bytes", "Resident memory of the process",
-                              gauge, static_cast<double>(s.resident_memory_bytes)));
-    families.push_back(Family("gpmap_training_runs_total", "Training runs started", counter,
-                              static_cast<double>(s.trainings_started)));
-    families.push_back(Family("gpmap_training_runs_succeeded_total", "Training runs that succeeded",
-                              counter, static_cast<double>(s.trainings_succeeded)));
-    families.push_back(Family("gpmap_snapshots_total", "Snapshots written", counter,
-                              static_cast<double>(s.snapshots_written)));
-    families.push_back(Family("gpmap_snapshot_seconds_total", "Time spent writing snapshots",
-                              counter, s.snapshot_seconds_total));
-    families.push_back(Family("gpmap_last_snapshot_timestamp_seconds",
-                              "Unix time of the last snapshot (0: none)", gauge,
-                              s.last_snapshot_unix_seconds));
-    families.push_back(Family("gpmap_recovered_scans", "Scans replayed from the store at start",
-                              gauge, static_cast<double>(s.recovered_scans)));
+                              gauge, static_cast<double>(d.resident_memory_bytes)));
+    families.push_back(PerMap("gpmap_scans_ingested_total", "Scans inserted into the map", counter,
+                              d, [](const S& s) { return s.map.scans; }));
+    families.push_back(PerMap("gpmap_scans_duplicate_total",
+                              "Re-sent scans recognised and not inserted again", counter, d,
+                              [](const S& s) { return s.ingest.duplicates; }));
+    families.push_back(PerMap("gpmap_beams_ingested_total", "Laser beams used", counter, d,
+                              [](const S& s) { return s.map.beams_used; }));
+    families.push_back(PerMap("gpmap_invalid_readings_total",
+                              "Readings that were NaN, infinite or too short", counter, d,
+                              [](const S& s) { return s.map.invalid_readings; }));
+    families.push_back(PerMap("gpmap_candidates_total", "Observations offered to submaps", counter,
+                              d, [](const S& s) { return s.map.candidates; }));
+    families.push_back(PerMap("gpmap_observations_kept", "Observations kept by active sampling",
+                              gauge, d, [](const S& s) { return s.map.observations; }));
+    families.push_back(PerMap("gpmap_refused_full_total",
+                              "Candidates refused by full submaps at the deepest level", counter, d,
+                              [](const S& s) { return s.map.refused_full; }));
+    families.push_back(PerMap("gpmap_submaps", "Submaps (quadtree leaves)", gauge, d,
+                              [](const S& s) { return s.map.submaps; }));
+    families.push_back(PerMap("gpmap_held_out_records",
+                              "Predictions of scans made before inserting them (kept)", gauge, d,
+                              [](const S& s) { return s.map.held_out_records; }));
+    families.push_back(PerMap("gpmap_held_out_log_loss",
+                              "Their weighted mean negative log probability under alpha, beta",
+                              gauge, d, [](const S& s) { return s.map.held_out_log_loss; }));
+    families.push_back(PerMap("gpmap_resident_factors",
+                              "Submaps whose Cholesky factor is in memory (map.memory_budget)",
+                              gauge, d, [](const S& s) { return s.map.resident_factors; }));
+    families.push_back(PerMap("gpmap_resident_factor_bytes", "Bytes of those factors", gauge, d,
+                              [](const S& s) { return s.map.resident_factor_bytes; }));
+    families.push_back(PerMap("gpmap_factor_evictions_total",
+                              "Factors released to stay within the memory budget", counter, d,
+                              [](const S& s) { return s.map.factor_evictions; }));
+    families.push_back(PerMap("gpmap_factor_rebuilds_total",
+                              "Released factors rebuilt because their submap was used", counter, d,
+                              [](const S& s) { return s.map.factor_rebuilds; }));
+    families.push_back(PerMap("gpmap_ingest_queue_depth", "Scans waiting to be committed", gauge, d,
+                              [](const S& s) { return s.queue_depth; }));
+    families.push_back(PerMap("gpmap_ingest_queue_capacity", "Capacity of the ingest queue", gauge,
+                              d, [](const S& s) { return s.queue_capacity; }));
+    families.push_back(PerMap("gpmap_ingest_beams_per_second",
+                              "Beams ingested per second over the last minute", gauge, d,
+                              [](const S& s) { return s.beams_per_second; }));
+    families.push_back(PerMap("gpmap_store_failures_total",
+                              "Batches the scan store could not commit", counter, d,
+                              [](const S& s) { return s.ingest.store_failures; }));
+    families.push_back(PerMap("gpmap_quarantined_scans",
+                              "Stored scans the map could not take (skipped)", gauge, d,
+                              [](const S& s) { return s.quarantined_scans; }));
+    families.push_back(PerMap("gpmap_map_insert_failures_total",
+                              "Committed scans this process could not insert (quarantined)",
+                              counter, d, [](const S& s) { return s.ingest.map_failures; }));
+    families.push_back(PerMap("gpmap_training_runs_total", "Training runs started", counter, d,
+                              [](const S& s) { return s.trainings_started; }));
+    families.push_back(PerMap("gpmap_training_runs_succeeded_total", "Training runs that succeeded",
+                              counter, d, [](const S& s) { return s.trainings_succeeded; }));
+    families.push_back(PerMap("gpmap_snapshots_total", "Snapshots written", counter, d,
+                              [](const S& s) { return s.snapshots_written; }));
+    families.push_back(PerMap("gpmap_snapshot_seconds_total", "Time spent writing snapshots",
+                              counter, d, [](const S& s) { return s.snapshot_seconds_total; }));
+    families.push_back(PerMap("gpmap_last_snapshot_timestamp_seconds",
+                              "Unix time of the last snapshot (0: none)", gauge, d,
+                              [](const S& s) { return s.last_snapshot_unix_seconds; }));
+    families.push_back(PerMap("gpmap_recovered_scans", "Scans replayed from the store at start",
+                              gauge, d, [](const S& s) { return s.recovered_scans; }));
     return families;
   }
 
  private:
-  std::function<std::optional<InstanceStatistics>()> statistics_;
+  std::function<std::optional<DaemonStatistics>()> statistics_;
 };
 
-ServerMetrics::ServerMetrics(std::function<std::optional<InstanceStatistics>()> statistics)
+ServerMetrics::ServerMetrics(std::function<std::optional<DaemonStatistics>()> statistics)
     : registry_(std::make_shared<prometheus::Registry>()),
       collector_(std::make_shared<StatisticsCollector>(std::move(statistics))) {
   handled_ = &prometheus::BuildCounter()

@@ -2,8 +2,11 @@
 //
 //   gpmap_grpc_server_handled_total{grpc_method,grpc_code}    calls finished, by status code
 //   gpmap_grpc_server_handling_seconds{grpc_method}           histogram of call durations
-//   gpmap_scans_ingested_total, gpmap_beams_ingested_total, gpmap_observations_kept, ...
-//     read from the MapInstance at each scrape (see metrics.cc for the full list)
+//   gpmap_scans_ingested_total{map}, gpmap_beams_ingested_total{map}, ...
+//     each map's counters, read from its MapInstance at each scrape, one series per map
+//     (label map="NAME"; see metrics.cc for the full list)
+//   gpmap_maps, gpmap_active_scan_streams, gpmap_resident_memory_bytes, gpmap_ready
+//     the daemon's own
 //
 // gRPC calls are recorded by a server interceptor (InterceptorFactory()), so every method —
 // MapService's, health and reflection — is counted without code in the handlers.
@@ -19,6 +22,8 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "map_instance.h"
@@ -34,10 +39,17 @@ class Family;
 
 namespace gpmap::server {
 
+// What a scrape reads: every map's statistics, by name, and the daemon's own figures.
+struct DaemonStatistics {
+  std::vector<std::pair<std::string, InstanceStatistics>> maps;
+  std::int64_t active_streams = 0;         // PushScans streams open, over every map
+  std::int64_t resident_memory_bytes = 0;  // of the process
+};
+
 class ServerMetrics {
  public:
-  // `statistics` is called at each scrape; nullopt while the map is not yet recovered.
-  explicit ServerMetrics(std::function<std::optional<InstanceStatistics>()> statistics);
+  // `statistics` is called at each scrape; nullopt while the maps are not yet recovered.
+  explicit ServerMetrics(std::function<std::optional<DaemonStatistics>()> statistics);
   ~ServerMetrics();
   ServerMetrics(const ServerMetrics&) = delete;
   ServerMetrics& operator=(const ServerMetrics&) = delete;

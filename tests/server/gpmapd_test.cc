@@ -488,12 +488,14 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
                          "MapService/GetStats\"} 1"),
             std::string::npos);
   EXPECT_NE(metrics.find("gpmap_ready 1"), std::string::npos);
-  EXPECT_NE(metrics.find("gpmap_ingest_queue_capacity 1024"), std::string::npos);
-  EXPECT_NE(metrics.find("gpmap_held_out_records 0"), std::string::npos);  // no scan yet
-  EXPECT_NE(metrics.find("gpmap_held_out_log_loss 0"), std::string::npos);
-  EXPECT_NE(metrics.find("gpmap_resident_factors 0"), std::string::npos);
-  EXPECT_NE(metrics.find("gpmap_factor_evictions_total 0"), std::string::npos);
-  EXPECT_NE(metrics.find("gpmap_factor_rebuilds_total 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_maps 1"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_ingest_queue_capacity{map=\"default\"} 1024"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_held_out_records{map=\"default\"} 0"),
+            std::string::npos);  // no scan yet
+  EXPECT_NE(metrics.find("gpmap_held_out_log_loss{map=\"default\"} 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_resident_factors{map=\"default\"} 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_factor_evictions_total{map=\"default\"} 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_factor_rebuilds_total{map=\"default\"} 0"), std::string::npos);
   // Reflection lists the services.
   auto channel = grpc::CreateChannel(daemon->address(), grpc::InsecureChannelCredentials());
   auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel);
@@ -993,6 +995,13 @@ TEST_F(GpmapdTest, GpmapctlManagesSeveralMapsOfOneDaemon) {
   EXPECT_NE(stats.output.find("scans 12\n"), std::string::npos) << stats.output;
   auto default_stats = RunTool(GPMAPCTL_BINARY, server + "stats");
   EXPECT_NE(default_stats.output.find("scans 0\n"), std::string::npos) << default_stats.output;
+  // Metrics: a series per map.
+  const std::string metrics = testing::HttpGet(daemon->metrics_port(), "/metrics");
+  EXPECT_NE(metrics.find("gpmap_maps 2"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("gpmap_scans_ingested_total{map=\"floor2\"} 12"), std::string::npos)
+      << metrics;
+  EXPECT_NE(metrics.find("gpmap_scans_ingested_total{map=\"default\"} 0"), std::string::npos)
+      << metrics;
   auto missing = RunTool(GPMAPCTL_BINARY, server + "--map floor9 stats");
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.output.find("NOT_FOUND"), std::string::npos) << missing.output;
@@ -1018,6 +1027,9 @@ TEST_F(GpmapdTest, GpmapctlManagesSeveralMapsOfOneDaemon) {
   auto deleted = RunTool(GPMAPCTL_BINARY, server + "maps delete floor2 --yes");
   ASSERT_EQ(deleted.exit_code, 0) << deleted.output;
   EXPECT_EQ(RunTool(GPMAPCTL_BINARY, server + "--map floor2 stats").exit_code, 1);
+  const std::string after = testing::HttpGet(daemon->metrics_port(), "/metrics");
+  EXPECT_NE(after.find("gpmap_maps 1"), std::string::npos) << after;
+  EXPECT_EQ(after.find("map=\"floor2\""), std::string::npos) << after;
 }
 
 // Idempotent calls are retried with backoff until gpmapd is back; StartTraining is not.

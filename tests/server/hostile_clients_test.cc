@@ -220,9 +220,9 @@ TEST_F(HostileClientsTest, StoredScansTheMapCannotTakeAreQuarantinedAndGpmapdCom
     EXPECT_EQ(stats->recent_quarantined(0).source_id(), "robot");
     EXPECT_EQ(stats->recent_quarantined(0).seq(), 2u);
     EXPECT_NE(stats->recent_quarantined(0).reason().find("pose.x"), std::string::npos);
-    EXPECT_NE(
-        testing::HttpGet(daemon->metrics_port(), "/metrics").find("gpmap_quarantined_scans 1"),
-        std::string::npos);
+    EXPECT_NE(testing::HttpGet(daemon->metrics_port(), "/metrics")
+                  .find("gpmap_quarantined_scans{map=\"default\"} 1"),
+              std::string::npos);
     EXPECT_NE(daemon->Log().find("quarantined scan robot/2"), std::string::npos);
     auto stats_tool = RunTool(GPMAPCTL_BINARY, "--server " + daemon->address() + " stats");
     EXPECT_NE(stats_tool.output.find("quarantined_scans 1\n"), std::string::npos)
