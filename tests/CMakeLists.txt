@@ -31,6 +31,10 @@ if(EXISTS /usr/bin/python3)
   add_test(NAME BayesianHilbertMapPeerTest.PortMatchesTheDenseModelAndScikitLearnScores
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/bench/bayesian_hilbert_map_test.py)
   set_tests_properties(BayesianHilbertMapPeerTest.PortMatchesTheDenseModelAndScikitLearnScores PROPERTIES TIMEOUT 300)
+  # The BGKOctoMap port that tests/bench/README.md scores on the same splits.
+  add_test(NAME BgkOctoMapPeerTest.PortMatchesLa3dmsTrainingDataAndABruteForceSum
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/bench/bgk_octomap_test.py)
+  set_tests_properties(BgkOctoMapPeerTest.PortMatchesLa3dmsTrainingDataAndABruteForceSum PROPERTIES TIMEOUT 300)
 endif()
 target_compile_definitions(gpmap_gp_test PRIVATE GPMAP_GP_BINARY="$<TARGET_FILE:gpmap-gp>")
 add_dependencies(gpmap_gp_test gpmap-gp)
