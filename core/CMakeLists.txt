@@ -58,6 +58,7 @@ add_library(gpmap_map
   map/map_option_table.cc
   map/tile_index.cc
   map/change_journal.cc
+  map/evidence_layer.cc
   map/candidates.cc
   map/training_reservoir.cc
   map/held_out_calibration.cc

@@ -192,6 +192,11 @@ class ServerMetrics::StatisticsCollector final : public prometheus::Collectable 
     families.push_back(PerMap("gpmap_factor_rebuilds_total",
                               "Released factors rebuilt because their submap was used", counter, d,
                               [](const S& s) { return s.map.factor_rebuilds; }));
+    families.push_back(PerMap("gpmap_evidence_bytes", "Bytes of the evidence layer's cells", gauge,
+                              d, [](const S& s) { return s.map.evidence_bytes; }));
+    families.push_back(PerMap("gpmap_evidence_refused_points",
+                              "Scan points that reached squares beyond map.evidence.max_bytes",
+                              gauge, d, [](const S& s) { return s.map.evidence_refused_points; }));
     families.push_back(PerMap("gpmap_ingest_queue_depth", "Scans waiting to be committed", gauge, d,
                               [](const S& s) { return s.queue_depth; }));
     families.push_back(PerMap("gpmap_ingest_queue_capacity", "Capacity of the ingest queue", gauge,

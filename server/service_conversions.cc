@@ -45,6 +45,8 @@ void ToProto(const InstanceStatistics& stats, const std::vector<ScanStore::Quara
   out->set_resident_factor_bytes(static_cast<std::uint64_t>(stats.map.resident_factor_bytes));
   out->set_factor_evictions(static_cast<std::uint64_t>(stats.map.factor_evictions));
   out->set_factor_rebuilds(static_cast<std::uint64_t>(stats.map.factor_rebuilds));
+  out->set_evidence_bytes(static_cast<std::uint64_t>(stats.map.evidence_bytes));
+  out->set_evidence_refused_points(static_cast<std::uint64_t>(stats.map.evidence_refused_points));
   out->set_submaps(static_cast<std::uint32_t>(stats.map.submaps));
   out->set_ingest_queue_depth(static_cast<std::uint32_t>(stats.queue_depth));
   out->set_ingest_queue_capacity(static_cast<std::uint32_t>(stats.queue_capacity));

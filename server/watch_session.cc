@@ -86,7 +86,6 @@ absl::Status WatchSession::Recompute(bool all, bool calibration, grpc::ServerCon
     std::sort(queried.begin(), queried.end());
   }
   changed_.clear();
-  const ProbitCalibration now = map_.hyperparameters().calibration;
   // The full BCM fuses a query's points jointly, so its batches are its limit.
   const int batch = map_.options().fusion == FusionKind::kFull
                         ? std::max(1, map_.options().max_full_fusion_points)
@@ -106,6 +105,8 @@ absl::Status WatchSession::Recompute(bool all, bool calibration, grpc::ServerCon
     for (int k = 0; k < count; ++k) {
       const std::uint32_t cell = queried[first + k];
       mean_[cell] = answer->mean[k];
+      if (answer->evidence_probability.size() > 0)
+        evidence_[cell] = answer->evidence_probability[k];
       const bool changed = all || answer->probability[k] != probability_[cell] ||
                            answer->variance[k] != variance_[cell];
       marked_[cell] =
@@ -113,10 +114,11 @@ absl::Status WatchSession::Recompute(bool all, bool calibration, grpc::ServerCon
     }
   }
   if (calibration && !all) {
-    // Every other cell's p under the new alpha, beta; its mean and variance are unchanged.
+    // Every other cell's p under the new alpha, beta; its mean, variance and evidence are
+    // unchanged.
     for (std::int64_t c = 0; c < cells; ++c) {
       if (marked_[c] != 0) continue;
-      const double p = ProbitProbability(mean_[c], variance_[c], now);
+      const double p = map_.Probability(mean_[c], variance_[c], evidence_[c]);
       if (p != probability_[c] && Update(static_cast<std::uint32_t>(c), p, variance_[c], false)) {
         marked_[c] = 2;
       }
@@ -168,6 +170,7 @@ grpc::Status WatchSession::Run(grpc::ServerContext* context,
                                grpc::ServerWriter<v1::MapUpdate>* writer) {
   const size_t cells = static_cast<size_t>(grid_.cells());
   mean_.assign(cells, 0.0);
+  evidence_.assign(cells, 0.5);
   variance_.assign(cells, std::nan(""));
   probability_.assign(cells, std::nan(""));
   marked_.assign(cells, 0);

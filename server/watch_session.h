@@ -65,6 +65,7 @@ class WatchSession {
   const std::function<bool()> stopping_;
   // Per cell: the map's answer as last computed, and (with min_change) as the client holds it.
   std::vector<double> mean_, variance_, probability_;
+  std::vector<double> evidence_;  // the map's evidence_probability (0.5 without the layer)
   std::vector<double> sent_variance_, sent_probability_;  // empty without min_change
   std::vector<std::uint8_t> marked_;                      // per cell: to recompute
   std::vector<std::uint32_t> changed_;                    // cells of the next update, ascending

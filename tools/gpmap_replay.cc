@@ -221,6 +221,8 @@ void PrintSummary(const gpmap::OccupancyMap& map, const Timings& t) {
        << ",\"resident_factor_bytes\":" << stats.resident_factor_bytes
        << ",\"factor_evictions\":" << stats.factor_evictions
        << ",\"factor_rebuilds\":" << stats.factor_rebuilds
+       << ",\"evidence_bytes\":" << stats.evidence_bytes
+       << ",\"evidence_refused_points\":" << stats.evidence_refused_points
        << ",\"ingest_seconds\":" << t.ingest_seconds
        << ",\"beams_per_second\":" << t.beams / std::max(t.ingest_seconds, 1e-9)
        << ",\"first_tenth_beams_per_second\":"

@@ -469,7 +469,8 @@ int Stats(MapClient& client) {
       "%llu\n"
       "quarantined_scans %llu\nmap_insert_failures %llu\nactive_streams %u\n"
       "held_out_records %llu\nheld_out_log_loss %.4f\nresident_factors %llu\n"
-      "resident_factor_bytes %llu\nfactor_evictions %llu\nfactor_rebuilds %llu\n",
+      "resident_factor_bytes %llu\nfactor_evictions %llu\nfactor_rebuilds %llu\n"
+      "evidence_bytes %llu\nevidence_refused_points %llu\n",
       (unsigned long long)s.scans(), (unsigned long long)s.scans_duplicate(),
       (unsigned long long)s.beams_used(), (unsigned long long)s.invalid_readings(),
       (unsigned long long)s.no_return_readings(), (unsigned long long)s.candidates(),
@@ -481,7 +482,8 @@ int Stats(MapClient& client) {
       (unsigned long long)s.quarantined_scans(), (unsigned long long)s.map_insert_failures(),
       s.active_streams(), (unsigned long long)s.held_out_records(), s.held_out_log_loss(),
       (unsigned long long)s.resident_factors(), (unsigned long long)s.resident_factor_bytes(),
-      (unsigned long long)s.factor_evictions(), (unsigned long long)s.factor_rebuilds());
+      (unsigned long long)s.factor_evictions(), (unsigned long long)s.factor_rebuilds(),
+      (unsigned long long)s.evidence_bytes(), (unsigned long long)s.evidence_refused_points());
   for (const gpmap::v1::QuarantinedScan& entry : s.recent_quarantined()) {
     std::printf("quarantined %s %llu %s\n", entry.source_id().c_str(),
                 (unsigned long long)entry.seq(), entry.reason().c_str());

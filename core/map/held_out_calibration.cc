@@ -2,9 +2,12 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <utility>
 
+#include "evidence_layer.h"
+#include "gpmap/gp/normal.h"
 #include "split_mix.h"
 
 namespace gpmap::map_internal {
@@ -101,15 +104,17 @@ HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride, dou
   return out;
 }
 
-HeldOutCalibration::HeldOutCalibration(const HeldOutCalibrationOptions& options)
-    : options_(options) {}
+HeldOutCalibration::HeldOutCalibration(const HeldOutCalibrationOptions& options,
+                                       std::optional<double> pool_weight)
+    : options_(options), pool_weight_(pool_weight) {}
 
 void HeldOutCalibration::Add(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
-                             const HeldOutPoints& points) {
+                             const Eigen::VectorXd& evidence, const HeldOutPoints& points) {
   absl::MutexLock lock(&mutex_);
   const size_t capacity = static_cast<size_t>(options_.capacity);
   for (Eigen::Index i = 0; i < points.labels.size(); ++i) {
-    const HeldOutRecord record{mean[i], variance[i], points.weights[i], points.labels[i] > 0.0};
+    const HeldOutRecord record{mean[i], variance[i], points.weights[i], points.labels[i] > 0.0,
+                               evidence.size() > 0 ? evidence[i] : 0.5};
     if (ring_.size() < capacity) {
       ring_.push_back(record);
     } else {
@@ -129,12 +134,14 @@ HeldOutCalibration::Columns HeldOutCalibration::Snapshot() const {
   columns.variance.resize(n);
   columns.labels.resize(n);
   columns.weights.resize(n);
+  columns.evidence.resize(n);
   for (Eigen::Index i = 0; i < n; ++i) {
     const HeldOutRecord& record = records[static_cast<size_t>(i)];
     columns.mean[i] = record.mean;
     columns.variance[i] = record.variance;
     columns.labels[i] = record.occupied ? 1.0 : -1.0;
     columns.weights[i] = record.weight;
+    columns.evidence[i] = record.evidence;
     columns.occupied += record.occupied ? 1 : 0;
   }
   return columns;
@@ -150,9 +157,7 @@ std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration&
   const double total = columns.weights.sum();
   FunctionObjective objective(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
     Eigen::Vector2d g;
-    const double value =
-        ProbitLogProbability(columns.mean, columns.variance, columns.labels, columns.weights,
-                             {x[0], x[1]}, gradient != nullptr ? &g : nullptr);
+    const double value = LogProbability(columns, {x[0], x[1]}, gradient != nullptr ? &g : nullptr);
     if (gradient != nullptr) *gradient = -g / total;
     return -value / total;
   });
@@ -175,12 +180,43 @@ std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration&
   return summary;
 }
 
+double HeldOutCalibration::LogProbability(const Columns& columns,
+                                          const ProbitCalibration& calibration,
+                                          Eigen::Vector2d* gradient) const {
+  if (!pool_weight_.has_value()) {
+    return ProbitLogProbability(columns.mean, columns.variance, columns.labels, columns.weights,
+                                calibration, gradient);
+  }
+  // log p of the pool sigmoid(z), z = (1 - w) logit g + w logit e, g = Phi(r): d log p / d r =
+  // +-sigmoid(-+z) dz/dg phi(r) (zero where g was clipped).
+  const double a = calibration.alpha, b = calibration.beta;
+  double value = 0.0, dalpha = 0.0, dbeta = 0.0;
+  for (Eigen::Index i = 0; i < columns.mean.size(); ++i) {
+    const double denominator = std::sqrt(1.0 + a * a * columns.variance[i]);
+    const double r = (a * columns.mean[i] + b) / denominator;
+    std::array<double, 2> derivative;
+    const double p = PoolProbabilities(NormalCdf(r), columns.evidence[i], *pool_weight_,
+                                       gradient != nullptr ? &derivative : nullptr);
+    const bool occupied = columns.labels[i] >= 0.0;
+    const double w = columns.weights[i];
+    // p and 1 - p stay within [1e-4, 1 - 1e-4] by the pool's clipping of both opinions.
+    value += w * std::log(occupied ? p : 1.0 - p);
+    if (gradient == nullptr) continue;
+    const double dlog_dp = occupied ? 1.0 / p : -1.0 / (1.0 - p);
+    const double ratio = w * dlog_dp * derivative[0] * NormalPdf(r);  // d log p_i / d r_i
+    const double d2 = denominator * denominator;
+    dalpha += ratio * (columns.mean[i] / denominator -
+                       (a * columns.mean[i] + b) * a * columns.variance[i] / (d2 * denominator));
+    dbeta += ratio / denominator;
+  }
+  if (gradient != nullptr) *gradient << dalpha, dbeta;
+  return value;
+}
+
 double HeldOutCalibration::MeanLogLoss(const ProbitCalibration& calibration) const {
   const Columns columns = Snapshot();
   if (columns.labels.size() == 0) return 0.0;
-  return -ProbitLogProbability(columns.mean, columns.variance, columns.labels, columns.weights,
-                               calibration, nullptr) /
-         columns.weights.sum();
+  return -LogProbability(columns, calibration, nullptr) / columns.weights.sum();
 }
 
 int HeldOutCalibration::size() const {

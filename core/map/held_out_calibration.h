@@ -35,6 +35,7 @@ struct HeldOutRecord {
   double variance = 0.0;
   double weight = 1.0;
   bool occupied = false;
+  double evidence = 0.5;  // the evidence layer's p there (0.5 without the layer)
 };
 
 // The points of one scan to predict, with their labels (+1 occupied, -1 free) and weights.
@@ -61,11 +62,17 @@ class HeldOutCalibration {
     std::vector<HeldOutRecord> records;
   };
 
-  explicit HeldOutCalibration(const HeldOutCalibrationOptions& options);
+  // With `pool_weight`, the map pools the probit with its evidence layer
+  // (PoolProbabilities, evidence_layer.h) and the records are scored as the map answers: alpha
+  // and beta are fitted for the pooled p.
+  explicit HeldOutCalibration(const HeldOutCalibrationOptions& options,
+                              std::optional<double> pool_weight = std::nullopt);
 
-  // Appends the predictions of `points`; the oldest records make room beyond capacity.
+  // Appends the predictions of `points` (`evidence`: the evidence layer's p at each, or empty);
+  // the oldest records make room beyond capacity.
   void Add(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
-           const HeldOutPoints& points) ABSL_LOCKS_EXCLUDED(mutex_);
+           const Eigen::VectorXd& evidence, const HeldOutPoints& points)
+      ABSL_LOCKS_EXCLUDED(mutex_);
   // Alpha and beta (x) maximising the records' weighted mean log probability (final_cost: the
   // weighted mean negative log probability), from `start`, or from alpha = 1, beta = 0 when its
   // alpha is beyond max_alpha (the search stays in alpha in [1e-3, max_alpha]); nullopt while
@@ -84,12 +91,17 @@ class HeldOutCalibration {
 
  private:
   struct Columns {
-    Eigen::VectorXd mean, variance, labels, weights;
+    Eigen::VectorXd mean, variance, labels, weights, evidence;
     int occupied = 0;
   };
   Columns Snapshot() const ABSL_LOCKS_EXCLUDED(mutex_);
+  // The records' weighted log probability under `calibration`, as the map answers (pooled or
+  // not), and its gradient with respect to alpha and beta.
+  double LogProbability(const Columns& columns, const ProbitCalibration& calibration,
+                        Eigen::Vector2d* gradient) const;
 
   const HeldOutCalibrationOptions options_;
+  const std::optional<double> pool_weight_;
   mutable absl::Mutex mutex_;
   std::vector<HeldOutRecord> ring_ ABSL_GUARDED_BY(mutex_);
   size_t next_ ABSL_GUARDED_BY(mutex_) = 0;  // where the next record goes once the ring is full

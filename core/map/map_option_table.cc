@@ -87,6 +87,19 @@ const MapOptionField kFields[] = {
     GPMAP_OPTION("held_out_calibration", "max_alpha", held_out_calibration.max_alpha, 5, ""),
     GPMAP_OPTION("", "memory_budget", memory_budget, 6,
                  "bytes of Cholesky factors kept in memory; 0: no budget"),
+    GPMAP_OPTION("evidence", "enabled", evidence.enabled, 7,
+                 "pool the GP's p with kernel-weighted counts of every beam"),
+    GPMAP_OPTION("evidence", "resolution", evidence.resolution, 7, "metres, the cells"),
+    GPMAP_OPTION("evidence", "length", evidence.length, 7, "metres, the sparse kernel's support"),
+    GPMAP_OPTION("evidence", "free_spacing", evidence.free_spacing, 7,
+                 "metres between free points along a beam"),
+    GPMAP_OPTION("evidence", "downsample", evidence.downsample, 7,
+                 "metres: a scan's points averaged per voxel; 0: not"),
+    GPMAP_OPTION("evidence", "prior", evidence.prior, 7, "pseudo-counts of each label per cell"),
+    GPMAP_OPTION("evidence", "weight", evidence.weight, 7,
+                 "of the counts in the pool; the GP's is 1 - weight"),
+    GPMAP_OPTION("evidence", "max_bytes", evidence.max_bytes, 7,
+                 "of cells at most; beyond it new places add nothing"),
 };
 
 #undef GPMAP_OPTION
@@ -98,6 +111,7 @@ const MapOptionSection kSections[] = {
     {"sensor", "how a beam becomes observations"},
     {"quadrature", "integrals over free segments"},
     {"held_out_calibration", "alpha, beta fitted to each scan predicted before it is inserted"},
+    {"evidence", "counts of every beam pooled with the GP (BGKOctoMap's inference)"},
 };
 
 }  // namespace

@@ -9,6 +9,24 @@ bool Finite(double v) { return std::isfinite(v); }
 
 }  // namespace
 
+absl::Status EvidenceOptions::Validate() const {
+  if (!(resolution >= 0.01 && resolution <= 10.0))
+    return absl::InvalidArgumentError("evidence.resolution must be in [0.01, 10] metres");
+  // At most (2 * 20 + 1)^2 cells per point: bounded work per scan.
+  if (!(length > 0.0 && length <= 20.0 * resolution))
+    return absl::InvalidArgumentError("evidence.length must be in (0, 20 resolution]");
+  if (!(free_spacing >= 0.01 && free_spacing <= 100.0))
+    return absl::InvalidArgumentError("evidence.free_spacing must be in [0.01, 100] metres");
+  if (!(downsample >= 0.0 && downsample <= 10.0))
+    return absl::InvalidArgumentError("evidence.downsample must be in [0, 10] metres");
+  if (!(prior > 0.0 && prior <= 1e6))
+    return absl::InvalidArgumentError("evidence.prior must be in (0, 1e6]");
+  if (!(weight >= 0.0 && weight <= 1.0))
+    return absl::InvalidArgumentError("evidence.weight must be in [0, 1]");
+  if (max_bytes < 0) return absl::InvalidArgumentError("evidence.max_bytes must be >= 0");
+  return absl::OkStatus();
+}
+
 absl::Status HeldOutCalibrationOptions::Validate() const {
   if (beam_stride < 1)
     return absl::InvalidArgumentError("held_out_calibration.beam_stride must be >= 1");
@@ -31,6 +49,7 @@ absl::Status HeldOutCalibrationOptions::Validate() const {
 absl::Status OccupancyMapOptions::Validate() const {
   if (absl::Status status = sensor.Validate(); !status.ok()) return status;
   if (absl::Status status = held_out_calibration.Validate(); !status.ok()) return status;
+  if (absl::Status status = evidence.Validate(); !status.ok()) return status;
   if (absl::Status status = classes.Validate(); !status.ok()) return status;
   if (absl::Status status = submap.Validate(); !status.ok()) return status;
   if (!(noise_variance > 0.0) || !Finite(noise_variance)) {

@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -132,8 +133,10 @@ absl::Status FusePerPointWithGradients(TileIndex& index, const QueryExperts& exp
 
 }  // namespace
 
-double OccupancyMap::Probability(double mean, double variance) const {
-  return ProbitProbability(mean, variance, state_->index.model()->calibration);
+double OccupancyMap::Probability(double mean, double variance, double evidence) const {
+  const double probit = ProbitProbability(mean, variance, state_->index.model()->calibration);
+  if (state_->evidence == nullptr) return probit;
+  return map_internal::PoolProbabilities(probit, evidence, state_->options.evidence.weight);
 }
 
 OccupancyClass OccupancyMap::Classify(double probability) const {
@@ -212,6 +215,25 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
       }
     }
   }
+  if (state_->evidence != nullptr) {
+    // The pool of the probit and the evidence layer's p; its gradient by the chain rule.
+    Eigen::Matrix2Xd evidence_gradient;
+    state_->evidence->Probability(points, &result.evidence_probability,
+                                  query.gradients ? &evidence_gradient : nullptr);
+    const double weight = options.evidence.weight;
+    for (int q = 0; q < m; ++q) {
+      std::array<double, 2> derivative;
+      const double pooled =
+          map_internal::PoolProbabilities(result.probability[q], result.evidence_probability[q],
+                                          weight, query.gradients ? &derivative : nullptr);
+      if (query.gradients) {
+        result.probability_gradient.col(q) = derivative[0] * result.probability_gradient.col(q) +
+                                             derivative[1] * evidence_gradient.col(q);
+      }
+      result.probability[q] = pooled;
+      result.classes[q] = Classify(pooled);
+    }
+  }
   return result;
 }
 
@@ -279,6 +301,10 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::QueryGrid(const GridSpec& gri
     const std::int64_t offset = static_cast<std::int64_t>(row) * grid.width;
     const Eigen::Index count = points.cols();
     result.probability.segment(offset, count) = part->probability;
+    if (part->evidence_probability.size() > 0) {
+      if (result.evidence_probability.size() == 0) result.evidence_probability.resize(cells);
+      result.evidence_probability.segment(offset, count) = part->evidence_probability;
+    }
     result.mean.segment(offset, count) = part->mean;
     result.variance.segment(offset, count) = part->variance;
     std::copy(part->classes.begin(), part->classes.end(), result.classes.begin() + offset);

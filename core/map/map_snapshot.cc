@@ -1,11 +1,12 @@
 // The map snapshot format (all integers and doubles little-endian, doubles IEEE-754 binary64):
 //
 //   "GPMAPSNP"            8 bytes
-//   version               u32 (kVersion = 6; versions 1 (without classes), 2 (without
+//   version               u32 (kVersion = 7; versions 1 (without classes), 2 (without
 //                         length-scale fields), 3 (without scan limits), 4 (without
-//                         held-out records) and 5 (without the memory budget) are read too,
-//                         with the defaults of what they lack; others are refused with
-//                         kUnimplemented)
+//                         held-out records), 5 (without the memory budget) and 6 (without
+//                         the evidence layer: such a map keeps answering without one) are
+//                         read too, with the defaults of what they lack; others are refused
+//                         with kUnimplemented)
 //   payload size          u64
 //   payload               options, hyperparameters, counters, submaps (below)
 //   checksum              u32 CRC-32 (zlib) of the payload
@@ -22,13 +23,15 @@
 //               (1: replaced by its children, holds no observations), observations
 //   reservoir   i64 scans seen, u64 generator state, u32 count, then count observation lists
 //   held out    (version 5) u32 count, then count x (f64 mean, f64 variance, f64 weight,
-//               u8 occupied): the held-out calibration's records, oldest first
-//               (held_out_calibration.h)
+//               u8 occupied, and from version 7 f64 evidence): the held-out calibration's
+//               records, oldest first (held_out_calibration.h)
 //   classes     (version 2) when options.classes.num_classes > 0: ClassLayer::Serialize()
+//   evidence    (version 7) when options.evidence.enabled: EvidenceLayer::Serialize()
 //
 // The option table's `since` column says which version added which rows: version 2 the class
 // layer's, 3 non_stationary's, 4 the scan limits (sensor.max_range, max_extent,
-// max_beams_per_scan, max_candidates_per_scan), 5 held_out_calibration's, 6 memory_budget.
+// max_beams_per_scan, max_candidates_per_scan), 5 held_out_calibration's, 6 memory_budget,
+// 7 evidence's.
 //
 // observations: u32 n, then n times u8 is_segment, f64 start x, y, end x, y, target, noise
 // variance (-1 = the model's).
@@ -63,7 +66,7 @@ namespace {
 static_assert(std::endian::native == std::endian::little, "snapshot code assumes little-endian");
 
 constexpr char kMagic[8] = {'G', 'P', 'M', 'A', 'P', 'S', 'N', 'P'};
-constexpr std::uint32_t kVersion = 6;
+constexpr std::uint32_t kVersion = 7;
 
 class Writer {
  public:
@@ -384,7 +387,7 @@ absl::Status RestoreCells(MapState& state, std::vector<StoredCell> cells) {
 }
 
 absl::StatusOr<map_internal::HeldOutCalibration::State> GetHeldOut(
-    Reader* r, const OccupancyMapOptions& options) {
+    Reader* r, std::uint32_t version, const OccupancyMapOptions& options) {
   std::uint32_t count = 0;
   if (!r->Get(&count)) return absl::DataLossError("snapshot held-out records are truncated");
   if (count > static_cast<std::uint32_t>(options.held_out_calibration.capacity)) {
@@ -404,6 +407,10 @@ absl::StatusOr<map_internal::HeldOutCalibration::State> GetHeldOut(
       return absl::DataLossError("snapshot held-out record is not a prediction");
     }
     record.occupied = occupied == 1;
+    if (version >= 7 &&
+        (!r->Get(&record.evidence) || !(record.evidence >= 0.0) || !(record.evidence <= 1.0))) {
+      return absl::DataLossError("snapshot held-out record's evidence is not a probability");
+    }
   }
   return state;
 }
@@ -465,8 +472,10 @@ std::string OccupancyMap::SerializeSnapshot() const {
     payload.Put(record.variance);
     payload.Put(record.weight);
     payload.Put<std::uint8_t>(record.occupied ? 1 : 0);
+    payload.Put(record.evidence);
   }
   if (state.class_layer != nullptr) state.class_layer->Serialize(&payload.bytes());
+  if (state.evidence != nullptr) state.evidence->Serialize(&payload.bytes());
   Writer out;
   out.bytes().append(kMagic, sizeof(kMagic));
   out.Put(kVersion);
@@ -486,6 +495,8 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   if (!GetOptions(&r, version, &options))
     return absl::DataLossError("snapshot options are malformed");
   if (load.memory_budget.has_value()) options.memory_budget = *load.memory_budget;
+  // A map saved before the evidence layer existed answers as it did: without one.
+  if (version < 7) options.evidence.enabled = false;
   absl::StatusOr<std::unique_ptr<OccupancyMap>> map = Create(options);
   if (!map.ok()) return map.status();
   MapState& state = *(*map)->state_;
@@ -510,13 +521,19 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   if (!reservoir.ok()) return reservoir.status();
   state.reservoir.Restore(*std::move(reservoir));
   if (version >= 5) {
-    absl::StatusOr<map_internal::HeldOutCalibration::State> held_out = GetHeldOut(&r, options);
+    absl::StatusOr<map_internal::HeldOutCalibration::State> held_out =
+        GetHeldOut(&r, version, options);
     if (!held_out.ok()) return held_out.status();
     state.held_out.Restore(*std::move(held_out));
   }
   if (state.class_layer != nullptr) {
     std::string_view rest = r.rest();
     if (absl::Status status = state.class_layer->Deserialize(&rest); !status.ok()) return status;
+    r.Skip(r.remaining() - rest.size());
+  }
+  if (state.evidence != nullptr) {
+    std::string_view rest = r.rest();
+    if (absl::Status status = state.evidence->Deserialize(&rest); !status.ok()) return status;
     r.Skip(r.remaining() - rest.size());
   }
   if (!r.done()) return absl::DataLossError("snapshot has unread bytes");

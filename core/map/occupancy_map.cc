@@ -113,16 +113,19 @@ MapState::MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapMod
       index(options.tile_size, options.max_split_depth, options.submap, std::move(model),
             options.memory_budget),
       reservoir(options.training_reservoir_scans),
-      held_out(options.held_out_calibration) {}
+      held_out(options.held_out_calibration, options.evidence.enabled
+                                                 ? std::optional<double>(options.evidence.weight)
+                                                 : std::nullopt) {}
 
-absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates) {
+absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates,
+                                             std::vector<TileKey> also_changed) {
   OfferSummary total;
   total.offered = candidates.size();
   counters.candidates += candidates.size();
   std::vector<TileIndex::Batch> batches = index.GroupByLeaf(candidates);
   // The leaves whose data this offer changed, journalled however it ends (an error keeps what
   // was accepted before it).
-  std::vector<TileKey> changed;
+  std::vector<TileKey> changed = std::move(also_changed);
   absl::Cleanup record = [&] { journal.RecordLeaves(std::move(changed)); };
   while (!batches.empty()) {
     std::vector<OfferSummary> summaries(batches.size());
@@ -295,8 +298,14 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::Create(OccupancyMapO
     if (!layer.ok()) return layer.status();
     class_layer = std::move(*layer);
   }
+  std::unique_ptr<map_internal::EvidenceLayer> evidence;
+  if (options.evidence.enabled) {
+    evidence = std::make_unique<map_internal::EvidenceLayer>(options.evidence, options.tile_size,
+                                                             options.max_candidates_per_scan);
+  }
   auto state = std::make_unique<MapState>(std::move(options), std::move(model));
   state->class_layer = std::move(class_layer);
+  state->evidence = std::move(evidence);
   return std::unique_ptr<OccupancyMap>(new OccupancyMap(std::move(state)));
 }
 
@@ -390,7 +399,7 @@ absl::StatusOr<InsertSummary> OccupancyMap::InsertValid(const LaserScan& scan) {
     // In batches the full BCM accepts (any batch size for the other committees).
     const Eigen::Index n = points.labels.size();
     const Eigen::Index batch = state.options.max_full_fusion_points;
-    Eigen::VectorXd mean(n), variance(n);
+    Eigen::VectorXd mean(n), variance(n), evidence(state.evidence != nullptr ? n : 0);
     for (Eigen::Index first = 0; first < n; first += batch) {
       const Eigen::Index count = std::min(batch, n - first);
       absl::StatusOr<OccupancyQueryResult> predicted =
@@ -398,12 +407,24 @@ absl::StatusOr<InsertSummary> OccupancyMap::InsertValid(const LaserScan& scan) {
       if (!predicted.ok()) return predicted.status();
       mean.segment(first, count) = predicted->mean;
       variance.segment(first, count) = predicted->variance;
+      if (evidence.size() > 0) evidence.segment(first, count) = predicted->evidence_probability;
     }
-    state.held_out.Add(mean, variance, points);
+    state.held_out.Add(mean, variance, evidence, points);
   }
   state.reservoir.Add(converted->observations);
-  absl::StatusOr<OfferSummary> offers =
-      state.Offer(MakeCandidates(state.options, converted->observations));
+  std::vector<map_internal::TileKey> evidence_changed;
+  if (state.evidence != nullptr && !summary.gated) {
+    const Observations& observations = converted->observations;
+    Eigen::Matrix2Xd hits(2, converted->hits);
+    Eigen::Index n = 0;
+    for (int i = 0; i < observations.size() && n < hits.cols(); ++i) {
+      if (observations.target(i) > 0.0) hits.col(n++) = Eigen::Vector2d(observations.start(i));
+    }
+    evidence_changed =
+        state.evidence->AddScan(Eigen::Vector2d(scan.pose.x, scan.pose.y), hits.leftCols(n));
+  }
+  absl::StatusOr<OfferSummary> offers = state.Offer(
+      MakeCandidates(state.options, converted->observations), std::move(evidence_changed));
   if (!offers.ok()) return offers.status();
   summary.offers = *offers;
   if (held_out.enabled && counters.scans % held_out.refit_every_scans == 0) {
@@ -506,6 +527,11 @@ MapStatistics OccupancyMap::Statistics() const {
   stats.resident_factor_bytes = factors.resident_bytes;
   stats.factor_evictions = factors.evictions;
   stats.factor_rebuilds = factors.rebuilds;
+  if (state_->evidence != nullptr) {
+    stats.evidence_cells = state_->evidence->cells();
+    stats.evidence_bytes = state_->evidence->bytes();
+    stats.evidence_refused_points = state_->evidence->refused_points();
+  }
   return stats;
 }
 
@@ -535,6 +561,7 @@ void OccupancyMap::Reset() {
   state.held_out.Clear();
   state.counters.Store({});
   if (state.class_layer != nullptr) state.class_layer->Reset();
+  if (state.evidence != nullptr) state.evidence->Clear();
   state.journal.RecordEverything();
 }
 
@@ -549,7 +576,11 @@ MapChanges OccupancyMap::ChangesSince(std::uint64_t since) const {
   // A query asks every leaf that meets the square of half-side 1.5 committee_margin around its
   // point (tile_index.h), so a leaf's data reach that far beyond its square; a hair more keeps
   // points on the edge inside.
-  const double reach = 1.5 * state_->options.committee_margin + 1e-9;
+  // The evidence layer's tiles are those of its changed cells, and a point's p reads the cells
+  // within one cell of it.
+  const double evidence_reach =
+      state_->evidence != nullptr ? state_->options.evidence.resolution : 0.0;
+  const double reach = std::max(1.5 * state_->options.committee_margin, evidence_reach) + 1e-9;
   for (const map_internal::TileKey& key : journalled.leaves) {
     const double side = state_->index.SideAt(key.level);
     changes.regions.push_back({key.x * side - reach, key.y * side - reach,

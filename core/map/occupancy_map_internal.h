@@ -13,6 +13,7 @@
 //   training_reservoir.*  the uniform sample of scans Train() learns from
 //   held_out_calibration.*  predictions of each scan before it is inserted; alpha, beta
 //                      fitted to them
+//   evidence_layer.*   kernel-weighted counts of every beam, pooled with the GP's p
 //
 // Locking: writer_mutex serialises mutations; the tile index and each tile have their own
 // reader/writer mutex, held briefly (tile_index.h); the reservoir and the class layer lock
@@ -35,6 +36,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 #include "change_journal.h"
+#include "evidence_layer.h"
 #include "gpmap/map/occupancy_map.h"
 #include "held_out_calibration.h"
 #include "tile_index.h"
@@ -66,8 +68,10 @@ struct MapState {
 
   // Offers map-frame candidates to the leaves that hold them; full leaves split and pass what
   // they refused to their children (occupancy_map.cc). The leaves that kept a candidate and the
-  // ones that split are recorded in the change journal.
-  absl::StatusOr<OfferSummary> Offer(const Observations& candidates)
+  // ones that split are recorded in the change journal, with `also_changed` (the level-0 tiles
+  // whose evidence changed) in the same entry.
+  absl::StatusOr<OfferSummary> Offer(const Observations& candidates,
+                                     std::vector<TileKey> also_changed = {})
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // Publishes a new model and refactorises every submap with it, a chunk of submaps at a time
   // (queries meanwhile may see some submaps refitted and others not yet); `fields` null keeps
@@ -104,6 +108,7 @@ struct MapState {
   MapCounters counters;
   ChangeJournal journal{16'384};
   std::unique_ptr<ClassLayer> class_layer;  // null without classes; thread-safe itself
+  std::unique_ptr<EvidenceLayer> evidence;  // null unless options.evidence.enabled; thread-safe
 };
 
 // `predict(submap)` under the tile's reader lock; if the memory budget released its factor, the

@@ -111,7 +111,7 @@ TEST(HeldOutCalibrationTest, TheFitFindsTheCalibrationThatDrewTheLabels) {
     variance[i] = 0.01 + 2.0 * uniform(random);
     points.labels[i] = uniform(random) < ProbitProbability(mean[i], variance[i], truth) ? 1 : -1;
   }
-  records.Add(mean, variance, points);
+  records.Add(mean, variance, {}, points);
   const std::optional<OptimizerSummary> fitted = records.Fit({566.6, -111.8});
   ASSERT_TRUE(fitted.has_value());
   ASSERT_TRUE(fitted->IsSolutionUsable()) << fitted->termination;
@@ -126,11 +126,11 @@ TEST(HeldOutCalibrationTest, TheFitFindsTheCalibrationThatDrewTheLabels) {
   first.points = points.points.leftCols(half);
   first.labels = points.labels.head(half);
   first.weights.setConstant(half, 2.0);
-  weighted.Add(mean.head(half), variance.head(half), first);
+  weighted.Add(mean.head(half), variance.head(half), {}, first);
   HeldOutPoints rest = first;
   rest.weights.setOnes(half);
-  doubled.Add(mean.head(half), variance.head(half), rest);
-  doubled.Add(mean.head(half), variance.head(half), rest);
+  doubled.Add(mean.head(half), variance.head(half), {}, rest);
+  doubled.Add(mean.head(half), variance.head(half), {}, rest);
   const auto a = weighted.Fit({1.0, 0.0});
   const auto b = doubled.Fit({1.0, 0.0});
   ASSERT_TRUE(a.has_value() && b.has_value());
@@ -150,7 +150,7 @@ TEST(HeldOutCalibrationTest, KeepsTheNewestRecordsAndNeedsBothLabels) {
   points.weights.setOnes(7);
   Eigen::VectorXd mean(7), variance = Eigen::VectorXd::Ones(7);
   for (int i = 0; i < 7; ++i) mean[i] = i;
-  records.Add(mean, variance, points);
+  records.Add(mean, variance, {}, points);
   EXPECT_EQ(records.size(), 5);
   EXPECT_FALSE(records.Fit({1.0, 0.0}).has_value());  // one occupied record
   const HeldOutCalibration::State state = records.Save();

@@ -51,8 +51,13 @@ TEST(OccupancyMapTest, AnEmptyMapAnswersThePrior) {
   for (int q = 0; q < 2; ++q) {
     EXPECT_EQ(result->mean[q], 0.0);
     EXPECT_DOUBLE_EQ(result->variance[q], 1.0);
-    // Eq 4.4 at the prior: Phi(beta / sqrt(1 + alpha^2 sf2)).
-    EXPECT_NEAR(result->probability[q], NormalCdf(-0.2 / std::sqrt(1.0 + 4.0)), 1e-12);
+    // Eq 4.4 at the prior, Phi(beta / sqrt(1 + alpha^2 sf2)), pooled with the evidence
+    // layer's 0.5: sigmoid((1 - w) logit p).
+    const double probit = NormalCdf(-0.2 / std::sqrt(1.0 + 4.0));
+    const double w = map->options().evidence.weight;
+    EXPECT_NEAR(result->probability[q], 1.0 / (1.0 + std::pow((1.0 - probit) / probit, 1.0 - w)),
+                1e-12);
+    EXPECT_EQ(result->evidence_probability[q], 0.5);
     EXPECT_EQ(result->classes[q], OccupancyClass::kUnknown);
   }
 }
@@ -60,6 +65,7 @@ TEST(OccupancyMapTest, AnEmptyMapAnswersThePrior) {
 TEST(OccupancyMapTest, InsideOneTileItIsExactlyThatTilesGaussianProcess) {
   OccupancyMapOptions options = SmallOptions();
   options.submap.kl_threshold = 2.0;
+  options.evidence.enabled = false;  // p is the GP's probit alone
   auto map = MakeMap(options);
   Observations o(2);
   // Everything inside tile (0, 0) = [0, 2)^2, away from its borders.

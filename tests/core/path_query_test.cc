@@ -85,9 +85,11 @@ void ExpectAveragesMatchQuadrature(const char* kernel) {
       // Var(average) <= average variance (Cauchy-Schwarz on the covariance).
       EXPECT_LE((*results)[p].segment_variance[k], variance + 1e-12);
       EXPECT_GT((*results)[p].segment_variance[k], 0.0);
+      // The GP's probit of the segment average (the evidence layer answers points only).
       EXPECT_NEAR(
           (*results)[p].segment_free_probability[k],
-          1.0 - map->Probability((*results)[p].segment_mean[k], (*results)[p].segment_variance[k]),
+          1.0 - ProbitProbability((*results)[p].segment_mean[k], (*results)[p].segment_variance[k],
+                                  map->hyperparameters().calibration),
           1e-15);
     }
   }

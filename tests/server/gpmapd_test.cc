@@ -496,6 +496,7 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_NE(metrics.find("gpmap_resident_factors{map=\"default\"} 0"), std::string::npos);
   EXPECT_NE(metrics.find("gpmap_factor_evictions_total{map=\"default\"} 0"), std::string::npos);
   EXPECT_NE(metrics.find("gpmap_factor_rebuilds_total{map=\"default\"} 0"), std::string::npos);
+  EXPECT_NE(metrics.find("gpmap_evidence_bytes{map=\"default\"} 0"), std::string::npos);
   // Reflection lists the services.
   auto channel = grpc::CreateChannel(daemon->address(), grpc::InsecureChannelCredentials());
   auto reflection = grpc::reflection::v1alpha::ServerReflection::NewStub(channel);
@@ -993,6 +994,9 @@ TEST_F(GpmapdTest, GpmapctlManagesSeveralMapsOfOneDaemon) {
   auto stats = RunTool(GPMAPCTL_BINARY, server + "--map floor2 stats");
   ASSERT_EQ(stats.exit_code, 0) << stats.output;
   EXPECT_NE(stats.output.find("scans 12\n"), std::string::npos) << stats.output;
+  // The scans reached the evidence layer too.
+  EXPECT_NE(stats.output.find("evidence_bytes "), std::string::npos) << stats.output;
+  EXPECT_EQ(stats.output.find("evidence_bytes 0\n"), std::string::npos) << stats.output;
   auto default_stats = RunTool(GPMAPCTL_BINARY, server + "stats");
   EXPECT_NE(default_stats.output.find("scans 0\n"), std::string::npos) << default_stats.output;
   // Metrics: a series per map.

@@ -56,6 +56,32 @@ struct HeldOutCalibrationOptions {
   absl::Status Validate() const;
 };
 
+// The evidence layer beside the GP (core/map/evidence_layer.h): Bayesian generalised kernel
+// inference of every scan (Doherty et al.'s BGKOctoMap) on cells of `resolution` — each cell's
+// Beta counts of the returns and free points within `length` of it, weighted by a sparse
+// kernel — and every answer's p is the logarithmic opinion pool of the GP's p and the counts':
+// sigmoid((1 - weight) logit p_gp + weight logit p_evidence). The GP keeps what active sampling
+// chooses; the counts keep every beam. Measured on held-out beams, the pool ranks and
+// calibrates better than either alone on every shared log (tests/bench/README.md). The latent
+// mean and variance stay the GP's.
+struct EvidenceOptions {
+  bool enabled = true;
+  double resolution = 0.1;    // metres: the cells
+  double length = 0.2;        // metres: the sparse kernel's support
+  double free_spacing = 0.5;  // metres between free points along a beam
+  // Metres: a scan's points averaged per voxel of this side, as BGKOctoMap does; 0 (the
+  // default): every return counts, and free points fade in (evidence_layer.h), which keeps p
+  // continuous in the data and measured as well or better (tests/bench/README.md).
+  double downsample = 0.0;
+  double prior = 0.001;  // pseudo-counts of each label in every cell
+  double weight = 0.4;   // of the counts in the pool; the GP's is 1 - weight
+  // Bytes of cells at most (8 KB per 3.2 m square reached): about 4 km^2 of seen space. Beyond
+  // it, points add nothing to squares not yet reached (MapStatistics::evidence_refused_points).
+  std::int64_t max_bytes = std::int64_t{256} << 20;
+
+  absl::Status Validate() const;
+};
+
 struct OccupancyMapOptions {
   SensorModelOptions sensor;
   // Kernel expression (kernel_spec.h) over 2D; the thesis's table 5.1 by default.
@@ -92,6 +118,7 @@ struct OccupancyMapOptions {
   // Local length scales per level-0 tile (see the file comment); off by default.
   NonStationaryMapOptions non_stationary;
   HeldOutCalibrationOptions held_out_calibration;
+  EvidenceOptions evidence;
   // What one scan may be (CheckScan), so that whatever passes inserts in bounded time and
   // memory. Poses must lie within max_extent metres of the origin on both axes (a building,
   // a campus or a city; beams reach at most sensor.max_range further); a scan may hold at most

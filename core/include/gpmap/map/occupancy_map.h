@@ -130,10 +130,19 @@ struct MapStatistics {
   std::int64_t resident_factor_bytes = 0;
   std::int64_t factor_evictions = 0;
   std::int64_t factor_rebuilds = 0;
+  // The evidence layer (EvidenceOptions): its cells, allocated in blocks, their bytes, and the
+  // points that reached squares its max_bytes did not allocate.
+  std::int64_t evidence_cells = 0;
+  std::int64_t evidence_bytes = 0;
+  std::int64_t evidence_refused_points = 0;
 };
 
 struct OccupancyQueryResult {
+  // With the evidence layer (OccupancyMapOptions::evidence), the pool of the GP's probit p and
+  // evidence_probability; without it, the probit p.
   Eigen::VectorXd probability;
+  // The evidence layer's p at each point; empty without the layer.
+  Eigen::VectorXd evidence_probability;
   Eigen::VectorXd mean;      // latent mean (BCM-fused)
   Eigen::VectorXd variance;  // latent variance (BCM-fused)
   std::vector<OccupancyClass> classes;
@@ -273,7 +282,8 @@ class OccupancyMap {
   absl::StatusOr<Eigen::MatrixXd> ClassProbabilities(
       const Eigen::Ref<const Eigen::Matrix2Xd>& points) const;
   int num_classes() const;
-  // Offers map-frame observations directly (2D; free beams as segments from the sensor).
+  // Offers map-frame observations directly (2D; free beams as segments from the sensor) to the
+  // submaps; the evidence layer counts scans only.
   absl::StatusOr<OfferSummary> InsertObservations(const Observations& observations);
 
   // Points beyond max_extent (+ sensor.max_range) hold no data and answer the prior.
@@ -298,8 +308,9 @@ class OccupancyMap {
   // `min_cells` cells. Errors: QueryGrid()'s.
   absl::StatusOr<std::vector<Frontier>> QueryFrontiers(const GridSpec& grid, int min_cells = 1,
                                                        std::int64_t max_cells = 100'000'000) const;
-  // Probit and class of a fused latent estimate.
-  double Probability(double mean, double variance) const;
+  // p of a fused latent estimate: the probit, pooled with `evidence` (an
+  // evidence_probability) when the map has an evidence layer.
+  double Probability(double mean, double variance, double evidence = 0.5) const;
   OccupancyClass Classify(double probability) const;
 
   // Non-stationary maps: the learned fields, in tile order, and the local length scale (of the
