@@ -75,7 +75,7 @@ struct EvidenceOptions {
   double downsample = 0.0;
   double prior = 0.001;  // pseudo-counts of each label in every cell
   double weight = 0.4;   // of the counts in the pool; the GP's is 1 - weight
-  // Bytes of cells at most (8 KB per 3.2 m square reached): about 4 km^2 of seen space. Beyond
+  // Bytes of cells at most (8 KB per 3.2 m square reached): about 0.3 km^2 of seen space. Beyond
   // it, points add nothing to squares not yet reached (MapStatistics::evidence_refused_points).
   std::int64_t max_bytes = std::int64_t{256} << 20;
 
