@@ -137,7 +137,13 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
   const std::int64_t max_blocks =
       options_.max_bytes > 0 ? options_.max_bytes / static_cast<std::int64_t>(sizeof(Block))
                              : std::numeric_limits<std::int64_t>::max();
-  auto add = [&](const Eigen::Vector2d& point, double label, double weight) {
+  // The returns (label 1, weight 1), then the free points (label 0).
+  const std::size_t total = returns.size() + free.size();
+  for (std::size_t n = 0; n < total; ++n) {
+    const bool hit = n < returns.size();
+    const Eigen::Vector2d& point = hit ? returns[n] : free[n - returns.size()];
+    const double label = hit ? 1.0 : 0.0;
+    const double weight = hit ? 1.0 : free_weight[n - returns.size()];
     bool refused = false;
     // Cells whose centre (i + 1/2) resolution lies within `length` of the point.
     const std::int64_t i0 =
@@ -177,9 +183,7 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
       }
     }
     refused_points_ += refused ? 1 : 0;
-  };
-  for (const Eigen::Vector2d& hit : returns) add(hit, 1.0, 1.0);
-  for (size_t i = 0; i < free.size(); ++i) add(free[i], 0.0, free_weight[i]);
+  }
   return {changed.begin(), changed.end()};
 }
 
