@@ -2,30 +2,17 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <numeric>
 #include <random>
 
+#include "byte_io.h"
 #include "gpmap/gp/kernel_spec.h"
 
 namespace gpmap {
-namespace {
 
-template <typename T>
-void Put(std::string* out, T value) {
-  out->append(reinterpret_cast<const char*>(&value), sizeof value);
-}
-
-template <typename T>
-bool Take(std::string_view* in, T* value) {
-  if (in->size() < sizeof(T)) return false;
-  std::memcpy(value, in->data(), sizeof(T));
-  in->remove_prefix(sizeof(T));
-  return true;
-}
-
-}  // namespace
+using map_internal::PutBytes;
+using map_internal::TakeBytes;
 
 absl::Status ClassLayerOptions::Validate() const {
   if (num_classes < 0 || num_classes == 1 || num_classes > 255) {
@@ -219,17 +206,17 @@ void ClassLayer::Reset() {
 void ClassLayer::Serialize(std::string* out) const {
   std::lock_guard lock(mutex_);
   const Eigen::VectorXd h = prototype_.hyperparameters();
-  Put<std::uint32_t>(out, static_cast<std::uint32_t>(h.size()));
-  for (Eigen::Index i = 0; i < h.size(); ++i) Put<double>(out, h[i]);
-  Put<std::uint64_t>(out, tiles_.size());
+  PutBytes<std::uint32_t>(out, static_cast<std::uint32_t>(h.size()));
+  for (Eigen::Index i = 0; i < h.size(); ++i) PutBytes<double>(out, h[i]);
+  PutBytes<std::uint64_t>(out, tiles_.size());
   for (const auto& [key, tile] : tiles_) {
-    Put<std::int32_t>(out, key.first);
-    Put<std::int32_t>(out, key.second);
-    Put<std::uint32_t>(out, static_cast<std::uint32_t>(tile.points.size()));
+    PutBytes<std::int32_t>(out, key.first);
+    PutBytes<std::int32_t>(out, key.second);
+    PutBytes<std::uint32_t>(out, static_cast<std::uint32_t>(tile.points.size()));
     for (size_t k = 0; k < tile.points.size(); ++k) {
-      Put<double>(out, tile.points[k].x());
-      Put<double>(out, tile.points[k].y());
-      Put<std::int32_t>(out, tile.labels[k]);
+      PutBytes<double>(out, tile.points[k].x());
+      PutBytes<double>(out, tile.points[k].y());
+      PutBytes<std::int32_t>(out, tile.labels[k]);
     }
   }
 }
@@ -237,20 +224,21 @@ void ClassLayer::Serialize(std::string* out) const {
 absl::Status ClassLayer::Deserialize(std::string_view* in) {
   const absl::Status truncated = absl::DataLossError("class layer: truncated or corrupt");
   std::uint32_t count = 0;
-  if (!Take(in, &count) || count != static_cast<std::uint32_t>(prototype_.num_hyperparameters()))
+  if (!TakeBytes(in, &count) ||
+      count != static_cast<std::uint32_t>(prototype_.num_hyperparameters()))
     return truncated;
   Eigen::VectorXd h(count);
   for (std::uint32_t i = 0; i < count; ++i) {
-    if (!Take(in, &h[i])) return truncated;
+    if (!TakeBytes(in, &h[i])) return truncated;
   }
   std::uint64_t tiles = 0;
-  if (!Take(in, &tiles)) return truncated;
+  if (!TakeBytes(in, &tiles)) return truncated;
   std::map<Key, Tile> read;
   std::int64_t points = 0;
   for (std::uint64_t t = 0; t < tiles; ++t) {
     std::int32_t x, y;
     std::uint32_t n;
-    if (!Take(in, &x) || !Take(in, &y) || !Take(in, &n) ||
+    if (!TakeBytes(in, &x) || !TakeBytes(in, &y) || !TakeBytes(in, &n) ||
         n > static_cast<std::uint32_t>(options_.max_points_per_tile)) {
       return truncated;
     }
@@ -258,7 +246,7 @@ absl::Status ClassLayer::Deserialize(std::string_view* in) {
     for (std::uint32_t k = 0; k < n; ++k) {
       double px, py;
       std::int32_t label;
-      if (!Take(in, &px) || !Take(in, &py) || !Take(in, &label) || label < 0 ||
+      if (!TakeBytes(in, &px) || !TakeBytes(in, &py) || !TakeBytes(in, &label) || label < 0 ||
           label >= options_.num_classes) {
         return truncated;
       }

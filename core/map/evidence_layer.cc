@@ -2,28 +2,16 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <numbers>
 #include <set>
+
+#include "byte_io.h"
 
 namespace gpmap::map_internal {
 namespace {
 
 constexpr double kClip = 1e-4;
-
-template <typename T>
-void Put(std::string* out, T value) {
-  out->append(reinterpret_cast<const char*>(&value), sizeof value);
-}
-
-template <typename T>
-bool Take(std::string_view* in, T* value) {
-  if (in->size() < sizeof(T)) return false;
-  std::memcpy(value, in->data(), sizeof(T));
-  in->remove_prefix(sizeof(T));
-  return true;
-}
 
 std::int64_t FloorIndex(double value, double side) {
   return static_cast<std::int64_t>(std::floor(value / side));
@@ -187,13 +175,17 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
   return {changed.begin(), changed.end()};
 }
 
-std::pair<double, double> EvidenceLayer::Counts(std::int64_t i, std::int64_t j) const {
-  const auto found = blocks_.find({BlockOf(i), BlockOf(j)});
-  if (found == blocks_.end()) return {0.0, 0.0};
-  const std::size_t c =
-      static_cast<std::size_t>(i - std::int64_t{found->first.first} * kBlock) * kBlock +
-      static_cast<std::size_t>(j - std::int64_t{found->first.second} * kBlock);
-  return {found->second->a[c], found->second->b[c]};
+std::pair<double, double> EvidenceLayer::Counts(std::int64_t i, std::int64_t j,
+                                                BlockCache* cache) const {
+  const BlockKey key{BlockOf(i), BlockOf(j)};
+  if (!cache->valid || cache->key != key) {
+    const auto found = blocks_.find(key);
+    *cache = {true, key, found == blocks_.end() ? nullptr : found->second.get()};
+  }
+  if (cache->block == nullptr) return {0.0, 0.0};
+  const std::size_t c = static_cast<std::size_t>(i - std::int64_t{key.first} * kBlock) * kBlock +
+                        static_cast<std::size_t>(j - std::int64_t{key.second} * kBlock);
+  return {cache->block->a[c], cache->block->b[c]};
 }
 
 void EvidenceLayer::Probability(const Eigen::Ref<const Eigen::Matrix2Xd>& points,
@@ -203,16 +195,17 @@ void EvidenceLayer::Probability(const Eigen::Ref<const Eigen::Matrix2Xd>& points
   if (gradient != nullptr) gradient->resize(2, m);
   const double resolution = options_.resolution, prior = options_.prior;
   absl::ReaderMutexLock lock(&mutex_);
+  BlockCache cache;
   for (Eigen::Index q = 0; q < m; ++q) {
     // Bilinear between the centres of cells (i, j) .. (i + 1, j + 1).
     const double u = points(0, q) / resolution - 0.5, v = points(1, q) / resolution - 0.5;
     const double fu = std::floor(u), fv = std::floor(v);
     const std::int64_t i = static_cast<std::int64_t>(fu), j = static_cast<std::int64_t>(fv);
     const double s = u - fu, t = v - fv;
-    const auto [a00, b00] = Counts(i, j);
-    const auto [a10, b10] = Counts(i + 1, j);
-    const auto [a01, b01] = Counts(i, j + 1);
-    const auto [a11, b11] = Counts(i + 1, j + 1);
+    const auto [a00, b00] = Counts(i, j, &cache);
+    const auto [a10, b10] = Counts(i + 1, j, &cache);
+    const auto [a01, b01] = Counts(i, j + 1, &cache);
+    const auto [a11, b11] = Counts(i + 1, j + 1, &cache);
     const double a =
         prior + (1 - s) * (1 - t) * a00 + s * (1 - t) * a10 + (1 - s) * t * a01 + s * t * a11;
     const double b =
@@ -253,13 +246,13 @@ std::int64_t EvidenceLayer::bytes() const {
 
 void EvidenceLayer::Serialize(std::string* out) const {
   absl::ReaderMutexLock lock(&mutex_);
-  Put<std::uint32_t>(out, static_cast<std::uint32_t>(blocks_.size()));
+  PutBytes<std::uint32_t>(out, static_cast<std::uint32_t>(blocks_.size()));
   for (const auto& [key, block] : blocks_) {
-    Put<std::int32_t>(out, key.first);
-    Put<std::int32_t>(out, key.second);
+    PutBytes<std::int32_t>(out, key.first);
+    PutBytes<std::int32_t>(out, key.second);
     for (std::size_t c = 0; c < block->a.size(); ++c) {
-      Put<float>(out, block->a[c]);
-      Put<float>(out, block->b[c]);
+      PutBytes<float>(out, block->a[c]);
+      PutBytes<float>(out, block->b[c]);
     }
   }
 }
@@ -268,19 +261,19 @@ absl::Status EvidenceLayer::Deserialize(std::string_view* in) {
   absl::MutexLock lock(&mutex_);
   blocks_.clear();
   std::uint32_t count = 0;
-  if (!Take(in, &count)) return absl::DataLossError("snapshot evidence: truncated");
+  if (!TakeBytes(in, &count)) return absl::DataLossError("snapshot evidence: truncated");
   // Each block takes its key and kBlock^2 pairs: a count the payload cannot hold is corrupt.
   constexpr std::size_t kBlockBytes =
       2 * sizeof(std::int32_t) + 2 * sizeof(float) * kBlock * kBlock;
   if (count > in->size() / kBlockBytes) return absl::DataLossError("snapshot evidence: truncated");
   for (std::uint32_t n = 0; n < count; ++n) {
     BlockKey key;
-    Take(in, &key.first);
-    Take(in, &key.second);
+    TakeBytes(in, &key.first);
+    TakeBytes(in, &key.second);
     auto block = std::make_unique<Block>();
     for (std::size_t c = 0; c < block->a.size(); ++c) {
-      Take(in, &block->a[c]);
-      Take(in, &block->b[c]);
+      TakeBytes(in, &block->a[c]);
+      TakeBytes(in, &block->b[c]);
       if (!std::isfinite(block->a[c]) || !std::isfinite(block->b[c]) || block->a[c] < 0.0 ||
           block->b[c] < 0.0) {
         blocks_.clear();

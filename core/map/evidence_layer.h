@@ -90,8 +90,15 @@ class EvidenceLayer {
   };
   using BlockKey = std::pair<std::int32_t, std::int32_t>;
 
+  // The last block a lookup found (or found missing), so that neighbouring cells — a query
+  // point's four, consecutive points of a grid — look the block up once.
+  struct BlockCache {
+    bool valid = false;
+    BlockKey key{0, 0};
+    const Block* block = nullptr;  // null: no such block
+  };
   // The counts (without the prior) of cell (i, j); zero for a cell no point reached.
-  std::pair<double, double> Counts(std::int64_t i, std::int64_t j) const
+  std::pair<double, double> Counts(std::int64_t i, std::int64_t j, BlockCache* cache) const
       ABSL_SHARED_LOCKS_REQUIRED(mutex_);
 
   const EvidenceOptions options_;

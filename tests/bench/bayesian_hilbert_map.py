@@ -211,6 +211,26 @@ def by_distance(beams, test, column, name):
               f"{loss[inside].mean():.3f} | {loss[inside].sum() / loss.sum():.0%} |")
 
 
+TABLE_HEADER = ("| dataset | method | test points | AUC | NLL | ECE | fit s | notes |\n"
+                "|---|---|---|---|---|---|---|---|")
+
+
+def load_split_and_print_its_methods(stem):
+    """Reads one exported split; prints a row for each method of its test file (they reproduce
+    compare_maps' own figures). Returns (beams, test, labels, name)."""
+    beams = np.loadtxt(stem + "_train.txt", ndmin=2)
+    with open(stem + "_test.txt") as header_file:
+        columns = header_file.readline().split()
+    test = np.loadtxt(stem + "_test.txt", skiprows=1, ndmin=2)
+    labels = test[:, 2].astype(int)
+    name = stem.rsplit("/", 1)[-1]
+    for c, method in enumerate(columns[3:], start=3):
+        p = test[:, c]
+        print(f"| {name} | {method.replace('_', ' ')} | {len(labels)} | {roc_auc(p, labels):.3f} | "
+              f"{nll(p, labels):.3f} | {ece(p, labels):.3f} | | |")
+    return beams, test, labels, name
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("stems", nargs="+", help="DIR/<dataset>_seed<N> (without _train.txt)")
@@ -232,19 +252,9 @@ def main():
             by_distance(np.loadtxt(stem + "_train.txt", ndmin=2), test, test.shape[1] - 1,
                         stem.rsplit("/", 1)[-1])
         return 0
-    print("| dataset | method | test points | AUC | NLL | ECE | fit s | notes |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(TABLE_HEADER)
     for stem in args.stems:
-        beams = np.loadtxt(stem + "_train.txt", ndmin=2)
-        with open(stem + "_test.txt") as header_file:
-            columns = header_file.readline().split()
-        test = np.loadtxt(stem + "_test.txt", skiprows=1, ndmin=2)
-        labels = test[:, 2].astype(int)
-        name = stem.rsplit("/", 1)[-1]
-        for c, method in enumerate(columns[3:], start=3):
-            p = test[:, c]
-            print(f"| {name} | {method.replace('_', ' ')} | {len(labels)} | {roc_auc(p, labels):.3f} | "
-                  f"{nll(p, labels):.3f} | {ece(p, labels):.3f} | | |")
+        beams, test, labels, name = load_split_and_print_its_methods(stem)
         xy, label = training_points(beams, args.free_spacing, args.free_end_margin)
         start = time.time()
         margin = 2.0 * args.hinge

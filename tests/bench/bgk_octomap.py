@@ -40,7 +40,8 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bayesian_hilbert_map import ece, nll, roc_auc  # noqa: E402
+from bayesian_hilbert_map import (  # noqa: E402
+    TABLE_HEADER, ece, load_split_and_print_its_methods, nll, roc_auc)
 
 
 def sparse_kernel(d, ell, sf2=1.0):
@@ -175,19 +176,9 @@ def main():
     parser.add_argument("--write-predictions", action="store_true",
                         help="write the first setting's p at the test points to <stem>_bgk.txt")
     args = parser.parse_args()
-    print("| dataset | method | test points | AUC | NLL | ECE | fit s | notes |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(TABLE_HEADER)
     for stem in args.stems:
-        beams = np.loadtxt(stem + "_train.txt", ndmin=2)
-        with open(stem + "_test.txt") as header_file:
-            columns = header_file.readline().split()
-        test = np.loadtxt(stem + "_test.txt", skiprows=1, ndmin=2)
-        labels = test[:, 2].astype(int)
-        name = stem.rsplit("/", 1)[-1]
-        for c, method in enumerate(columns[3:], start=3):
-            p = test[:, c]
-            print(f"| {name} | {method.replace('_', ' ')} | {len(labels)} | "
-                  f"{roc_auc(p, labels):.3f} | {nll(p, labels):.3f} | {ece(p, labels):.3f} | | |")
+        beams, test, labels, name = load_split_and_print_its_methods(stem)
         first = True
         for ell in args.ell:
             for free_resolution in args.free_resolution:
