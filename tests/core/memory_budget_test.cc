@@ -99,7 +99,15 @@ void ExpectSameAnswers(const OccupancyMap& a, const OccupancyMap& b) {
   ASSERT_TRUE(x.ok() && y.ok());
   EXPECT_LT((x->mean - y->mean).cwiseAbs().maxCoeff(), 1e-9);
   EXPECT_LT((x->variance - y->variance).cwiseAbs().maxCoeff(), 1e-9);
-  EXPECT_LT((x->probability - y->probability).cwiseAbs().maxCoeff(), 1e-9);
+  // The probabilities go through the calibration (alpha, beta) each map refits on its held-out
+  // records every few scans. That fit is an optimiser's answer: predictions a few ulps apart
+  // (a rebuilt factor; libm's exp chosen by the CPU) can end it on either side of a tolerance,
+  // so the two maps' alpha and beta agree to the optimiser's precision, not to 1e-9.
+  const ProbitCalibration ca = a.hyperparameters().calibration;
+  const ProbitCalibration cb = b.hyperparameters().calibration;
+  EXPECT_NEAR(ca.alpha, cb.alpha, 1e-5 * std::abs(cb.alpha));
+  EXPECT_NEAR(ca.beta, cb.beta, 1e-5 * (1.0 + std::abs(cb.beta)));
+  EXPECT_LT((x->probability - y->probability).cwiseAbs().maxCoeff(), 1e-5);
 }
 
 constexpr std::int64_t kSmallBudget = 2 << 20;
@@ -126,7 +134,7 @@ TEST(MemoryBudgetTest, AMapUnderABudgetAnswersWhatTheUnboundedMapAnswers) {
   // The same observations were kept: active sampling saw the same beliefs.
   EXPECT_EQ(b.observations, u.observations);
   EXPECT_EQ(b.submaps, u.submaps);
-  EXPECT_NEAR(b.held_out_log_loss, u.held_out_log_loss, 1e-9);
+  EXPECT_NEAR(b.held_out_log_loss, u.held_out_log_loss, 1e-8);
   ExpectSameAnswers(*bounded, *unbounded);
   // A grid over the whole map needs every factor once; it ends within the budget too.
   EXPECT_LE(bounded->Statistics().resident_factor_bytes, kSmallBudget);
