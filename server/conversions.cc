@@ -149,6 +149,8 @@ void ToProto(const MapHyperparameters& hyperparameters, const std::vector<std::s
   }
   out->set_alpha(hyperparameters.calibration.alpha);
   out->set_beta(hyperparameters.calibration.beta);
+  if (hyperparameters.evidence_weight.has_value())
+    out->set_evidence_weight(*hyperparameters.evidence_weight);
 }
 
 absl::StatusOr<MapHyperparameters> FromProto(const v1::Hyperparameters& hyperparameters,
@@ -168,6 +170,8 @@ absl::StatusOr<MapHyperparameters> FromProto(const v1::Hyperparameters& hyperpar
     }
   }
   out.calibration = {hyperparameters.alpha(), hyperparameters.beta()};
+  if (hyperparameters.has_evidence_weight())
+    out.evidence_weight = hyperparameters.evidence_weight();
   return out;
 }
 

@@ -40,7 +40,7 @@ std::uint64_t ResidentMemoryBytes() {
 
 bool SameHyperparameters(const MapHyperparameters& a, const MapHyperparameters& b) {
   return a.gp.size() == b.gp.size() && a.gp == b.gp && a.calibration.alpha == b.calibration.alpha &&
-         a.calibration.beta == b.calibration.beta;
+         a.calibration.beta == b.calibration.beta && a.evidence_weight == b.evidence_weight;
 }
 
 // Snapshot files of the directory, newest row first.

@@ -238,7 +238,9 @@ void PrintSummary(const gpmap::OccupancyMap& map, const Timings& t) {
     json << "\"" << gpmap::tools::ReadableHyperparameterName(names[i]) << "\":" << std::exp(h.gp[i])
          << ",";
   }
-  json << "\"alpha\":" << h.calibration.alpha << ",\"beta\":" << h.calibration.beta << "}}";
+  json << "\"alpha\":" << h.calibration.alpha << ",\"beta\":" << h.calibration.beta;
+  if (h.evidence_weight.has_value()) json << ",\"evidence_weight\":" << *h.evidence_weight;
+  json << "}}";
   std::cout << json.str() << std::endl;
 }
 

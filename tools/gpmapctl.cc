@@ -87,6 +87,7 @@ void PrintHyperparameters(const gpmap::v1::Hyperparameters& h) {
     sorted[gpmap::tools::ReadableHyperparameterName(name)] = value;
   for (const auto& [name, value] : sorted) std::printf("%s %.17g\n", name.c_str(), std::exp(value));
   std::printf("alpha %.17g\nbeta %.17g\n", h.alpha(), h.beta());
+  if (h.has_evidence_weight()) std::printf("evidence_weight %.17g\n", h.evidence_weight());
 }
 
 // Where push takes its scans from.
@@ -517,6 +518,8 @@ int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments
       wanted.set_alpha(value);
     } else if (name == "beta") {
       wanted.set_beta(value);
+    } else if (name == "evidence_weight" && wanted.has_evidence_weight()) {
+      wanted.set_evidence_weight(value);  // gpmapd checks it is in [0, 1]
     } else if (wanted.gp().count(name) || wanted.gp().count("log_" + name)) {
       if (!(value > 0.0) || !std::isfinite(value)) {
         return Usage("hyperparameters",
@@ -524,7 +527,8 @@ int Hyperparameters(MapClient& client, const std::vector<std::string>& arguments
       }
       (*wanted.mutable_gp())[wanted.gp().count(name) ? name : "log_" + name] = std::log(value);
     } else {
-      std::string known = "alpha, beta";
+      std::string known =
+          wanted.has_evidence_weight() ? "alpha, beta, evidence_weight" : "alpha, beta";
       for (const auto& [key, unused] : wanted.gp())
         known += ", " + gpmap::tools::ReadableHyperparameterName(key);
       return Usage("hyperparameters",

@@ -56,15 +56,17 @@ double SparseKernel(double distance, double length, double sf2) {
 }
 
 double PoolProbabilities(double gp, double evidence, double weight,
-                         std::array<double, 2>* derivative) {
+                         std::array<double, 3>* derivative) {
   const double g = std::clamp(gp, kClip, 1.0 - kClip);
   const double e = std::clamp(evidence, kClip, 1.0 - kClip);
-  const double z = (1.0 - weight) * Logit(g) + weight * Logit(e);
+  const double logit_g = Logit(g), logit_e = Logit(e);
+  const double z = (1.0 - weight) * logit_g + weight * logit_e;
   const double pooled = 1.0 / (1.0 + std::exp(-z));
   if (derivative != nullptr) {
     const double dz = pooled * (1.0 - pooled);
     (*derivative)[0] = g == gp ? dz * (1.0 - weight) / (g * (1.0 - g)) : 0.0;
     (*derivative)[1] = e == evidence ? dz * weight / (e * (1.0 - e)) : 0.0;
+    (*derivative)[2] = dz * (logit_e - logit_g);
   }
   return pooled;
 }

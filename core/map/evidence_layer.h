@@ -47,9 +47,9 @@ double SparseKernel(double distance, double length, double sf2 = 1.0);
 
 // The logarithmic opinion pool of two probabilities: sigmoid((1 - w) logit p_gp + w logit
 // p_evidence), each p clipped to [1e-4, 1 - 1e-4] first. With `derivative`, also
-// d pool / d p_gp and d pool / d p_evidence (0 where a p was clipped).
+// d pool / d p_gp and d pool / d p_evidence (0 where a p was clipped) and d pool / d w.
 double PoolProbabilities(double gp, double evidence, double weight,
-                         std::array<double, 2>* derivative = nullptr);
+                         std::array<double, 3>* derivative = nullptr);
 
 class EvidenceLayer {
  public:

@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 #include <utility>
+#include <vector>
 
 #include "evidence_layer.h"
 #include "gpmap/gp/normal.h"
@@ -26,13 +27,14 @@ double Uniform(std::uint64_t* state) {
 // Hessian is the central difference of the analytic gradient; a coordinate at a bound stays.
 void PolishByNewton(Objective& objective, const OptimizerOptions& bounds,
                     OptimizerSummary* summary) {
-  Eigen::VectorXd x = summary->x, gradient(2);
+  const Eigen::Index n = summary->x.size();
+  Eigen::VectorXd x = summary->x, gradient(n);
   double cost = objective.Evaluate(x, &gradient);
   for (int iteration = 0; iteration < 20; ++iteration) {
-    Eigen::Matrix2d hessian;
-    for (int j = 0; j < 2; ++j) {
+    Eigen::MatrixXd hessian(n, n);
+    for (Eigen::Index j = 0; j < n; ++j) {
       const double h = 1e-5 * std::max(1.0, std::abs(x[j]));
-      Eigen::VectorXd plus = x, minus = x, g_plus(2), g_minus(2);
+      Eigen::VectorXd plus = x, minus = x, g_plus(n), g_minus(n);
       plus[j] += h;
       minus[j] -= h;
       objective.Evaluate(plus, &g_plus);
@@ -40,25 +42,28 @@ void PolishByNewton(Objective& objective, const OptimizerOptions& bounds,
       hessian.col(j) = (g_plus - g_minus) / (2.0 * h);
     }
     hessian = 0.5 * (hessian + hessian.transpose()).eval();
-    Eigen::Vector2d step = Eigen::Vector2d::Zero();
-    bool free[2];
-    for (int j = 0; j < 2; ++j) {
+    // The Newton step in the coordinates not held at a bound by their gradient.
+    std::vector<Eigen::Index> free;
+    for (Eigen::Index j = 0; j < n; ++j) {
       const bool at_lower = x[j] <= bounds.lower_bounds[j] && gradient[j] > 0.0;
       const bool at_upper = x[j] >= bounds.upper_bounds[j] && gradient[j] < 0.0;
-      free[j] = !at_lower && !at_upper;
+      if (!at_lower && !at_upper) free.push_back(j);
     }
-    if (free[0] && free[1]) {
-      const Eigen::LLT<Eigen::Matrix2d> factor(hessian);
-      if (factor.info() != Eigen::Success) return;
-      step = -factor.solve(gradient.head<2>());
-    } else {
-      for (int j = 0; j < 2; ++j) {
-        if (free[j] && hessian(j, j) > 0.0) step[j] = -gradient[j] / hessian(j, j);
-      }
+    if (free.empty()) return;
+    const auto m = static_cast<Eigen::Index>(free.size());
+    Eigen::MatrixXd free_hessian(m, m);
+    Eigen::VectorXd free_gradient(m);
+    for (Eigen::Index a = 0; a < m; ++a) {
+      free_gradient[a] = gradient[free[a]];
+      for (Eigen::Index b = 0; b < m; ++b) free_hessian(a, b) = hessian(free[a], free[b]);
     }
-    Eigen::VectorXd next = x + step;
+    const Eigen::LLT<Eigen::MatrixXd> factor(free_hessian);
+    if (factor.info() != Eigen::Success) return;
+    const Eigen::VectorXd free_step = -factor.solve(free_gradient);
+    Eigen::VectorXd next = x;
+    for (Eigen::Index a = 0; a < m; ++a) next[free[a]] += free_step[a];
     next = next.cwiseMax(bounds.lower_bounds).cwiseMin(bounds.upper_bounds);
-    Eigen::VectorXd next_gradient(2);
+    Eigen::VectorXd next_gradient(n);
     const double next_cost = objective.Evaluate(next, &next_gradient);
     if (!std::isfinite(next_cost) || next_cost > cost + 1e-15 * std::abs(cost)) return;
     const bool done = (next - x).cwiseAbs().maxCoeff() <= 1e-13 * (1.0 + x.cwiseAbs().maxCoeff());
@@ -104,9 +109,8 @@ HeldOutPoints SampleHeldOutPoints(const Observations& scan, int beam_stride, dou
   return out;
 }
 
-HeldOutCalibration::HeldOutCalibration(const HeldOutCalibrationOptions& options,
-                                       std::optional<double> pool_weight)
-    : options_(options), pool_weight_(pool_weight) {}
+HeldOutCalibration::HeldOutCalibration(const HeldOutCalibrationOptions& options, Pool pool)
+    : options_(options), pool_(pool) {}
 
 void HeldOutCalibration::Add(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
                              const Eigen::VectorXd& evidence, const HeldOutPoints& points) {
@@ -147,26 +151,38 @@ HeldOutCalibration::Columns HeldOutCalibration::Snapshot() const {
   return columns;
 }
 
-std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration& start) const {
+std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration& start,
+                                                        double start_weight) const {
   const Columns columns = Snapshot();
   const int n = static_cast<int>(columns.labels.size());
   if (std::min(columns.occupied, n - columns.occupied) < options_.min_per_label) {
     return std::nullopt;
   }
+  const bool fit_weight = pool_ == Pool::kFittedWeight;
+  const int dimension = fit_weight ? 3 : 2;
   // The mean, not the sum, so that the optimiser's tolerances mean the same for any capacity.
   const double total = columns.weights.sum();
-  FunctionObjective objective(2, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
-    Eigen::Vector2d g;
-    const double value = LogProbability(columns, {x[0], x[1]}, gradient != nullptr ? &g : nullptr);
-    if (gradient != nullptr) *gradient = -g / total;
+  FunctionObjective objective(dimension, [&](const Eigen::VectorXd& x, Eigen::VectorXd* gradient) {
+    Eigen::Vector3d g;
+    const double value = LogProbability(columns, {x[0], x[1]}, fit_weight ? x[2] : start_weight,
+                                        gradient != nullptr ? &g : nullptr);
+    if (gradient != nullptr) {
+      gradient->resize(dimension);
+      for (int j = 0; j < dimension; ++j) (*gradient)[j] = -g[j] / total;
+    }
     return -value / total;
   });
   OptimizerOptions optimizer;
   optimizer.lower_bounds = Eigen::Vector2d(1e-3, -1e4);
   optimizer.upper_bounds = Eigen::Vector2d(options_.max_alpha, 1e4);
-  const Eigen::Vector2d from = start.alpha <= options_.max_alpha
-                                   ? Eigen::Vector2d(start.alpha, start.beta)
-                                   : Eigen::Vector2d(1.0, 0.0);
+  Eigen::VectorXd from = start.alpha <= options_.max_alpha
+                             ? Eigen::Vector2d(start.alpha, start.beta)
+                             : Eigen::Vector2d(1.0, 0.0);
+  if (fit_weight) {
+    optimizer.lower_bounds = Eigen::Vector3d(1e-3, -1e4, kMinWeight);
+    optimizer.upper_bounds = Eigen::Vector3d(options_.max_alpha, 1e4, kMaxWeight);
+    from = Eigen::Vector3d(from[0], from[1], start_weight);
+  }
   const Eigen::VectorXd initial =
       from.cwiseMax(optimizer.lower_bounds).cwiseMin(optimizer.upper_bounds);
   OptimizerSummary summary = Minimize(objective, initial, optimizer);
@@ -181,42 +197,47 @@ std::optional<OptimizerSummary> HeldOutCalibration::Fit(const ProbitCalibration&
 }
 
 double HeldOutCalibration::LogProbability(const Columns& columns,
-                                          const ProbitCalibration& calibration,
-                                          Eigen::Vector2d* gradient) const {
-  if (!pool_weight_.has_value()) {
-    return ProbitLogProbability(columns.mean, columns.variance, columns.labels, columns.weights,
-                                calibration, gradient);
+                                          const ProbitCalibration& calibration, double weight,
+                                          Eigen::Vector3d* gradient) const {
+  if (pool_ == Pool::kNone) {
+    Eigen::Vector2d probit_gradient;
+    const double value =
+        ProbitLogProbability(columns.mean, columns.variance, columns.labels, columns.weights,
+                             calibration, gradient != nullptr ? &probit_gradient : nullptr);
+    if (gradient != nullptr) *gradient << probit_gradient, 0.0;
+    return value;
   }
   // log p of the pool sigmoid(z), z = (1 - w) logit g + w logit e, g = Phi(r): d log p / d r =
-  // +-sigmoid(-+z) dz/dg phi(r) (zero where g was clipped).
+  // +-sigmoid(-+z) dz/dg phi(r) (zero where g was clipped); d log p / d w by PoolProbabilities.
   const double a = calibration.alpha, b = calibration.beta;
-  double value = 0.0, dalpha = 0.0, dbeta = 0.0;
+  double value = 0.0, dalpha = 0.0, dbeta = 0.0, dweight = 0.0;
   for (Eigen::Index i = 0; i < columns.mean.size(); ++i) {
     const double denominator = std::sqrt(1.0 + a * a * columns.variance[i]);
     const double r = (a * columns.mean[i] + b) / denominator;
-    std::array<double, 2> derivative;
-    const double p = PoolProbabilities(NormalCdf(r), columns.evidence[i], *pool_weight_,
+    std::array<double, 3> derivative;
+    const double p = PoolProbabilities(NormalCdf(r), columns.evidence[i], weight,
                                        gradient != nullptr ? &derivative : nullptr);
     const bool occupied = columns.labels[i] >= 0.0;
     const double w = columns.weights[i];
     // p and 1 - p stay within [1e-4, 1 - 1e-4] by the pool's clipping of both opinions.
     value += w * std::log(occupied ? p : 1.0 - p);
     if (gradient == nullptr) continue;
-    const double dlog_dp = occupied ? 1.0 / p : -1.0 / (1.0 - p);
-    const double ratio = w * dlog_dp * derivative[0] * NormalPdf(r);  // d log p_i / d r_i
+    const double dlog_dp = w * (occupied ? 1.0 / p : -1.0 / (1.0 - p));
+    const double ratio = dlog_dp * derivative[0] * NormalPdf(r);  // d log p_i / d r_i
     const double d2 = denominator * denominator;
     dalpha += ratio * (columns.mean[i] / denominator -
                        (a * columns.mean[i] + b) * a * columns.variance[i] / (d2 * denominator));
     dbeta += ratio / denominator;
+    dweight += dlog_dp * derivative[2];
   }
-  if (gradient != nullptr) *gradient << dalpha, dbeta;
+  if (gradient != nullptr) *gradient << dalpha, dbeta, dweight;
   return value;
 }
 
-double HeldOutCalibration::MeanLogLoss(const ProbitCalibration& calibration) const {
+double HeldOutCalibration::MeanLogLoss(const ProbitCalibration& calibration, double weight) const {
   const Columns columns = Snapshot();
   if (columns.labels.size() == 0) return 0.0;
-  return -LogProbability(columns, calibration, nullptr) / columns.weights.sum();
+  return -LogProbability(columns, calibration, weight, nullptr) / columns.weights.sum();
 }
 
 int HeldOutCalibration::size() const {

@@ -2,8 +2,10 @@
 // scan is inserted the map predicts points of it — data it has not seen, as the evaluation's
 // held-out blocks are — and keeps the latent mean and variance it gave each with the point's
 // label; alpha and beta of the probit (eq 4.4) are then fitted to the last `capacity` of these
-// records by maximum likelihood. The records depend only on the kernel and the observations,
-// not on alpha and beta, so a refit publishes new alpha and beta without refactorising.
+// records by maximum likelihood — and, in a map with an evidence layer, the weight of its counts
+// in the pool (EvidenceOptions::fit_weight). The records depend only on the kernel and the
+// observations, not on alpha, beta or the weight, so a refit publishes them without
+// refactorising.
 //
 // Why not leave-one-out on the training sample: LOO predicts each observation from its
 // neighbours of the same scans, with free points every free_point_spacing, so it fits a world
@@ -62,26 +64,33 @@ class HeldOutCalibration {
     std::vector<HeldOutRecord> records;
   };
 
-  // With `pool_weight`, the map pools the probit with its evidence layer
-  // (PoolProbabilities, evidence_layer.h) and the records are scored as the map answers: alpha
-  // and beta are fitted for the pooled p.
-  explicit HeldOutCalibration(const HeldOutCalibrationOptions& options,
-                              std::optional<double> pool_weight = std::nullopt);
+  // How the map answers, and so how the records are scored: the probit alone, or pooled with
+  // the evidence layer's p (PoolProbabilities, evidence_layer.h) at a weight that is held or
+  // fitted with alpha and beta.
+  enum class Pool { kNone, kHeldWeight, kFittedWeight };
+  // The fitted weight stays in [kMinWeight, kMaxWeight]: both opinions keep a voice.
+  static constexpr double kMinWeight = 0.05;
+  static constexpr double kMaxWeight = 0.95;
+
+  explicit HeldOutCalibration(const HeldOutCalibrationOptions& options, Pool pool = Pool::kNone);
 
   // Appends the predictions of `points` (`evidence`: the evidence layer's p at each, or empty);
   // the oldest records make room beyond capacity.
   void Add(const Eigen::VectorXd& mean, const Eigen::VectorXd& variance,
            const Eigen::VectorXd& evidence, const HeldOutPoints& points)
       ABSL_LOCKS_EXCLUDED(mutex_);
-  // Alpha and beta (x) maximising the records' weighted mean log probability (final_cost: the
-  // weighted mean negative log probability), from `start`, or from alpha = 1, beta = 0 when its
-  // alpha is beyond max_alpha (the search stays in alpha in [1e-3, max_alpha]); nullopt while
-  // either label has fewer than min_per_label records. The caller checks IsSolutionUsable().
-  std::optional<OptimizerSummary> Fit(const ProbitCalibration& start) const
+  // Alpha and beta, and with Pool::kFittedWeight the pool's weight (x: 2 or 3 values),
+  // maximising the records' weighted mean log probability (final_cost: the weighted mean
+  // negative log probability), from `start` and `start_weight` (the weight the records are
+  // scored at with Pool::kHeldWeight), or from alpha = 1, beta = 0 when its alpha is beyond
+  // max_alpha (the search stays in alpha in [1e-3, max_alpha]); nullopt while either label has
+  // fewer than min_per_label records. The caller checks IsSolutionUsable().
+  std::optional<OptimizerSummary> Fit(const ProbitCalibration& start,
+                                      double start_weight = 0.0) const ABSL_LOCKS_EXCLUDED(mutex_);
+  // The records' weighted mean negative log probability under `calibration` and the pool's
+  // `weight` (unused with Pool::kNone); 0 without records.
+  double MeanLogLoss(const ProbitCalibration& calibration, double weight = 0.0) const
       ABSL_LOCKS_EXCLUDED(mutex_);
-  // The records' weighted mean negative log probability under `calibration` (0 without
-  // records).
-  double MeanLogLoss(const ProbitCalibration& calibration) const ABSL_LOCKS_EXCLUDED(mutex_);
   int size() const ABSL_LOCKS_EXCLUDED(mutex_);
 
   State Save() const ABSL_LOCKS_EXCLUDED(mutex_);
@@ -95,13 +104,13 @@ class HeldOutCalibration {
     int occupied = 0;
   };
   Columns Snapshot() const ABSL_LOCKS_EXCLUDED(mutex_);
-  // The records' weighted log probability under `calibration`, as the map answers (pooled or
-  // not), and its gradient with respect to alpha and beta.
-  double LogProbability(const Columns& columns, const ProbitCalibration& calibration,
-                        Eigen::Vector2d* gradient) const;
+  // The records' weighted log probability under `calibration` and the pool's `weight`, as the
+  // map answers (pooled or not), and its gradient with respect to alpha, beta and the weight.
+  double LogProbability(const Columns& columns, const ProbitCalibration& calibration, double weight,
+                        Eigen::Vector3d* gradient) const;
 
   const HeldOutCalibrationOptions options_;
-  const std::optional<double> pool_weight_;
+  const Pool pool_;
   mutable absl::Mutex mutex_;
   std::vector<HeldOutRecord> ring_ ABSL_GUARDED_BY(mutex_);
   size_t next_ ABSL_GUARDED_BY(mutex_) = 0;  // where the next record goes once the ring is full

@@ -97,7 +97,9 @@ const MapOptionField kFields[] = {
                  "metres: a scan's points averaged per voxel; 0: not"),
     GPMAP_OPTION("evidence", "prior", evidence.prior, 7, "pseudo-counts of each label per cell"),
     GPMAP_OPTION("evidence", "weight", evidence.weight, 7,
-                 "of the counts in the pool; the GP's is 1 - weight"),
+                 "of the counts in the pool; the GP's is 1 - weight (the start, with fit_weight)"),
+    GPMAP_OPTION("evidence", "fit_weight", evidence.fit_weight, 7,
+                 "fit the weight with alpha and beta on the held-out records"),
     GPMAP_OPTION("evidence", "max_bytes", evidence.max_bytes, 7,
                  "of cells at most; beyond it new places add nothing"),
 };

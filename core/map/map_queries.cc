@@ -134,9 +134,10 @@ absl::Status FusePerPointWithGradients(TileIndex& index, const QueryExperts& exp
 }  // namespace
 
 double OccupancyMap::Probability(double mean, double variance, double evidence) const {
-  const double probit = ProbitProbability(mean, variance, state_->index.model()->calibration);
+  const std::shared_ptr<const MapModel> model = state_->index.model();
+  const double probit = ProbitProbability(mean, variance, model->calibration);
   if (state_->evidence == nullptr) return probit;
-  return map_internal::PoolProbabilities(probit, evidence, state_->options.evidence.weight);
+  return map_internal::PoolProbabilities(probit, evidence, model->evidence_weight);
 }
 
 OccupancyClass OccupancyMap::Classify(double probability) const {
@@ -220,9 +221,9 @@ absl::StatusOr<OccupancyQueryResult> OccupancyMap::Query(
     Eigen::Matrix2Xd evidence_gradient;
     state_->evidence->Probability(points, &result.evidence_probability,
                                   query.gradients ? &evidence_gradient : nullptr);
-    const double weight = options.evidence.weight;
+    const double weight = experts.model->evidence_weight;
     for (int q = 0; q < m; ++q) {
-      std::array<double, 2> derivative;
+      std::array<double, 3> derivative;
       const double pooled =
           map_internal::PoolProbabilities(result.probability[q], result.evidence_probability[q],
                                           weight, query.gradients ? &derivative : nullptr);

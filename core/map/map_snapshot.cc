@@ -15,7 +15,8 @@
 //   options     every row of the option table (map_option_table.cc) in its order, those of the
 //               file's version (strings as u32 length + bytes, enums and bools as u8, ints as
 //               i32, 64-bit ints as i64, doubles as f64)
-//   model       u32 count + f64 GP hyperparameters; f64 alpha, f64 beta
+//   model       u32 count + f64 GP hyperparameters; f64 alpha, f64 beta, (version 7) f64
+//               evidence weight
 //   fields      (version 3) u32 count, then per level-0 tile in key order: i32 x, i32 y, u32 m,
 //               m x f64 log-length offsets (local_length_scales.h)
 //   counters    7 x i64: scans, gated, beams used, invalid, no return, candidates, refused full
@@ -258,6 +259,7 @@ void PutModel(const MapModel& model, Writer* payload) {
   for (double v : gp) payload->Put(v);
   payload->Put(model.calibration.alpha);
   payload->Put(model.calibration.beta);
+  payload->Put(model.evidence_weight);
   payload->Put<std::uint32_t>(static_cast<std::uint32_t>(model.fields.size()));
   for (const auto& [tile, field] : model.fields) {
     payload->Put<std::int32_t>(tile.first);
@@ -267,7 +269,9 @@ void PutModel(const MapModel& model, Writer* payload) {
   }
 }
 
-absl::Status GetHyperparameters(Reader* r, MapHyperparameters* h) {
+// `evidence`: the map has an evidence layer, whose weight a version 7 model stores.
+absl::Status GetHyperparameters(Reader* r, std::uint32_t version, bool evidence,
+                                MapHyperparameters* h) {
   std::uint32_t count;
   if (!r->Get(&count) || count > 4096) return absl::DataLossError("snapshot model is malformed");
   h->gp.resize(count);
@@ -276,6 +280,13 @@ absl::Status GetHyperparameters(Reader* r, MapHyperparameters* h) {
   }
   if (!r->Get(&h->calibration.alpha) || !r->Get(&h->calibration.beta)) {
     return absl::DataLossError("snapshot model is truncated");
+  }
+  if (version >= 7) {
+    double weight;
+    if (!r->Get(&weight)) return absl::DataLossError("snapshot model is truncated");
+    if (!(weight >= 0.0 && weight <= 1.0))
+      return absl::DataLossError("snapshot evidence weight is not in [0, 1]");
+    if (evidence) h->evidence_weight = weight;
   }
   return absl::OkStatus();
 }
@@ -501,7 +512,10 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::DeserializeSnapshot(
   if (!map.ok()) return map.status();
   MapState& state = *(*map)->state_;
   MapHyperparameters h;
-  if (absl::Status status = GetHyperparameters(&r, &h); !status.ok()) return status;
+  if (absl::Status status = GetHyperparameters(&r, version, options.evidence.enabled, &h);
+      !status.ok()) {
+    return status;
+  }
   LengthScaleOffsets fields;
   if (version >= 3) {
     if (absl::Status status = GetFields(&r, options, &fields); !status.ok()) return status;

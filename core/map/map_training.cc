@@ -355,12 +355,16 @@ absl::Status LearnCalibration(const MapState& state, const TrainingOptions& opti
                               const LocalSample& sample, MapHyperparameters* learned,
                               TrainingSummary* summary) {
   if (state.options.held_out_calibration.enabled) {
-    std::optional<OptimizerSummary> fitted = state.held_out.Fit(learned->calibration);
+    const double start_weight =
+        learned->evidence_weight.value_or(state.index.model()->evidence_weight);
+    std::optional<OptimizerSummary> fitted = state.held_out.Fit(learned->calibration, start_weight);
     if (fitted.has_value()) {
       summary->calibration = *std::move(fitted);
       summary->calibration_source = "held_out";
       if (summary->calibration.IsSolutionUsable()) {
         learned->calibration = {summary->calibration.x[0], summary->calibration.x[1]};
+        if (std::optional<double> weight = map_internal::FittedEvidenceWeight(summary->calibration))
+          learned->evidence_weight = weight;
       }
       Report(options, "calibration", 1.0);
       return absl::OkStatus();

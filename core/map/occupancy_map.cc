@@ -50,6 +50,10 @@ absl::Status CheckHyperparameters(const MapHyperparameters& hyperparameters, int
     return absl::InvalidArgumentError(
         "hyperparameters must be finite, log-space values within +-40, and alpha positive");
   }
+  if (hyperparameters.evidence_weight.has_value() &&
+      !(*hyperparameters.evidence_weight >= 0.0 && *hyperparameters.evidence_weight <= 1.0)) {
+    return absl::InvalidArgumentError("evidence_weight must be in [0, 1]");
+  }
   if (fields != nullptr) {
     for (const auto& [tile, offsets] : *fields) {
       if (!offsets.allFinite())
@@ -70,6 +74,7 @@ absl::StatusOr<std::shared_ptr<const MapModel>> BuildModel(
     return status;
   }
   model->calibration = hyperparameters.calibration;
+  model->evidence_weight = hyperparameters.evidence_weight.value_or(current.evidence_weight);
   for (const auto& [tile, offsets] : fields) {
     const double side = options.tile_size;
     absl::StatusOr<std::unique_ptr<NonStationaryKernel>> kernel = MakeTileKernel(
@@ -108,14 +113,23 @@ void MapCounters::Store(const std::array<std::int64_t, kCount>& values) {
   refused_full = values[6];
 }
 
+HeldOutCalibration::Pool HeldOutPool(const EvidenceOptions& evidence) {
+  if (!evidence.enabled) return HeldOutCalibration::Pool::kNone;
+  return evidence.fit_weight ? HeldOutCalibration::Pool::kFittedWeight
+                             : HeldOutCalibration::Pool::kHeldWeight;
+}
+
+std::optional<double> FittedEvidenceWeight(const OptimizerSummary& fitted) {
+  if (fitted.x.size() < 3) return std::nullopt;
+  return fitted.x[2];
+}
+
 MapState::MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapModel> model)
     : options(std::move(map_options)),
       index(options.tile_size, options.max_split_depth, options.submap, std::move(model),
             options.memory_budget),
       reservoir(options.training_reservoir_scans),
-      held_out(options.held_out_calibration, options.evidence.enabled
-                                                 ? std::optional<double>(options.evidence.weight)
-                                                 : std::nullopt) {}
+      held_out(options.held_out_calibration, HeldOutPool(options.evidence)) {}
 
 absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates,
                                              std::vector<TileKey> also_changed) {
@@ -173,9 +187,11 @@ absl::StatusOr<OfferSummary> MapState::Offer(const Observations& candidates,
   return total;
 }
 
-absl::Status MapState::PublishCalibration(const ProbitCalibration& calibration) {
+absl::Status MapState::PublishCalibration(const ProbitCalibration& calibration,
+                                          std::optional<double> evidence_weight) {
   const std::shared_ptr<const MapModel> current = index.model();
-  const MapHyperparameters hyperparameters{current->prototype->GetHyperparameters(), calibration};
+  const MapHyperparameters hyperparameters{current->prototype->GetHyperparameters(), calibration,
+                                           evidence_weight};
   if (absl::Status status =
           CheckHyperparameters(hyperparameters, current->prototype->num_hyperparameters(), nullptr);
       !status.ok()) {
@@ -190,9 +206,11 @@ absl::Status MapState::PublishCalibration(const ProbitCalibration& calibration) 
 }
 
 absl::Status MapState::RefitCalibration() {
-  const std::optional<OptimizerSummary> fitted = held_out.Fit(index.model()->calibration);
+  const std::shared_ptr<const MapModel> model = index.model();
+  const std::optional<OptimizerSummary> fitted =
+      held_out.Fit(model->calibration, model->evidence_weight);
   if (!fitted.has_value() || !fitted->IsSolutionUsable()) return absl::OkStatus();
-  return PublishCalibration({fitted->x[0], fitted->x[1]});
+  return PublishCalibration({fitted->x[0], fitted->x[1]}, FittedEvidenceWeight(*fitted));
 }
 
 absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparameters,
@@ -205,7 +223,8 @@ absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparam
     return status;
   }
   if (fields == nullptr && hyperparameters.gp == current->prototype->GetHyperparameters()) {
-    return PublishCalibration(hyperparameters.calibration);  // the submaps stay as they are
+    // The submaps stay as they are.
+    return PublishCalibration(hyperparameters.calibration, hyperparameters.evidence_weight);
   }
   const LengthScaleOffsets previous_fields = FieldOffsets(*current);
   if (fields == nullptr) fields = &previous_fields;
@@ -243,7 +262,8 @@ absl::Status MapState::ApplyHyperparameters(const MapHyperparameters& hyperparam
       // Back to the previous model: the leaves swapped so far are refitted under it (it fitted
       // them before), the others never changed.
       if (revert_on_failure) {
-        ApplyHyperparameters({current->prototype->GetHyperparameters(), current->calibration},
+        ApplyHyperparameters({current->prototype->GetHyperparameters(), current->calibration,
+                              current->evidence_weight},
                              &previous_fields, /*revert_on_failure=*/false)
             .IgnoreError();
       }
@@ -291,6 +311,7 @@ absl::StatusOr<std::unique_ptr<OccupancyMap>> OccupancyMap::Create(OccupancyMapO
   auto model = std::make_shared<MapModel>();
   model->prototype = std::make_unique<GaussianProcess>(std::move(*kernel), gp_options);
   model->calibration = options.calibration;
+  model->evidence_weight = options.evidence.weight;
   std::unique_ptr<ClassLayer> class_layer;
   if (options.classes.num_classes > 0) {
     absl::StatusOr<std::unique_ptr<ClassLayer>> layer =
@@ -521,7 +542,9 @@ MapStatistics OccupancyMap::Statistics() const {
   }
   if (state_->class_layer != nullptr) stats.labelled_hits = state_->class_layer->num_points();
   stats.held_out_records = state_->held_out.size();
-  stats.held_out_log_loss = state_->held_out.MeanLogLoss(state_->index.model()->calibration);
+  const std::shared_ptr<const MapModel> model = state_->index.model();
+  stats.held_out_log_loss =
+      state_->held_out.MeanLogLoss(model->calibration, model->evidence_weight);
   const map_internal::FactorStatistics factors = state_->index.factor_statistics();
   stats.resident_factors = factors.resident_factors;
   stats.resident_factor_bytes = factors.resident_bytes;
@@ -537,7 +560,9 @@ MapStatistics OccupancyMap::Statistics() const {
 
 MapHyperparameters OccupancyMap::hyperparameters() const {
   std::shared_ptr<const MapModel> model = state_->index.model();
-  return {model->prototype->GetHyperparameters(), model->calibration};
+  return {
+      model->prototype->GetHyperparameters(), model->calibration,
+      state_->evidence != nullptr ? std::optional<double>(model->evidence_weight) : std::nullopt};
 }
 
 std::vector<std::string> OccupancyMap::HyperparameterNames() const {
@@ -548,6 +573,10 @@ std::vector<std::string> OccupancyMap::HyperparameterNames() const {
 }
 
 absl::Status OccupancyMap::SetHyperparameters(const MapHyperparameters& hyperparameters) {
+  if (hyperparameters.evidence_weight.has_value() && state_->evidence == nullptr) {
+    return absl::InvalidArgumentError(
+        "evidence_weight: the map has no evidence layer (map.evidence.enabled is false)");
+  }
   absl::MutexLock writer(&state_->writer_mutex);
   return state_->ApplyHyperparameters(hyperparameters);
 }

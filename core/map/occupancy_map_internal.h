@@ -62,6 +62,11 @@ struct MapCounters {
   void Store(const std::array<std::int64_t, kCount>& values);
 };
 
+// How the held-out records are scored for a map with `evidence` options: as the map answers.
+HeldOutCalibration::Pool HeldOutPool(const EvidenceOptions& evidence);
+// The evidence weight of a held-out fit (its third value), if it fitted one.
+std::optional<double> FittedEvidenceWeight(const OptimizerSummary& fitted);
+
 // OccupancyMap's state.
 struct MapState {
   MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapModel> model);
@@ -82,11 +87,14 @@ struct MapState {
                                     const LengthScaleOffsets* fields = nullptr,
                                     bool revert_on_failure = true)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
-  // Publishes the current model with `calibration` (nothing is refactorised: the submaps do not
-  // depend on alpha and beta). Journalled as a calibration change.
-  absl::Status PublishCalibration(const ProbitCalibration& calibration)
+  // Publishes the current model with `calibration` and `evidence_weight` (nullopt: the current
+  // one); nothing is refactorised: the submaps depend on neither. Journalled as a calibration
+  // change.
+  absl::Status PublishCalibration(const ProbitCalibration& calibration,
+                                  std::optional<double> evidence_weight)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
-  // Alpha and beta refitted to the held-out records and published, once there are enough.
+  // Alpha and beta (and the evidence weight, EvidenceOptions::fit_weight) refitted to the
+  // held-out records and published, once there are enough.
   absl::Status RefitCalibration() ABSL_EXCLUSIVE_LOCKS_REQUIRED(writer_mutex);
   // The training reservoir's scans as candidates, grouped by level-0 tile, all of them or only
   // those of the tiles in `only` (map_training.cc).

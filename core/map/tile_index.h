@@ -66,6 +66,8 @@ struct FactorStatistics {
 struct MapModel {
   std::unique_ptr<GaussianProcess> prototype;  // no observations; kernel + noise
   ProbitCalibration calibration;
+  // The evidence layer's weight in every answer's pool (PoolProbabilities); unused without one.
+  double evidence_weight = 0.0;
   // Non-stationary maps: per level-0 tile with a learned field, its offsets and a prototype
   // with the tile's NonStationaryKernel (same noise as `prototype`).
   struct Field {

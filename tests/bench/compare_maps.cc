@@ -226,7 +226,12 @@ std::string DescribeHyperparameters(const gpmap::OccupancyMap& map) {
   char buffer[96];
   std::snprintf(buffer, sizeof(buffer), " alpha=%.3g beta=%.3g", h.calibration.alpha,
                 h.calibration.beta);
-  return text + buffer;
+  text += buffer;
+  if (h.evidence_weight.has_value()) {
+    std::snprintf(buffer, sizeof(buffer), " evidence_weight=%.3g", *h.evidence_weight);
+    text += buffer;
+  }
+  return text;
 }
 
 // Queries the held-out points: AUC, NLL, query speed; the map's size in the notes.

@@ -41,10 +41,6 @@ using gpmap::bench::BenchmarkServer;
 using gpmap::bench::Percentile;
 using Clock = std::chrono::steady_clock;
 
-double Seconds(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {

@@ -34,13 +34,15 @@ TEST(EvidenceLayerTest, SparseKernelIsItsClosedForm) {
 TEST(EvidenceLayerTest, PoolIsTheWeightedGeometricMeanOfTheOddsWithItsDerivatives) {
   for (const auto& [g, e, w] : {std::tuple{0.2, 0.6, 0.4}, {0.9, 0.3, 0.25}, {0.5, 0.5, 1.0}}) {
     const double odds = std::pow(g / (1 - g), 1 - w) * std::pow(e / (1 - e), w);
-    std::array<double, 2> derivative;
+    std::array<double, 3> derivative;
     EXPECT_NEAR(PoolProbabilities(g, e, w, &derivative), odds / (1 + odds), 1e-14);
     const double h = 1e-6;
     EXPECT_NEAR(derivative[0],
                 (PoolProbabilities(g + h, e, w) - PoolProbabilities(g - h, e, w)) / (2 * h), 1e-8);
     EXPECT_NEAR(derivative[1],
                 (PoolProbabilities(g, e + h, w) - PoolProbabilities(g, e - h, w)) / (2 * h), 1e-8);
+    EXPECT_NEAR(derivative[2],
+                (PoolProbabilities(g, e, w + h) - PoolProbabilities(g, e, w - h)) / (2 * h), 1e-8);
   }
   EXPECT_NEAR(PoolProbabilities(0.3, 0.3, 0.4), 0.3, 1e-15);  // one opinion
   EXPECT_NEAR(PoolProbabilities(0.3, 0.8, 0.0), 0.3, 1e-15);  // the GP alone
@@ -321,7 +323,9 @@ TEST(EvidenceLayerTest, TheMapAnswersThePoolOfItsProbitAndTheLayerAndKeepsItInSn
   for (Eigen::Index q = 0; q < points.cols(); ++q) {
     const double probit = ProbitProbability(answer->mean[q], answer->variance[q], calibration);
     EXPECT_NEAR(answer->probability[q],
-                PoolProbabilities(probit, answer->evidence_probability[q], 0.4), 1e-14);
+                PoolProbabilities(probit, answer->evidence_probability[q],
+                                  *(*map)->hyperparameters().evidence_weight),
+                1e-14);
     EXPECT_NEAR(
         answer->probability[q],
         (*map)->Probability(answer->mean[q], answer->variance[q], answer->evidence_probability[q]),

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <random>
 
+#include "evidence_layer.h"
 #include "gpmap/gp/normal.h"
 #include "gpmap/map/occupancy_map.h"
 #include "gpmap/sim/simulator.h"
@@ -138,6 +139,66 @@ TEST(HeldOutCalibrationTest, TheFitFindsTheCalibrationThatDrewTheLabels) {
   EXPECT_NEAR(a->x[1], b->x[1], 1e-9);
 }
 
+// Records of a map with an evidence layer, whose labels were drawn from the pool of eq 4.4
+// (alpha = 3, beta = 0.5) and the layer's p at weight 0.7: the fit finds all three from the
+// start the map uses (0.4), and its answer is the brute-force minimum of the mean log loss over
+// a lattice around it. Holding the weight, it fits alpha and beta alone.
+TEST(HeldOutCalibrationTest, TheFitFindsTheEvidenceWeightThatDrewTheLabels) {
+  HeldOutCalibrationOptions options;
+  options.capacity = 40'000;
+  HeldOutCalibration records(options, HeldOutCalibration::Pool::kFittedWeight);
+  HeldOutCalibration held(options, HeldOutCalibration::Pool::kHeldWeight);
+  std::mt19937_64 random(5);
+  std::normal_distribution<double> normal;
+  std::uniform_real_distribution<double> uniform;
+  const ProbitCalibration truth{3.0, 0.5};
+  const double truth_weight = 0.7;
+  const int n = 40'000;
+  HeldOutPoints points;
+  points.points.setZero(2, n);
+  points.labels.resize(n);
+  points.weights.setOnes(n);
+  Eigen::VectorXd mean(n), variance(n), evidence(n);
+  for (int i = 0; i < n; ++i) {
+    mean[i] = 1.5 * normal(random);
+    variance[i] = 0.01 + 2.0 * uniform(random);
+    evidence[i] = 1.0 / (1.0 + std::exp(-2.0 * normal(random)));
+    const double p = PoolProbabilities(ProbitProbability(mean[i], variance[i], truth), evidence[i],
+                                       truth_weight);
+    points.labels[i] = uniform(random) < p ? 1 : -1;
+  }
+  records.Add(mean, variance, evidence, points);
+  held.Add(mean, variance, evidence, points);
+  const std::optional<OptimizerSummary> fitted = records.Fit({1.0, 0.0}, 0.4);
+  ASSERT_TRUE(fitted.has_value());
+  ASSERT_TRUE(fitted->IsSolutionUsable()) << fitted->termination;
+  ASSERT_EQ(fitted->x.size(), 3);
+  EXPECT_NEAR(fitted->x[0], truth.alpha, 0.3);
+  EXPECT_NEAR(fitted->x[1], truth.beta, 0.08);
+  EXPECT_NEAR(fitted->x[2], truth_weight, 0.03);
+  const ProbitCalibration at{fitted->x[0], fitted->x[1]};
+  const double weight = fitted->x[2];
+  const double best = records.MeanLogLoss(at, weight);
+  EXPECT_NEAR(best, fitted->final_cost, 1e-12);
+  for (int da = -2; da <= 2; ++da) {
+    for (int db = -2; db <= 2; ++db) {
+      for (int dw = -2; dw <= 2; ++dw) {
+        const ProbitCalibration near{at.alpha + 0.01 * da, at.beta + 0.01 * db};
+        EXPECT_GE(records.MeanLogLoss(near, weight + 0.01 * dw), best - 1e-12)
+            << da << " " << db << " " << dw;
+      }
+    }
+  }
+  // The weight held at 0.7: alpha and beta only, and close to the three-way fit's.
+  const std::optional<OptimizerSummary> two = held.Fit({1.0, 0.0}, truth_weight);
+  ASSERT_TRUE(two.has_value() && two->IsSolutionUsable());
+  ASSERT_EQ(two->x.size(), 2);
+  EXPECT_NEAR(two->x[0], truth.alpha, 0.3);
+  EXPECT_NEAR(held.MeanLogLoss({two->x[0], two->x[1]}, truth_weight), two->final_cost, 1e-12);
+  // A weight far from the truth scores worse.
+  EXPECT_GT(records.MeanLogLoss(at, 0.1), best + 1e-3);
+}
+
 TEST(HeldOutCalibrationTest, KeepsTheNewestRecordsAndNeedsBothLabels) {
   HeldOutCalibrationOptions options;
   options.capacity = 5;
@@ -221,6 +282,49 @@ TEST(HeldOutCalibrationTest, AMapCalibratesItselfOnTheScansItHadNotSeen) {
   std::printf("next scans' weighted log loss: learned %.1f, thesis's %.1f\n", loss_learned,
               loss_fixed);
   EXPECT_LT(loss_learned, 0.8 * loss_fixed);
+}
+
+// A map with the evidence layer fits the layer's weight with alpha and beta (fit_weight, the
+// default) on the same records as a map that holds it at 0.4: its held-out log loss after the
+// last refit (scan 100) is at most the other's; the weight survives a snapshot.
+TEST(HeldOutCalibrationTest, AMapFitsItsEvidenceWeightAndASnapshotKeepsIt) {
+  SimulatedLaser laser;
+  laser.beams = 60;
+  const std::vector<LaserScan> scans =
+      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(100), laser, 3);
+  OccupancyMapOptions options;
+  ASSERT_TRUE(options.evidence.fit_weight);
+  auto fitting = OccupancyMap::Create(options);
+  options.evidence.fit_weight = false;
+  auto holding = OccupancyMap::Create(options);
+  ASSERT_TRUE(fitting.ok() && holding.ok());
+  EXPECT_EQ((*fitting)->hyperparameters().evidence_weight, options.evidence.weight);
+  for (const LaserScan& scan : scans) {
+    ASSERT_TRUE((*fitting)->Insert(scan).ok());
+    ASSERT_TRUE((*holding)->Insert(scan).ok());
+  }
+  ASSERT_EQ((*fitting)->Statistics().scans % options.held_out_calibration.refit_every_scans, 0);
+  const MapHyperparameters fitted = (*fitting)->hyperparameters();
+  ASSERT_TRUE(fitted.evidence_weight.has_value());
+  EXPECT_NE(*fitted.evidence_weight, options.evidence.weight);
+  EXPECT_GE(*fitted.evidence_weight, HeldOutCalibration::kMinWeight);
+  EXPECT_LE(*fitted.evidence_weight, HeldOutCalibration::kMaxWeight);
+  EXPECT_EQ((*holding)->hyperparameters().evidence_weight, options.evidence.weight);
+  EXPECT_NE((*holding)->hyperparameters().calibration.alpha, options.calibration.alpha);
+  std::printf("evidence weight %.3f; held-out log loss %.5f (weight held at 0.4: %.5f)\n",
+              *fitted.evidence_weight, (*fitting)->Statistics().held_out_log_loss,
+              (*holding)->Statistics().held_out_log_loss);
+  EXPECT_LE((*fitting)->Statistics().held_out_log_loss,
+            (*holding)->Statistics().held_out_log_loss + 1e-12);
+
+  auto restored = OccupancyMap::DeserializeSnapshot((*fitting)->SerializeSnapshot());
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ((*restored)->hyperparameters().evidence_weight, fitted.evidence_weight);
+  const GridSpec grid = GridSpec::Covering(-1.0, -1.0, 11.0, 11.0, 0.25);
+  auto a = (*fitting)->QueryGrid(grid);
+  auto b = (*restored)->QueryGrid(grid);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_LT((a->probability - b->probability).cwiseAbs().maxCoeff(), 1e-12);
 }
 
 // The full BCM answers at most max_full_fusion_points per query: a scan with more points to

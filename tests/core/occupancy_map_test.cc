@@ -54,7 +54,7 @@ TEST(OccupancyMapTest, AnEmptyMapAnswersThePrior) {
     // Eq 4.4 at the prior, Phi(beta / sqrt(1 + alpha^2 sf2)), pooled with the evidence
     // layer's 0.5: sigmoid((1 - w) logit p).
     const double probit = NormalCdf(-0.2 / std::sqrt(1.0 + 4.0));
-    const double w = map->options().evidence.weight;
+    const double w = *map->hyperparameters().evidence_weight;
     EXPECT_NEAR(result->probability[q], 1.0 / (1.0 + std::pow((1.0 - probit) / probit, 1.0 - w)),
                 1e-12);
     EXPECT_EQ(result->evidence_probability[q], 0.5);
@@ -369,7 +369,23 @@ TEST(OccupancyMapTest, BadInputIsRefusedAndLeavesTheMapUnchanged) {
   options = SmallOptions();
   options.committee_margin = 1.5;  // more than half a tile
   EXPECT_FALSE(OccupancyMap::Create(options).ok());
-  EXPECT_FALSE(map->SetHyperparameters({Eigen::VectorXd::Zero(2), {1.0, 0.0}}).ok());
+  EXPECT_FALSE(map->SetHyperparameters({Eigen::VectorXd::Zero(2), {1.0, 0.0}, std::nullopt}).ok());
+  // The evidence layer's weight: in [0, 1], and only for a map that has the layer.
+  MapHyperparameters h = map->hyperparameters();
+  ASSERT_TRUE(h.evidence_weight.has_value());
+  h.evidence_weight = 1.2;
+  absl::Status status = map->SetHyperparameters(h);
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("evidence_weight"), std::string::npos) << status;
+  options = SmallOptions();
+  options.evidence.enabled = false;
+  auto without = MakeMap(options);
+  EXPECT_FALSE(without->hyperparameters().evidence_weight.has_value());
+  h = without->hyperparameters();
+  h.evidence_weight = 0.5;
+  status = without->SetHyperparameters(h);
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("evidence_weight"), std::string::npos) << status;
 }
 
 TEST(OccupancyMapTest, NewHyperparametersRefactoriseEverySubmap) {
@@ -441,11 +457,13 @@ TEST(OccupancyMapTest, TrainingImprovesItsObjectivesAndTheMap) {
   EXPECT_GE(progress_calls, 3);
   EXPECT_TRUE(summary->after.gp.isApprox(map->hyperparameters().gp));
   EXPECT_NE(summary->after.gp, summary->before.gp);
-  // Measured: AUC 0.9934 -> 0.9941, NLL 0.119 -> 0.094.
+  // Measured: AUC 0.9927 -> 0.9963, NLL 0.148 -> 0.142 (the untrained map's held-out refits
+  // fit the evidence layer's weight, 0.78 here, which did most of the work: holding it at 0.4,
+  // 0.9856 / 0.234 -> 0.9930 / 0.209).
   const double after = score(*map, &nll_after);
   EXPECT_GT(after, 0.99);
   EXPECT_GT(after, before - 1e-3);
-  EXPECT_LT(nll_after, 0.9 * nll_before);
+  EXPECT_LT(nll_after, nll_before);
 }
 
 // Cancelling mid-kernel stops the optimiser within a few evaluations, answers kCancelled

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <thread>
 
@@ -251,6 +252,35 @@ TEST_F(MapServiceTest, HyperparametersBoundsAndSubmaps) {
   }
   EXPECT_EQ(after.alpha(), 3.0);
   EXPECT_EQ(map_->hyperparameters().calibration.alpha, 3.0);
+  // The evidence layer's weight: reported, set, kept when a client leaves it out (one generated
+  // from an older proto), refused by name outside [0, 1].
+  ASSERT_TRUE(h.has_evidence_weight());
+  EXPECT_EQ(h.evidence_weight(), map_->options().evidence.weight);
+  set.mutable_hyperparameters()->set_evidence_weight(0.25);
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->SetHyperparameters(&context, set, &after).ok());
+  }
+  EXPECT_EQ(after.evidence_weight(), 0.25);
+  EXPECT_EQ(map_->hyperparameters().evidence_weight, 0.25);
+  set.mutable_hyperparameters()->clear_evidence_weight();
+  set.mutable_hyperparameters()->set_alpha(3.5);
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->SetHyperparameters(&context, set, &after).ok());
+  }
+  EXPECT_EQ(after.alpha(), 3.5);
+  EXPECT_EQ(after.evidence_weight(), 0.25);
+  for (double bad : {-0.1, 1.5, std::nan("")}) {
+    set.mutable_hyperparameters()->set_evidence_weight(bad);
+    grpc::ClientContext context;
+    const grpc::Status status = stub_->SetHyperparameters(&context, set, &after);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << bad;
+    EXPECT_NE(status.error_message().find("evidence_weight"), std::string::npos)
+        << status.error_message();
+  }
+  EXPECT_EQ(map_->hyperparameters().evidence_weight, 0.25);
+  set.mutable_hyperparameters()->clear_evidence_weight();
   v1::GetBoundsResponse bounds;
   {
     grpc::ClientContext context;

@@ -74,7 +74,11 @@ struct EvidenceOptions {
   // continuous in the data and measured as well or better (tests/bench/README.md).
   double downsample = 0.0;
   double prior = 0.001;  // pseudo-counts of each label in every cell
-  double weight = 0.4;   // of the counts in the pool; the GP's is 1 - weight
+  // Of the counts in the pool; the GP's is 1 - weight. With fit_weight, where the map starts:
+  // the held-out calibration then fits it with alpha and beta (in [0.05, 0.95]) to the scans
+  // the map had not seen, as it does alpha and beta (MapHyperparameters::evidence_weight).
+  double weight = 0.4;
+  bool fit_weight = true;
   // Bytes of cells at most (8 KB per 3.2 m square reached): about 0.3 km^2 of seen space. Beyond
   // it, points add nothing to squares not yet reached (MapStatistics::evidence_refused_points).
   std::int64_t max_bytes = std::int64_t{256} << 20;

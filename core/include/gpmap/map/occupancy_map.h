@@ -77,6 +77,10 @@ enum class OccupancyClass : std::uint8_t { kFree = 0, kOccupied = 1, kUnknown = 
 struct MapHyperparameters {
   Eigen::VectorXd gp;  // kernel parameters (log space), then log noise variance
   ProbitCalibration calibration;
+  // The weight of the evidence layer's p in every answer's pool (EvidenceOptions): in [0, 1],
+  // fitted with alpha and beta (EvidenceOptions::fit_weight); nullopt for a map without the
+  // layer. Given nullopt, SetHyperparameters keeps the map's.
+  std::optional<double> evidence_weight;
 };
 
 // An axis-aligned box of the map frame.
