@@ -144,18 +144,23 @@ class Bridge {
         "/tf_static", parameters_.tf_queue_size,
         [this](const tf2_msgs::TFMessage::ConstPtr& message) { OnTransforms(*message, true); });
     writer_ = OpenStream();
-    map_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map", 1, /*latch=*/true);
+    // Outgoing queues of more than one message: a full grid and the updates after it are one
+    // history, and a subscriber whose connection is slow for a moment (a loaded machine) must
+    // not lose a full grid published just before the next one (a watch reopened for new
+    // bounds, gpmapd back after a restart), nor the updates that apply to it. Latched: a new
+    // subscriber still gets the last full grid only.
+    map_publisher_ = node.advertise<nav_msgs::OccupancyGrid>("map", 4, /*latch=*/true);
     metadata_publisher_ = node.advertise<nav_msgs::MapMetaData>("map_metadata", 1, /*latch=*/true);
     if (parameters_.update_rate > 0.0) {
-      updates_publisher_ = node.advertise<map_msgs::OccupancyGridUpdate>("map_updates", 10);
+      updates_publisher_ = node.advertise<map_msgs::OccupancyGridUpdate>("map_updates", 50);
       if (parameters_.publish_variance) {
         variance_updates_publisher_ =
-            node.advertise<map_msgs::OccupancyGridUpdate>("map_variance_updates", 10);
+            node.advertise<map_msgs::OccupancyGridUpdate>("map_variance_updates", 50);
       }
     }
     if (parameters_.publish_variance) {
       variance_publisher_ =
-          node.advertise<nav_msgs::OccupancyGrid>("map_variance", 1, /*latch=*/true);
+          node.advertise<nav_msgs::OccupancyGrid>("map_variance", 4, /*latch=*/true);
     }
     subscriber_ =
         node.subscribe(parameters_.scan_topic, parameters_.queue_size, &Bridge::OnScan, this);

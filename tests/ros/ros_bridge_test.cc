@@ -491,6 +491,20 @@ class AssembledGrid {
     std::lock_guard lock(mutex_);
     return Before(stamp);
   }
+  // What was received, for a failure's message: the full grids' stamps and sizes, and how many
+  // updates came after each.
+  std::string Describe() {
+    std::lock_guard lock(mutex_);
+    std::ostringstream out;
+    out << fulls_.size() << " full grids, " << updates_.size() << " updates;";
+    for (const auto& full : fulls_) {
+      int after = 0;
+      for (const auto& update : updates_) after += update->header.stamp > full->header.stamp;
+      out << " [" << full->header.stamp << " " << full->info.width << "x" << full->info.height
+          << ", " << after << " updates after]";
+    }
+    return out.str();
+  }
 
  private:
   ros::NodeHandle handle_;
@@ -676,7 +690,9 @@ TEST_F(RosBridgeTest, IntelThroughRosbagPlayAndTheBridgeIsTheReplayMapAndGpmapct
                   map->data[(y + dy) * map->info.width + x + dx];
     }
   }
-  EXPECT_EQ(disagree, 0) << "the full grid and the updates before it disagree";
+  EXPECT_EQ(disagree, 0) << "the full grid and the updates before it disagree; "
+                         << assembled.Describe() << "\n"
+                         << bridge->Log();
   EXPECT_EQ(map->header.frame_id, "map");
   EXPECT_FLOAT_EQ(map->info.resolution, 0.1f);
   const int width = map->info.width, height = map->info.height;
