@@ -201,6 +201,12 @@ void EvidenceLayer::Probability(const Eigen::Ref<const Eigen::Matrix2Xd>& points
   for (Eigen::Index q = 0; q < m; ++q) {
     // Bilinear between the centres of cells (i, j) .. (i + 1, j + 1).
     const double u = points(0, q) / resolution - 0.5, v = points(1, q) / resolution - 0.5;
+    if (!(std::abs(u) < kMaxCell && std::abs(v) < kMaxCell)) {
+      // Beyond every cell a scan can reach (OccupancyMapOptions::Validate): the prior's p.
+      (*p)[q] = 0.5;
+      if (gradient != nullptr) gradient->col(q).setZero();
+      continue;
+    }
     const double fu = std::floor(u), fv = std::floor(v);
     const std::int64_t i = static_cast<std::int64_t>(fu), j = static_cast<std::int64_t>(fv);
     const double s = u - fu, t = v - fv;

@@ -54,6 +54,9 @@ double PoolProbabilities(double gp, double evidence, double weight,
 class EvidenceLayer {
  public:
   static constexpr int kBlock = 32;  // cells per block side
+  // Cell indices stay below this on both axes (block indices are 32-bit): scans do, by
+  // OccupancyMapOptions::Validate; a query point beyond it answers the prior.
+  static constexpr double kMaxCell = 0x1p35;
 
   // `tile_size`: the map's level-0 tiles, by which AddScan reports what changed;
   // `max_points_per_scan`: free points a scan may make beyond it are not added (bounded work).

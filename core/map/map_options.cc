@@ -82,6 +82,12 @@ absl::Status OccupancyMapOptions::Validate() const {
         "max_extent is too large for tile_size and max_split_depth "
         "(more than 1e9 tiles across at the deepest level)");
   }
+  // The evidence layer's cells too (EvidenceLayer::kMaxCell, 3.4e10 across).
+  if (evidence.enabled &&
+      (max_extent + sensor.max_range + evidence.length) / evidence.resolution > 3.4e10) {
+    return absl::InvalidArgumentError(
+        "max_extent is too large for evidence.resolution (more than 3.4e10 cells across)");
+  }
   if (max_beams_per_scan < 1) return absl::InvalidArgumentError("max_beams_per_scan must be >= 1");
   if (max_candidates_per_scan < 1) {
     return absl::InvalidArgumentError("max_candidates_per_scan must be >= 1");

@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <random>
@@ -297,6 +298,46 @@ TEST(EvidenceLayerTest, AScanMakesBoundedWork) {
   EXPECT_EQ(p[0], 0.5);  // the 40th free point was never added
   small.Probability(Eigen::Matrix2Xd(Eigen::Vector2d(2.0, 0.0)), &p);
   EXPECT_LT(p[0], 0.01);
+}
+
+// A query point may be anywhere finite (a client's): beyond every cell a scan can reach it
+// answers the prior, 1/2, with no gradient (the fuzzer's find: its cell index overflowed).
+// A map whose extent would need more cells than the layer indexes is refused by name.
+TEST(EvidenceLayerTest, PointsBeyondEveryCellAnswerThePriorAndTooLargeAnExtentIsRefused) {
+  EvidenceLayer layer(EvidenceOptions{}, 2.0, 100'000);
+  Eigen::Matrix2Xd hit(2, 1);
+  hit << 3.0, 0.0;
+  layer.AddScan(Eigen::Vector2d::Zero(), hit);
+  Eigen::Matrix2Xd points(2, 5);
+  points << 2.5e181, -1e300, 1e12, 3.0, std::numeric_limits<double>::max(),  //
+      0.0, 4.0, -1e12, 0.0, -std::numeric_limits<double>::max();
+  Eigen::VectorXd p;
+  Eigen::Matrix2Xd gradient;
+  layer.Probability(points, &p, &gradient);
+  for (int q : {0, 1, 2, 4}) {
+    EXPECT_EQ(p[q], 0.5) << q;
+    EXPECT_EQ(gradient.col(q), Eigen::Vector2d::Zero()) << q;
+  }
+  EXPECT_GT(p[3], 0.9);  // the return itself
+
+  OccupancyMapOptions options;
+  options.max_extent = 1e10;  // 1e8 tiles across, 1e11 cells of 0.1 m
+  options.tile_size = 100.0;
+  options.max_split_depth = 0;
+  const absl::StatusOr<std::unique_ptr<OccupancyMap>> refused = OccupancyMap::Create(options);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("evidence.resolution"), std::string::npos)
+      << refused.status();
+  options.evidence.enabled = false;
+  EXPECT_TRUE(OccupancyMap::Create(options).ok());
+  // The default map answers such points too.
+  absl::StatusOr<std::unique_ptr<OccupancyMap>> map = OccupancyMap::Create(OccupancyMapOptions{});
+  ASSERT_TRUE(map.ok());
+  absl::StatusOr<OccupancyQueryResult> answer = (*map)->Query(points);
+  ASSERT_TRUE(answer.ok()) << answer.status();
+  EXPECT_TRUE(answer->probability.allFinite());
+  EXPECT_EQ(answer->evidence_probability[0], 0.5);
 }
 
 std::vector<LaserScan> RoomScans(int poses) {
