@@ -228,11 +228,15 @@ TEST(HeldOutCalibrationTest, KeepsTheNewestRecordsAndNeedsBothLabels) {
 // The simulator's room: with the held-out calibration (the default) the map refits alpha and
 // beta from the thesis's as it goes, and its predictions of the next scans are better for it
 // than those of the same map keeping the thesis's values.
-TEST(HeldOutCalibrationTest, AMapCalibratesItselfOnTheScansItHadNotSeen) {
+// `poses` scans of 60 beams along the thesis's loop in its room.
+std::vector<LaserScan> RoomScans(int poses, std::uint64_t seed = 3) {
   SimulatedLaser laser;
   laser.beams = 60;
-  const std::vector<LaserScan> scans =
-      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(80), laser, 3);
+  return SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(poses), laser, seed);
+}
+
+TEST(HeldOutCalibrationTest, AMapCalibratesItselfOnTheScansItHadNotSeen) {
+  const std::vector<LaserScan> scans = RoomScans(80);
   OccupancyMapOptions options;
   auto calibrating = OccupancyMap::Create(options);
   options.held_out_calibration.enabled = false;
@@ -250,8 +254,7 @@ TEST(HeldOutCalibrationTest, AMapCalibratesItselfOnTheScansItHadNotSeen) {
   EXPECT_LE(learned.alpha, options.held_out_calibration.max_alpha);
   // Both maps hold the same submaps; only alpha and beta differ. The next scans of the room,
   // scored by eq 4.4 with each map's values.
-  const std::vector<LaserScan> next =
-      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(20), laser, 4);
+  const std::vector<LaserScan> next = RoomScans(20, 4);
   double loss_learned = 0.0, loss_fixed = 0.0;
   for (const LaserScan& scan : next) {
     Observations observations(2);
@@ -288,10 +291,7 @@ TEST(HeldOutCalibrationTest, AMapCalibratesItselfOnTheScansItHadNotSeen) {
 // default) on the same records as a map that holds it at 0.4: its held-out log loss after the
 // last refit (scan 100) is at most the other's; the weight survives a snapshot.
 TEST(HeldOutCalibrationTest, AMapFitsItsEvidenceWeightAndASnapshotKeepsIt) {
-  SimulatedLaser laser;
-  laser.beams = 60;
-  const std::vector<LaserScan> scans =
-      SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(100), laser, 3);
+  const std::vector<LaserScan> scans = RoomScans(100);
   OccupancyMapOptions options;
   ASSERT_TRUE(options.evidence.fit_weight);
   auto fitting = OccupancyMap::Create(options);
