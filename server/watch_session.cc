@@ -7,7 +7,6 @@
 #include <utility>
 
 #include "conversions.h"
-#include "gpmap/gp/probabilistic_least_squares.h"
 
 namespace gpmap::server {
 
@@ -116,9 +115,13 @@ absl::Status WatchSession::Recompute(bool all, bool calibration, grpc::ServerCon
   if (calibration && !all) {
     // Every other cell's p under the new alpha, beta; its mean, variance and evidence are
     // unchanged.
+    const Eigen::VectorXd now =
+        map_.Probability(Eigen::Map<const Eigen::VectorXd>(mean_.data(), cells),
+                         Eigen::Map<const Eigen::VectorXd>(variance_.data(), cells),
+                         Eigen::Map<const Eigen::VectorXd>(evidence_.data(), cells));
     for (std::int64_t c = 0; c < cells; ++c) {
       if (marked_[c] != 0) continue;
-      const double p = map_.Probability(mean_[c], variance_[c], evidence_[c]);
+      const double p = now[c];
       if (p != probability_[c] && Update(static_cast<std::uint32_t>(c), p, variance_[c], false)) {
         marked_[c] = 2;
       }

@@ -82,7 +82,6 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
   for (Eigen::Index i = 0; i < hits.cols(); ++i) returns[i] = hits.col(i);
   returns = Downsample(returns, options_.downsample);
   // BGKOctoMap's beam sampling: d = f, 2f, ... while d < l, then l - f if l > f, and the sensor.
-  // BGKOctoMap's beam sampling: d = f, 2f, ... while d < l, then l - f if l > f, and the sensor.
   // Averaged per voxel (downsample > 0), each point counts once, as there. Without averaging,
   // the sensor counts once per scan and a free point d short of the return counts
   // min(1, d / f): a point appears with weight 0 as the beam grows past it, so that p is
@@ -129,6 +128,7 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
                              : std::numeric_limits<std::int64_t>::max();
   // The returns (label 1, weight 1), then the free points (label 0).
   const std::size_t total = returns.size() + free.size();
+  TileKey last_tile{-1, 0, 0};  // no tile's (levels count from 0)
   for (std::size_t n = 0; n < total; ++n) {
     const bool hit = n < returns.size();
     const Eigen::Vector2d& point = hit ? returns[n] : free[n - returns.size()];
@@ -168,8 +168,10 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
             static_cast<std::size_t>(j - std::int64_t{key.second} * kBlock);
         cached->a[c] += static_cast<float>(k * label);
         cached->b[c] += static_cast<float>(k * (1.0 - label));
-        changed.insert({0, static_cast<int>(std::floor(cx / tile_size_)),
-                        static_cast<int>(std::floor(cy / tile_size_))});
+        // Neighbouring cells are nearly always in the tile of the cell before.
+        const TileKey tile{0, static_cast<int>(std::floor(cx / tile_size_)),
+                           static_cast<int>(std::floor(cy / tile_size_))};
+        if (tile != last_tile) last_tile = *changed.insert(tile).first;
       }
     }
     refused_points_ += refused ? 1 : 0;

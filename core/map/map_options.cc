@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "evidence_layer.h"
+
 namespace gpmap {
 namespace {
 
@@ -82,9 +84,10 @@ absl::Status OccupancyMapOptions::Validate() const {
         "max_extent is too large for tile_size and max_split_depth "
         "(more than 1e9 tiles across at the deepest level)");
   }
-  // The evidence layer's cells too (EvidenceLayer::kMaxCell, 3.4e10 across).
+  // The evidence layer's cells too (3.4e10 across), with a cell to spare for interpolation.
   if (evidence.enabled &&
-      (max_extent + sensor.max_range + evidence.length) / evidence.resolution > 3.4e10) {
+      (max_extent + sensor.max_range + evidence.length) / evidence.resolution + 1.0 >=
+          map_internal::EvidenceLayer::kMaxCell) {
     return absl::InvalidArgumentError(
         "max_extent is too large for evidence.resolution (more than 3.4e10 cells across)");
   }

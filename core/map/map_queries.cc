@@ -134,10 +134,23 @@ absl::Status FusePerPointWithGradients(TileIndex& index, const QueryExperts& exp
 }  // namespace
 
 double OccupancyMap::Probability(double mean, double variance, double evidence) const {
+  return Probability(Eigen::VectorXd::Constant(1, mean), Eigen::VectorXd::Constant(1, variance),
+                     Eigen::VectorXd::Constant(1, evidence))[0];
+}
+
+Eigen::VectorXd OccupancyMap::Probability(const Eigen::Ref<const Eigen::VectorXd>& mean,
+                                          const Eigen::Ref<const Eigen::VectorXd>& variance,
+                                          const Eigen::Ref<const Eigen::VectorXd>& evidence) const {
   const std::shared_ptr<const MapModel> model = state_->index.model();
-  const double probit = ProbitProbability(mean, variance, model->calibration);
-  if (state_->evidence == nullptr) return probit;
-  return map_internal::PoolProbabilities(probit, evidence, model->evidence_weight);
+  Eigen::VectorXd p(mean.size());
+  for (Eigen::Index i = 0; i < mean.size(); ++i) {
+    p[i] = ProbitProbability(mean[i], variance[i], model->calibration);
+    if (state_->evidence != nullptr) {
+      p[i] = map_internal::PoolProbabilities(p[i], evidence.size() > 0 ? evidence[i] : 0.5,
+                                             model->evidence_weight);
+    }
+  }
+  return p;
 }
 
 OccupancyClass OccupancyMap::Classify(double probability) const {

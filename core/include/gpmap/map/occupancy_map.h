@@ -315,6 +315,11 @@ class OccupancyMap {
   // p of a fused latent estimate: the probit, pooled with `evidence` (an
   // evidence_probability) when the map has an evidence layer.
   double Probability(double mean, double variance, double evidence = 0.5) const;
+  // The same for many estimates at once, all under one model (sizes equal; `evidence` may be
+  // empty: 0.5 each).
+  Eigen::VectorXd Probability(const Eigen::Ref<const Eigen::VectorXd>& mean,
+                              const Eigen::Ref<const Eigen::VectorXd>& variance,
+                              const Eigen::Ref<const Eigen::VectorXd>& evidence) const;
   OccupancyClass Classify(double probability) const;
 
   // Non-stationary maps: the learned fields, in tile order, and the local length scale (of the
