@@ -11,7 +11,11 @@
 namespace gpmap::map_internal {
 namespace {
 
-constexpr double kClip = 1e-4;
+// Each opinion is squeezed affinely into [kFloor, 1 - kFloor] before its logit: finite for a p
+// of 0 or 1, and smooth in p (a clip would put a kink in the calibration's objective wherever a
+// record's p crosses it, and its Newton polish would stop short of the optimum).
+constexpr double kFloor = 1e-4;
+double Squeeze(double p) { return kFloor + (1.0 - 2.0 * kFloor) * std::clamp(p, 0.0, 1.0); }
 
 std::int64_t FloorIndex(double value, double side) {
   return static_cast<std::int64_t>(std::floor(value / side));
@@ -57,15 +61,16 @@ double SparseKernel(double distance, double length, double sf2) {
 
 double PoolProbabilities(double gp, double evidence, double weight,
                          std::array<double, 3>* derivative) {
-  const double g = std::clamp(gp, kClip, 1.0 - kClip);
-  const double e = std::clamp(evidence, kClip, 1.0 - kClip);
+  const double g = Squeeze(gp);
+  const double e = Squeeze(evidence);
   const double logit_g = Logit(g), logit_e = Logit(e);
   const double z = (1.0 - weight) * logit_g + weight * logit_e;
   const double pooled = 1.0 / (1.0 + std::exp(-z));
   if (derivative != nullptr) {
     const double dz = pooled * (1.0 - pooled);
-    (*derivative)[0] = g == gp ? dz * (1.0 - weight) / (g * (1.0 - g)) : 0.0;
-    (*derivative)[1] = e == evidence ? dz * weight / (e * (1.0 - e)) : 0.0;
+    constexpr double kSlope = 1.0 - 2.0 * kFloor;
+    (*derivative)[0] = dz * (1.0 - weight) * kSlope / (g * (1.0 - g));
+    (*derivative)[1] = dz * weight * kSlope / (e * (1.0 - e));
     (*derivative)[2] = dz * (logit_e - logit_g);
   }
   return pooled;

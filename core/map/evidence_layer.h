@@ -45,9 +45,10 @@ namespace gpmap::map_internal {
 // The sparse kernel at distance d with support `length` and scale sf2 (0 from d = length on).
 double SparseKernel(double distance, double length, double sf2 = 1.0);
 
-// The logarithmic opinion pool of two probabilities: sigmoid((1 - w) logit p_gp + w logit
-// p_evidence), each p clipped to [1e-4, 1 - 1e-4] first. With `derivative`, also
-// d pool / d p_gp and d pool / d p_evidence (0 where a p was clipped) and d pool / d w.
+// The logarithmic opinion pool of two probabilities: sigmoid((1 - w) logit q_gp + w logit
+// q_evidence), each opinion squeezed into [1e-4, 1 - 1e-4] first, q = 1e-4 + (1 - 2e-4) p
+// (finite for p = 0 or 1, and smooth in p, as the calibration's fit needs). With `derivative`,
+// also d pool / d p_gp, d pool / d p_evidence and d pool / d w.
 double PoolProbabilities(double gp, double evidence, double weight,
                          std::array<double, 3>* derivative = nullptr);
 

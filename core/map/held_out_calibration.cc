@@ -22,9 +22,11 @@ double Uniform(std::uint64_t* state) {
 
 // Newton steps from the optimiser's answer until the step is at rounding level. L-BFGS stops at
 // a tolerance on the cost, which leaves x uncertain in its fourth digit: records that differ by
-// rounding (a map restored from a snapshot refactorises its submaps from scratch) would give
-// visibly different alpha and beta. At the optimum itself they differ by rounding too. The
-// Hessian is the central difference of the analytic gradient; a coordinate at a bound stays.
+// rounding (a map restored from a snapshot refactorises its submaps from scratch, a map under a
+// memory budget rebuilds released factors) would give visibly different alpha and beta, and
+// from there p. At the optimum itself they differ by rounding too; that needs an objective
+// smooth in x (PoolProbabilities squeezes, never clips). The Hessian is the central difference
+// of the analytic gradient; a coordinate at a bound stays.
 void PolishByNewton(Objective& objective, const OptimizerOptions& bounds,
                     OptimizerSummary* summary) {
   const Eigen::Index n = summary->x.size();
@@ -65,7 +67,18 @@ void PolishByNewton(Objective& objective, const OptimizerOptions& bounds,
     next = next.cwiseMax(bounds.lower_bounds).cwiseMin(bounds.upper_bounds);
     Eigen::VectorXd next_gradient(n);
     const double next_cost = objective.Evaluate(next, &next_gradient);
-    if (!std::isfinite(next_cost) || next_cost > cost + 1e-15 * std::abs(cost)) return;
+    // Near the optimum the cost changes by less than its rounding (a sum over thousands of
+    // records): there a step that leaves the cost equal to rounding is taken if it shrinks the
+    // gradient in the free coordinates, which Newton does quadratically.
+    auto free_norm = [&](const Eigen::VectorXd& g) {
+      double sum = 0.0;
+      for (const Eigen::Index j : free) sum += g[j] * g[j];
+      return sum;
+    };
+    const bool lower = next_cost < cost;
+    const bool level = next_cost <= cost + 1e-12 * std::abs(cost) &&
+                       free_norm(next_gradient) < free_norm(gradient);
+    if (!std::isfinite(next_cost) || !(lower || level)) return;
     const bool done = (next - x).cwiseAbs().maxCoeff() <= 1e-13 * (1.0 + x.cwiseAbs().maxCoeff());
     x = next;
     cost = next_cost;
@@ -208,7 +221,7 @@ double HeldOutCalibration::LogProbability(const Columns& columns,
     return value;
   }
   // log p of the pool sigmoid(z), z = (1 - w) logit g + w logit e, g = Phi(r): d log p / d r =
-  // +-sigmoid(-+z) dz/dg phi(r) (zero where g was clipped); d log p / d w by PoolProbabilities.
+  // +-sigmoid(-+z) dz/dg phi(r); d log p / d w by PoolProbabilities.
   const double a = calibration.alpha, b = calibration.beta;
   double value = 0.0, dalpha = 0.0, dbeta = 0.0, dweight = 0.0;
   for (Eigen::Index i = 0; i < columns.mean.size(); ++i) {
@@ -219,7 +232,7 @@ double HeldOutCalibration::LogProbability(const Columns& columns,
                                        gradient != nullptr ? &derivative : nullptr);
     const bool occupied = columns.labels[i] >= 0.0;
     const double w = columns.weights[i];
-    // p and 1 - p stay within [1e-4, 1 - 1e-4] by the pool's clipping of both opinions.
+    // p and 1 - p stay within [1e-4, 1 - 1e-4] by the pool's squeezing of both opinions.
     value += w * std::log(occupied ? p : 1.0 - p);
     if (gradient == nullptr) continue;
     const double dlog_dp = w * (occupied ? 1.0 / p : -1.0 / (1.0 - p));

@@ -33,22 +33,34 @@ TEST(EvidenceLayerTest, SparseKernelIsItsClosedForm) {
 }
 
 TEST(EvidenceLayerTest, PoolIsTheWeightedGeometricMeanOfTheOddsWithItsDerivatives) {
-  for (const auto& [g, e, w] : {std::tuple{0.2, 0.6, 0.4}, {0.9, 0.3, 0.25}, {0.5, 0.5, 1.0}}) {
-    const double odds = std::pow(g / (1 - g), 1 - w) * std::pow(e / (1 - e), w);
+  // Each opinion squeezed into [1e-4, 1 - 1e-4] first: q = 1e-4 + (1 - 2e-4) p.
+  const auto squeeze = [](double p) { return 1e-4 + (1.0 - 2e-4) * p; };
+  for (const auto& [g, e, w] :
+       {std::tuple{0.2, 0.6, 0.4}, {0.9, 0.3, 0.25}, {0.5, 0.5, 1.0}, {1e-5, 0.7, 0.3}}) {
+    const double qg = squeeze(g), qe = squeeze(e);
+    const double odds = std::pow(qg / (1 - qg), 1 - w) * std::pow(qe / (1 - qe), w);
     std::array<double, 3> derivative;
     EXPECT_NEAR(PoolProbabilities(g, e, w, &derivative), odds / (1 + odds), 1e-14);
-    const double h = 1e-6;
+    const double h = 1e-7;
     EXPECT_NEAR(derivative[0],
-                (PoolProbabilities(g + h, e, w) - PoolProbabilities(g - h, e, w)) / (2 * h), 1e-8);
+                (PoolProbabilities(g + h, e, w) - PoolProbabilities(g - h, e, w)) / (2 * h),
+                1e-6 * std::abs(derivative[0]));
     EXPECT_NEAR(derivative[1],
-                (PoolProbabilities(g, e + h, w) - PoolProbabilities(g, e - h, w)) / (2 * h), 1e-8);
+                (PoolProbabilities(g, e + h, w) - PoolProbabilities(g, e - h, w)) / (2 * h),
+                1e-6 * std::abs(derivative[1]) + 1e-9);
     EXPECT_NEAR(derivative[2],
                 (PoolProbabilities(g, e, w + h) - PoolProbabilities(g, e, w - h)) / (2 * h), 1e-8);
   }
-  EXPECT_NEAR(PoolProbabilities(0.3, 0.3, 0.4), 0.3, 1e-15);  // one opinion
-  EXPECT_NEAR(PoolProbabilities(0.3, 0.8, 0.0), 0.3, 1e-15);  // the GP alone
-  // p is clipped to [1e-4, 1 - 1e-4] before the logit: certainty does not overrule the other.
-  EXPECT_NEAR(PoolProbabilities(1.0, 0.5, 0.5), PoolProbabilities(1.0 - 1e-4, 0.5, 0.5), 1e-15);
+  EXPECT_NEAR(PoolProbabilities(0.3, 0.3, 0.4), squeeze(0.3), 1e-15);  // one opinion
+  EXPECT_NEAR(PoolProbabilities(0.3, 0.8, 0.0), squeeze(0.3), 1e-15);  // the GP alone
+  // Certainty does not overrule the other opinion: p = 1 pools as 1 - 1e-4 does, finitely.
+  EXPECT_NEAR(PoolProbabilities(1.0, 0.5, 0.5), 1.0 / (1.0 + std::sqrt(1e-4 / (1.0 - 1e-4))),
+              1e-15);
+  EXPECT_NEAR(PoolProbabilities(0.0, 1.0, 0.0), 1e-4, 1e-15);
+  // Smooth where a clip would have a kink: the derivative in p at p -> 0 is the slope there.
+  std::array<double, 3> at_zero;
+  PoolProbabilities(0.0, 0.5, 0.0, &at_zero);
+  EXPECT_NEAR(at_zero[0], 1.0 - 2e-4, 1e-12);
 }
 
 // One scan's points with label and weight. With downsample > 0, BGKOctoMap's training data as

@@ -92,6 +92,16 @@ std::unique_ptr<OccupancyMap> MakeMap(std::int64_t budget) {
   return std::move(*map);
 }
 
+void ExpectSameCalibration(const OccupancyMap& a, const OccupancyMap& b) {
+  const MapHyperparameters ha = a.hyperparameters();
+  const MapHyperparameters hb = b.hyperparameters();
+  EXPECT_NEAR(ha.calibration.alpha, hb.calibration.alpha, 1e-9 * std::abs(hb.calibration.alpha));
+  EXPECT_NEAR(ha.calibration.beta, hb.calibration.beta,
+              1e-9 * (1.0 + std::abs(hb.calibration.beta)));
+  ASSERT_EQ(ha.evidence_weight.has_value(), hb.evidence_weight.has_value());
+  if (ha.evidence_weight.has_value()) EXPECT_NEAR(*ha.evidence_weight, *hb.evidence_weight, 1e-9);
+}
+
 void ExpectSameAnswers(const OccupancyMap& a, const OccupancyMap& b) {
   const GridSpec grid = GridSpec::Covering(-1.0, -1.0, 11.0, 11.0, 0.1);
   auto x = a.QueryGrid(grid);
@@ -99,15 +109,11 @@ void ExpectSameAnswers(const OccupancyMap& a, const OccupancyMap& b) {
   ASSERT_TRUE(x.ok() && y.ok());
   EXPECT_LT((x->mean - y->mean).cwiseAbs().maxCoeff(), 1e-9);
   EXPECT_LT((x->variance - y->variance).cwiseAbs().maxCoeff(), 1e-9);
-  // The probabilities go through the calibration (alpha, beta) each map refits on its held-out
-  // records every few scans. That fit is an optimiser's answer: predictions a few ulps apart
-  // (a rebuilt factor; libm's exp chosen by the CPU) can end it on either side of a tolerance,
-  // so the two maps' alpha and beta agree to the optimiser's precision, not to 1e-9.
-  const ProbitCalibration ca = a.hyperparameters().calibration;
-  const ProbitCalibration cb = b.hyperparameters().calibration;
-  EXPECT_NEAR(ca.alpha, cb.alpha, 1e-5 * std::abs(cb.alpha));
-  EXPECT_NEAR(ca.beta, cb.beta, 1e-5 * (1.0 + std::abs(cb.beta)));
-  EXPECT_LT((x->probability - y->probability).cwiseAbs().maxCoeff(), 1e-5);
+  // The probabilities go through the calibration (alpha, beta, the evidence weight) each map
+  // refits on its held-out records every few scans: records a few ulps apart fit the same
+  // calibration to rounding (the fit's Newton polish), so p agrees as closely as the latent.
+  ExpectSameCalibration(a, b);
+  EXPECT_LT((x->probability - y->probability).cwiseAbs().maxCoeff(), 1e-9);
 }
 
 constexpr std::int64_t kSmallBudget = 2 << 20;
@@ -138,6 +144,44 @@ TEST(MemoryBudgetTest, AMapUnderABudgetAnswersWhatTheUnboundedMapAnswers) {
   ExpectSameAnswers(*bounded, *unbounded);
   // A grid over the whole map needs every factor once; it ends within the budget too.
   EXPECT_LE(bounded->Statistics().resident_factor_bytes, kSmallBudget);
+}
+
+// Three rooms 30 m apart, a scan of each in turn, under a budget that releases and rebuilds
+// factors thousands of times: at every refit of the calibration (every 50 scans) the bounded
+// map's alpha, beta and evidence weight are the unbounded map's to rounding. (With the pool's
+// opinions clipped rather than squeezed, the objective had kinks, the polish stopped short, and
+// the two drifted apart by 1e-3 relative: a daemon's map was then not the replay of its store.)
+TEST(MemoryBudgetTest, EveryRefitUnderABudgetFitsTheUnboundedMapsCalibration) {
+  constexpr int kRooms = 3;
+  std::vector<std::vector<LaserScan>> rooms;
+  for (int r = 0; r < kRooms; ++r) {
+    SimulatedLaser laser;
+    laser.beams = 180;
+    rooms.push_back(
+        SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(120), laser, 100 + r));
+    for (LaserScan& scan : rooms.back()) scan.pose.x += 30.0 * r;
+  }
+  OccupancyMapOptions options;
+  options.memory_budget = 0;
+  auto unbounded = OccupancyMap::Create(options);
+  options.memory_budget = 1 << 20;
+  auto bounded = OccupancyMap::Create(options);
+  ASSERT_TRUE(unbounded.ok() && bounded.ok());
+  int refits = 0;
+  for (int i = 0; i < 120; ++i) {
+    for (int r = 0; r < kRooms; ++r) {
+      ASSERT_TRUE((*unbounded)->Insert(rooms[r][i]).ok());
+      ASSERT_TRUE((*bounded)->Insert(rooms[r][i]).ok());
+      if ((*unbounded)->Statistics().scans % options.held_out_calibration.refit_every_scans != 0)
+        continue;
+      ++refits;
+      SCOPED_TRACE("after scan " + std::to_string((*unbounded)->Statistics().scans));
+      ExpectSameCalibration(**bounded, **unbounded);
+    }
+  }
+  EXPECT_EQ(refits, kRooms * 120 / options.held_out_calibration.refit_every_scans);
+  EXPECT_GT((*bounded)->Statistics().factor_rebuilds, 1000);
+  EXPECT_NE((*unbounded)->hyperparameters().calibration.alpha, options.calibration.alpha);
 }
 
 TEST(MemoryBudgetTest, NewHyperparametersUnderABudgetAnswerAsTheUnboundedMap) {

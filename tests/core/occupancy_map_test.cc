@@ -51,9 +51,9 @@ TEST(OccupancyMapTest, AnEmptyMapAnswersThePrior) {
   for (int q = 0; q < 2; ++q) {
     EXPECT_EQ(result->mean[q], 0.0);
     EXPECT_DOUBLE_EQ(result->variance[q], 1.0);
-    // Eq 4.4 at the prior, Phi(beta / sqrt(1 + alpha^2 sf2)), pooled with the evidence
-    // layer's 0.5: sigmoid((1 - w) logit p).
-    const double probit = NormalCdf(-0.2 / std::sqrt(1.0 + 4.0));
+    // Eq 4.4 at the prior, Phi(beta / sqrt(1 + alpha^2 sf2)), squeezed into [1e-4, 1 - 1e-4]
+    // and pooled with the evidence layer's 0.5: sigmoid((1 - w) logit p).
+    const double probit = 1e-4 + (1.0 - 2e-4) * NormalCdf(-0.2 / std::sqrt(1.0 + 4.0));
     const double w = *map->hyperparameters().evidence_weight;
     EXPECT_NEAR(result->probability[q], 1.0 / (1.0 + std::pow((1.0 - probit) / probit, 1.0 - w)),
                 1e-12);

@@ -188,8 +188,12 @@ TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAnd
   grid.mutable_grid()->set_resolution(0.25);
   grid.mutable_grid()->set_width(static_cast<std::uint32_t>(30 * kRobots * 4));
   grid.mutable_grid()->set_height(48);
+  grid.set_with_mean(true);
+  grid.set_with_variance(true);
   absl::StatusOr<client::Grid> served = client.QueryGrid(grid);
   ASSERT_TRUE(served.ok()) << served.status();
+  absl::StatusOr<v1::Hyperparameters> served_hyperparameters = client.GetHyperparameters();
+  ASSERT_TRUE(served_hyperparameters.ok()) << served_hyperparameters.status();
   EXPECT_EQ(client.GetStats()->scans(), static_cast<std::uint64_t>(total));
   daemon->Signal(SIGTERM);
   ASSERT_EQ(daemon->Wait(60), 0) << daemon->Log();
@@ -224,11 +228,26 @@ TEST(SoakTest, EightRobotsFourQueriersTwoKillsNothingLostNothingDoubledMemoryAnd
   absl::StatusOr<OccupancyQueryResult> expected = replayed->QueryGrid(spec);
   ASSERT_TRUE(expected.ok());
   ASSERT_EQ(served->probability.size(), static_cast<size_t>(expected->probability.size()));
-  double worst = 0.0;
+  double worst = 0.0, worst_mean = 0.0, worst_variance = 0.0;
   for (size_t i = 0; i < served->probability.size(); ++i) {
     worst = std::max(worst, std::abs(served->probability[i] - expected->probability[i]));
+    worst_mean = std::max(worst_mean, std::abs(served->mean[i] - expected->mean[i]) /
+                                          std::max(1.0, std::abs(expected->mean[i])));
+    worst_variance =
+        std::max(worst_variance, std::abs(served->variance[i] - expected->variance[i]) /
+                                     std::max(1.0, expected->variance[i]));
   }
-  EXPECT_LT(worst, 1e-5) << "the served map is not the replay of the store";  // float on the wire
+  const MapHyperparameters replayed_hyperparameters = replayed->hyperparameters();
+  // float on the wire
+  EXPECT_LT(worst, 1e-5) << "the served map is not the replay of the store: mean " << worst_mean
+                         << ", variance " << worst_variance
+                         << " apart; alpha, beta, evidence weight served "
+                         << served_hyperparameters->alpha() << ", "
+                         << served_hyperparameters->beta() << ", "
+                         << served_hyperparameters->evidence_weight() << " replayed "
+                         << replayed_hyperparameters.calibration.alpha << ", "
+                         << replayed_hyperparameters.calibration.beta << ", "
+                         << replayed_hyperparameters.evidence_weight.value_or(-1.0);
 }
 
 }  // namespace
