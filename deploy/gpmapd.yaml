@@ -19,6 +19,7 @@ server:
   stream_idle_seconds: 120
   max_watches: 8                  # WatchMap calls at once (planners and ROS bridges keeping a live grid)
   max_watch_cells: 1000000        # per watch; 24 bytes a cell while it lasts
+  max_maps: 16                    # maps served (CreateMap), the default one included
   max_threads: 256
 tls:
   cert_file: /etc/gpmap/tls/server.pem

@@ -75,6 +75,7 @@ absl::Status DaemonConfig::Validate() const {
   if (service.grid_chunk_cells < 1)
     return absl::InvalidArgumentError("server.grid_chunk_cells must be >= 1");
   if (service.max_watches < 0) return absl::InvalidArgumentError("server.max_watches must be >= 0");
+  if (service.max_maps < 1) return absl::InvalidArgumentError("server.max_maps must be >= 1");
   // Watched cells are numbered by 32-bit indices (MapUpdate.cell_indices).
   if (service.max_watch_cells < 1 || service.max_watch_cells > 4'000'000'000LL) {
     return absl::InvalidArgumentError("server.max_watch_cells must be in [1, 4000000000]");
@@ -100,6 +101,7 @@ absl::Status ReadServer(const YAML::Node& node, DaemonConfig& config) {
   GPMAP_RETURN_IF_ERROR(server.Read("max_path_samples", &config.service.max_path_samples));
   GPMAP_RETURN_IF_ERROR(server.Read("grid_chunk_cells", &config.service.grid_chunk_cells));
   GPMAP_RETURN_IF_ERROR(server.Read("max_watches", &config.service.max_watches));
+  GPMAP_RETURN_IF_ERROR(server.Read("max_maps", &config.service.max_maps));
   GPMAP_RETURN_IF_ERROR(server.Read("max_watch_cells", &config.service.max_watch_cells));
   GPMAP_RETURN_IF_ERROR(server.Read("queue_wait_seconds", &config.service.queue_wait_seconds));
   GPMAP_RETURN_IF_ERROR(
@@ -245,6 +247,8 @@ void AppendServerReference(const DaemonConfig& d, std::string& out) {
                       "WatchMap calls at once (0: none)");
   AppendReferenceLine(&out, "  max_watch_cells: " + std::to_string(d.service.max_watch_cells),
                       "per WatchMap call (24 bytes each while it lasts)");
+  AppendReferenceLine(&out, "  max_maps: " + std::to_string(d.service.max_maps),
+                      "maps served, the default one included (CreateMap beyond: refused)");
   AppendReferenceLine(&out, "  queue_wait_seconds: " + number(d.service.queue_wait_seconds),
                       "wait for queue room, then RESOURCE_EXHAUSTED");
   AppendReferenceLine(

@@ -107,12 +107,19 @@ absl::StatusOr<std::shared_ptr<MapInstance>> MapRegistry::Find(const std::string
   return it->second;
 }
 
-absl::StatusOr<std::shared_ptr<MapInstance>> MapRegistry::Create(const std::string& name) {
+absl::StatusOr<std::shared_ptr<MapInstance>> MapRegistry::Create(const std::string& name,
+                                                                 int max_maps) {
   if (absl::Status valid = CheckName(name); !valid.ok()) return valid;
   std::lock_guard admin(admin_mutex_);
   {
     std::lock_guard lock(mutex_);
     if (maps_.count(name) > 0) return absl::AlreadyExistsError("map " + name + " exists");
+    // Checked under admin_mutex_, so concurrent creates cannot pass it together.
+    if (static_cast<std::int64_t>(maps_.size()) >= max_maps) {
+      return absl::ResourceExhaustedError(
+          "max_maps: gpmapd already serves " + std::to_string(maps_.size()) +
+          " maps, the default one included (server.max_maps); delete one first");
+    }
   }
   if (options_.data_directory.empty()) {
     return absl::FailedPreconditionError("this server serves one map only");

@@ -18,6 +18,7 @@
 #define GPMAP_SERVER_MAP_REGISTRY_H_
 
 #include <functional>
+#include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -51,9 +52,11 @@ class MapRegistry {
 
   // "" means the default map. Errors: kInvalidArgument for a malformed name, kNotFound.
   absl::StatusOr<std::shared_ptr<MapInstance>> Find(const std::string& name) const;
-  // Errors: kInvalidArgument for a malformed name, kAlreadyExists, kFailedPrecondition for a
-  // registry without a data directory of its own, MapInstance::Open()'s.
-  absl::StatusOr<std::shared_ptr<MapInstance>> Create(const std::string& name);
+  // Errors: kInvalidArgument for a malformed name, kAlreadyExists, kResourceExhausted when the
+  // registry already holds `max_maps` maps (the default one included), kFailedPrecondition for
+  // a registry without a data directory of its own, MapInstance::Open()'s.
+  absl::StatusOr<std::shared_ptr<MapInstance>> Create(
+      const std::string& name, int max_maps = std::numeric_limits<int>::max());
   // Errors: kInvalidArgument for "default" or a malformed name, kNotFound, kInternal if the
   // folder cannot be renamed (the map then stays).
   absl::Status Delete(const std::string& name);

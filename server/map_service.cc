@@ -495,7 +495,7 @@ grpc::Status MapService::CreateMap(grpc::ServerContext* context,
     return allowed;
   MapRegistry* const registry = registry_.load();
   if (registry == nullptr) return kStarting;
-  return ToGrpcStatus(registry->Create(request->map_id()).status());
+  return ToGrpcStatus(registry->Create(request->map_id(), options_.max_maps).status());
 }
 
 grpc::Status MapService::ListMaps(grpc::ServerContext* context, const v1::ListMapsRequest*,

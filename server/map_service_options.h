@@ -30,6 +30,10 @@ struct MapServiceOptions {
   // A PushScans stream that sends no scan for this long is cancelled (0: never). The client
   // library's ScanStreamWriter reopens a stream when it has scans again.
   double stream_idle_seconds = 120.0;
+  // Maps one gpmapd serves, at most, the default one included: CreateMap answers
+  // RESOURCE_EXHAUSTED beyond. Each map holds two threads, its store's open files and up to
+  // map.memory_budget of factors. Maps already in the data directory always open.
+  int max_maps = 16;
   // StartTraining: requests may ask for at most these.
   int max_training_sample = 100'000;
   int max_training_evaluations = 10'000;

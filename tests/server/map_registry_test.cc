@@ -2,7 +2,7 @@
 // request) over a real gRPC server on 127.0.0.1: maps are independent (scans, idempotency,
 // hyperparameters, watches), requests without a map_id mean the default map, a restart
 // recovers every map, a deleted map is gone for good, and bad names and unknown maps answer
-// their codes.
+// their codes; CreateMap stops at server.max_maps.
 #include "map_registry.h"
 
 #include <grpcpp/grpcpp.h>
@@ -37,7 +37,8 @@ std::vector<v1::LaserScan> Scans(int poses, double shift_x) {
 // gpmapd's service over a registry of the data directory.
 class Daemon {
  public:
-  explicit Daemon(const std::string& data_directory) {
+  explicit Daemon(const std::string& data_directory, MapServiceOptions service_options = {})
+      : service_(service_options) {
     MapInstanceOptions options;
     options.data_directory = data_directory;
     options.snapshot_interval_seconds = 0.0;
@@ -221,6 +222,42 @@ TEST(MapRegistryTest, MapsAreIndependentSurviveARestartAndADeleteIsForGood) {
     EXPECT_EQ(ClientOf(daemon, "floor2").GetStats().status().code(), absl::StatusCode::kNotFound);
     EXPECT_EQ(ClientOf(daemon, "").GetStats()->scans(), 20u);
   }
+}
+
+}  // namespace
+}  // namespace gpmap::server
+
+namespace gpmap::server {
+namespace {
+
+// CreateMap refuses a map beyond max_maps (the default map counts) with RESOURCE_EXHAUSTED
+// naming the key, creates nothing for it, and takes one again once a map is deleted; a data
+// directory that holds more maps than a later, lower limit still opens every one of them.
+TEST(MapRegistryTest, CreateMapStopsAtMaxMapsAndExistingMapsAlwaysOpen) {
+  testing::TemporaryDirectory directory("gpmap_map_registry_test");
+  const std::string data = directory.File("data");
+  {
+    Daemon daemon(data, {.max_maps = 3});
+    client::MapClient admin = ClientOf(daemon, "");
+    ASSERT_TRUE(admin.CreateMap("floor1").ok());
+    ASSERT_TRUE(admin.CreateMap("floor2").ok());
+    const absl::Status refused = admin.CreateMap("floor3");
+    EXPECT_EQ(refused.code(), absl::StatusCode::kResourceExhausted) << refused;
+    EXPECT_NE(refused.message().find("max_maps"), std::string::npos) << refused.message();
+    EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(data) / "maps" / "floor3"));
+    EXPECT_EQ(ClientOf(daemon, "floor3").GetStats().status().code(), absl::StatusCode::kNotFound);
+    absl::StatusOr<v1::ListMapsResponse> listed = admin.ListMaps();
+    ASSERT_TRUE(listed.ok()) << listed.status();
+    EXPECT_EQ(listed->maps_size(), 3);
+    ASSERT_TRUE(admin.DeleteMap("floor1").ok());
+    EXPECT_TRUE(admin.CreateMap("floor3").ok());
+  }
+  Daemon lower(data, {.max_maps = 1});
+  absl::StatusOr<v1::ListMapsResponse> listed = ClientOf(lower, "").ListMaps();
+  ASSERT_TRUE(listed.ok()) << listed.status();
+  EXPECT_EQ(listed->maps_size(), 3);  // default, floor2, floor3
+  EXPECT_TRUE(ClientOf(lower, "floor3").GetStats().ok());
+  EXPECT_EQ(ClientOf(lower, "").CreateMap("floor4").code(), absl::StatusCode::kResourceExhausted);
 }
 
 }  // namespace
