@@ -60,6 +60,7 @@ gpmap_test(frontier_test core/frontier_test.cc)
 gpmap_test(scan_limits_test core/scan_limits_test.cc)
 gpmap_test(self_training_test core/self_training_test.cc)
 target_link_libraries(occupancy_map_test PRIVATE gpmap_evaluation)
+target_include_directories(occupancy_map_test PRIVATE ${PROJECT_SOURCE_DIR}/core/map)
 gpmap_test(map_snapshot_test core/map_snapshot_test.cc)
 # The held-out calibration is internal to the map module: its header is not installed.
 gpmap_test(held_out_calibration_test core/held_out_calibration_test.cc)

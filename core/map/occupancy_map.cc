@@ -128,6 +128,7 @@ MapState::MapState(OccupancyMapOptions map_options, std::shared_ptr<const MapMod
     : options(std::move(map_options)),
       index(options.tile_size, options.max_split_depth, options.submap, std::move(model),
             options.memory_budget),
+      stateless_sensor(options.sensor),
       reservoir(options.training_reservoir_scans),
       held_out(options.held_out_calibration, HeldOutPool(options.evidence)) {}
 
@@ -395,8 +396,15 @@ absl::StatusOr<InsertSummary> OccupancyMap::Insert(const CheckedScan& checked) {
 absl::StatusOr<InsertSummary> OccupancyMap::InsertValid(const LaserScan& scan) {
   MapState& state = *state_;
   absl::MutexLock writer(&state.writer_mutex);
-  auto it = state.sensor_models.try_emplace(scan.source_id, state.options.sensor).first;
-  absl::StatusOr<ScanObservations> converted = it->second.ConvertValid(scan);
+  SensorModel* sensor = &state.stateless_sensor;
+  if (state.options.sensor.min_travel > 0.0) {
+    if (state.sensor_models.size() >= MapState::kMaxGatedSources &&
+        state.sensor_models.count(scan.source_id) == 0) {
+      state.sensor_models.clear();
+    }
+    sensor = &state.sensor_models.try_emplace(scan.source_id, state.options.sensor).first->second;
+  }
+  absl::StatusOr<ScanObservations> converted = sensor->ConvertValid(scan);
   if (!converted.ok()) return converted.status();
   InsertSummary summary;
   summary.beams_used = converted->beams_used;

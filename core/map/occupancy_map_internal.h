@@ -110,6 +110,14 @@ struct MapState {
   const OccupancyMapOptions options;
   absl::Mutex writer_mutex;  // serialises Insert, SetHyperparameters, Train's last step, Reset
   TileIndex index;
+  // The sensor model of each source_id, for movement gating (SensorModelOptions::min_travel),
+  // the only state a sensor model keeps. Without gating (the default) every scan goes through
+  // `stateless_sensor` and nothing is kept per source, so a client cannot grow the map's memory
+  // by inventing source ids; with it the table holds at most kMaxGatedSources and is emptied
+  // when a new source would pass that (each source's next scan is then used, as after a
+  // restart: gating state is not in snapshots).
+  static constexpr size_t kMaxGatedSources = 4096;
+  SensorModel stateless_sensor ABSL_GUARDED_BY(writer_mutex);
   std::unordered_map<std::string, SensorModel> sensor_models ABSL_GUARDED_BY(writer_mutex);
   TrainingReservoir reservoir;
   HeldOutCalibration held_out;

@@ -14,6 +14,7 @@
 #include "gpmap/gp/kernel_spec.h"
 #include "gpmap/gp/normal.h"
 #include "gpmap/sim/simulator.h"
+#include "occupancy_map_internal.h"
 
 namespace gpmap {
 namespace {
@@ -386,6 +387,42 @@ TEST(OccupancyMapTest, BadInputIsRefusedAndLeavesTheMapUnchanged) {
   status = without->SetHyperparameters(h);
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find("evidence_weight"), std::string::npos) << status;
+}
+
+// Movement gating keeps a sensor model per source_id, and no more than kMaxGatedSources of
+// them: a source's second scan in the same place is gated while the table holds the source,
+// and used again once more new sources than that have emptied it. (Without gating nothing is
+// kept per source.)
+TEST(OccupancyMapTest, GatingStateIsKeptPerSourceForABoundedNumberOfSources) {
+  OccupancyMapOptions options = SmallOptions();
+  options.sensor.min_travel = 1.0;
+  options.held_out_calibration.enabled = false;
+  auto map = MakeMap(options);
+  auto scan_of = [](const std::string& source) {
+    LaserScan scan;
+    scan.source_id = source;
+    scan.angle_min = 0.0;
+    scan.angle_increment = 0.01;
+    scan.range_max = 10.0;
+    scan.ranges = {1.5};
+    return scan;
+  };
+  auto gated = [&](const std::string& source) {
+    absl::StatusOr<InsertSummary> summary = map->Insert(scan_of(source));
+    EXPECT_TRUE(summary.ok()) << summary.status();
+    return summary.ok() && summary->gated;
+  };
+  EXPECT_FALSE(gated("first"));
+  EXPECT_TRUE(gated("first"));  // it has not moved
+  for (int i = 0; i < 10; ++i) EXPECT_FALSE(gated("other-" + std::to_string(i)));
+  EXPECT_TRUE(gated("first"));  // still known
+  const int sources = static_cast<int>(map_internal::MapState::kMaxGatedSources);
+  int used = 0;
+  for (int i = 10; i < sources; ++i) used += gated("other-" + std::to_string(i)) ? 0 : 1;
+  EXPECT_EQ(used, sources - 10);
+  EXPECT_FALSE(gated("first"));  // forgotten with the rest: used, as after a restart
+  EXPECT_TRUE(gated("first"));
+  EXPECT_EQ(map->Statistics().scans_gated, 3);
 }
 
 TEST(OccupancyMapTest, NewHyperparametersRefactoriseEverySubmap) {
