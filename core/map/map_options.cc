@@ -38,7 +38,7 @@ absl::Status HeldOutCalibrationOptions::Validate() const {
   if (refit_every_scans < 1) {
     return absl::InvalidArgumentError("held_out_calibration.refit_every_scans must be >= 1");
   }
-  if (min_per_label < 1 || 2 * min_per_label > capacity) {
+  if (min_per_label < 1 || min_per_label > capacity / 2) {  // 2 * min_per_label may overflow
     return absl::InvalidArgumentError(
         "held_out_calibration.min_per_label must be in [1, capacity / 2]");
   }

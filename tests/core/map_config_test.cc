@@ -122,6 +122,14 @@ TEST(MapConfigTest, ErrorsNameTheKeyAndLine) {
   EXPECT_EQ(invalid.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(invalid.status().message().find("tile_size"), std::string::npos);
   EXPECT_FALSE(ParseMapConfig("map: [1, 2").ok());
+  // Bounds checked without overflow (2 * min_per_label was an int overflow: a fuzzer's find).
+  for (const char* count : {"2147483647", "1377247878", "16385"}) {
+    auto huge = ParseMapConfig(std::string("map:\n  held_out_calibration:\n    min_per_label: ") +
+                               count + "\n");
+    ASSERT_FALSE(huge.ok()) << count;
+    EXPECT_NE(huge.status().message().find("min_per_label"), std::string::npos) << huge.status();
+  }
+  EXPECT_TRUE(ParseMapConfig("map:\n  held_out_calibration:\n    min_per_label: 16384\n").ok());
   EXPECT_EQ(LoadMapConfig("/nonexistent/gpmap.yaml").status().code(), absl::StatusCode::kNotFound);
 }
 
