@@ -309,7 +309,7 @@ TEST(EvidenceLayerTest, AScanMakesBoundedWork) {
   small.Probability(Eigen::Matrix2Xd(Eigen::Vector2d(20.0, 0.0)), &p);
   EXPECT_EQ(p[0], 0.5);  // the 40th free point was never added
   small.Probability(Eigen::Matrix2Xd(Eigen::Vector2d(2.0, 0.0)), &p);
-  EXPECT_LT(p[0], 0.01);
+  EXPECT_LT(p[0], 0.05);  // the 4th was: about one free count against the prior's 0.01
 }
 
 // A query point may be anywhere finite (a client's): beyond every cell a scan can reach it

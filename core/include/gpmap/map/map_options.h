@@ -73,7 +73,7 @@ struct EvidenceOptions {
   // default): every return counts, and free points fade in (evidence_layer.h), which keeps p
   // continuous in the data and measured as well or better (tests/bench/README.md).
   double downsample = 0.0;
-  double prior = 0.001;  // pseudo-counts of each label in every cell
+  double prior = 0.01;  // pseudo-counts of each label in every cell (BGKOctoMap: 0.001)
   // Of the counts in the pool; the GP's is 1 - weight. With fit_weight, where the map starts:
   // the held-out calibration then fits it with alpha and beta (in [0.05, 0.95]) to the scans
   // the map had not seen, as it does alpha and beta (MapHyperparameters::evidence_weight).
