@@ -7,12 +7,13 @@ packages=(
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto libsqlite3-dev
   libspdlog-dev prometheus-cpp-dev libsystemd-dev
   libgtest-dev libgmock-dev libbenchmark-dev liboctomap-dev
-  openssl clang libclang-rt-14-dev clang-format python3-sklearn
+  openssl clang libclang-rt-14-dev clang-format python3-sklearn python3-grpcio
 )
 # openssl makes the test certificates (scripts/make-test-ca.sh); clang-format checks the
 # formatting (scripts/check-format.sh); clang with its runtime builds
 # the libFuzzer targets (fuzz/); python3-sklearn is the peer of the multi-class GP test
-# (tests/peers/).
+# (tests/peers/); python3-grpcio is the client generated from the proto in
+# tests/server/generated_client_test.py.
 # The ROS 1 bridge (client/ros) and its tests; GPMAP_WITHOUT_ROS=1 leaves them out (the
 # build then skips the bridge, as it does wherever ROS is missing).
 if [ "${GPMAP_WITHOUT_ROS:-0}" != "1" ]; then

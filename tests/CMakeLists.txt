@@ -106,6 +106,15 @@ target_include_directories(hostile_clients_test PRIVATE ${CMAKE_CURRENT_SOURCE_D
 target_compile_definitions(hostile_clients_test PRIVATE GPMAPD_BINARY="$<TARGET_FILE:gpmapd>"
                            GPMAPCTL_BINARY="$<TARGET_FILE:gpmapctl>")
 add_dependencies(hostile_clients_test gpmapd gpmapctl)
+# A client gpmap did not write: Python's grpcio, generated from the proto at test time, sending
+# random and malformed requests to a real gpmapd from several threads, then kill -9.
+if(EXISTS /usr/bin/python3)
+  add_test(NAME GeneratedClientTest.RandomRequestsOfEveryRpcGetClearAnswersAndNothingIsLost
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/generated_client_test.py
+                   $<TARGET_FILE:gpmapd> ${PROJECT_SOURCE_DIR}/proto --calls 300 --threads 3)
+  set_tests_properties(GeneratedClientTest.RandomRequestsOfEveryRpcGetClearAnswersAndNothingIsLost
+                       PROPERTIES TIMEOUT 300)
+endif()
 gpmap_test(tls_auth_test server/tls_auth_test.cc)
 target_link_libraries(tls_auth_test PRIVATE gpmap::client)
 target_include_directories(tls_auth_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/server)
