@@ -14,6 +14,8 @@ What it asserts, for fixed seeds so that a failure reproduces:
 Usage: generated_client_test.py GPMAPD PROTO_DIR [--calls N] [--threads T] [--seed S]
 """
 import argparse
+import atexit
+import ctypes
 import math
 import os
 import random
@@ -31,6 +33,18 @@ def generate(proto_dir, out_dir):
     sys.path.insert(0, out_dir)
 
 
+# Every gpmapd started, killed when the test ends however it ends; a daemon whose test process is
+# killed (ctest's timeout) gets SIGKILL from the kernel (PR_SET_PDEATHSIG; started from the main
+# thread, which lives as long as the test).
+DAEMONS = []
+atexit.register(lambda: [daemon.kill() for daemon in DAEMONS if daemon.poll() is None])
+
+
+def die_with_parent():
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 def start_daemon(binary, directory):
     port_file = os.path.join(directory, 'port')
     if os.path.exists(port_file):
@@ -39,7 +53,8 @@ def start_daemon(binary, directory):
     process = subprocess.Popen(
         [binary, '--listen', '127.0.0.1:0', '--data-dir', os.path.join(directory, 'data'),
          '--metrics-listen', 'none', '--port-file', port_file, '--log-level', 'warn'],
-        stdout=log, stderr=log)
+        stdout=log, stderr=log, preexec_fn=die_with_parent)
+    DAEMONS.append(process)
     deadline = time.time() + 60
     while time.time() < deadline:
         if process.poll() is not None:
