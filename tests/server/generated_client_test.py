@@ -19,6 +19,7 @@ import ctypes
 import math
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -59,8 +60,9 @@ def start_daemon(binary, directory):
     while time.time() < deadline:
         if process.poll() is not None:
             sys.exit('gpmapd exited at start with %d' % process.returncode)
-        if os.path.exists(port_file) and open(port_file).read().strip():
-            return process, open(port_file).read().strip()
+        port = open(port_file).read().strip() if os.path.exists(port_file) else ''
+        if port:
+            return process, port
         time.sleep(0.05)
     process.kill()
     sys.exit('gpmapd did not write its port file in 60 s')
@@ -154,6 +156,19 @@ class RandomMessages:
         scan.ranges.extend(r.uniform(0.5, 10.0) for _ in range(180))
 
 
+def method_callable(channel, method, response_class, serialize):
+    """The grpcio callable of one MapService method, by the kind of its streams."""
+    path = '/gpmap.v1.MapService/' + method.name
+    if method.client_streaming:
+        kind = channel.stream_stream
+    elif method.server_streaming:
+        kind = channel.unary_stream
+    else:
+        kind = channel.unary_unary
+    return kind(path, request_serializer=serialize,
+                response_deserializer=response_class.FromString)
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument('gpmapd')
@@ -176,11 +191,12 @@ def main():
     service = pb.DESCRIPTOR.services_by_name['MapService']
     failures, tally, lock = [], {}, threading.Lock()
 
+    def unary(ch, name, response_class):
+        return method_callable(ch, service.methods_by_name[name], response_class,
+                               lambda x: x.SerializeToString())
+
     def stats(ch):
-        call = ch.unary_unary('/gpmap.v1.MapService/GetStats',
-                              request_serializer=pb.GetStatsRequest.SerializeToString,
-                              response_deserializer=pb.Stats.FromString)
-        return call(pb.GetStatsRequest(), timeout=30)
+        return unary(ch, 'GetStats', pb.Stats)(pb.GetStatsRequest(), timeout=30)
 
     def client(seed):
         messages = RandomMessages(seed, descriptor)
@@ -189,7 +205,6 @@ def main():
             method = r.choice(service.methods)
             request_class = getattr(pb, method.input_type.name)
             response_class = getattr(pb, method.output_type.name)
-            path = '/gpmap.v1.MapService/' + method.name
             garbage = r.random() < 0.05
             if garbage:
                 payload = bytes(r.getrandbits(8) for _ in range(r.randint(1, 200)))
@@ -202,22 +217,17 @@ def main():
                     payload.map_id = r.choice(['', 'default'])
                 serialize = lambda x: x.SerializeToString()
             code, details = 'OK', ''
+            call = method_callable(channel, method, response_class, serialize)
             try:
                 if method.client_streaming:
-                    call = channel.stream_stream(path, request_serializer=serialize,
-                                                 response_deserializer=response_class.FromString)
                     for _ in call(iter([payload] * r.randint(1, 5)), timeout=60):
                         pass
                 elif method.server_streaming:
-                    call = channel.unary_stream(path, request_serializer=serialize,
-                                                response_deserializer=response_class.FromString)
                     # A watch streams until cancelled: its first answers are enough.
                     for received, _ in enumerate(call(payload, timeout=20)):
                         if received >= 50:
                             break
                 else:
-                    call = channel.unary_unary(path, request_serializer=serialize,
-                                               response_deserializer=response_class.FromString)
                     call(payload, timeout=60)
             except grpc.RpcError as error:
                 code, details = error.code().name, error.details() or ''
@@ -253,9 +263,7 @@ def main():
     else:
         # Scans the random calls did not reset away: each answered once it is committed and in
         # the map.
-        push = channel.unary_unary('/gpmap.v1.MapService/PushScan',
-                                   request_serializer=pb.PushScanRequest.SerializeToString,
-                                   response_deserializer=pb.PushScanResponse.FromString)
+        push = unary(channel, 'PushScan', pb.PushScanResponse)
         known = RandomMessages(arguments.seed, descriptor)
         for seq in range(1, 21):
             request = pb.PushScanRequest()
@@ -298,7 +306,7 @@ def main():
         if len(failures) > 20:
             print('  ... and %d more' % (len(failures) - 20))
         sys.exit(1)
-    subprocess.run(['rm', '-rf', work])
+    shutil.rmtree(work, ignore_errors=True)
     print('OK')
 
 
