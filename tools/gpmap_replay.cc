@@ -114,7 +114,8 @@ absl::Status Train(const Settings& settings, gpmap::OccupancyMap& map, Timings* 
 
 // Inserts the log's first timings->scans scans, training as the self-training schedule says
 // (or once after train_after of them).
-absl::Status Replay(const Settings& settings, const std::vector<gpmap::LaserScan>& scans,
+// Reads the log one scan at a time (memory does not grow with the log) and inserts each.
+absl::Status Replay(const Settings& settings, gpmap::CarmenLogReader& reader,
                     gpmap::OccupancyMap& map, Timings* timings) {
   const long total = timings->scans;
   gpmap::SelfTrainingOptions self_training;
@@ -126,9 +127,18 @@ absl::Status Replay(const Settings& settings, const std::vector<gpmap::LaserScan
   const long tenth = std::max<long>(1, total / 10);
   long window_beams = 0;
   double window_seconds = 0.0;
+  gpmap::LaserScan scan;
   for (long s = 0; s < total; ++s) {
+    absl::StatusOr<bool> read = reader.Next(&scan);
+    if (!read.ok()) return read.status();
+    if (!*read)
+      return absl::DataLossError(settings.log_path + ": ended after " + std::to_string(s) +
+                                 " scans (it had " + std::to_string(total) + " when counted)");
+    // Angles, range limits and readings as a laser driver, ROS and gpmapd's wire carry them:
+    // 32-bit floats. The map then equals gpmapd's after `gpmapctl push` of the same log.
+    gpmap::RoundToWirePrecision(&scan);
     const double start = Now();
-    absl::StatusOr<gpmap::InsertSummary> inserted = map.Insert(scans[s]);
+    absl::StatusOr<gpmap::InsertSummary> inserted = map.Insert(scan);
     const double elapsed = Now() - start;
     if (!inserted.ok()) {
       return absl::InternalError("scan " + std::to_string(s) + ": " +
@@ -264,19 +274,18 @@ int main(int argc, char** argv) {
     return 2;
   }
   gpmap::OccupancyMap& map = **created;
-  auto scans = gpmap::ReadCarmenLog(settings.log_path);
-  if (!scans.ok()) return Fail(std::string(scans.status().message()));
-  // Angles, range limits and readings as a laser driver, ROS and gpmapd's wire carry them:
-  // 32-bit floats. The map then equals gpmapd's after `gpmapctl push` of the same log.
-  for (gpmap::LaserScan& scan : *scans) gpmap::RoundToWirePrecision(&scan);
+  absl::StatusOr<std::int64_t> count = gpmap::CountCarmenScans(settings.log_path);
+  if (!count.ok()) return Fail(std::string(count.status().message()));
+  absl::StatusOr<gpmap::CarmenLogReader> reader = gpmap::CarmenLogReader::Open(settings.log_path);
+  if (!reader.ok()) return Fail(std::string(reader.status().message()));
   Timings timings;
-  timings.scans = settings.max_scans > 0 ? std::min<long>(settings.max_scans, scans->size())
-                                         : static_cast<long>(scans->size());
+  timings.scans = settings.max_scans > 0 ? std::min<long>(settings.max_scans, *count)
+                                         : static_cast<long>(*count);
   if (settings.train_after > timings.scans) {
     std::cerr << "gpmap-replay: --train-after " << settings.train_after << " is beyond the "
               << timings.scans << " scans replayed; not training\n";
   }
-  if (absl::Status status = Replay(settings, *scans, map, &timings); !status.ok())
+  if (absl::Status status = Replay(settings, *reader, map, &timings); !status.ok())
     return Fail(std::string(status.message()));
   if (!settings.query_path.empty()) {
     if (absl::Status status = AnswerQueries(settings, map, &timings); !status.ok())

@@ -100,45 +100,80 @@ struct PushSource {
   std::string source_id = "robot";
 };
 
-absl::StatusOr<std::vector<gpmap::v1::LaserScan>> LoadScans(const PushSource& source) {
-  std::vector<gpmap::v1::LaserScan> wire;
-  if (!source.bag.empty()) {
+// The scans `push` sends, one at a time. A CARMEN log is read as it is sent, so that the
+// memory of a push does not grow with the log; a bag is read whole first (its poses come from
+// /tf, which may follow the scan they place).
+class PushScans {
+ public:
+  static absl::StatusOr<PushScans> Open(const PushSource& source) {
+    PushScans scans;
+    if (!source.bag.empty()) {
 #ifdef GPMAP_WITH_ROS_BAGS
-    gpmap::ros_bridge::BagReadOptions read;
-    read.scan_topic = source.topic;
-    read.odometry_topic = source.odometry_topic;
-    read.fixed_frame = source.fixed_frame;
-    read.source_id = source.source_id;
-    absl::StatusOr<gpmap::ros_bridge::BagScans> bag =
-        gpmap::ros_bridge::ReadBagScans(source.bag, read);
-    if (!bag.ok()) return bag.status();
-    std::fprintf(stderr,
-                 "gpmapctl: push: %s: %lld LaserScan messages, %lld without a transform and %lld "
-                 "out of order (dropped)\n",
-                 source.bag.c_str(), static_cast<long long>(bag->laser_messages),
-                 static_cast<long long>(bag->dropped_no_transform),
-                 static_cast<long long>(bag->dropped_out_of_order));
-    return std::move(bag->scans);
+      gpmap::ros_bridge::BagReadOptions read;
+      read.scan_topic = source.topic;
+      read.odometry_topic = source.odometry_topic;
+      read.fixed_frame = source.fixed_frame;
+      read.source_id = source.source_id;
+      absl::StatusOr<gpmap::ros_bridge::BagScans> bag =
+          gpmap::ros_bridge::ReadBagScans(source.bag, read);
+      if (!bag.ok()) return bag.status();
+      std::fprintf(stderr,
+                   "gpmapctl: push: %s: %lld LaserScan messages, %lld without a transform and "
+                   "%lld out of order (dropped)\n",
+                   source.bag.c_str(), static_cast<long long>(bag->laser_messages),
+                   static_cast<long long>(bag->dropped_no_transform),
+                   static_cast<long long>(bag->dropped_out_of_order));
+      scans.bag_ = std::move(bag->scans);
+      scans.total_ = static_cast<long>(scans.bag_.size());
+      return scans;
 #else
-    return absl::UnimplementedError(
-        "this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
+      return absl::UnimplementedError(
+          "this gpmapctl was built without ROS, so it cannot read bags (see "
+          "client/ros/README.md)");
 #endif
+    }
+    absl::StatusOr<std::int64_t> count = gpmap::CountCarmenScans(source.log);
+    if (!count.ok()) return count.status();
+    gpmap::CarmenReadOptions read;
+    read.source_id = source.source_id;
+    absl::StatusOr<gpmap::CarmenLogReader> reader = gpmap::CarmenLogReader::Open(source.log, read);
+    if (!reader.ok()) return reader.status();
+    scans.log_.emplace(std::move(*reader));
+    scans.total_ = static_cast<long>(*count);
+    return scans;
   }
-  gpmap::CarmenReadOptions read;
-  read.source_id = source.source_id;
-  absl::StatusOr<std::vector<gpmap::LaserScan>> scans = gpmap::ReadCarmenLog(source.log, read);
-  if (!scans.ok()) return scans.status();
-  wire.resize(scans->size());
-  for (size_t s = 0; s < scans->size(); ++s) gpmap::server::ToProto((*scans)[s], &wire[s]);
-  return wire;
-}
+
+  long total() const { return total_; }
+
+  // The next scan in wire form; false after the last.
+  absl::StatusOr<bool> Next(gpmap::v1::LaserScan* wire) {
+    if (!log_.has_value()) {
+      if (next_ >= bag_.size()) return false;
+      *wire = std::move(bag_[next_++]);
+      return true;
+    }
+    gpmap::LaserScan scan;
+    absl::StatusOr<bool> more = log_->Next(&scan);
+    if (!more.ok() || !*more) return more;
+    gpmap::server::ToProto(scan, wire);
+    return true;
+  }
+
+ private:
+  PushScans() = default;
+
+  long total_ = 0;
+  std::optional<gpmap::CarmenLogReader> log_;
+  std::vector<gpmap::v1::LaserScan> bag_;
+  size_t next_ = 0;
+};
 
 // Gives up (exit code 3) once `timeout` seconds pass without an acknowledgement: a robot keeps
 // retrying through the library, an operator at a terminal wants an answer.
 int Push(MapClient& client, const PushSource& source, double rate, long max_scans, double timeout) {
-  absl::StatusOr<std::vector<gpmap::v1::LaserScan>> scans = LoadScans(source);
+  absl::StatusOr<PushScans> scans = PushScans::Open(source);
   if (!scans.ok()) return Usage("push", std::string(scans.status().message()));
-  const long total = max_scans > 0 ? std::min<long>(max_scans, scans->size()) : scans->size();
+  const long total = max_scans > 0 ? std::min<long>(max_scans, scans->total()) : scans->total();
   gpmap::client::ScanStreamOptions stream_options;
   stream_options.give_up_seconds = timeout;
   auto stream = client.OpenScanStream(stream_options);
@@ -150,7 +185,20 @@ int Push(MapClient& client, const PushSource& source, double rate, long max_scan
                                     std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                         std::chrono::duration<double>(s / rate)));
     }
-    if (absl::Status status = stream->Write(std::move((*scans)[s])); !status.ok())
+    gpmap::v1::LaserScan scan;
+    absl::StatusOr<bool> read = scans->Next(&scan);
+    if (!read.ok() || !*read) {
+      // A record that does not parse is found only when it is reached: the scans before it
+      // are delivered, then the file's fault is reported as bad input.
+      const std::string why =
+          !read.ok() ? std::string(read.status().message())
+                     : "the log ended before its " + std::to_string(total) + " counted scans";
+      const absl::Status finished = stream->Finish();
+      if (!finished.ok()) return Fail("push", finished);
+      return Usage("push", why + " (the " + std::to_string(s) + " scans before it were pushed, " +
+                               std::to_string(stream->acknowledged()) + " acknowledged)");
+    }
+    if (absl::Status status = stream->Write(std::move(scan)); !status.ok())
       return Fail("push", status);
     bar.Update(s + 1, std::to_string(stream->acknowledged()) + " acknowledged");
   }

@@ -5,8 +5,10 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstring>
 #include <numbers>
 #include <string_view>
+#include <utility>
 
 namespace gpmap {
 namespace {
@@ -132,40 +134,117 @@ absl::Status ParseCarmenLine(const std::string& line, const CarmenReadOptions& o
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<LaserScan>> ReadCarmenLog(const std::string& path,
-                                                     const CarmenReadOptions& options) {
+CarmenLogReader::CarmenLogReader(std::string path, CarmenReadOptions options, gzFile_s* file)
+    : path_(std::move(path)), options_(std::move(options)), file_(file) {}
+
+CarmenLogReader::CarmenLogReader(CarmenLogReader&& other) noexcept
+    : path_(std::move(other.path_)),
+      options_(std::move(other.options_)),
+      file_(std::exchange(other.file_, nullptr)),
+      line_(std::move(other.line_)),
+      line_number_(other.line_number_),
+      scans_(other.scans_),
+      error_(std::move(other.error_)) {}
+
+CarmenLogReader& CarmenLogReader::operator=(CarmenLogReader&& other) noexcept {
+  if (this != &other) {
+    if (file_ != nullptr) gzclose(file_);
+    path_ = std::move(other.path_);
+    options_ = std::move(other.options_);
+    file_ = std::exchange(other.file_, nullptr);
+    line_ = std::move(other.line_);
+    line_number_ = other.line_number_;
+    scans_ = other.scans_;
+    error_ = std::move(other.error_);
+  }
+  return *this;
+}
+
+CarmenLogReader::~CarmenLogReader() {
+  if (file_ != nullptr) gzclose(file_);
+}
+
+absl::StatusOr<CarmenLogReader> CarmenLogReader::Open(const std::string& path,
+                                                      const CarmenReadOptions& options) {
   gzFile file = gzopen(path.c_str(), "rb");  // reads plain text transparently too
   if (file == nullptr) return absl::NotFoundError(path + ": cannot open file");
-  std::vector<LaserScan> scans;
-  std::string line;
+  return CarmenLogReader(path, options, file);
+}
+
+// The next line into line_ (with its newline, if it has one); *at_end when there is none.
+absl::Status CarmenLogReader::ReadLine(bool* at_end) {
+  line_.clear();
+  *at_end = false;
   char buffer[1 << 16];
-  int line_number = 0;
-  bool reading = true;
-  while (reading) {
-    line.clear();
-    // A line may be longer than the buffer: keep reading until its newline.
-    while (true) {
-      if (gzgets(file, buffer, sizeof buffer) == nullptr) {
-        reading = false;
-        break;
+  while (true) {
+    if (gzgets(file_, buffer, sizeof buffer) == nullptr) {
+      int error = Z_OK;
+      const char* message = gzerror(file_, &error);
+      if (error != Z_OK && error != Z_STREAM_END) {
+        return absl::DataLossError(path_ + ": " + message);
       }
-      line += buffer;
-      if (!line.empty() && line.back() == '\n') break;
+      break;
     }
-    if (line.empty()) break;
-    ++line_number;
-    LaserScan scan;
+    line_ += buffer;
+    if (!line_.empty() && line_.back() == '\n') break;
+    if (static_cast<std::int64_t>(line_.size()) > kMaxCarmenLineBytes) {
+      return absl::InvalidArgumentError(path_ + ":" + std::to_string(line_number_ + 1) +
+                                        ": line longer than " +
+                                        std::to_string(kMaxCarmenLineBytes) + " bytes");
+    }
+  }
+  if (line_.empty()) {
+    *at_end = true;
+    return absl::OkStatus();
+  }
+  ++line_number_;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<bool> CarmenLogReader::Next(LaserScan* scan) {
+  while (error_.ok()) {
+    bool at_end = false;
+    error_ = ReadLine(&at_end);
+    if (!error_.ok()) break;
+    if (at_end) return false;
+    LaserScan parsed;
     bool is_scan = false;
-    if (absl::Status status = ParseCarmenLine(line, options, &scan, &is_scan); !status.ok()) {
-      gzclose(file);
-      return absl::InvalidArgumentError(path + ":" + std::to_string(line_number) + ": " +
-                                        std::string(status.message()));
+    if (absl::Status status = ParseCarmenLine(line_, options_, &parsed, &is_scan); !status.ok()) {
+      error_ = absl::InvalidArgumentError(path_ + ":" + std::to_string(line_number_) + ": " +
+                                          std::string(status.message()));
+      break;
     }
     if (is_scan) {
-      scan.source_id = options.source_id;
-      scan.seq = scans.size();
-      scans.push_back(std::move(scan));
+      parsed.source_id = options_.source_id;
+      parsed.seq = scans_++;
+      *scan = std::move(parsed);
+      return true;
     }
+  }
+  return error_;
+}
+
+absl::StatusOr<std::int64_t> CountCarmenScans(const std::string& path) {
+  gzFile file = gzopen(path.c_str(), "rb");
+  if (file == nullptr) return absl::NotFoundError(path + ": cannot open file");
+  std::int64_t scans = 0;
+  bool line_start = true;
+  char buffer[1 << 16];
+  while (gzgets(file, buffer, sizeof buffer) != nullptr) {
+    if (line_start) {
+      // Leading blanks are allowed before a record's first token, as ParseCarmenLine reads it.
+      std::string_view text(buffer);
+      text.remove_prefix(std::min(text.find_first_not_of(" \t\r"), text.size()));
+      for (std::string_view kind : {std::string_view("FLASER"), std::string_view("ROBOTLASER1")}) {
+        if (text.substr(0, kind.size()) == kind &&
+            (text.size() == kind.size() ||
+             std::string_view(" \t\r\n").find(text[kind.size()]) != std::string_view::npos)) {
+          ++scans;
+        }
+      }
+    }
+    const size_t length = std::strlen(buffer);
+    line_start = length > 0 && buffer[length - 1] == '\n';
   }
   int error = Z_OK;
   const char* message = gzerror(file, &error);
@@ -174,6 +253,20 @@ absl::StatusOr<std::vector<LaserScan>> ReadCarmenLog(const std::string& path,
   gzclose(file);
   if (failed) return absl::DataLossError(path + ": " + text);
   return scans;
+}
+
+absl::StatusOr<std::vector<LaserScan>> ReadCarmenLog(const std::string& path,
+                                                     const CarmenReadOptions& options) {
+  absl::StatusOr<CarmenLogReader> reader = CarmenLogReader::Open(path, options);
+  if (!reader.ok()) return reader.status();
+  std::vector<LaserScan> scans;
+  while (true) {
+    LaserScan scan;
+    absl::StatusOr<bool> more = reader->Next(&scan);
+    if (!more.ok()) return more.status();
+    if (!*more) return scans;
+    scans.push_back(std::move(scan));
+  }
 }
 
 }  // namespace gpmap

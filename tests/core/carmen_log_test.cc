@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -77,6 +78,81 @@ TEST(CarmenLogTest, IgnoresOtherRecordsAndNamesTheLineOfABadOne) {
   EXPECT_EQ(ReadCarmenLog("/nonexistent/log").status().code(), absl::StatusCode::kNotFound);
 }
 
+TEST(CarmenLogTest, ReaderStreamsScansCountsThemAndStopsAtItsFirstError) {
+  const std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                     ("carmen_reader_test_" + std::to_string(::getpid()) + ".log");
+  {
+    std::ofstream log(path);
+    log << "FLASER 2 1.0 2.0 0 0 0 0 0 0 1.0 h 1.0\n"
+        << "  FLASER 2 3.0 4.0 1 0 0 0 0 0 2.0 h 2.0\n"  // leading blanks: still a record
+        << "FLASERX 2 1.0 2.0 0 0 0 0 0 0 1.0 h 1.0\n"   // another kind: ignored
+        << "ODOM 0 0 0 0 0 0 0.1 h 0.1\n"
+        << "FLASER 2 5.0 6.0 2 0 0 0 0 0 3.0 h 3.0";  // no final newline
+  }
+  absl::StatusOr<std::int64_t> count = CountCarmenScans(path.string());
+  ASSERT_TRUE(count.ok()) << count.status();
+  EXPECT_EQ(*count, 3);
+  CarmenReadOptions options;
+  options.source_id = "robot_7";
+  absl::StatusOr<CarmenLogReader> reader = CarmenLogReader::Open(path.string(), options);
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  for (int s = 0; s < 3; ++s) {
+    LaserScan scan;
+    absl::StatusOr<bool> more = reader->Next(&scan);
+    ASSERT_TRUE(more.ok()) << more.status();
+    ASSERT_TRUE(*more) << s;
+    EXPECT_EQ(scan.seq, static_cast<std::uint64_t>(s));
+    EXPECT_EQ(scan.source_id, "robot_7");
+    EXPECT_DOUBLE_EQ(scan.pose.x, s);
+    EXPECT_DOUBLE_EQ(scan.ranges[1], 2.0 * s + 2.0);
+  }
+  LaserScan scan;
+  for (int again = 0; again < 2; ++again) {
+    absl::StatusOr<bool> more = reader->Next(&scan);
+    ASSERT_TRUE(more.ok()) << more.status();
+    EXPECT_FALSE(*more);
+  }
+
+  // A bad record: the scans before it, then its error, on every later call too.
+  {
+    std::ofstream log(path);
+    log << "FLASER 2 1.0 2.0 0 0 0 0 0 0 1.0 h 1.0\nFLASER 2 1.0 nan? 0 0 0 0 0 0 1 h 1\n"
+        << "FLASER 2 1.0 2.0 0 0 0 0 0 0 1.0 h 1.0\n";
+  }
+  reader = CarmenLogReader::Open(path.string());
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  ASSERT_TRUE(reader->Next(&scan).value_or(false));
+  for (int again = 0; again < 2; ++again) {
+    absl::StatusOr<bool> more = reader->Next(&scan);
+    ASSERT_FALSE(more.ok());
+    EXPECT_EQ(more.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(more.status().message().find(path.string() + ":2:"), std::string::npos)
+        << more.status();
+  }
+
+  // A line without end is refused at the limit instead of filling memory.
+  {
+    std::ofstream log(path);
+    log << "FLASER 2 1.0 2.0 0 0 0 0 0 0 1.0 h 1.0\nFLASER 1000000";
+    const std::string digits(1 << 20, '7');
+    for (std::int64_t written = 0; written <= kMaxCarmenLineBytes; written += digits.size()) {
+      log << digits;
+    }
+  }
+  reader = CarmenLogReader::Open(path.string());
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  ASSERT_TRUE(reader->Next(&scan).value_or(false));
+  absl::StatusOr<bool> more = reader->Next(&scan);
+  ASSERT_FALSE(more.ok());
+  EXPECT_EQ(more.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(more.status().message().find(":2: line longer than"), std::string::npos)
+      << more.status();
+  EXPECT_EQ(CountCarmenScans(path.string()).value_or(-1), 2);
+  std::filesystem::remove(path);
+  EXPECT_EQ(CarmenLogReader::Open("/nonexistent/log").status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(CountCarmenScans("/nonexistent/log").status().code(), absl::StatusCode::kNotFound);
+}
+
 std::string DataFile(const std::string& name) {
   return std::string(GPMAP_SHARED_DATA_DIR) + "/" + name;
 }
@@ -96,6 +172,7 @@ TEST(CarmenLogTest, ReadsTheSharedDatasets) {
     const auto scans = ReadCarmenLog(DataFile(e.file));
     ASSERT_TRUE(scans.ok()) << scans.status();
     ASSERT_EQ(scans->size(), e.scans) << e.file;
+    EXPECT_EQ(CountCarmenScans(DataFile(e.file)).value_or(-1), static_cast<std::int64_t>(e.scans));
     for (const LaserScan& scan : *scans) ASSERT_EQ(scan.ranges.size(), e.beams) << e.file;
     // Beam geometry of the README: Intel 1 degree, the others 0.5 degree.
     EXPECT_NEAR(scans->front().angle_increment, (e.beams == 180 ? 1.0 : 0.5) * kDegree, 1e-12);

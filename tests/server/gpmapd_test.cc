@@ -557,8 +557,6 @@ TEST_F(GpmapdTest, HealthMetricsReflectionAndExitCodes) {
   EXPECT_EQ(gone.exit_code, 3) << gone.output;
 }
 
-// A map with classes (map.classes in the config): labelled beams streamed in, class
-// probabilities out, with the number of classes; unknown classes refused.
 // gpmapctl push gives up after --timeout without an acknowledgement, with exit code 3 (a robot
 // retries through the library for as long as its ScanStreamOptions say).
 TEST_F(GpmapdTest, PushToAServerThatIsGoneGivesUpAfterTheTimeout) {
@@ -576,6 +574,36 @@ TEST_F(GpmapdTest, PushToAServerThatIsGoneGivesUpAfterTheTimeout) {
   EXPECT_LT(seconds, 20.0);  // gpmapctl reads the log first; before the fix it waited 60 s
 }
 
+// gpmapctl push reads a log as it sends it: a bad record twelve scans in is found when it is
+// reached; the twelve before it are delivered, and the exit code is bad input's, with the line.
+TEST_F(GpmapdTest, PushOfALogWithABadRecordDeliversTheScansBeforeIt) {
+  auto daemon = StartDaemon();
+  SimulatedLaser laser;
+  laser.beams = 90;
+  const std::string log = directory_.File("room.log");
+  ASSERT_TRUE(WriteCarmenLog(
+                  log, SimulateScans(SimulatedWorld::ThesisRoom(), ThesisTrajectory(12), laser, 5))
+                  .ok());
+  std::ifstream good(log);
+  std::string text((std::istreambuf_iterator<char>(good)), std::istreambuf_iterator<char>());
+  const int lines = static_cast<int>(std::count(text.begin(), text.end(), '\n'));
+  std::ofstream(log, std::ios::app) << "FLASER 2 1.0 2.0 0 0 0 0 0\n";
+  const std::string server = "--server " + daemon->address() + " ";
+  auto push = RunTool(GPMAPCTL_BINARY, server + "push --log " + log);
+  EXPECT_EQ(push.exit_code, 2) << push.output;
+  EXPECT_NE(push.output.find("room.log:" + std::to_string(lines + 1) + ": record ends before"),
+            std::string::npos)
+      << push.output;
+  EXPECT_NE(push.output.find("the 12 scans before it were pushed, 12 acknowledged"),
+            std::string::npos)
+      << push.output;
+  auto stats = RunTool(GPMAPCTL_BINARY, server + "stats");
+  ASSERT_EQ(stats.exit_code, 0) << stats.output;
+  EXPECT_NE(stats.output.find("scans 12\n"), std::string::npos) << stats.output;
+}
+
+// A map with classes (map.classes in the config): labelled beams streamed in, class
+// probabilities out, with the number of classes; unknown classes refused.
 TEST_F(GpmapdTest, LabelledScansGiveClassProbabilities) {
   WriteConfig("map:\n  classes:\n    num_classes: 2\n");
   auto daemon = StartDaemon(0, true);

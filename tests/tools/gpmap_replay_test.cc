@@ -159,6 +159,19 @@ TEST_F(GpmapReplayTest, ExitCodesAScriptCanRelyOn) {
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.output.find("missing.log"), std::string::npos) << missing.output;
   EXPECT_EQ(Execute("--log " + log_ + " --query-points " + points_).exit_code, 2);  // no --out
+
+  // A log read as it is replayed: a bad record after the good ones fails the run at its line.
+  std::ifstream good(log_);
+  std::ofstream bad(Path("bad.log"));
+  int lines = 0;
+  for (std::string line; std::getline(good, line); ++lines) bad << line << "\n";
+  bad << "FLASER 2 1.0 x 0 0 0 0 0 0 1.0 h 1.0\n";
+  bad.close();
+  const ToolRun damaged = Execute("--log " + Path("bad.log"));
+  EXPECT_EQ(damaged.exit_code, 1);
+  EXPECT_NE(damaged.output.find("bad.log:" + std::to_string(lines + 1) + ": a range reading 'x'"),
+            std::string::npos)
+      << damaged.output;
 }
 
 }  // namespace
