@@ -36,6 +36,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <optional>
@@ -100,107 +101,100 @@ struct PushSource {
   std::string source_id = "robot";
 };
 
-// The scans `push` sends, one at a time. A CARMEN log is read as it is sent, so that the
-// memory of a push does not grow with the log; a bag is read whole first (its poses come from
-// /tf, which may follow the scan they place).
-class PushScans {
- public:
-  static absl::StatusOr<PushScans> Open(const PushSource& source) {
-    PushScans scans;
-    if (!source.bag.empty()) {
+// The scans `push` sends, handed to `send` one at a time as they are read (`send` answers
+// whether to go on), so that the memory of a push does not grow with the log or the bag: a
+// CARMEN log is read record by record, a bag scan by scan after its transforms.
+using SendScan = std::function<absl::StatusOr<bool>(gpmap::v1::LaserScan&&)>;
+
+// At most how many scans ForEachPushScan hands on: a progress bar's total.
+absl::StatusOr<long> CountPushScans(const PushSource& source) {
+  if (!source.bag.empty()) {
 #ifdef GPMAP_WITH_ROS_BAGS
-      gpmap::ros_bridge::BagReadOptions read;
-      read.scan_topic = source.topic;
-      read.odometry_topic = source.odometry_topic;
-      read.fixed_frame = source.fixed_frame;
-      read.source_id = source.source_id;
-      absl::StatusOr<gpmap::ros_bridge::BagScans> bag =
-          gpmap::ros_bridge::ReadBagScans(source.bag, read);
-      if (!bag.ok()) return bag.status();
-      std::fprintf(stderr,
-                   "gpmapctl: push: %s: %lld LaserScan messages, %lld without a transform and "
-                   "%lld out of order (dropped)\n",
-                   source.bag.c_str(), static_cast<long long>(bag->laser_messages),
-                   static_cast<long long>(bag->dropped_no_transform),
-                   static_cast<long long>(bag->dropped_out_of_order));
-      scans.bag_ = std::move(bag->scans);
-      scans.total_ = static_cast<long>(scans.bag_.size());
-      return scans;
+    return gpmap::ros_bridge::CountBagScanMessages(source.bag, source.topic);
 #else
-      return absl::UnimplementedError(
-          "this gpmapctl was built without ROS, so it cannot read bags (see "
-          "client/ros/README.md)");
+    return absl::UnimplementedError(
+        "this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
 #endif
-    }
-    absl::StatusOr<std::int64_t> count = gpmap::CountCarmenScans(source.log);
-    if (!count.ok()) return count.status();
-    gpmap::CarmenReadOptions read;
+  }
+  return gpmap::CountCarmenScans(source.log);
+}
+
+absl::Status ForEachPushScan(const PushSource& source, const SendScan& send) {
+  if (!source.bag.empty()) {
+#ifdef GPMAP_WITH_ROS_BAGS
+    gpmap::ros_bridge::BagReadOptions read;
+    read.scan_topic = source.topic;
+    read.odometry_topic = source.odometry_topic;
+    read.fixed_frame = source.fixed_frame;
     read.source_id = source.source_id;
-    absl::StatusOr<gpmap::CarmenLogReader> reader = gpmap::CarmenLogReader::Open(source.log, read);
-    if (!reader.ok()) return reader.status();
-    scans.log_.emplace(std::move(*reader));
-    scans.total_ = static_cast<long>(*count);
-    return scans;
+    gpmap::ros_bridge::BagScanCounts counts;
+    const absl::Status status = gpmap::ros_bridge::ForEachBagScan(source.bag, read, send, &counts);
+    std::fprintf(stderr,
+                 "gpmapctl: push: %s: %lld LaserScan messages, %lld without a transform and %lld "
+                 "out of order (dropped)\n",
+                 source.bag.c_str(), static_cast<long long>(counts.laser_messages),
+                 static_cast<long long>(counts.dropped_no_transform),
+                 static_cast<long long>(counts.dropped_out_of_order));
+    return status;
+#else
+    return absl::UnimplementedError(
+        "this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
+#endif
   }
-
-  long total() const { return total_; }
-
-  // The next scan in wire form; false after the last.
-  absl::StatusOr<bool> Next(gpmap::v1::LaserScan* wire) {
-    if (!log_.has_value()) {
-      if (next_ >= bag_.size()) return false;
-      *wire = std::move(bag_[next_++]);
-      return true;
-    }
-    gpmap::LaserScan scan;
-    absl::StatusOr<bool> more = log_->Next(&scan);
-    if (!more.ok() || !*more) return more;
-    gpmap::server::ToProto(scan, wire);
-    return true;
+  gpmap::CarmenReadOptions read;
+  read.source_id = source.source_id;
+  absl::StatusOr<gpmap::CarmenLogReader> reader = gpmap::CarmenLogReader::Open(source.log, read);
+  if (!reader.ok()) return reader.status();
+  gpmap::LaserScan scan;
+  while (true) {
+    absl::StatusOr<bool> more = reader->Next(&scan);
+    if (!more.ok()) return more.status();
+    if (!*more) return absl::OkStatus();
+    gpmap::v1::LaserScan wire;
+    gpmap::server::ToProto(scan, &wire);
+    absl::StatusOr<bool> go_on = send(std::move(wire));
+    if (!go_on.ok()) return go_on.status();
+    if (!*go_on) return absl::OkStatus();
   }
-
- private:
-  PushScans() = default;
-
-  long total_ = 0;
-  std::optional<gpmap::CarmenLogReader> log_;
-  std::vector<gpmap::v1::LaserScan> bag_;
-  size_t next_ = 0;
-};
+}
 
 // Gives up (exit code 3) once `timeout` seconds pass without an acknowledgement: a robot keeps
 // retrying through the library, an operator at a terminal wants an answer.
 int Push(MapClient& client, const PushSource& source, double rate, long max_scans, double timeout) {
-  absl::StatusOr<PushScans> scans = PushScans::Open(source);
-  if (!scans.ok()) return Usage("push", std::string(scans.status().message()));
-  const long total = max_scans > 0 ? std::min<long>(max_scans, scans->total()) : scans->total();
+  absl::StatusOr<long> counted = CountPushScans(source);
+  if (!counted.ok()) return Usage("push", std::string(counted.status().message()));
+  const long total = max_scans > 0 ? std::min(max_scans, *counted) : *counted;
   gpmap::client::ScanStreamOptions stream_options;
   stream_options.give_up_seconds = timeout;
   auto stream = client.OpenScanStream(stream_options);
   gpmap::tools::ProgressBar bar("push", total);
   const auto start = std::chrono::steady_clock::now();
-  for (long s = 0; s < total; ++s) {
-    if (rate > 0.0) {
-      std::this_thread::sleep_until(start +
-                                    std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                        std::chrono::duration<double>(s / rate)));
-    }
-    gpmap::v1::LaserScan scan;
-    absl::StatusOr<bool> read = scans->Next(&scan);
-    if (!read.ok() || !*read) {
-      // A record that does not parse is found only when it is reached: the scans before it
-      // are delivered, then the file's fault is reported as bad input.
-      const std::string why =
-          !read.ok() ? std::string(read.status().message())
-                     : "the log ended before its " + std::to_string(total) + " counted scans";
-      const absl::Status finished = stream->Finish();
-      if (!finished.ok()) return Fail("push", finished);
-      return Usage("push", why + " (the " + std::to_string(s) + " scans before it were pushed, " +
-                               std::to_string(stream->acknowledged()) + " acknowledged)");
-    }
-    if (absl::Status status = stream->Write(std::move(scan)); !status.ok())
-      return Fail("push", status);
-    bar.Update(s + 1, std::to_string(stream->acknowledged()) + " acknowledged");
+  long sent = 0;
+  absl::Status stream_error;
+  const absl::Status read =
+      total == 0
+          ? absl::OkStatus()
+          : ForEachPushScan(source, [&](gpmap::v1::LaserScan&& scan) -> absl::StatusOr<bool> {
+              if (rate > 0.0) {
+                std::this_thread::sleep_until(
+                    start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                std::chrono::duration<double>(sent / rate)));
+              }
+              stream_error = stream->Write(std::move(scan));
+              if (!stream_error.ok()) return false;
+              ++sent;
+              bar.Update(sent, std::to_string(stream->acknowledged()) + " acknowledged");
+              return sent < total;
+            });
+  if (!stream_error.ok()) return Fail("push", stream_error);
+  if (!read.ok()) {
+    // A record that does not parse is found only when it is reached: the scans before it are
+    // delivered, then the file's fault is reported as bad input.
+    const absl::Status finished = stream->Finish();
+    if (!finished.ok()) return Fail("push", finished);
+    return Usage("push", std::string(read.message()) + " (the " + std::to_string(sent) +
+                             " scans before it were pushed, " +
+                             std::to_string(stream->acknowledged()) + " acknowledged)");
   }
   const absl::Status finished = stream->Finish();
   if (!finished.ok()) return Fail("push", finished);
@@ -209,7 +203,7 @@ int Push(MapClient& client, const PushSource& source, double rate, long max_scan
   std::printf(
       "pushed %ld scans in %.1f s (%.0f scans/s): %llu acknowledged, %llu already stored, durable "
       "seq %llu, %d reconnects\n",
-      total, seconds, total / std::max(seconds, 1e-9),
+      sent, seconds, sent / std::max(seconds, 1e-9),
       static_cast<unsigned long long>(stream->acknowledged()),
       static_cast<unsigned long long>(stream->duplicates()),
       static_cast<unsigned long long>(stream->durable_seq().value_or(0)), stream->reconnects());

@@ -16,7 +16,12 @@
 
 namespace gpmap::ros_bridge {
 
-absl::StatusOr<BagScans> ReadBagScans(const std::string& path, const BagReadOptions& options) {
+absl::Status ForEachBagScan(const std::string& path, const BagReadOptions& options,
+                            const std::function<absl::StatusOr<bool>(v1::LaserScan&&)>& visit,
+                            BagScanCounts* counts) {
+  BagScanCounts local;
+  BagScanCounts& counted = counts != nullptr ? *counts : local;
+  counted = BagScanCounts{};
   if (!std::filesystem::exists(path)) return absl::NotFoundError("no bag at " + path);
   try {
     rosbag::Bag bag(path, rosbag::bagmode::Read);
@@ -48,35 +53,67 @@ absl::StatusOr<BagScans> ReadBagScans(const std::string& path, const BagReadOpti
         fixed_frame = odometry->header.frame_id;
       }
     }
-    BagScans result;
     ros::Time previous;
     bool have_previous = false;
     rosbag::View scans(bag, rosbag::TopicQuery(options.scan_topic));
     for (const rosbag::MessageInstance& message : scans) {
       auto scan = message.instantiate<sensor_msgs::LaserScan>();
       if (!scan) continue;
-      ++result.laser_messages;
+      ++counted.laser_messages;
       if (have_previous && scan->header.stamp <= previous) {
-        ++result.dropped_out_of_order;
+        ++counted.dropped_out_of_order;
         continue;
       }
       geometry_msgs::TransformStamped pose;
       try {
         pose = buffer.lookupTransform(fixed_frame, scan->header.frame_id, scan->header.stamp);
       } catch (const tf2::TransformException&) {
-        ++result.dropped_no_transform;
+        ++counted.dropped_no_transform;
         continue;
       }
       previous = scan->header.stamp;
       have_previous = true;
-      result.scans.push_back(
-          ScanToProto(*scan, PoseFromTransform(pose.transform), options.source_id));
+      absl::StatusOr<bool> more =
+          visit(ScanToProto(*scan, PoseFromTransform(pose.transform), options.source_id));
+      if (!more.ok()) return more.status();
+      if (!*more) return absl::OkStatus();
     }
-    if (result.laser_messages == 0) {
+    if (counted.laser_messages == 0) {
       return absl::InvalidArgumentError(path + ": no sensor_msgs/LaserScan message on " +
                                         options.scan_topic);
     }
-    return result;
+    return absl::OkStatus();
+  } catch (const rosbag::BagException& error) {
+    return absl::InvalidArgumentError(path + ": " + error.what());
+  }
+}
+
+absl::StatusOr<BagScans> ReadBagScans(const std::string& path, const BagReadOptions& options) {
+  BagScans result;
+  if (absl::Status status = ForEachBagScan(
+          path, options,
+          [&](v1::LaserScan&& scan) -> absl::StatusOr<bool> {
+            result.scans.push_back(std::move(scan));
+            return true;
+          },
+          &result);
+      !status.ok()) {
+    return status;
+  }
+  return result;
+}
+
+absl::StatusOr<std::int64_t> CountBagScanMessages(const std::string& path,
+                                                  const std::string& scan_topic) {
+  if (!std::filesystem::exists(path)) return absl::NotFoundError("no bag at " + path);
+  try {
+    rosbag::Bag bag(path, rosbag::bagmode::Read);
+    rosbag::View scans(bag, rosbag::TopicQuery(scan_topic));
+    if (scans.size() == 0) {
+      return absl::InvalidArgumentError(path + ": no sensor_msgs/LaserScan message on " +
+                                        scan_topic);
+    }
+    return static_cast<std::int64_t>(scans.size());
   } catch (const rosbag::BagException& error) {
     return absl::InvalidArgumentError(path + ": " + error.what());
   }

@@ -11,6 +11,9 @@
 // the same bag replayed twice sends the same (source_id, seq) and gpmapd stores it once; a
 // scan whose stamp is not after the previous kept one is dropped and counted.
 //
+// ForEachBagScan hands each scan on as it is read, so that memory holds the bag's transforms
+// but not its scans (what `gpmapctl push --bag` uses); ReadBagScans collects them all.
+//
 // Stateless functions; thread-safe.
 #ifndef GPMAP_CLIENT_ROS_BAG_SCANS_H_
 #define GPMAP_CLIENT_ROS_BAG_SCANS_H_
@@ -36,16 +39,32 @@ struct BagReadOptions {
   std::string source_id = "rosbag";
 };
 
-struct BagScans {
-  std::vector<v1::LaserScan> scans;  // in bag order
+struct BagScanCounts {
   std::int64_t laser_messages = 0;
   std::int64_t dropped_no_transform = 0;
   std::int64_t dropped_out_of_order = 0;
 };
 
+struct BagScans : BagScanCounts {
+  std::vector<v1::LaserScan> scans;  // in bag order
+};
+
 // Errors: kNotFound for a missing bag, kInvalidArgument for a bag rosbag cannot read or a scan
 // topic with no sensor_msgs/LaserScan message.
 absl::StatusOr<BagScans> ReadBagScans(const std::string& path, const BagReadOptions& options = {});
+
+// Calls `visit` with each scan kept, in bag order, as it is read; `visit` answers whether to go
+// on (false stops the reading early, an error stops it and is returned). *counts, if given,
+// holds what was read when it stopped. Errors as ReadBagScans; the "no sensor_msgs/LaserScan
+// message" one only after a reading that was not stopped.
+absl::Status ForEachBagScan(const std::string& path, const BagReadOptions& options,
+                            const std::function<absl::StatusOr<bool>(v1::LaserScan&&)>& visit,
+                            BagScanCounts* counts = nullptr);
+
+// The number of messages on `scan_topic` (an upper bound on the scans ForEachBagScan hands on:
+// a progress bar's total). Errors as ReadBagScans, and kInvalidArgument for a topic without one.
+absl::StatusOr<std::int64_t> CountBagScanMessages(const std::string& path,
+                                                  const std::string& scan_topic);
 
 struct BagWriteOptions {
   std::string scan_topic = "/scan";

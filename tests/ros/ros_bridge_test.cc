@@ -367,6 +367,29 @@ TEST_F(RosBridgeTest, BagScansWithoutTransformsOrOutOfOrderAreDroppedAndCounted)
   // Between two transforms tf2 interpolates (x = 0.5 t), which is measured, not guessed.
   EXPECT_NEAR(read->scans[2].pose().x(), 1.25, 1e-12);
   EXPECT_NEAR(read->scans[4].pose().x(), 2.0, 1e-12);
+
+  // Streamed: the same scans one at a time; a visit that says stop ends the reading there, and
+  // a visit's error is returned.
+  std::vector<double> stamps;
+  BagScanCounts counts;
+  ASSERT_TRUE(ForEachBagScan(
+                  path, {},
+                  [&](v1::LaserScan&& scan) -> absl::StatusOr<bool> {
+                    stamps.push_back(scan.timestamp());
+                    return stamps.size() < 3;
+                  },
+                  &counts)
+                  .ok());
+  EXPECT_EQ(stamps, (std::vector<double>{1.0, 2.0, 2.5}));
+  EXPECT_EQ(counts.laser_messages, 3);
+  const absl::Status refused =
+      ForEachBagScan(path, {}, [](v1::LaserScan&&) -> absl::StatusOr<bool> {
+        return absl::ResourceExhaustedError("the visitor's own error");
+      });
+  EXPECT_EQ(refused.code(), absl::StatusCode::kResourceExhausted) << refused;
+  EXPECT_EQ(CountBagScanMessages(path, "/scan").value_or(-1), 9);
+  EXPECT_EQ(CountBagScanMessages(path, "/laser").status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST_F(RosBridgeTest, OccupancyGridValuesFollowTheProbabilityAndTheUnknownRule) {
