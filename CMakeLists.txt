@@ -69,6 +69,22 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(PNG REQUIRED)
 find_package(ZLIB REQUIRED)
 
+# The allocator of the long-running programs (gpmapd, gpmap-replay): jemalloc with one arena
+# (tools/jemalloc_options.cc says why) when Debian's libjemalloc-dev is installed, glibc's
+# malloc otherwise. Each program that links gpmap::allocator compiles the options in, and
+# tools/allocator.h tells which it runs on.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(JEMALLOC IMPORTED_TARGET jemalloc)
+add_library(gpmap_allocator INTERFACE)
+add_library(gpmap::allocator ALIAS gpmap_allocator)
+target_include_directories(gpmap_allocator INTERFACE ${PROJECT_SOURCE_DIR})  # tools/allocator.h
+if(JEMALLOC_FOUND)
+  target_sources(gpmap_allocator INTERFACE ${PROJECT_SOURCE_DIR}/tools/jemalloc_options.cc)
+  target_link_libraries(gpmap_allocator INTERFACE PkgConfig::JEMALLOC)
+else()
+  message(STATUS "jemalloc not found (libjemalloc-dev): gpmapd and gpmap-replay use glibc's malloc")
+endif()
+
 add_subdirectory(core)
 add_subdirectory(proto)
 add_subdirectory(server)

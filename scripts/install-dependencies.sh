@@ -5,10 +5,11 @@ packages=(
   build-essential cmake pkg-config
   libeigen3-dev libtbb-dev libnlopt-cxx-dev libabsl-dev libcli11-dev libpng-dev zlib1g-dev libyaml-cpp-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc grpc-proto libsqlite3-dev
-  libspdlog-dev prometheus-cpp-dev libsystemd-dev
+  libspdlog-dev prometheus-cpp-dev libsystemd-dev libjemalloc-dev
   libgtest-dev libgmock-dev libbenchmark-dev liboctomap-dev
   openssl clang libclang-rt-14-dev clang-format python3-sklearn python3-grpcio
 )
+# libjemalloc-dev is the allocator of gpmapd and gpmap-replay (tools/jemalloc_options.cc);
 # openssl makes the test certificates (scripts/make-test-ca.sh); clang-format checks the
 # formatting (scripts/check-format.sh); clang with its runtime builds
 # the libFuzzer targets (fuzz/); python3-sklearn is the peer of the multi-class GP test

@@ -52,7 +52,7 @@ target_link_libraries(gpmap_daemon_config PUBLIC gpmap::map_instance gpmap::map 
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD IMPORTED_TARGET libsystemd)
 add_executable(gpmapd gpmapd.cc health_service.cc)
-target_link_libraries(gpmapd PRIVATE gpmap::daemon_config gpmap::map_service gpmap::metrics gpmap::health_proto spdlog::spdlog
+target_link_libraries(gpmapd PRIVATE gpmap::allocator gpmap::daemon_config gpmap::map_service gpmap::metrics gpmap::health_proto spdlog::spdlog
                       CLI11::CLI11 gRPC::grpc++_reflection)
 if(SYSTEMD_FOUND)
   target_compile_definitions(gpmapd PRIVATE GPMAP_HAVE_SYSTEMD)

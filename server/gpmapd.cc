@@ -47,6 +47,7 @@
 #include "map_instance.h"
 #include "map_service.h"
 #include "metrics.h"
+#include "tools/allocator.h"
 
 namespace gpmap::server {
 namespace {
@@ -397,6 +398,7 @@ int Run(int argc, char** argv) {
                config.tls.enabled() ? ", TLS" : "",
                config.tls.client_ca_file.empty() ? "" : " with client certificates",
                config.instance.data_directory);
+  spdlog::info("allocator: {}", tools::AllocatorDescription());
   if (!line.port_file.empty()) {
     if (absl::Status status = WriteFileDurably(line.port_file, std::to_string(port) + "\n");
         !status.ok()) {

@@ -9,7 +9,7 @@ add_executable(gpmap-sim gpmap_sim.cc)
 target_link_libraries(gpmap-sim PRIVATE gpmap::core CLI11::CLI11)
 
 add_executable(gpmap-replay gpmap_replay.cc)
-target_link_libraries(gpmap-replay PRIVATE gpmap::core gpmap::map CLI11::CLI11)
+target_link_libraries(gpmap-replay PRIVATE gpmap::allocator gpmap::core gpmap::map CLI11::CLI11)
 
 add_executable(gpmapctl gpmapctl.cc)
 target_link_libraries(gpmapctl PRIVATE gpmap::client gpmap::conversions CLI11::CLI11)

@@ -26,6 +26,7 @@
 #include "hyperparameter_names.h"
 #include "points_file.h"
 #include "progress_bar.h"
+#include "tools/allocator.h"
 
 namespace {
 
@@ -242,6 +243,7 @@ void PrintSummary(const gpmap::OccupancyMap& map, const Timings& t) {
        << ",\"train_seconds\":" << t.train_seconds << ",\"query_points\":" << t.queried
        << ",\"query_seconds\":" << t.query_seconds << ",\"grid_cells\":" << t.grid_cells
        << ",\"grid_seconds\":" << t.grid_seconds << ",\"peak_rss_mb\":" << PeakRssMegabytes()
+       << ",\"allocator\":\"" << gpmap::tools::AllocatorDescription() << "\""
        << ",\"hyperparameters\":{";
   // As a person reads them: the lengths and variances, not the logs the optimiser works in.
   for (size_t i = 0; i < names.size(); ++i) {

@@ -31,17 +31,17 @@ endif()
 
 # The service path: network vs in-process ingestion, query latency under ingestion.
 add_executable(server_benchmark server_benchmark.cc)
-target_link_libraries(server_benchmark PRIVATE gpmap::map_service gpmap::client)
+target_link_libraries(server_benchmark PRIVATE gpmap::allocator gpmap::map_service gpmap::client)
 target_compile_definitions(server_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 
 # A fleet on one gpmapd: several robots streaming at once while planners query (issue 15).
 add_executable(fleet_benchmark fleet_benchmark.cc)
-target_link_libraries(fleet_benchmark PRIVATE gpmap::map_service gpmap::client)
+target_link_libraries(fleet_benchmark PRIVATE gpmap::allocator gpmap::map_service gpmap::client)
 target_compile_definitions(fleet_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 
 # Live updates under a full-rate push: WatchMap's latency (issue 16).
 add_executable(watch_benchmark watch_benchmark.cc)
-target_link_libraries(watch_benchmark PRIVATE gpmap::map_service gpmap::client)
+target_link_libraries(watch_benchmark PRIVATE gpmap::allocator gpmap::map_service gpmap::client)
 target_compile_definitions(watch_benchmark PRIVATE GPMAP_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 
 # The worst scans the default limits admit: insertion time and memory (docs/security.md).

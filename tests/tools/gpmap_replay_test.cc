@@ -70,6 +70,14 @@ TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
   EXPECT_GT(Field(run.output, "beams_per_second"), 0);
   EXPECT_GT(Field(run.output, "peak_rss_mb"), 1);
   EXPECT_GT(Field(run.output, "grid_cells"), 1000);
+#ifdef GPMAP_WITH_JEMALLOC
+  // Built with jemalloc: the program runs on it, with the one arena tools/jemalloc_options.cc
+  // asks for (the compiled-in options were read).
+  EXPECT_NE(run.output.find("\"allocator\":\"jemalloc 5"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find(", 1 arena\""), std::string::npos) << run.output;
+#else
+  EXPECT_NE(run.output.find("\"allocator\":\"glibc malloc\""), std::string::npos) << run.output;
+#endif
 
   // The same log through the library, training when the default self-training schedule says
   // so, and once more at the end (--train).
