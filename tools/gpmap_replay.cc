@@ -113,9 +113,9 @@ absl::Status Train(const Settings& settings, gpmap::OccupancyMap& map, Timings* 
   return absl::OkStatus();
 }
 
-// Inserts the log's first timings->scans scans, training as the self-training schedule says
-// (or once after train_after of them).
-// Reads the log one scan at a time (memory does not grow with the log) and inserts each.
+// Inserts the log's first timings->scans scans as `reader` reads them, one at a time (memory
+// does not grow with the log), training as the self-training schedule says (or once after
+// train_after of them).
 absl::Status Replay(const Settings& settings, gpmap::CarmenLogReader& reader,
                     gpmap::OccupancyMap& map, Timings* timings) {
   const long total = timings->scans;
