@@ -71,18 +71,25 @@ find_package(ZLIB REQUIRED)
 
 # The allocator of the long-running programs (gpmapd, gpmap-replay): jemalloc with one arena
 # (tools/jemalloc_options.cc says why) when Debian's libjemalloc-dev is installed, glibc's
-# malloc otherwise. Each program that links gpmap::allocator compiles the options in, and
-# tools/allocator.h tells which it runs on.
+# malloc otherwise, and under the sanitizers (whose own allocator must see every block). Each
+# program that links gpmap::allocator compiles the options in, and tools/allocator.h tells
+# which it runs on.
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(JEMALLOC IMPORTED_TARGET jemalloc)
+set(GPMAP_USE_JEMALLOC OFF)
+if(NOT GPMAP_SANITIZE)
+  pkg_check_modules(JEMALLOC IMPORTED_TARGET jemalloc)
+  if(JEMALLOC_FOUND)
+    set(GPMAP_USE_JEMALLOC ON)
+  endif()
+endif()
 add_library(gpmap_allocator INTERFACE)
 add_library(gpmap::allocator ALIAS gpmap_allocator)
 target_include_directories(gpmap_allocator INTERFACE ${PROJECT_SOURCE_DIR})  # tools/allocator.h
-if(JEMALLOC_FOUND)
+if(GPMAP_USE_JEMALLOC)
   target_sources(gpmap_allocator INTERFACE ${PROJECT_SOURCE_DIR}/tools/jemalloc_options.cc)
   target_link_libraries(gpmap_allocator INTERFACE PkgConfig::JEMALLOC)
 else()
-  message(STATUS "jemalloc not found (libjemalloc-dev): gpmapd and gpmap-replay use glibc's malloc")
+  message(STATUS "gpmapd and gpmap-replay use the C library's malloc (no libjemalloc-dev, or sanitizers)")
 endif()
 
 add_subdirectory(core)
