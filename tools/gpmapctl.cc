@@ -106,14 +106,20 @@ struct PushSource {
 // CARMEN log is read record by record, a bag scan by scan after its transforms.
 using SendScan = std::function<absl::StatusOr<bool>(gpmap::v1::LaserScan&&)>;
 
+#ifndef GPMAP_WITH_ROS_BAGS
+absl::Status NoBagSupport() {
+  return absl::UnimplementedError(
+      "this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
+}
+#endif
+
 // At most how many scans ForEachPushScan hands on: a progress bar's total.
 absl::StatusOr<long> CountPushScans(const PushSource& source) {
   if (!source.bag.empty()) {
 #ifdef GPMAP_WITH_ROS_BAGS
     return gpmap::ros_bridge::CountBagScanMessages(source.bag, source.topic);
 #else
-    return absl::UnimplementedError(
-        "this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
+    return NoBagSupport();
 #endif
   }
   return gpmap::CountCarmenScans(source.log);
@@ -137,8 +143,7 @@ absl::Status ForEachPushScan(const PushSource& source, const SendScan& send) {
                  static_cast<long long>(counts.dropped_out_of_order));
     return status;
 #else
-    return absl::UnimplementedError(
-        "this gpmapctl was built without ROS, so it cannot read bags (see client/ros/README.md)");
+    return NoBagSupport();
 #endif
   }
   gpmap::CarmenReadOptions read;

@@ -15,6 +15,13 @@
 #include "ros_conversions.h"
 
 namespace gpmap::ros_bridge {
+namespace {
+
+absl::Status NoLaserScans(const std::string& path, const std::string& topic) {
+  return absl::InvalidArgumentError(path + ": no sensor_msgs/LaserScan message on " + topic);
+}
+
+}  // namespace
 
 absl::Status ForEachBagScan(const std::string& path, const BagReadOptions& options,
                             const std::function<absl::StatusOr<bool>(v1::LaserScan&&)>& visit,
@@ -78,10 +85,7 @@ absl::Status ForEachBagScan(const std::string& path, const BagReadOptions& optio
       if (!more.ok()) return more.status();
       if (!*more) return absl::OkStatus();
     }
-    if (counted.laser_messages == 0) {
-      return absl::InvalidArgumentError(path + ": no sensor_msgs/LaserScan message on " +
-                                        options.scan_topic);
-    }
+    if (counted.laser_messages == 0) return NoLaserScans(path, options.scan_topic);
     return absl::OkStatus();
   } catch (const rosbag::BagException& error) {
     return absl::InvalidArgumentError(path + ": " + error.what());
@@ -109,10 +113,7 @@ absl::StatusOr<std::int64_t> CountBagScanMessages(const std::string& path,
   try {
     rosbag::Bag bag(path, rosbag::bagmode::Read);
     rosbag::View scans(bag, rosbag::TopicQuery(scan_topic));
-    if (scans.size() == 0) {
-      return absl::InvalidArgumentError(path + ": no sensor_msgs/LaserScan message on " +
-                                        scan_topic);
-    }
+    if (scans.size() == 0) return NoLaserScans(path, scan_topic);
     return static_cast<std::int64_t>(scans.size());
   } catch (const rosbag::BagException& error) {
     return absl::InvalidArgumentError(path + ": " + error.what());

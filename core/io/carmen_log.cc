@@ -134,39 +134,30 @@ absl::Status ParseCarmenLine(const std::string& line, const CarmenReadOptions& o
   return absl::OkStatus();
 }
 
+namespace {
+
+gzFile OpenGzip(const std::string& path) {
+  return gzopen(path.c_str(), "rb");  // reads plain text transparently too
+}
+
+// kDataLoss naming `path` if zlib met a damaged stream, OK at a clean end.
+absl::Status GzipStatus(gzFile file, const std::string& path) {
+  int error = Z_OK;
+  const char* message = gzerror(file, &error);
+  if (error != Z_OK && error != Z_STREAM_END) return absl::DataLossError(path + ": " + message);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+void CarmenLogReader::FileCloser::operator()(gzFile_s* file) const { gzclose(file); }
+
 CarmenLogReader::CarmenLogReader(std::string path, CarmenReadOptions options, gzFile_s* file)
     : path_(std::move(path)), options_(std::move(options)), file_(file) {}
 
-CarmenLogReader::CarmenLogReader(CarmenLogReader&& other) noexcept
-    : path_(std::move(other.path_)),
-      options_(std::move(other.options_)),
-      file_(std::exchange(other.file_, nullptr)),
-      line_(std::move(other.line_)),
-      line_number_(other.line_number_),
-      scans_(other.scans_),
-      error_(std::move(other.error_)) {}
-
-CarmenLogReader& CarmenLogReader::operator=(CarmenLogReader&& other) noexcept {
-  if (this != &other) {
-    if (file_ != nullptr) gzclose(file_);
-    path_ = std::move(other.path_);
-    options_ = std::move(other.options_);
-    file_ = std::exchange(other.file_, nullptr);
-    line_ = std::move(other.line_);
-    line_number_ = other.line_number_;
-    scans_ = other.scans_;
-    error_ = std::move(other.error_);
-  }
-  return *this;
-}
-
-CarmenLogReader::~CarmenLogReader() {
-  if (file_ != nullptr) gzclose(file_);
-}
-
 absl::StatusOr<CarmenLogReader> CarmenLogReader::Open(const std::string& path,
                                                       const CarmenReadOptions& options) {
-  gzFile file = gzopen(path.c_str(), "rb");  // reads plain text transparently too
+  gzFile file = OpenGzip(path);
   if (file == nullptr) return absl::NotFoundError(path + ": cannot open file");
   return CarmenLogReader(path, options, file);
 }
@@ -177,12 +168,8 @@ absl::Status CarmenLogReader::ReadLine(bool* at_end) {
   *at_end = false;
   char buffer[1 << 16];
   while (true) {
-    if (gzgets(file_, buffer, sizeof buffer) == nullptr) {
-      int error = Z_OK;
-      const char* message = gzerror(file_, &error);
-      if (error != Z_OK && error != Z_STREAM_END) {
-        return absl::DataLossError(path_ + ": " + message);
-      }
+    if (gzgets(file_.get(), buffer, sizeof buffer) == nullptr) {
+      if (absl::Status status = GzipStatus(file_.get(), path_); !status.ok()) return status;
       break;
     }
     line_ += buffer;
@@ -225,33 +212,21 @@ absl::StatusOr<bool> CarmenLogReader::Next(LaserScan* scan) {
 }
 
 absl::StatusOr<std::int64_t> CountCarmenScans(const std::string& path) {
-  gzFile file = gzopen(path.c_str(), "rb");
+  const std::unique_ptr<gzFile_s, int (*)(gzFile)> file(OpenGzip(path), gzclose);
   if (file == nullptr) return absl::NotFoundError(path + ": cannot open file");
   std::int64_t scans = 0;
   bool line_start = true;
   char buffer[1 << 16];
-  while (gzgets(file, buffer, sizeof buffer) != nullptr) {
-    if (line_start) {
-      // Leading blanks are allowed before a record's first token, as ParseCarmenLine reads it.
-      std::string_view text(buffer);
-      text.remove_prefix(std::min(text.find_first_not_of(" \t\r"), text.size()));
-      for (std::string_view kind : {std::string_view("FLASER"), std::string_view("ROBOTLASER1")}) {
-        if (text.substr(0, kind.size()) == kind &&
-            (text.size() == kind.size() ||
-             std::string_view(" \t\r\n").find(text[kind.size()]) != std::string_view::npos)) {
-          ++scans;
-        }
-      }
+  while (gzgets(file.get(), buffer, sizeof buffer) != nullptr) {
+    // A line's first piece holds its first token, read as ParseCarmenLine reads it.
+    std::string_view kind;
+    if (line_start && Tokens(buffer).Next(&kind) && (kind == "FLASER" || kind == "ROBOTLASER1")) {
+      ++scans;
     }
     const size_t length = std::strlen(buffer);
     line_start = length > 0 && buffer[length - 1] == '\n';
   }
-  int error = Z_OK;
-  const char* message = gzerror(file, &error);
-  const bool failed = error != Z_OK && error != Z_STREAM_END;
-  const std::string text = failed ? message : "";
-  gzclose(file);
-  if (failed) return absl::DataLossError(path + ": " + text);
+  if (absl::Status status = GzipStatus(file.get(), path); !status.ok()) return status;
   return scans;
 }
 

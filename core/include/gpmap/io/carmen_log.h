@@ -21,6 +21,7 @@
 #define GPMAP_IO_CARMEN_LOG_H_
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -49,21 +50,22 @@ class CarmenLogReader {
   // Opens `path` (plain text or gzip). Errors: kNotFound if it cannot be opened.
   static absl::StatusOr<CarmenLogReader> Open(const std::string& path,
                                               const CarmenReadOptions& options = {});
-  CarmenLogReader(CarmenLogReader&& other) noexcept;
-  CarmenLogReader& operator=(CarmenLogReader&& other) noexcept;
-  ~CarmenLogReader();
 
   // The log's next laser scan into *scan (its seq the count of scans before it); false at the
   // end of the log. After an error the reader stays at it: every later call returns it again.
   absl::StatusOr<bool> Next(LaserScan* scan);
 
  private:
+  struct FileCloser {
+    void operator()(gzFile_s* file) const;  // gzclose
+  };
+
   CarmenLogReader(std::string path, CarmenReadOptions options, gzFile_s* file);
   absl::Status ReadLine(bool* at_end);
 
   std::string path_;
   CarmenReadOptions options_;
-  gzFile_s* file_ = nullptr;  // zlib's gzFile; owned
+  std::unique_ptr<gzFile_s, FileCloser> file_;  // zlib's gzFile
   std::string line_;
   std::int64_t line_number_ = 0;
   std::uint64_t scans_ = 0;
