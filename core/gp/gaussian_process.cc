@@ -63,6 +63,48 @@ void ParallelLowerSolveInPlace(const Lower& lower, Eigen::MatrixXd& b) {
   });
 }
 
+// The lower triangle of `l` (a lower-triangular factor) replaced by that of its inverse, by
+// recursion on halves: [A 0; B C]^-1 = [A^-1 0; -C^-1 B A^-1  C^-1]. About n^3 / 3 flops, a
+// third of a triangular solve against the identity, which does not know its right-hand side is
+// triangular. The strict upper triangle is neither read nor written.
+void InvertLowerInPlace(Eigen::Ref<Eigen::MatrixXd> l) {
+  const Eigen::Index n = l.rows();
+  if (n <= 48) {
+    Eigen::MatrixXd inverse = Eigen::MatrixXd::Identity(n, n);
+    l.triangularView<Eigen::Lower>().solveInPlace(inverse);
+    l.triangularView<Eigen::Lower>() = inverse;
+    return;
+  }
+  const Eigen::Index n1 = n / 2, n2 = n - n1;
+  auto b = l.bottomLeftCorner(n2, n1);
+  l.bottomRightCorner(n2, n2).triangularView<Eigen::Lower>().solveInPlace(b);  // C^-1 B
+  InvertLowerInPlace(l.topLeftCorner(n1, n1));
+  const Eigen::MatrixXd solved = b;
+  b.noalias() = -(solved * l.topLeftCorner(n1, n1).triangularView<Eigen::Lower>());
+  InvertLowerInPlace(l.bottomRightCorner(n2, n2));
+}
+
+// The lower triangle of M^T M for a lower-triangular M (its lower triangle read) written over
+// M's, by recursion on halves: with M = [X 0; Y Z], M^T M = [X^T X + Y^T Y, .; Z^T Y, Z^T Z].
+// About n^3 / 3 flops (LAPACK's LAUUM), against n^3 for a symmetric rank-n update.
+void LowerGramInPlace(Eigen::Ref<Eigen::MatrixXd> m) {
+  const Eigen::Index n = m.rows();
+  if (n <= 48) {
+    const Eigen::MatrixXd lower = m.triangularView<Eigen::Lower>();
+    Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(n, n);
+    gram.selfadjointView<Eigen::Lower>().rankUpdate(lower.transpose());
+    m.triangularView<Eigen::Lower>() = gram;
+    return;
+  }
+  const Eigen::Index n1 = n / 2, n2 = n - n1;
+  auto y = m.bottomLeftCorner(n2, n1);
+  LowerGramInPlace(m.topLeftCorner(n1, n1));                                          // X^T X
+  m.topLeftCorner(n1, n1).selfadjointView<Eigen::Lower>().rankUpdate(y.transpose());  // + Y^T Y
+  const Eigen::MatrixXd y_copy = y;
+  y.noalias() = m.bottomRightCorner(n2, n2).triangularView<Eigen::Lower>().transpose() * y_copy;
+  LowerGramInPlace(m.bottomRightCorner(n2, n2));  // Z^T Z
+}
+
 // Up to this many query columns, Predict() solves them one vector at a time.
 constexpr int kVectorSolveColumns = 4;
 
@@ -488,10 +530,14 @@ Eigen::VectorXd GaussianProcess::Alpha() const {
 
 Eigen::MatrixXd GaussianProcess::Inverse() const {
   const int n = size();
-  Eigen::MatrixXd inverse = Eigen::MatrixXd::Identity(n, n);
-  if (n == 0) return inverse;
-  factor_storage_.topLeftCorner(n, n).triangularView<Eigen::Lower>().solveInPlace(inverse);
-  return inverse.transpose() * inverse;  // L^-T L^-1
+  if (n == 0) return Eigen::MatrixXd(0, 0);
+  // K^-1 = L^-T L^-1 as LAPACK's POTRI forms it: L^-1 in place, then its Gram matrix in place
+  // (2 n^3 / 3 flops against 2 n^3 for a solve against the identity and a product), mirrored.
+  Eigen::MatrixXd inverse = factor_storage_.topLeftCorner(n, n);
+  InvertLowerInPlace(inverse);
+  LowerGramInPlace(inverse);
+  inverse.triangularView<Eigen::StrictlyUpper>() = inverse.transpose();
+  return inverse;
 }
 
 std::vector<Eigen::MatrixXd> GaussianProcess::CovarianceGradients() const {
@@ -512,23 +558,28 @@ double GaussianProcess::LogMarginalLikelihood(Eigen::VectorXd* gradient) const {
   const int p = kernel_->num_parameters();
   gradient->setZero(p + 1);
   if (n == 0) return value;
-  // d log p / d theta = 1/2 tr((alpha alpha^T - K^-1) dK/dtheta), accumulated pair by pair so
-  // that no n x n gradient matrix is stored. Each row's sum has its own column and the columns
-  // are added in order, so the result does not depend on how the rows were scheduled.
+  // d log p / d theta = 1/2 tr((alpha alpha^T - K^-1) dK/dtheta), without storing an n x n
+  // gradient matrix: in vectorised blocks where the observations are points and the kernel
+  // allows it, else accumulated pair by pair. Either way the partial sums are added in a fixed
+  // order, so the result does not depend on how the work was scheduled.
   const Eigen::VectorXd alpha = Alpha();
   Eigen::MatrixXd w = Inverse();
   w = alpha * alpha.transpose() - w;
-  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(p, n);
-  tbb::parallel_for(0, n, [&](int i) {
-    double g[128];
-    double* sum = rows.col(i).data();
-    for (int j = i; j < n; ++j) {
-      covariance_.EvaluateGradient(observations_, i, observations_, j, g);
-      const double weight = (i == j ? 0.5 : 1.0) * w(i, j);
-      for (int q = 0; q < p; ++q) sum[q] += weight * g[q];
-    }
-  });
-  for (int i = 0; i < n; ++i) gradient->head(p) += rows.col(i);
+  if (covariance_.AddWeightedMatrixGradients(observations_, w, gradient->data())) {
+    gradient->head(p) *= 0.5;
+  } else {
+    Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(p, n);
+    tbb::parallel_for(0, n, [&](int i) {
+      double g[128];
+      double* sum = rows.col(i).data();
+      for (int j = i; j < n; ++j) {
+        covariance_.EvaluateGradient(observations_, i, observations_, j, g);
+        const double weight = (i == j ? 0.5 : 1.0) * w(i, j);
+        for (int q = 0; q < p; ++q) sum[q] += weight * g[q];
+      }
+    });
+    for (int i = 0; i < n; ++i) gradient->head(p) += rows.col(i);
+  }
   double noise_term = 0.0;
   for (int i = 0; i < n; ++i) {
     if (observations_.noise_variance(i) < 0.0) noise_term += w(i, i);

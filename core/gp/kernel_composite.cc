@@ -136,6 +136,22 @@ void CompositeKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
   for (const auto& term : terms_) term->AddBlock(a, b, out);
 }
 
+bool CompositeKernel::HasWeightedParameterGradients() const {
+  return operation_ == Operation::kSum &&
+         std::all_of(terms_.begin(), terms_.end(), [](const std::unique_ptr<Kernel>& term) {
+           return term->HasWeightedParameterGradients();
+         });
+}
+
+void CompositeKernel::AddWeightedParameterGradients(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                                    const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                                    const Eigen::Ref<const Eigen::MatrixXd>& w,
+                                                    double* gradient) const {
+  if (!HasWeightedParameterGradients()) return;
+  for (int i = 0; i < num_terms(); ++i)
+    terms_[i]->AddWeightedParameterGradients(a, b, w, gradient + offsets_[i]);
+}
+
 double CompositeKernel::CharacteristicLength() const {
   double shortest = std::numeric_limits<double>::infinity();
   for (const auto& term : terms_) shortest = std::min(shortest, term->CharacteristicLength());

@@ -5,6 +5,7 @@
 #include <limits>
 #include <numbers>
 #include <sstream>
+#include <vector>
 
 #include "gpmap/gp/kernel.h"
 
@@ -283,6 +284,79 @@ void StationaryKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
     for (Eigen::Index j = 0; j < b.cols(); ++j) r2.col(j) += (column - ub(k, j)).square();
   }
   AddProfile(r2, out);
+}
+
+void Kernel::AddWeightedParameterGradients(const Eigen::Ref<const Eigen::MatrixXd>&,
+                                           const Eigen::Ref<const Eigen::MatrixXd>&,
+                                           const Eigen::Ref<const Eigen::MatrixXd>&,
+                                           double*) const {}
+
+void StationaryKernel::AddWeightedParameterGradients(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                                     const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                                     const Eigen::Ref<const Eigen::MatrixXd>& w,
+                                                     double* gradient) const {
+  if (!HasWeightedParameterGradients()) return;
+  assert(w.rows() == a.cols() && w.cols() == b.cols());
+  const int d = dimension();
+  const bool ard = length_scale_.kind() == LengthScale::Kind::kArd;
+  // Whitened coordinates as in AddBlock: u_k = x_k / ell_k, r^2 = sum_k (u_a,k - u_b,k)^2. With
+  // ARD, d r^2 / d log ell_k = -2 (u_a,k - u_b,k)^2, one squared difference per dimension; with
+  // one ell, -2 r^2.
+  Eigen::MatrixXd ua(d, a.cols()), ub(d, b.cols());
+  for (Eigen::Index i = 0; i < a.cols(); ++i)
+    length_scale_.Transform(a.col(i).data(), ua.col(i).data());
+  for (Eigen::Index j = 0; j < b.cols(); ++j)
+    length_scale_.Transform(b.col(j).data(), ub.col(j).data());
+  std::vector<Eigen::ArrayXXd> squared(ard ? d : 0);
+  Eigen::ArrayXXd r2 = Eigen::ArrayXXd::Zero(a.cols(), b.cols());
+  for (int k = 0; k < d; ++k) {
+    Eigen::ArrayXXd s2(a.cols(), b.cols());
+    const Eigen::ArrayXd column = ua.row(k).transpose().array();
+    for (Eigen::Index j = 0; j < b.cols(); ++j) s2.col(j) = (column - ub(k, j)).square();
+    r2 += s2;
+    if (ard) squared[k] = std::move(s2);
+  }
+  // g(r^2) and dg/dr^2, vectorised where the profile allows, else EvaluateProfile per entry.
+  Eigen::ArrayXXd g(a.cols(), b.cols()), dg(a.cols(), b.cols());
+  switch (profile_) {
+    case Profile::kMatern3: {
+      const Eigen::ArrayXXd s = (3.0 * r2).sqrt();
+      const Eigen::ArrayXXd e = (-s).exp();
+      g = (1.0 + s) * e;
+      dg = -1.5 * e;
+      break;
+    }
+    case Profile::kMatern5: {
+      const Eigen::ArrayXXd s = (5.0 * r2).sqrt();
+      const Eigen::ArrayXXd e = (-s).exp();
+      g = (1.0 + s + (5.0 / 3.0) * r2) * e;
+      dg = -(5.0 / 6.0) * (1.0 + s) * e;
+      break;
+    }
+    case Profile::kSquaredExponential:
+      g = (-0.5 * r2).exp();
+      dg = -0.5 * g;
+      break;
+    default:
+      for (Eigen::Index j = 0; j < b.cols(); ++j) {
+        for (Eigen::Index i = 0; i < a.cols(); ++i) g(i, j) = EvaluateProfile(r2(i, j), &dg(i, j));
+      }
+      break;
+  }
+  const Eigen::ArrayXXd weighted = w.array() * g;
+  gradient[0] += sf2_ * weighted.sum();  // d k / d log sf2 = k
+  const Eigen::ArrayXXd slope = w.array() * dg;
+  if (ard) {
+    for (int k = 0; k < d; ++k) gradient[1 + k] += -2.0 * sf2_ * (slope * squared[k]).sum();
+  } else {
+    gradient[1] += -2.0 * sf2_ * (slope * r2).sum();
+  }
+  if (profile_ == Profile::kRationalQuadratic) {
+    // As EvaluateWithGradient: d k / d log alpha = k alpha (-log(1 + z) + z / (1 + z)).
+    const Eigen::ArrayXXd z = r2 / (2.0 * alpha_);
+    gradient[length_scale_.num_parameters() + 1] +=
+        sf2_ * alpha_ * (weighted * (z / (1.0 + z) - z.log1p())).sum();
+  }
 }
 
 double Kernel::NegligibleDistance() const { return std::numeric_limits<double>::infinity(); }

@@ -578,6 +578,35 @@ std::vector<Eigen::MatrixXd> ObservationCovariance::MatrixGradients(const Observ
   return gradients;
 }
 
+bool ObservationCovariance::AddWeightedMatrixGradients(const Observations& a,
+                                                       const Eigen::MatrixXd& w,
+                                                       double* gradient) const {
+  const int n = a.size();
+  assert(w.rows() == n && w.cols() == n);
+  if (!kernel_->HasWeightedParameterGradients()) return false;
+  const std::vector<int> points = PointIndices(a, 0, n);
+  if (static_cast<int>(points.size()) != n) return false;
+  const int p = kernel_->num_parameters();
+  const Eigen::MatrixXd x = Coordinates(a, points);
+  // Column block c: its square on the diagonal once, the rows above it twice (w is
+  // symmetric). Each block has its own sums, added in block order.
+  const int blocks = (n + kBlockColumns - 1) / kBlockColumns;
+  Eigen::MatrixXd sums = Eigen::MatrixXd::Zero(p, blocks);
+  tbb::parallel_for(0, blocks, [&](int c) {
+    const int c0 = c * kBlockColumns, nc = std::min(kBlockColumns, n - c0);
+    Eigen::VectorXd above = Eigen::VectorXd::Zero(p);
+    kernel_->AddWeightedParameterGradients(x.middleCols(0, c0), x.middleCols(c0, nc),
+                                           w.block(0, c0, c0, nc), above.data());
+    kernel_->AddWeightedParameterGradients(x.middleCols(c0, nc), x.middleCols(c0, nc),
+                                           w.block(c0, c0, nc, nc), sums.col(c).data());
+    sums.col(c) += 2.0 * above;
+  });
+  for (int c = 0; c < blocks; ++c) {
+    for (int q = 0; q < p; ++q) gradient[q] += sums(q, c);
+  }
+  return true;
+}
+
 Eigen::VectorXd ObservationCovariance::PriorVariances(const Observations& a) const {
   Eigen::VectorXd variances(a.size());
   for (int i = 0; i < a.size(); ++i) variances[i] = Evaluate(a, i, a, i);

@@ -115,17 +115,40 @@ TEST(GaussianProcessTest, RemoveLastRestoresThePreviousModel) {
   EXPECT_LT((before.variance - after.variance).cwiseAbs().maxCoeff(), 1e-12);
 }
 
-TEST(GaussianProcessTest, LogMarginalLikelihoodGradientMatchesFiniteDifferences) {
-  const Observations train = RandomObservations(40, 6, true);
+TEST(GaussianProcessTest, InverseEqualsTheDenseInverse) {
+  // Sizes below, at and above the recursion's base case, odd and even.
+  for (int n : {1, 7, 48, 49, 131, 300}) {
+    const Observations train = RandomObservations(n, 20 + n, false);
+    GaussianProcessOptions options;
+    options.noise_variance = 0.05;
+    GaussianProcess gp(MakeThesisMappingKernel(2), options);
+    ASSERT_TRUE(gp.Fit(train).ok());
+    ObservationCovariance covariance(gp.kernel());
+    Eigen::MatrixXd k = covariance.Matrix(train);
+    k.diagonal().array() += gp.last_factorization().jitter + options.noise_variance;
+    const Eigen::MatrixXd dense = k.inverse();
+    const Eigen::MatrixXd inverse = gp.Inverse();
+    EXPECT_LT((inverse - dense).cwiseAbs().maxCoeff(), 1e-9 * dense.cwiseAbs().maxCoeff())
+        << "n = " << n;
+    EXPECT_EQ(inverse, inverse.transpose()) << "n = " << n;
+  }
+}
+
+// The gradient of the log marginal likelihood against central differences and against the
+// trace 1/2 tr((alpha alpha^T - K^-1) dK/dtheta) formed from the dense dK matrices.
+void ExpectLogMarginalLikelihoodGradient(std::unique_ptr<Kernel> kernel,
+                                         const Observations& train) {
   GaussianProcessOptions options;
   options.noise_variance = 0.1;
-  GaussianProcess gp(MakeSum(MakeMatern3(2, 1.3, 0.8), MakeSquaredExponential(2, 0.6, 0.3)),
-                     options);
+  GaussianProcess gp(std::move(kernel), options);
   ASSERT_TRUE(gp.Fit(train).ok());
   Eigen::VectorXd gradient;
   gp.LogMarginalLikelihood(&gradient);
   const Eigen::VectorXd theta = gp.GetHyperparameters();
   ASSERT_EQ(gradient.size(), theta.size());
+  const std::vector<Eigen::MatrixXd> dk = gp.CovarianceGradients();
+  const Eigen::VectorXd alpha = gp.Alpha();
+  const Eigen::MatrixXd w = alpha * alpha.transpose() - gp.Inverse();
   for (int q = 0; q < theta.size(); ++q) {
     const double h = 1e-5;
     Eigen::VectorXd plus = theta, minus = theta;
@@ -135,9 +158,31 @@ TEST(GaussianProcessTest, LogMarginalLikelihoodGradientMatchesFiniteDifferences)
     const double up = gp.LogMarginalLikelihood();
     ASSERT_TRUE(gp.SetHyperparameters(minus).ok());
     const double down = gp.LogMarginalLikelihood();
+    ASSERT_TRUE(gp.SetHyperparameters(theta).ok());
     const double numeric = (up - down) / (2 * h);
     EXPECT_NEAR(gradient[q], numeric, 1e-5 * (1 + std::abs(numeric))) << "hyperparameter " << q;
+    const double trace = 0.5 * (w.array() * dk[q].array()).sum();
+    EXPECT_NEAR(gradient[q], trace, 1e-9 * (1 + std::abs(trace))) << "hyperparameter " << q;
   }
+}
+
+TEST(GaussianProcessTest, LogMarginalLikelihoodGradientMatchesFiniteDifferences) {
+  // With segments: pair by pair.
+  ExpectLogMarginalLikelihoodGradient(
+      MakeSum(MakeMatern3(2, 1.3, 0.8), MakeSquaredExponential(2, 0.6, 0.3)),
+      RandomObservations(40, 6, true));
+}
+
+TEST(GaussianProcessTest, LogMarginalLikelihoodGradientOfPointsMatchesFiniteDifferences) {
+  // Points only, more than one block of columns: the vectorised blocks, for a sum with an ARD
+  // term and for a kernel without blocks (a product).
+  auto ard = std::make_unique<StationaryKernel>(StationaryKernel::Profile::kMatern5, 0.7,
+                                                LengthScale::Ard(Eigen::Vector2d(0.9, 1.6)));
+  ExpectLogMarginalLikelihoodGradient(MakeSum(MakeMatern3(2, 1.3, 0.8), std::move(ard)),
+                                      RandomObservations(300, 6, false));
+  ExpectLogMarginalLikelihoodGradient(
+      MakeProduct(MakeMatern3(2, 1.3, 0.8), MakeSquaredExponential(2, 2.6, 1.3)),
+      RandomObservations(150, 7, false));
 }
 
 TEST(GaussianProcessTest, DuplicateNoiseFreeObservationsGetDocumentedJitter) {

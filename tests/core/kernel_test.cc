@@ -140,6 +140,45 @@ TEST_P(KernelGradientTest, GramMatrixIsPositiveSemidefinite) {
   EXPECT_GT(solver.eigenvalues().minCoeff(), -1e-9 * solver.eigenvalues().maxCoeff());
 }
 
+// The block form of tr(W dK/dtheta) against the sum of EvaluateWithGradient() (itself checked
+// against finite differences above) over every pair; kernels without the block form say so,
+// and those are exactly the products and full metrics. Coincident points are included (the
+// Matern 1 cusp) and one point sits outside the sparse kernel's support of the others.
+TEST_P(KernelGradientTest, WeightedParameterGradientsEqualThePairwiseSum) {
+  std::unique_ptr<Kernel> kernel = GetParam().make();
+  const std::string& name = GetParam().name;
+  const bool expected =
+      name.find("_full") == std::string::npos && name.find("product") == std::string::npos &&
+      name.find("linear") == std::string::npos && name.find("poly") == std::string::npos &&
+      name.find("nn") == std::string::npos;
+  ASSERT_EQ(kernel->HasWeightedParameterGradients(), expected) << name;
+  if (!expected) return;
+  std::mt19937 random(11);
+  std::uniform_real_distribution<double> coordinate(-1.5, 1.5), weight(-1.0, 1.0);
+  const int na = 9, nb = 7, p = kernel->num_parameters();
+  Eigen::MatrixXd a(2, na), b(2, nb), w(na, nb);
+  for (int i = 0; i < na; ++i) a.col(i) << coordinate(random), coordinate(random);
+  for (int j = 0; j < nb; ++j) b.col(j) << coordinate(random), coordinate(random);
+  b.col(0) = a.col(3);      // a coincident pair
+  b.col(1) << 20.0, -20.0;  // beyond every support
+  for (int i = 0; i < na; ++i) {
+    for (int j = 0; j < nb; ++j) w(i, j) = weight(random);
+  }
+  std::vector<double> expected_sum(p, 0.0), pair(p);
+  for (int i = 0; i < na; ++i) {
+    for (int j = 0; j < nb; ++j) {
+      kernel->EvaluateWithGradient(a.col(i).data(), b.col(j).data(), pair.data());
+      for (int q = 0; q < p; ++q) expected_sum[q] += w(i, j) * pair[q];
+    }
+  }
+  std::vector<double> block(p, 0.25);  // it adds to what is there
+  kernel->AddWeightedParameterGradients(a, b, w, block.data());
+  for (int q = 0; q < p; ++q) {
+    EXPECT_NEAR(block[q] - 0.25, expected_sum[q], 1e-12 * (1.0 + std::abs(expected_sum[q])))
+        << name << " parameter " << kernel->ParameterNames()[q];
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(AllKernels, KernelGradientTest, ::testing::ValuesIn(AllKernels()),
                          [](const auto& info) { return info.param.name; });
 

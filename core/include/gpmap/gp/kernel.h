@@ -62,6 +62,19 @@ class Kernel {
                         const Eigen::Ref<const Eigen::MatrixXd>& b,
                         Eigen::Ref<Eigen::MatrixXd> out) const;
 
+  // Whether AddWeightedParameterGradients() is available: stationary kernels with isotropic or
+  // ARD length scales, and sums of kernels that have it.
+  virtual bool HasWeightedParameterGradients() const { return false; }
+  // For points stored as the columns of `a` and `b` (dimension() rows each) and weights w
+  // (a.cols() x b.cols()): adds sum_ij w(i, j) dk(a_i, b_j)/dtheta_p to gradient[p] for every
+  // parameter p — the trace tr(W dK/dtheta) of a marginal likelihood's gradient, in vectorised
+  // blocks instead of a call per pair. Only for kernels with HasWeightedParameterGradients()
+  // (others add nothing). Thread-safe.
+  virtual void AddWeightedParameterGradients(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                             const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                             const Eigen::Ref<const Eigen::MatrixXd>& w,
+                                             double* gradient) const;
+
   // The length over which the kernel varies (its shortest length scale), used to choose
   // quadrature orders for line observations. Infinity for kernels without one.
   virtual double CharacteristicLength() const = 0;
@@ -120,6 +133,14 @@ class StationaryKernel : public Kernel {
   void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                 const Eigen::Ref<const Eigen::MatrixXd>& b,
                 Eigen::Ref<Eigen::MatrixXd> out) const override;
+  // Isotropic and ARD length scales (a full metric's gradient needs every difference vector).
+  bool HasWeightedParameterGradients() const override {
+    return length_scale_.kind() != LengthScale::Kind::kFull;
+  }
+  void AddWeightedParameterGradients(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                     const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                     const Eigen::Ref<const Eigen::MatrixXd>& w,
+                                     double* gradient) const override;
   double CharacteristicLength() const override { return length_scale_.ShortestLength(); }
   double NegligibleDistance() const override;
   std::unique_ptr<Kernel> Clone() const override;
@@ -199,6 +220,12 @@ class CompositeKernel : public Kernel {
   void AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                 const Eigen::Ref<const Eigen::MatrixXd>& b,
                 Eigen::Ref<Eigen::MatrixXd> out) const override;
+  // Sums whose every term has it; products do not.
+  bool HasWeightedParameterGradients() const override;
+  void AddWeightedParameterGradients(const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                     const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                     const Eigen::Ref<const Eigen::MatrixXd>& w,
+                                     double* gradient) const override;
   double CharacteristicLength() const override;
   // Sums: the largest of the terms'; products of decaying terms: the smallest.
   double NegligibleDistance() const override;

@@ -67,6 +67,12 @@ class ObservationCovariance {
                  Eigen::Ref<Eigen::MatrixXd> out) const;
   // dK(a, a)/dtheta_p for every kernel parameter p.
   std::vector<Eigen::MatrixXd> MatrixGradients(const Observations& a) const;
+  // With only point observations in `a` and a kernel with HasWeightedParameterGradients(): adds
+  // sum_ij w(i, j) dK(a, a)_ij/dtheta_p to gradient[p] for a symmetric w (a.size() square) in
+  // vectorised blocks over one triangle, and returns true; the sum does not depend on how the
+  // blocks were scheduled. Otherwise returns false and adds nothing.
+  bool AddWeightedMatrixGradients(const Observations& a, const Eigen::MatrixXd& w,
+                                  double* gradient) const;
   // The prior variances k(o_i, o_i).
   Eigen::VectorXd PriorVariances(const Observations& a) const;
 
