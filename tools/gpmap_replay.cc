@@ -98,7 +98,10 @@ std::optional<int> ParseSettings(int argc, char** argv, Settings* s) {
 struct Timings {
   long scans = 0, beams = 0, queried = 0, grid_cells = 0, trainings = 0;
   double ingest_seconds = 0.0, train_seconds = 0.0, query_seconds = 0.0, grid_seconds = 0.0;
-  std::vector<double> tenth_rates;  // beams/s over each tenth of the replay
+  // Inserting plus the trainings between scans: the wall time a robot streaming the log waits
+  // for, which the headline beams/s is measured over (the insertions alone are ingest_seconds).
+  double replay_seconds = 0.0;
+  std::vector<double> tenth_rates;  // beams/s of the insertions over each tenth of the replay
 };
 
 absl::Status Train(const Settings& settings, gpmap::OccupancyMap& map, Timings* timings) {
@@ -157,10 +160,13 @@ absl::Status Replay(const Settings& settings, gpmap::CarmenLogReader& reader,
     if ((settings.train_after > 0 && s + 1 == settings.train_after) ||
         schedule.Due(map, training, s + 1)) {
       schedule.Started(s + 1);
+      const double train_start = Now();
       if (absl::Status status = Train(settings, map, timings); !status.ok()) return status;
+      timings->replay_seconds += Now() - train_start;
     }
+    timings->replay_seconds += elapsed;
     std::ostringstream detail;
-    detail << timings->beams / std::max(timings->ingest_seconds, 1e-9) << " beams/s";
+    detail << timings->beams / std::max(timings->replay_seconds, 1e-9) << " beams/s";
     bar.Update(s + 1, detail.str());
   }
   if (settings.train) return Train(settings, map, timings);
@@ -234,8 +240,9 @@ void PrintSummary(const gpmap::OccupancyMap& map, const Timings& t) {
        << ",\"factor_rebuilds\":" << stats.factor_rebuilds
        << ",\"evidence_bytes\":" << stats.evidence_bytes
        << ",\"evidence_refused_points\":" << stats.evidence_refused_points
-       << ",\"ingest_seconds\":" << t.ingest_seconds
-       << ",\"beams_per_second\":" << t.beams / std::max(t.ingest_seconds, 1e-9)
+       << ",\"ingest_seconds\":" << t.ingest_seconds << ",\"replay_seconds\":" << t.replay_seconds
+       << ",\"beams_per_second\":" << t.beams / std::max(t.replay_seconds, 1e-9)
+       << ",\"insert_beams_per_second\":" << t.beams / std::max(t.ingest_seconds, 1e-9)
        << ",\"first_tenth_beams_per_second\":"
        << (t.tenth_rates.empty() ? 0.0 : t.tenth_rates.front())
        << ",\"last_tenth_beams_per_second\":"

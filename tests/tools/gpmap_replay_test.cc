@@ -67,7 +67,15 @@ TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
   EXPECT_GT(Field(run.output, "beams_used"), 3000);
   EXPECT_GT(Field(run.output, "observations_kept"), 100);
   EXPECT_GT(Field(run.output, "submaps"), 4);
-  EXPECT_GT(Field(run.output, "beams_per_second"), 0);
+  // The headline rate is over the replay's wall time, the trainings between scans included
+  // (the log trains itself: trainings >= 2 with --train below); the insertions' own rate beside it.
+  const double beams = Field(run.output, "beams_used");
+  const double ingest = Field(run.output, "ingest_seconds");
+  const double replay = Field(run.output, "replay_seconds");
+  EXPECT_GT(replay, ingest);
+  EXPECT_LT(replay, ingest + Field(run.output, "train_seconds"));  // not the final --train
+  EXPECT_NEAR(Field(run.output, "beams_per_second"), beams / replay, 1e-3 * beams / replay);
+  EXPECT_NEAR(Field(run.output, "insert_beams_per_second"), beams / ingest, 1e-3 * beams / ingest);
   EXPECT_GT(Field(run.output, "peak_rss_mb"), 1);
   EXPECT_GT(Field(run.output, "grid_cells"), 1000);
 #ifdef GPMAP_WITH_JEMALLOC
