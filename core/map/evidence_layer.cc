@@ -1,6 +1,7 @@
 #include "evidence_layer.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -57,6 +58,50 @@ double SparseKernel(double distance, double length, double sf2) {
   const double k =
       sf2 * ((2.0 + std::cos(kTwoPi * r)) * (1.0 - r) / 3.0 + std::sin(kTwoPi * r) / kTwoPi);
   return std::max(k, 0.0);
+}
+
+namespace {
+
+// g(r) = SparseKernel(r, 1) on [0, 1] as its interpolant at the kTerms Chebyshev points of the
+// first kind (coefficients by the discrete cosine sum), evaluated by Clenshaw's recurrence. g is
+// smooth on [0, 1], so the coefficients fall to rounding by the twentieth.
+class SparseProfile {
+ public:
+  SparseProfile() {
+    std::array<double, kTerms> values;
+    for (int k = 0; k < kTerms; ++k)
+      values[k] = SparseKernel(0.5 * (1.0 + std::cos(std::numbers::pi * (k + 0.5) / kTerms)), 1.0);
+    for (int j = 0; j < kTerms; ++j) {
+      double sum = 0.0;
+      for (int k = 0; k < kTerms; ++k)
+        sum += values[k] * std::cos(std::numbers::pi * j * (k + 0.5) / kTerms);
+      coefficients_[j] = (j == 0 ? 1.0 : 2.0) * sum / kTerms;
+    }
+  }
+  // r in [0, 1].
+  double operator()(double r) const {
+    const double x = 2.0 * r - 1.0, twice = 2.0 * x;
+    double b1 = 0.0, b2 = 0.0;
+    for (int j = kTerms - 1; j >= 1; --j) {
+      const double b0 = coefficients_[j] + twice * b1 - b2;
+      b2 = b1;
+      b1 = b0;
+    }
+    return std::max(0.0, coefficients_[0] + x * b1 - b2);
+  }
+
+ private:
+  static constexpr int kTerms = 20;
+  std::array<double, kTerms> coefficients_;
+};
+
+const SparseProfile kSparseProfile;
+
+}  // namespace
+
+double InterpolatedSparseKernel(double distance, double length) {
+  const double r = distance / length;
+  return r < 1.0 ? kSparseProfile(r) : 0.0;
 }
 
 double PoolProbabilities(double gp, double evidence, double weight,
@@ -124,6 +169,7 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
   }
 
   const double resolution = options_.resolution, length = options_.length;
+  const double length_squared = length * length;
   std::set<TileKey> changed;
   absl::MutexLock lock(&mutex_);
   BlockKey cached_key{0, 0};
@@ -153,7 +199,10 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
       const double cx = (i + 0.5) * resolution;
       for (std::int64_t j = j0; j <= j1; ++j) {
         const double cy = (j + 0.5) * resolution;
-        const double k = weight * SparseKernel(std::hypot(cx - point.x(), cy - point.y()), length);
+        const double dx = cx - point.x(), dy = cy - point.y();
+        const double squared = dx * dx + dy * dy;
+        if (!(squared < length_squared)) continue;  // beyond the support: k = 0
+        const double k = weight * kSparseProfile(std::sqrt(squared) / length);
         if (k <= 0.0) continue;
         const BlockKey key{BlockOf(i), BlockOf(j)};
         if (cached == nullptr || key != cached_key) {

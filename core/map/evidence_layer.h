@@ -44,6 +44,10 @@ namespace gpmap::map_internal {
 
 // The sparse kernel at distance d with support `length` and scale sf2 (0 from d = length on).
 double SparseKernel(double distance, double length, double sf2 = 1.0);
+// SparseKernel(distance, length) with sf2 1 from its Chebyshev interpolant on [0, length]
+// (20 terms: within 1e-14 of the closed form, tested), without the sine and cosine; what
+// AddScan evaluates for every cell near every point of every scan.
+double InterpolatedSparseKernel(double distance, double length);
 
 // The logarithmic opinion pool of two probabilities: sigmoid((1 - w) logit q_gp + w logit
 // q_evidence), each opinion squeezed into [1e-4, 1 - 1e-4] first, q = 1e-4 + (1 - 2e-4) p

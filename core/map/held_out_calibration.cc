@@ -1,5 +1,7 @@
 #include "held_out_calibration.h"
 
+#include <tbb/parallel_for.h>
+
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <array>
@@ -222,29 +224,41 @@ double HeldOutCalibration::LogProbability(const Columns& columns,
   }
   // log p of the pool sigmoid(z), z = (1 - w) logit g + w logit e, g = Phi(r): d log p / d r =
   // +-sigmoid(-+z) dz/dg phi(r); d log p / d w by PoolProbabilities.
+  // In chunks of kChunk records in parallel, each chunk's sums in its own column, added in
+  // chunk order: the same value however the chunks were scheduled.
   const double a = calibration.alpha, b = calibration.beta;
-  double value = 0.0, dalpha = 0.0, dbeta = 0.0, dweight = 0.0;
-  for (Eigen::Index i = 0; i < columns.mean.size(); ++i) {
-    const double denominator = std::sqrt(1.0 + a * a * columns.variance[i]);
-    const double r = (a * columns.mean[i] + b) / denominator;
-    std::array<double, 3> derivative;
-    const double p = PoolProbabilities(NormalCdf(r), columns.evidence[i], weight,
-                                       gradient != nullptr ? &derivative : nullptr);
-    const bool occupied = columns.labels[i] >= 0.0;
-    const double w = columns.weights[i];
-    // p and 1 - p stay within [1e-4, 1 - 1e-4] by the pool's squeezing of both opinions.
-    value += w * std::log(occupied ? p : 1.0 - p);
-    if (gradient == nullptr) continue;
-    const double dlog_dp = w * (occupied ? 1.0 / p : -1.0 / (1.0 - p));
-    const double ratio = dlog_dp * derivative[0] * NormalPdf(r);  // d log p_i / d r_i
-    const double d2 = denominator * denominator;
-    dalpha += ratio * (columns.mean[i] / denominator -
-                       (a * columns.mean[i] + b) * a * columns.variance[i] / (d2 * denominator));
-    dbeta += ratio / denominator;
-    dweight += dlog_dp * derivative[2];
-  }
-  if (gradient != nullptr) *gradient << dalpha, dbeta, dweight;
-  return value;
+  const Eigen::Index n = columns.mean.size();
+  constexpr Eigen::Index kChunk = 2048;
+  const Eigen::Index chunks = (n + kChunk - 1) / kChunk;
+  Eigen::Matrix4Xd sums = Eigen::Matrix4Xd::Zero(4, chunks);
+  tbb::parallel_for(Eigen::Index{0}, chunks, [&](Eigen::Index chunk) {
+    double value = 0.0, dalpha = 0.0, dbeta = 0.0, dweight = 0.0;
+    const Eigen::Index end = std::min(n, (chunk + 1) * kChunk);
+    for (Eigen::Index i = chunk * kChunk; i < end; ++i) {
+      const double denominator = std::sqrt(1.0 + a * a * columns.variance[i]);
+      const double r = (a * columns.mean[i] + b) / denominator;
+      std::array<double, 3> derivative;
+      const double p = PoolProbabilities(NormalCdf(r), columns.evidence[i], weight,
+                                         gradient != nullptr ? &derivative : nullptr);
+      const bool occupied = columns.labels[i] >= 0.0;
+      const double w = columns.weights[i];
+      // p and 1 - p stay within [1e-4, 1 - 1e-4] by the pool's squeezing of both opinions.
+      value += w * std::log(occupied ? p : 1.0 - p);
+      if (gradient == nullptr) continue;
+      const double dlog_dp = w * (occupied ? 1.0 / p : -1.0 / (1.0 - p));
+      const double ratio = dlog_dp * derivative[0] * NormalPdf(r);  // d log p_i / d r_i
+      const double d2 = denominator * denominator;
+      dalpha += ratio * (columns.mean[i] / denominator -
+                         (a * columns.mean[i] + b) * a * columns.variance[i] / (d2 * denominator));
+      dbeta += ratio / denominator;
+      dweight += dlog_dp * derivative[2];
+    }
+    sums.col(chunk) << value, dalpha, dbeta, dweight;
+  });
+  Eigen::Vector4d total = Eigen::Vector4d::Zero();
+  for (Eigen::Index chunk = 0; chunk < chunks; ++chunk) total += sums.col(chunk);
+  if (gradient != nullptr) *gradient << total[1], total[2], total[3];
+  return total[0];
 }
 
 double HeldOutCalibration::MeanLogLoss(const ProbitCalibration& calibration, double weight) const {

@@ -32,6 +32,18 @@ TEST(EvidenceLayerTest, SparseKernelIsItsClosedForm) {
   EXPECT_LT(SparseKernel(0.2 * (1.0 - 1e-6), 0.2), 1e-12);  // continuous at the support's edge
 }
 
+TEST(EvidenceLayerTest, InterpolatedSparseKernelIsTheClosedFormToRounding) {
+  double largest = 0.0;
+  for (int i = 0; i <= 100000; ++i) {
+    const double d = 0.2 * i / 100000.0;
+    largest = std::max(largest, std::abs(InterpolatedSparseKernel(d, 0.2) - SparseKernel(d, 0.2)));
+  }
+  EXPECT_LT(largest, 1e-14);
+  EXPECT_EQ(InterpolatedSparseKernel(0.2, 0.2), 0.0);
+  EXPECT_EQ(InterpolatedSparseKernel(0.7, 0.2), 0.0);
+  EXPECT_NEAR(InterpolatedSparseKernel(0.0, 0.5), 1.0, 1e-14);
+}
+
 TEST(EvidenceLayerTest, PoolIsTheWeightedGeometricMeanOfTheOddsWithItsDerivatives) {
   // Each opinion squeezed into [1e-4, 1 - 1e-4] first: q = 1e-4 + (1 - 2e-4) p.
   const auto squeeze = [](double p) { return 1e-4 + (1.0 - 2e-4) * p; };
