@@ -17,8 +17,9 @@ find_package(octomap CONFIG QUIET)
 if(octomap_FOUND)
   add_executable(compare_maps compare_maps.cc)
   target_include_directories(compare_maps PRIVATE ${OCTOMAP_INCLUDE_DIRS})
-  target_link_libraries(compare_maps PRIVATE gpmap_evaluation gpmap::map CLI11::CLI11
-                        ${OCTOMAP_LIBRARIES})
+  # On the allocator gpmapd and gpmap-replay run on, so that its rates and peak RSS are theirs.
+  target_link_libraries(compare_maps PRIVATE gpmap::allocator gpmap_evaluation gpmap::map
+                        CLI11::CLI11 ${OCTOMAP_LIBRARIES})
 else()
   message(STATUS "liboctomap-dev not found: compare_maps is not built")
 endif()
