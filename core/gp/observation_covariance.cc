@@ -482,6 +482,14 @@ Eigen::MatrixXd Coordinates(const Observations& o, const std::vector<int>& indic
 constexpr int kBlockColumns = 128;
 constexpr int kBlockRows = 512;
 
+// Whether indices are offset, offset + 1, ... (all the observations from `offset` on, in order).
+bool IsRun(const std::vector<int>& indices, int offset) {
+  for (size_t i = 0; i < indices.size(); ++i) {
+    if (indices[i] != offset + static_cast<int>(i)) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 void ObservationCovariance::PointBlockInto(const Observations& a, const std::vector<int>& rows,
@@ -493,12 +501,21 @@ void ObservationCovariance::PointBlockInto(const Observations& a, const std::vec
   const Eigen::MatrixXd xb = Coordinates(b, columns);
   const int row_count = static_cast<int>(rows.size());
   const int column_count = static_cast<int>(columns.size());
+  // Where the points are all the observations, in order (the usual case: free space as points),
+  // the kernel adds straight into `out`; otherwise into a tile that is then scattered.
+  const bool direct = IsRun(rows, row_offset) && IsRun(columns, 0);
   // Tiles of kBlockRows x kBlockColumns, in parallel.
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, row_count, kBlockRows, 0, column_count, kBlockColumns),
       [&](const tbb::blocked_range2d<int>& range) {
         const int r0 = range.rows().begin(), nr = range.rows().size();
         const int c0 = range.cols().begin(), nc = range.cols().size();
+        if (direct) {
+          auto tile = out.block(r0, c0, nr, nc);
+          tile.setZero();
+          kernel_->AddBlock(xa.middleCols(r0, nr), xb.middleCols(c0, nc), tile);
+          return;
+        }
         Eigen::MatrixXd block = Eigen::MatrixXd::Zero(nr, nc);
         kernel_->AddBlock(xa.middleCols(r0, nr), xb.middleCols(c0, nc), block);
         for (int c = 0; c < nc; ++c) {
