@@ -68,7 +68,7 @@ TEST_F(GpmapReplayTest, AnswersAsTheEngineDoesInProcess) {
   EXPECT_GT(Field(run.output, "observations_kept"), 100);
   EXPECT_GT(Field(run.output, "submaps"), 4);
   // The headline rate is over the replay's wall time, the trainings between scans included
-  // (the log trains itself: trainings >= 2 with --train below); the insertions' own rate beside it.
+  // (the log trains itself at least once, asserted below); the insertions' own rate beside it.
   const double beams = Field(run.output, "beams_used");
   const double ingest = Field(run.output, "ingest_seconds");
   const double replay = Field(run.output, "replay_seconds");
