@@ -16,6 +16,35 @@ constexpr double kSqrt3 = 1.7320508075688772;
 constexpr double kSqrt5 = 2.2360679774997896;
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 
+// r^2 = |u_a - u_b|^2 between the columns of `a` and `b` in whitened coordinates u = L^T x.
+// Differences are formed directly (not by expanding the square), so r^2 is exact to rounding and
+// exactly 0 where two points coincide. With `per_dimension`, each coordinate's squared difference
+// too (r^2 is their sum).
+Eigen::ArrayXXd SquaredDistances(const LengthScale& length_scale,
+                                 const Eigen::Ref<const Eigen::MatrixXd>& a,
+                                 const Eigen::Ref<const Eigen::MatrixXd>& b,
+                                 std::vector<Eigen::ArrayXXd>* per_dimension) {
+  const int d = length_scale.dimension();
+  Eigen::MatrixXd ua(d, a.cols()), ub(d, b.cols());
+  for (Eigen::Index i = 0; i < a.cols(); ++i)
+    length_scale.Transform(a.col(i).data(), ua.col(i).data());
+  for (Eigen::Index j = 0; j < b.cols(); ++j)
+    length_scale.Transform(b.col(j).data(), ub.col(j).data());
+  Eigen::ArrayXXd r2 = Eigen::ArrayXXd::Zero(a.cols(), b.cols());
+  for (int k = 0; k < d; ++k) {
+    const Eigen::ArrayXd column = ua.row(k).transpose().array();
+    if (per_dimension == nullptr) {
+      for (Eigen::Index j = 0; j < b.cols(); ++j) r2.col(j) += (column - ub(k, j)).square();
+      continue;
+    }
+    Eigen::ArrayXXd s2(a.cols(), b.cols());
+    for (Eigen::Index j = 0; j < b.cols(); ++j) s2.col(j) = (column - ub(k, j)).square();
+    r2 += s2;
+    per_dimension->push_back(std::move(s2));
+  }
+  return r2;
+}
+
 const char* ProfileName(StationaryKernel::Profile profile) {
   switch (profile) {
     case StationaryKernel::Profile::kMatern1:
@@ -269,21 +298,7 @@ void StationaryKernel::AddProfile(const Eigen::ArrayXXd& r2,
 void StationaryKernel::AddBlock(const Eigen::Ref<const Eigen::MatrixXd>& a,
                                 const Eigen::Ref<const Eigen::MatrixXd>& b,
                                 Eigen::Ref<Eigen::MatrixXd> out) const {
-  const int d = dimension();
-  // Whitened coordinates u = L^T x, so that r^2 = |u_a - u_b|^2; differences are formed
-  // directly (not by expanding the square) so r^2 is exact to rounding and exactly 0 on the
-  // diagonal.
-  Eigen::MatrixXd ua(d, a.cols()), ub(d, b.cols());
-  for (Eigen::Index i = 0; i < a.cols(); ++i)
-    length_scale_.Transform(a.col(i).data(), ua.col(i).data());
-  for (Eigen::Index j = 0; j < b.cols(); ++j)
-    length_scale_.Transform(b.col(j).data(), ub.col(j).data());
-  Eigen::ArrayXXd r2 = Eigen::ArrayXXd::Zero(a.cols(), b.cols());
-  for (int k = 0; k < d; ++k) {
-    const Eigen::ArrayXd column = ua.row(k).transpose().array();
-    for (Eigen::Index j = 0; j < b.cols(); ++j) r2.col(j) += (column - ub(k, j)).square();
-  }
-  AddProfile(r2, out);
+  AddProfile(SquaredDistances(length_scale_, a, b, nullptr), out);
 }
 
 void Kernel::AddWeightedParameterGradients(const Eigen::Ref<const Eigen::MatrixXd>&,
@@ -299,23 +314,10 @@ void StationaryKernel::AddWeightedParameterGradients(const Eigen::Ref<const Eige
   assert(w.rows() == a.cols() && w.cols() == b.cols());
   const int d = dimension();
   const bool ard = length_scale_.kind() == LengthScale::Kind::kArd;
-  // Whitened coordinates as in AddBlock: u_k = x_k / ell_k, r^2 = sum_k (u_a,k - u_b,k)^2. With
-  // ARD, d r^2 / d log ell_k = -2 (u_a,k - u_b,k)^2, one squared difference per dimension; with
-  // one ell, -2 r^2.
-  Eigen::MatrixXd ua(d, a.cols()), ub(d, b.cols());
-  for (Eigen::Index i = 0; i < a.cols(); ++i)
-    length_scale_.Transform(a.col(i).data(), ua.col(i).data());
-  for (Eigen::Index j = 0; j < b.cols(); ++j)
-    length_scale_.Transform(b.col(j).data(), ub.col(j).data());
-  std::vector<Eigen::ArrayXXd> squared(ard ? d : 0);
-  Eigen::ArrayXXd r2 = Eigen::ArrayXXd::Zero(a.cols(), b.cols());
-  for (int k = 0; k < d; ++k) {
-    Eigen::ArrayXXd s2(a.cols(), b.cols());
-    const Eigen::ArrayXd column = ua.row(k).transpose().array();
-    for (Eigen::Index j = 0; j < b.cols(); ++j) s2.col(j) = (column - ub(k, j)).square();
-    r2 += s2;
-    if (ard) squared[k] = std::move(s2);
-  }
+  // With ARD (u_k = x_k / ell_k), d r^2 / d log ell_k = -2 (u_a,k - u_b,k)^2, one squared
+  // difference per dimension; with one ell, -2 r^2.
+  std::vector<Eigen::ArrayXXd> squared;
+  const Eigen::ArrayXXd r2 = SquaredDistances(length_scale_, a, b, ard ? &squared : nullptr);
   // g(r^2) and dg/dr^2, vectorised where the profile allows, else EvaluateProfile per entry.
   Eigen::ArrayXXd g(a.cols(), b.cols()), dg(a.cols(), b.cols());
   switch (profile_) {

@@ -202,7 +202,7 @@ std::vector<TileKey> EvidenceLayer::AddScan(const Eigen::Vector2d& origin,
         const double dx = cx - point.x(), dy = cy - point.y();
         const double squared = dx * dx + dy * dy;
         if (!(squared < length_squared)) continue;  // beyond the support: k = 0
-        const double k = weight * kSparseProfile(std::sqrt(squared) / length);
+        const double k = weight * InterpolatedSparseKernel(std::sqrt(squared), length);
         if (k <= 0.0) continue;
         const BlockKey key{BlockOf(i), BlockOf(j)};
         if (cached == nullptr || key != cached_key) {
